@@ -1,0 +1,80 @@
+"""tacbpm_tasks: Newton environments for tactile in-hand manipulation.
+
+    import tacbpm_tasks
+    env = tacbpm_tasks.make("InHandAnyPose", object="sphere_0.5", num_envs=8, device="cpu")
+    obs = env.get_observations()                      # TensorDict
+    obs, rew, done, extras = env.step(actions)        # rsl_rl VecEnv contract
+
+Importing this package does no simulation work; Newton and Warp load when an environment is made.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from tacbpm_tasks.assets.hand import HandSpec, default_hand
+from tacbpm_tasks.assets.objects import get_object, list_objects
+from tacbpm_tasks.config import EnvCfg
+from tacbpm_tasks.registry import get_task, list_tasks, load_env_cfg
+
+if TYPE_CHECKING:
+    from tacbpm_tasks.envs.base import TactileHandEnv
+
+__version__ = "0.1.0"
+__all__ = [
+    "EnvCfg",
+    "HandSpec",
+    "__version__",
+    "default_hand",
+    "get_object",
+    "list_objects",
+    "list_tasks",
+    "load_env_cfg",
+    "make",
+    "make_from_cfg",
+]
+
+
+def make(
+    task: str,
+    *,
+    object: str | None = None,  # noqa: A002
+    num_envs: int = 8,
+    device: str = "cpu",
+    seed: int = 0,
+    robot: HandSpec | None = None,
+    play: bool = False,
+) -> TactileHandEnv:
+    """Build a registered environment.
+
+    Args:
+        task: Task id (see :func:`list_tasks`).
+        object: A catalog object, a comma-separated list (strided over worlds), ``multi`` (the paper's
+            five-object set) or ``spheres`` (the eight teacher scales). ``None``: the task's default.
+        num_envs: Number of parallel worlds.
+        device: ``cpu`` or ``cuda:N``.
+        seed: Seed of every random draw of the environment.
+        robot: A user hand (``HandSpec``); ``None`` is the default 22-DoF tactile hand.
+        play: Evaluation setting (no curriculum: goals on all of SO(3), final tolerance).
+
+    Raises:
+        KeyError: Unknown task or object.
+        ValueError: Invalid option values (e.g. ``num_envs < 1``, a bad device).
+    """
+    from tacbpm_tasks.envs.in_hand_any_pose import resolve_objects  # noqa: PLC0415
+
+    entry = get_task(task)
+    objects = entry.default_objects if object is None else resolve_objects(object)
+    for name in objects:
+        get_object(name)  # clear error for unknown names before any simulation work
+    cfg = load_env_cfg(task, objects=objects, num_envs=num_envs, device=device, seed=seed, play=play)
+    cfg.scene.robot = robot
+    return make_from_cfg(cfg)
+
+
+def make_from_cfg(cfg: EnvCfg) -> TactileHandEnv:
+    """Build the environment described by a full config (``cfg.task`` picks the class)."""
+    for name in cfg.scene.objects:
+        get_object(name)
+    cfg.validate()
+    return get_task(cfg.task).env_class(cfg)

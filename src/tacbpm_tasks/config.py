@@ -1,0 +1,199 @@
+"""Typed environment configuration: the schema and the defaults (tyro turns it into CLI flags)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from tacbpm_tasks.assets.hand import HandSpec
+
+
+@dataclass(kw_only=True)
+class SceneCfg:
+    """What is simulated and where."""
+
+    num_envs: int = 8
+    """Number of parallel worlds."""
+    objects: tuple[str, ...] = ("sphere_0.5",)
+    """Catalog objects; world ``i`` holds ``objects[i % len(objects)]`` (strided layout)."""
+    robot: HandSpec | None = None
+    """Hand to load; ``None`` is the default 22-DoF tactile hand."""
+    device: str = "cpu"
+    """Simulation and tensor device (``cpu`` or ``cuda:N``)."""
+    seed: int = 0
+    """Seed of every random draw of the environment (resets, goals, randomization, sensor noise)."""
+
+
+@dataclass(kw_only=True)
+class SimCfg:
+    """Physics stepping (MuJoCo-Warp through Newton)."""
+
+    control_dt: float = 0.05
+    """Control period [s] (20 Hz, the rate of the real hand)."""
+    substeps: int = 10
+    """Physics steps per control step (even, so swapped state buffers keep their identity); 200 Hz."""
+    solver_iterations: int = 20
+    """Newton-solver iterations of MuJoCo per physics step."""
+    ls_iterations: int = 20
+    """Line-search iterations per solver iteration."""
+    impratio: float = 10.0
+    """Frictional-to-normal impedance ratio (high values make rolling contacts less slippery)."""
+    contact_gap: float = 0.005
+    """Contact detection gap [m]; Newton's default of 0.1 m makes far shapes zero-force contacts."""
+    use_graph: bool = True
+    """Capture the control step (substeps, contact sensing, tactile kernel) as one graph."""
+
+
+@dataclass(kw_only=True)
+class TactileCfg:
+    """Tactile pad model applied to the simulated fingertip contacts."""
+
+    smoothing: float = 0.5
+    """EMA weight of the newest reading (1.0: no smoothing)."""
+    threshold: float = 0.1
+    """Smoothed force [N] below which a pad reports no contact (force and position zero)."""
+    force_noise: float = 0.0
+    """Additive force noise std [N]."""
+    force_noise_rel: float = 0.0
+    """Multiplicative force noise std (fraction of the reading)."""
+    position_noise: float = 0.0
+    """Contact-position noise std [m]."""
+    dropout: float = 0.0
+    """Probability per step and pad of a zero reading."""
+    gain_range: tuple[float, float] = (1.0, 1.0)
+    """Per-world, per-pad sensitivity factor, drawn at start-up."""
+
+
+@dataclass(kw_only=True)
+class ActionCfg:
+    """Normalized absolute joint targets in [-1, 1], mapped to the joint limits, then smoothed."""
+
+    ema: float = 0.6
+    """EMA weight of the new target (1.0: no smoothing); u is the smoothed target sent to the servos."""
+
+
+@dataclass(kw_only=True)
+class ObservationCfg:
+    """Observation history and noise."""
+
+    history: int = 3
+    """Frames in the student state (the paper uses 3: a 192-D state for the default hand)."""
+    joint_noise: float = 0.0
+    """Joint-position observation noise std [rad]."""
+
+
+@dataclass(kw_only=True)
+class TerminationCfg:
+    """Episode ends: success, drop, time-out."""
+
+    success_tolerance: float = 0.2
+    """Orientation error [rad] that counts as success (the evaluation value)."""
+    drop_height: float = 0.03
+    """Object below the palm surface by this much [m] counts as dropped."""
+    max_distance: float = 0.15
+    """Object farther than this from the palm centre [m] counts as dropped."""
+    episode_length: int = 100
+    """Control steps until time-out (5 s at 20 Hz; the paper's Steps† cap)."""
+
+
+@dataclass(kw_only=True)
+class CurriculumCfg:
+    """Goal-angle curriculum, advanced by the success rate; shared by every method and baseline."""
+
+    enabled: bool = True
+    """Off: goals uniform on SO(3) with the final tolerance (the evaluation setting)."""
+    start_angle: float = 0.8
+    """Initial maximum goal angle [rad] from the starting orientation."""
+    max_angle: float = math.pi
+    """Largest goal angle [rad]; at pi goals are uniform on SO(3)."""
+    angle_step: float = 0.2
+    """Increase [rad] per advancement."""
+    start_tolerance: float = 0.4
+    """Initial success tolerance [rad]; shrinks to the termination tolerance as the angle grows."""
+    success_rate: float = 0.6
+    """Success rate over the last window of episodes that advances the curriculum."""
+    window: int = 200
+    """Finished episodes per advancement decision."""
+
+
+@dataclass(kw_only=True)
+class RandomizationCfg:
+    """Domain randomization; each group is switchable. Physical properties are drawn per world at start-up."""
+
+    object_scale: tuple[float, float] = (1.0, 1.0)
+    """Object scale factor range (sizes, mass ∝ scale³)."""
+    object_mass: tuple[float, float] = (1.0, 1.0)
+    """Extra mass factor range."""
+    object_friction: tuple[float, float] = (1.0, 1.0)
+    """Object friction factor range."""
+    actuator_gain: tuple[float, float] = (1.0, 1.0)
+    """Servo stiffness/damping factor range (per world and joint)."""
+    gravity_magnitude: tuple[float, float] = (9.81, 9.81)
+    """Gravity magnitude range [m/s²]."""
+    gravity_tilt: float = 0.0
+    """Largest tilt [rad] of gravity away from -z."""
+    push_probability: float = 0.0
+    """Probability per control step and world of a push on the object."""
+    push_velocity: float = 0.0
+    """Largest velocity change [m/s] of a push."""
+    reset_joint_noise: float = 0.02
+    """Joint-position noise [rad] added to cached grasps at reset."""
+    reset_object_noise: float = 0.001
+    """Object-position noise [m] added to cached grasps at reset."""
+
+
+@dataclass(kw_only=True)
+class EnvCfg:
+    """Everything that defines one environment instance."""
+
+    task: str
+    """Registered task id (see ``tacbpm_tasks.list_tasks()``)."""
+    scene: SceneCfg = field(default_factory=SceneCfg)
+    sim: SimCfg = field(default_factory=SimCfg)
+    tactile: TactileCfg = field(default_factory=TactileCfg)
+    action: ActionCfg = field(default_factory=ActionCfg)
+    observation: ObservationCfg = field(default_factory=ObservationCfg)
+    reward: dict[str, float] = field(default_factory=dict)
+    """Reward term name -> weight (terms in ``tacbpm_tasks.mdp.rewards``; 0 disables a term)."""
+    termination: TerminationCfg = field(default_factory=TerminationCfg)
+    curriculum: CurriculumCfg = field(default_factory=CurriculumCfg)
+    randomization: RandomizationCfg = field(default_factory=RandomizationCfg)
+    use_grasp_cache: bool = True
+    """Start episodes from the committed stable-grasp cache (objects/grasps/); off: from a palm drop."""
+
+    def validate(self) -> None:
+        """Reject impossible values with a message naming the field.
+
+        Raises:
+            ValueError: On the first invalid field.
+        """
+        checks = [
+            (self.scene.num_envs >= 1, "scene.num_envs", "must be >= 1"),
+            (len(self.scene.objects) >= 1, "scene.objects", "needs at least one object"),
+            (self.sim.control_dt > 0, "sim.control_dt", "must be > 0"),
+            (self.sim.substeps >= 2 and self.sim.substeps % 2 == 0, "sim.substeps", "must be even and >= 2"),
+            (self.sim.solver_iterations >= 1, "sim.solver_iterations", "must be >= 1"),
+            (0.0 < self.tactile.smoothing <= 1.0, "tactile.smoothing", "must be in (0, 1]"),
+            (self.tactile.threshold >= 0.0, "tactile.threshold", "must be >= 0"),
+            (0.0 <= self.tactile.dropout < 1.0, "tactile.dropout", "must be in [0, 1)"),
+            (0.0 < self.action.ema <= 1.0, "action.ema", "must be in (0, 1]"),
+            (self.observation.history >= 1, "observation.history", "must be >= 1"),
+            (self.termination.episode_length >= 1, "termination.episode_length", "must be >= 1"),
+            (self.termination.success_tolerance > 0, "termination.success_tolerance", "must be > 0"),
+            (0.0 < self.curriculum.start_angle <= self.curriculum.max_angle <= math.pi + 1e-6,
+             "curriculum.start_angle", "needs 0 < start_angle <= max_angle <= pi"),  # fmt: skip
+            (self.curriculum.window >= 1, "curriculum.window", "must be >= 1"),
+            (0.0 <= self.randomization.push_probability <= 1.0, "randomization.push_probability", "must be in [0, 1]"),
+        ]
+        for name in ("object_scale", "object_mass", "object_friction", "actuator_gain", "gravity_magnitude"):
+            lo, hi = getattr(self.randomization, name)
+            checks.append((0.0 < lo <= hi, f"randomization.{name}", "needs 0 < low <= high"))
+        lo, hi = self.tactile.gain_range
+        checks.append((0.0 < lo <= hi, "tactile.gain_range", "needs 0 < low <= high"))
+        from tacbpm_tasks.mdp.rewards import REWARD_TERMS  # noqa: PLC0415
+
+        for name in self.reward:
+            checks.append((name in REWARD_TERMS, f"reward.{name}", f"is not a reward term ({', '.join(REWARD_TERMS)})"))
+        for ok, key, why in checks:
+            if not ok:
+                raise ValueError(f"invalid env config: {key} {why}")

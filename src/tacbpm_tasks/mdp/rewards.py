@@ -1,0 +1,102 @@
+"""Reward terms: pure functions ``f(env) -> Tensor (num_envs,)``, named after what they measure.
+
+Weights live in the environment config (``cfg.reward``, name -> weight); each weighted term is
+summed into the reward and logged per episode as ``Episode_Reward/<name>``.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import torch
+
+if TYPE_CHECKING:
+    from tacbpm_tasks.envs.base import TactileHandEnv
+
+
+def object_rot_dist_inv(env: TactileHandEnv, eps: float = 0.1) -> torch.Tensor:
+    """1 / (orientation error to the goal [rad] + eps)."""
+    return 1.0 / (env.rot_err + eps)
+
+
+def object_rot_progress(env: TactileHandEnv) -> torch.Tensor:
+    """Decrease of the orientation error [rad] during the last control step."""
+    return env.prev_rot_err - env.rot_err
+
+
+def goal_reached(env: TactileHandEnv) -> torch.Tensor:
+    """1 on the step the orientation error falls below the success tolerance."""
+    return env.success.float()
+
+
+def object_pos_drift(env: TactileHandEnv) -> torch.Tensor:
+    """Distance [m] of the object from its position at the start of the episode."""
+    return (env.object_pos - env.object_start_pos).norm(dim=-1)
+
+
+def action_l2(env: TactileHandEnv) -> torch.Tensor:
+    """Squared norm of the normalized action."""
+    return env.actions.square().sum(-1)
+
+
+def action_rate_l2(env: TactileHandEnv) -> torch.Tensor:
+    """Squared norm of the change of the normalized action since the last step."""
+    return (env.actions - env.prev_actions).square().sum(-1)
+
+
+def posture_l2(env: TactileHandEnv) -> torch.Tensor:
+    """Squared distance of the normalized joint positions from the nominal posture."""
+    return (env.joint_pos_norm - env.nominal_norm).square().sum(-1)
+
+
+def torque_l2(env: TactileHandEnv) -> torch.Tensor:
+    """Squared servo torques [N²·m²]."""
+    return env.joint_torque.square().sum(-1)
+
+
+def work(env: TactileHandEnv) -> torch.Tensor:
+    """Mechanical power of the servos |τ·q̇| [W]."""
+    return (env.joint_torque * env.joint_vel).abs().sum(-1)
+
+
+def object_drop(env: TactileHandEnv) -> torch.Tensor:
+    """1 on the step the object falls (height or distance termination)."""
+    return env.dropped.float()
+
+
+def axis_rot_vel(env: TactileHandEnv, clip: float = 3.0) -> torch.Tensor:
+    """Object angular velocity about the commanded axis [rad/s], clipped to ±clip."""
+    return (env.object_angvel * env.command_axis).sum(-1).clamp(-clip, clip)
+
+
+def axis_perp_rot_vel(env: TactileHandEnv) -> torch.Tensor:
+    """Norm of the object angular velocity orthogonal to the commanded axis [rad/s]."""
+    w = env.object_angvel
+    along = (w * env.command_axis).sum(-1, keepdim=True) * env.command_axis
+    return (w - along).norm(dim=-1)
+
+
+def object_lin_vel_l2(env: TactileHandEnv) -> torch.Tensor:
+    """Squared linear velocity of the object [m²/s²]."""
+    return env.object_linvel.square().sum(-1)
+
+
+REWARD_TERMS = {
+    f.__name__: f
+    for f in (
+        object_rot_dist_inv,
+        object_rot_progress,
+        goal_reached,
+        object_pos_drift,
+        action_l2,
+        action_rate_l2,
+        posture_l2,
+        torque_l2,
+        work,
+        object_drop,
+        axis_rot_vel,
+        axis_perp_rot_vel,
+        object_lin_vel_l2,
+    )
+}
+"""Every reward term by name; a task's config picks terms and weights from these."""

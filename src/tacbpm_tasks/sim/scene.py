@@ -1,0 +1,304 @@
+"""The simulated scene: hand + object per world, replicated, stepped by MuJoCo-Warp through Newton.
+
+One :class:`Scene` owns the Newton model, solver, collision pipeline, contact sensor and tactile
+buffers, and exposes torch views that share memory with the simulation arrays (no copies, no host
+round-trip on GPU). Stepping follows newton's examples: :meth:`simulate` runs the substeps, contact
+sensing and the tactile kernel; :meth:`capture` records that as one graph (CUDA graph on GPU, a Warp
+CPU graph on CPU); :meth:`step` replays it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+import warp as wp
+
+import newton
+from newton.sensors import SensorContact
+from tacbpm_tasks.assets.hand import HandLayout, HandSpec, add_hand
+from tacbpm_tasks.assets.objects import ObjectSpec, add_object_shapes
+from tacbpm_tasks.config import SimCfg, TactileCfg
+from tacbpm_tasks.sim.tactile import advance_counter_kernel, tactile_update_kernel
+
+OBJECT_LABEL = "object"
+
+
+def resolve_device(device: str) -> str:
+    """Validate a device string for both torch and Warp.
+
+    Raises:
+        ValueError: If the string is malformed or names a device this machine does not have.
+    """
+    try:
+        dev = torch.device(device)
+    except RuntimeError as err:
+        raise ValueError(f"bad device '{device}': {err}") from None
+    if dev.type == "cpu":
+        return "cpu"
+    if dev.type != "cuda":
+        raise ValueError(f"bad device '{device}': use 'cpu' or 'cuda:N'")
+    index = dev.index or 0
+    if not torch.cuda.is_available() or index >= torch.cuda.device_count():
+        raise ValueError(f"device '{device}' requested but CUDA has {torch.cuda.device_count()} device(s) here")
+    return f"cuda:{index}"
+
+
+@dataclass(frozen=True)
+class WorldLayout:
+    """Per-world sizes and template-local indices of the replicated scene."""
+
+    num_envs: int
+    coords_per_world: int
+    dofs_per_world: int
+    bodies_per_world: int
+    shapes_per_world: int
+    object_body: int
+    """Template-local body index of the object."""
+    object_coord: int
+    """Template-local coordinate index of the object's free joint (pos xyz, quat xyzw)."""
+    object_dof: int
+    """Template-local DOF index of the object's free joint (v_com xyz, omega xyz, world frame)."""
+    object_shapes: tuple[int, ...]
+    """Template-local shape indices of the object's parts (variant rows when worlds differ)."""
+
+
+class Scene:
+    """Replicated hand-object worlds with tactile fingertips."""
+
+    def __init__(
+        self,
+        *,
+        hand: HandSpec,
+        objects: list[ObjectSpec],
+        world_objects: np.ndarray,
+        sim: SimCfg,
+        tactile: TactileCfg,
+        device: str,
+        seed: int,
+    ) -> None:
+        """Build, finalize and prepare the solver.
+
+        Args:
+            hand: The hand to load.
+            objects: Distinct objects of the scene.
+            world_objects: Index into ``objects`` per world, shape (num_envs,).
+            sim: Physics stepping settings.
+            tactile: Tactile pad model.
+            device: ``cpu`` or ``cuda:N``.
+            seed: Seed of the tactile noise stream.
+        """
+        self.device = resolve_device(device)
+        self.sim_cfg = sim
+        self.tactile_cfg = tactile
+        self.seed = seed
+        num_envs = len(world_objects)
+        self.frame_dt = sim.control_dt
+        self.sim_dt = sim.control_dt / sim.substeps
+
+        template = newton.ModelBuilder()
+        newton.solvers.SolverMuJoCo.register_custom_attributes(template)
+        template.rigid_gap = sim.contact_gap
+        self.hand_layout: HandLayout = add_hand(template, hand)
+        rest_z = hand.mount_height + 0.06
+        obj_body = template.add_body(xform=wp.transform((0.02, 0.0, rest_z), wp.quat_identity()), label=OBJECT_LABEL)
+        shapes_before = template.shape_count
+        if len(objects) == 1:
+            add_object_shapes(template, obj_body, objects[0])
+        else:
+            variants = []
+            for spec in objects:
+                vb = newton.ModelBuilder()
+                newton.solvers.SolverMuJoCo.register_custom_attributes(vb)
+                vb.rigid_gap = sim.contact_gap
+                b = vb.add_body(label=spec.name)
+                add_object_shapes(vb, b, spec)
+                variants.append(vb)
+            template.add_body_variants(obj_body, variants, labels=[o.name for o in objects])
+        object_shapes = tuple(range(shapes_before, template.shape_count))
+        obj_joint = [j for j in range(template.joint_count) if template.joint_child[j] == obj_body]
+        self.layout = WorldLayout(
+            num_envs=num_envs,
+            coords_per_world=template.joint_coord_count,
+            dofs_per_world=template.joint_dof_count,
+            bodies_per_world=template.body_count,
+            shapes_per_world=template.shape_count,
+            object_body=obj_body,
+            object_coord=template.joint_q_start[obj_joint[0]],
+            object_dof=template.joint_qd_start[obj_joint[0]],
+            object_shapes=object_shapes,
+        )
+        builder = newton.ModelBuilder()
+        builder.replicate(template, num_envs)
+        builder.add_ground_plane()
+        self.model = builder.finalize(device=self.device)
+        self.solver = newton.solvers.SolverMuJoCo(
+            self.model,
+            use_mujoco_contacts=False,
+            solver="newton",
+            integrator="implicitfast",
+            cone="elliptic",
+            impratio=sim.impratio,
+            iterations=sim.solver_iterations,
+            ls_iterations=sim.ls_iterations,
+        )
+        if len(objects) > 1:
+            bodies = obj_body + self.layout.bodies_per_world * np.arange(num_envs)
+            # the solver compiles one MuJoCo model from world 0's layout, so select per world afterwards
+            flags = self.model.select_body_variants(
+                wp.array(world_objects.astype(np.int32), dtype=wp.int32, device=self.device),
+                bodies=wp.array(bodies.astype(np.int32), dtype=wp.int32, device=self.device),
+            )
+            self.solver.notify_model_changed(flags)
+        self.pipeline = newton.CollisionPipeline(self.model)
+        self.contacts = self.pipeline.contacts()
+        n_pad = len(self.hand_layout.fingertip_bodies)
+        B = self.layout.bodies_per_world
+        pad_bodies = [w * B + b for w in range(num_envs) for b in self.hand_layout.fingertip_bodies]
+        self.sensor = SensorContact(
+            self.model,
+            sensing_bodies=pad_bodies,
+            counterpart_bodies=[w * B + obj_body for w in range(num_envs)],
+            request_contact_attributes=False,
+        )
+        self.observables = self.solver.observables(kinds=self.sensor.solver_observable_kinds, contacts=self.contacts)
+
+        # tactile buffers (world-major: row = world * n_pad + pad)
+        shape_tf = self.model.shape_transform.numpy()
+        offsets = []
+        for w in range(num_envs):
+            for s in self.hand_layout.pad_shapes:
+                offsets.append(shape_tf[w * self.layout.shapes_per_world + s] if s >= 0 else np.r_[0, 0, 0, 0, 0, 0, 1.0])
+        n_rows = num_envs * n_pad
+        self.pad_body = wp.array(np.asarray(pad_bodies, dtype=np.int32), dtype=wp.int32, device=self.device)
+        self.pad_offset = wp.array(np.asarray(offsets, dtype=np.float32), dtype=wp.transform, device=self.device)
+        self.pad_gain = wp.ones(n_rows, dtype=float, device=self.device)
+        self.tactile_step = wp.zeros(1, dtype=wp.int32, device=self.device)
+        self.tactile_force_state = wp.zeros(n_rows, dtype=float, device=self.device)
+        self.tactile_pos_state = wp.zeros(n_rows, dtype=wp.vec3, device=self.device)
+        self.tactile_force_out = wp.zeros(n_rows, dtype=float, device=self.device)
+        self.tactile_pos_out = wp.zeros(n_rows, dtype=wp.vec3, device=self.device)
+
+        self.state_0 = self.model.state()
+        self.state_1 = self.model.state()
+        self.control = self.model.control()
+        newton.eval_fk(self.model, self.model.joint_q, self.model.joint_qd, self.state_0)
+        self._make_views(n_pad)
+        self.graph = None
+
+    # ------------------------------------------------------------------ torch views
+    def _make_views(self, n_pad: int) -> None:
+        N, L = self.layout.num_envs, self.layout
+        self.joint_q = wp.to_torch(self.state_0.joint_q).view(N, L.coords_per_world)
+        """Joint coordinates, shape (num_envs, coords_per_world); shares memory with the state."""
+        self.joint_qd = wp.to_torch(self.state_0.joint_qd).view(N, L.dofs_per_world)
+        """Joint velocities, shape (num_envs, dofs_per_world)."""
+        self.body_q = wp.to_torch(self.state_0.body_q).view(N, L.bodies_per_world, 7)
+        """Body poses (pos xyz, quat xyzw) [m], world frame, shape (num_envs, bodies_per_world, 7)."""
+        self.body_qd = wp.to_torch(self.state_0.body_qd).view(N, L.bodies_per_world, 6)
+        """Body twists (v_com, omega) [m/s, rad/s], world frame, shape (num_envs, bodies_per_world, 6)."""
+        self.joint_target_q = wp.to_torch(self.control.joint_target_q).view(N, L.coords_per_world)
+        """Servo position targets, coordinate layout, shape (num_envs, coords_per_world)."""
+        self.tactile_force = wp.to_torch(self.tactile_force_out).view(N, n_pad)
+        """Reported pad forces [N], shape (num_envs, 5)."""
+        self.tactile_position = wp.to_torch(self.tactile_pos_out).view(N, n_pad, 3)
+        """Reported contact positions [m] in each pad's frame, shape (num_envs, 5, 3)."""
+        self.tactile_state_force = wp.to_torch(self.tactile_force_state).view(N, n_pad)
+        self.tactile_state_position = wp.to_torch(self.tactile_pos_state).view(N, n_pad, 3)
+        self.pad_gains = wp.to_torch(self.pad_gain).view(N, n_pad)
+        """Per-pad sensitivity, shape (num_envs, 5); written by the randomization."""
+        self.raw_pad_force = wp.to_torch(self.sensor.force_matrix).view(N, n_pad, -1, 3)[:, :, 0]
+        """Net contact force [N] on each fingertip body from the object, world frame, shape (num_envs, 5, 3)."""
+
+    # ------------------------------------------------------------------ stepping
+    def simulate(self) -> None:
+        """One control period: substeps of collide + MuJoCo step, then contact sensing and the tactile kernel."""
+        self.simulate_physics()
+        self.simulate_sensing()
+
+    def simulate_physics(self) -> None:
+        """The substeps alone (collision detection and MuJoCo steps): the bare-physics part of :meth:`simulate`."""
+        for _ in range(self.sim_cfg.substeps):
+            self.pipeline.collide(self.state_0, self.contacts)
+            self.solver.step(
+                self.state_0, self.state_1, self.control, self.contacts, self.sim_dt, observables=self.observables
+            )
+            self.state_0, self.state_1 = self.state_1, self.state_0
+
+    def simulate_sensing(self) -> None:
+        """Contact sensor update and the tactile kernel for the current state."""
+        t = self.tactile_cfg
+        self.sensor.update(self.state_0, self.contacts, observables=self.observables)
+        wp.launch(
+            tactile_update_kernel,
+            dim=self.tactile_force_out.shape[0],
+            inputs=[
+                self.sensor.force_matrix,
+                self.sensor.force_matrix_friction,
+                self.sensor.position_matrix,
+                self.state_0.body_q,
+                self.pad_body,
+                self.pad_offset,
+                self.pad_gain,
+                self.tactile_step,
+                t.smoothing,
+                t.threshold,
+                t.force_noise,
+                t.force_noise_rel,
+                t.position_noise,
+                t.dropout,
+                self.seed,
+            ],
+            outputs=[self.tactile_force_state, self.tactile_pos_state, self.tactile_force_out, self.tactile_pos_out],
+            device=self.device,
+        )
+        wp.launch(advance_counter_kernel, dim=1, inputs=[self.tactile_step], device=self.device)
+
+    def capture(self) -> None:
+        """Record :meth:`simulate` as a graph (after one eager call has compiled every kernel)."""
+        self.graph = self.record(self.simulate)
+
+    def record(self, fn: object) -> object:
+        """Run ``fn`` once eagerly (compiling its kernels), then capture it as a graph and return the graph."""
+        fn()
+        with wp.ScopedCapture(device=self.device) as capture:
+            fn()
+        return capture.graph
+
+    def step(self) -> None:
+        """Advance one control period (graph replay when captured)."""
+        if self.graph is not None:
+            wp.capture_launch(self.graph)
+        else:
+            self.simulate()
+
+    # ------------------------------------------------------------------ resets
+    def reset_worlds(self, env_mask: torch.Tensor) -> None:
+        """Make joint_q/joint_qd just written for the masked worlds take effect.
+
+        Clears MuJoCo's warm-start and applied-force buffers of those worlds, recomputes their body
+        poses by forward kinematics and clears their tactile filter state; other worlds are untouched.
+
+        Args:
+            env_mask: Bool tensor, shape (num_envs,).
+        """
+        mask = torch.cat([env_mask, env_mask.new_zeros(1)]).to(torch.bool)
+        world_mask = wp.from_torch(mask.contiguous(), dtype=wp.bool)
+        self.solver.reset(self.state_0, world_mask=world_mask, flags=0)
+        art_mask = wp.from_torch(env_mask[self._articulation_world].contiguous(), dtype=wp.bool)
+        newton.eval_fk(self.model, self.state_0.joint_q, self.state_0.joint_qd, self.state_0, mask=art_mask)
+        self.tactile_state_force[env_mask] = 0.0
+        self.tactile_state_position[env_mask] = 0.0
+        self.tactile_force[env_mask] = 0.0
+        self.tactile_position[env_mask] = 0.0
+
+    @property
+    def _articulation_world(self) -> torch.Tensor:
+        if not hasattr(self, "_art_world"):
+            self._art_world = wp.to_torch(self.model.articulation_world).long().clamp_min(0)
+        return self._art_world
+
+    def notify(self, flags: int) -> None:
+        """Tell the solver that model properties changed (start-up randomization)."""
+        self.solver.notify_model_changed(flags)

@@ -1,0 +1,16 @@
+"""The explicit list of task registrations (no automatic discovery)."""
+
+from __future__ import annotations
+
+from tacbpm_tasks.envs.in_hand_any_pose import InHandAnyPoseEnv, make_in_hand_env_cfg
+from tacbpm_tasks.registry import TaskEntry, register_task
+
+register_task(
+    "InHandAnyPose",
+    TaskEntry(
+        env_class=InHandAnyPoseEnv,
+        cfg_factory=make_in_hand_env_cfg,
+        default_objects=("sphere_0.5",),
+        description="In-Hand-to-AnyPose: reorient the held object to a goal orientation (success < 0.2 rad)",
+    ),
+)

@@ -1,0 +1,20 @@
+"""Shared test setup: one Warp kernel cache for the whole run, quiet Warp, small CPU scenes."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+# Kernels compile on first use (minutes on 2 cores); every test and subprocess reuses this cache.
+os.environ.setdefault("WARP_CACHE_PATH", str(ROOT / ".cache" / "warp"))
+
+import pytest  # noqa: E402
+import warp as wp  # noqa: E402
+
+wp.config.quiet = True
+
+
+@pytest.fixture(scope="session")
+def repo_root() -> Path:
+    return ROOT

@@ -1,0 +1,71 @@
+import subprocess
+import sys
+
+import pytest
+import yaml
+
+import tacbpm_tasks
+from tacbpm_tasks.assets import tacbpm_hand_constants as hc
+
+
+def test_hand_generator_reproduces_committed_mjcf(repo_root):
+    run = subprocess.run([sys.executable, "tools/make_hand.py", "--check"], cwd=repo_root, capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+
+
+def test_object_generator_reproduces_committed_catalog(repo_root):
+    run = subprocess.run([sys.executable, "tools/make_objects.py", "--check"], cwd=repo_root, capture_output=True,
+                         text=True)
+    assert run.returncode == 0, run.stderr
+
+
+def test_constants_match_the_generated_hand(repo_root):
+    import mujoco
+
+    model = mujoco.MjModel.from_xml_path(str(repo_root / hc.MJCF_PATH))
+    joints = [model.joint(i).name for i in range(model.njnt)]
+    assert tuple(joints) == hc.JOINT_NAMES  # file order = action order = Newton DOF order
+    assert len(hc.JOINT_NAMES) == 22
+    for body in hc.FINGERTIP_BODIES:
+        assert model.body(body).id >= 0
+    for pad, body in zip(hc.PAD_SHAPES, hc.FINGERTIP_BODIES, strict=True):
+        assert model.body(int(model.geom(pad).bodyid[0])).name == body
+    facts = yaml.safe_load((repo_root / "robots/tacbpm_hand/hand_facts.yaml").read_text())
+    nominal = {}
+    for spec in facts["fingers"].values():
+        if "cmc" in spec:
+            nominal[spec["cmc"]["name"]] = spec["cmc"]["nominal"]
+        for group in spec["joints"]:
+            for j in group:
+                nominal[j[0]] = j[5]
+    assert tuple(nominal[j] for j in hc.JOINT_NAMES) == pytest.approx(hc.NOMINAL_Q)
+    for name, lo, hi in zip(joints, model.jnt_range[:, 0], model.jnt_range[:, 1], strict=True):
+        assert lo < nominal[name] < hi or lo == nominal[name], name
+
+
+def test_layout_of_the_hand_follows_the_sharpawave_table():
+    fingers = [j.split("_")[0] for j in hc.JOINT_NAMES]
+    assert {f: fingers.count(f) for f in dict.fromkeys(fingers)} == {
+        "thumb": 5, "index": 4, "middle": 4, "ring": 4, "little": 5
+    }
+
+
+def test_catalog_lists_every_object_of_the_papers_tables():
+    names = set(tacbpm_tasks.list_objects())
+    paper = {f"sphere_{s / 10:.1f}" for s in range(3, 13)} | {
+        "block_01", "block_03", "block_05", "block_08", "block_14", "bottle_01", "bottle_02", "bottle_03",
+        "box_01", "switch_01", "trash_can_01", "trash_can_02", "strawberry", "fruit_02", "corner_block",
+        "multiface", "rubber_hammer", "small_hammer", "blue_brush", "staples_marker", "mallet_hammer",
+    }  # fmt: skip
+    assert paper <= names
+    sphere = tacbpm_tasks.get_object("sphere_0.5")
+    assert sphere.parts[0]["radius"] == pytest.approx(0.02)  # 8 cm nominal diameter x 0.5
+    assert sphere.longest_side == pytest.approx(0.04)
+    corner = tacbpm_tasks.get_object("corner_block")
+    assert len(corner.parts) == 2  # non-convex: shipped as its convex decomposition
+    assert set(tacbpm_tasks.list_objects("arm_hand")) >= {"rubber_hammer", "staples_marker"}
+
+
+def test_unknown_object_is_a_clear_error():
+    with pytest.raises(KeyError, match="unknown object 'sphere_9'.*block_03"):
+        tacbpm_tasks.get_object("sphere_9")

@@ -1,0 +1,125 @@
+"""InHandAnyPose on CPU: shapes, heterogeneous worlds, terminations and non-finite recovery."""
+
+import math
+
+import pytest
+import torch
+
+import tacbpm_tasks
+from tacbpm_tasks.assets import tacbpm_hand_constants as hc
+
+
+@pytest.fixture(scope="module")
+def env():
+    return tacbpm_tasks.make("InHandAnyPose", object="sphere_0.5,sphere_1.0", num_envs=4, seed=3)
+
+
+def hold(env):
+    """Actions that keep the current servo targets."""
+    return env.normalize_joint(env.joint_target).clone()
+
+
+@pytest.mark.parametrize("task", tacbpm_tasks.list_tasks())
+def test_every_registered_task_builds_resets_and_steps(task):
+    env = tacbpm_tasks.make(task, num_envs=4)
+    J, P, H = len(hc.JOINT_NAMES), len(hc.FINGERTIP_BODIES), env.cfg.observation.history
+    assert env.num_actions == J
+    g = torch.Generator().manual_seed(0)
+    for _ in range(50):
+        obs, rew, done, extras = env.step(torch.rand(4, J, generator=g) * 2 - 1)
+        assert rew.shape == (4,) and done.shape == (4,) and extras["time_outs"].shape == (4,)
+        assert torch.isfinite(rew).all()
+    assert obs["student"].shape == (4, H * (2 * J + P + 3 * P))  # 192 for the paper's hand
+    assert obs["student"].shape[1] == 192
+    assert obs["object_cue"].shape == (4, 1)
+    assert obs["privileged"].shape == (4, 13 + 3 + 7 * P)
+    assert obs["critic"].shape[1] == obs["student"].shape[1] + obs["goal"].shape[1] + obs["privileged"].shape[1]
+    for value in obs.values():
+        assert torch.isfinite(value).all()
+
+
+def test_student_layout_and_goal_quaternion(env):
+    obs = env.get_observations()
+    layout = env.obs_layout["student"]
+    assert [k for k in layout] == ["q", "u", "tactile_force", "tactile_position"]
+    assert layout["tactile_force"] == slice(132, 147) and layout["tactile_position"] == slice(147, 192)
+    q_newest = obs["student"][:, layout["q"]].view(4, 3, 22)[:, -1]
+    assert torch.allclose(q_newest, env.normalize_joint(env.joint_pos), atol=1e-6)
+    goal = obs["goal"]
+    assert goal.shape == (4, 4) and (goal[:, 3] >= 0).all()
+    assert torch.allclose(goal.norm(dim=-1), torch.ones(4), atol=1e-5)
+
+
+def test_strided_heterogeneous_objects(env):
+    assert env.world_object.tolist() == [0, 1, 0, 1]
+    cue = env.get_observations()["object_cue"].squeeze(-1)
+    assert cue.tolist() == pytest.approx([0.04, 0.08, 0.04, 0.08])
+
+
+def test_sphere_leaving_the_hand_triggers_the_drop_termination(env):
+    sc = env.scene
+    # put world 0's sphere beside the hand: it falls past the palm
+    sc.joint_q[0, env.obj_coord : env.obj_coord + 3] = env.palm_pos[0] + torch.tensor([0.0, 0.2, 0.02])
+    sc.joint_qd[0] = 0.0
+    sc.reset_worlds(torch.tensor([True, False, False, False]))
+    dropped = False
+    for _ in range(20):
+        _, rew, done, extras = env.step(hold(env))
+        if extras["drop"][0]:
+            dropped = True
+            assert done[0] == 1 and not extras["time_outs"][0]
+            assert rew[0] < -10.0  # the fall penalty
+            break
+    assert dropped
+    assert env.episode_length_buf[0] == 0  # reset into a new episode
+    assert env.object_pos[0, 2] > -env.cfg.termination.drop_height
+
+
+def test_goal_equal_to_current_orientation_is_a_success(env):
+    env.goal_quat[1] = env.object_quat[1]
+    _, _, done, extras = env.step(hold(env))
+    assert extras["success"][1] and done[1] == 1 and not extras["time_outs"][1]
+    assert extras["log"]["Episode_Termination/success"] > 0
+
+
+def test_time_out_at_the_episode_cap(env):
+    env.episode_length_buf[3] = env.max_episode_length - 1
+    env.goal_quat[3] = torch.tensor([1.0, 0.0, 0.0, 0.0])
+    _, _, done, extras = env.step(hold(env))
+    if not (extras["success"][3] or extras["drop"][3]):
+        assert extras["time_outs"][3] and done[3] == 1
+
+
+def test_non_finite_world_is_reset_and_counted_not_propagated(env):
+    before = env.nonfinite_resets
+    length_3 = int(env.episode_length_buf[3])
+    env.scene.joint_qd[2, 0] = float("nan")
+    obs, rew, done, extras = env.step(hold(env))
+    assert extras["nonfinite"].tolist() == [False, False, True, False]
+    assert done[2] == 1 and rew[2] == 0.0
+    assert extras["log"]["Episode_Termination/nonfinite"] == 1.0
+    assert env.nonfinite_resets == before + 1
+    for value in obs.values():
+        assert torch.isfinite(value).all()
+    assert int(env.episode_length_buf[3]) in (length_3 + 1, 0)  # world 3 carried on (or ended on its own)
+    _, rew, _, extras = env.step(hold(env))
+    assert torch.isfinite(rew).all() and not extras["nonfinite"].any()
+
+
+def test_bad_actions_are_rejected_or_sanitized(env):
+    with pytest.raises(ValueError, match="actions must have shape"):
+        env.step(torch.zeros(4, 21))
+    a = hold(env)
+    a[0, 0] = float("nan")
+    obs, *_ = env.step(a)
+    assert torch.isfinite(obs["student"]).all()
+
+
+def test_curriculum_goal_angle_is_bounded(env):
+    from tacbpm_tasks.mdp.quat import quat_angle, quat_conj, quat_mul
+
+    env._reset_task(torch.ones(4, dtype=torch.bool))
+    angle = quat_angle(quat_mul(env.goal_quat, quat_conj(env.object_quat)))
+    assert (angle <= env.curriculum.max_angle + 1e-4).all()
+    assert (angle >= env.curriculum.tolerance).all()
+    assert env.curriculum.max_angle < math.pi  # training starts with small goals

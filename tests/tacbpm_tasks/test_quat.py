@@ -1,0 +1,39 @@
+import math
+
+import torch
+
+from tacbpm_tasks.mdp.quat import (
+    quat_angle,
+    quat_canonical,
+    quat_conj,
+    quat_from_axis_angle,
+    quat_mul,
+    quat_rotate,
+    random_quat,
+)
+
+
+def test_rotation_about_z_by_90_degrees():
+    q = quat_from_axis_angle(torch.tensor([0.0, 0.0, 1.0]), torch.tensor(math.pi / 2))
+    v = quat_rotate(q, torch.tensor([1.0, 0.0, 0.0]))
+    assert torch.allclose(v, torch.tensor([0.0, 1.0, 0.0]), atol=1e-6)
+    assert torch.allclose(q, torch.tensor([0.0, 0.0, math.sin(math.pi / 4), math.cos(math.pi / 4)]))
+
+
+def test_composition_inverse_and_angle():
+    g = torch.Generator().manual_seed(0)
+    a, b = random_quat(64, generator=g, device="cpu"), random_quat(64, generator=g, device="cpu")
+    v = torch.randn(64, 3, generator=g)
+    assert torch.allclose(quat_rotate(quat_mul(a, b), v), quat_rotate(a, quat_rotate(b, v)), atol=1e-5)
+    assert torch.allclose(quat_angle(quat_mul(a, quat_conj(a))), torch.zeros(64), atol=1e-3)
+    q = quat_from_axis_angle(torch.tensor([[1.0, 0.0, 0.0]]), torch.tensor([2.5]))
+    assert torch.allclose(quat_angle(q), torch.tensor([2.5]), atol=1e-5)
+    assert torch.allclose(quat_angle(-q), torch.tensor([2.5]), atol=1e-5)
+    assert (quat_canonical(-q)[..., 3] >= 0).all()
+
+
+def test_random_quat_is_unit_and_uniformish():
+    q = random_quat(20000, generator=torch.Generator().manual_seed(1), device="cpu")
+    assert torch.allclose(q.norm(dim=-1), torch.ones(20000), atol=1e-5)
+    # Haar measure: the angle t has density (1 - cos t) / pi, so E[cos(t / 2)] = 4 / (3 pi)
+    assert abs(q[:, 3].abs().mean().item() - 4 / (3 * math.pi)) < 0.01

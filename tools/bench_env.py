@@ -1,0 +1,124 @@
+"""Throughput of the InHandAnyPose environment next to the bare physics of the same scene.
+
+For each world count it builds the environment once and measures, in the same process:
+
+- ``physics``: replaying a graph of the substeps alone (collision + MuJoCo-Warp steps), the ceiling;
+- ``sim``: replaying the environment's step graph (physics + contact sensor + tactile kernel);
+- ``env``: ``env.step(random actions)`` — actions, graph, observations, rewards, resets;
+
+in control steps per second summed over worlds (env-steps/s), plus the time to the first step
+(build, kernel compile/load, graph capture) and the device memory the environment took.
+
+    python tools/bench_env.py --device cpu --worlds 4,16 --steps 50
+    python tools/bench_env.py --device cuda:0 --worlds 1024,4096,8192 --out results/bench.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import sys
+import time
+from pathlib import Path
+
+import torch
+import warp as wp
+
+import tacbpm_tasks
+
+
+def sync(device: str) -> None:
+    wp.synchronize_device(device)
+    if device.startswith("cuda"):
+        torch.cuda.synchronize()
+
+
+def timed(fn: object, steps: int, device: str) -> float:
+    """Seconds per call of ``fn`` over ``steps`` calls (after one warm-up call)."""
+    fn()
+    sync(device)
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        fn()
+    sync(device)
+    return (time.perf_counter() - t0) / steps
+
+
+def device_name(device: str) -> str:
+    if device.startswith("cuda"):
+        return torch.cuda.get_device_name(torch.device(device))
+    return f"CPU ({platform.processor() or platform.machine()}, {torch.get_num_threads()} threads)"
+
+
+def bench_one(args: argparse.Namespace, worlds: int) -> dict:
+    free_before = torch.cuda.mem_get_info(torch.device(args.device))[0] if args.device.startswith("cuda") else 0
+    t0 = time.perf_counter()
+    env = tacbpm_tasks.make("InHandAnyPose", object=args.object, num_envs=worlds, device=args.device)
+    env.step(torch.zeros(worlds, env.num_actions, device=env.device))
+    sync(args.device)
+    first_step_s = time.perf_counter() - t0
+    mem = 0
+    if args.device.startswith("cuda"):
+        mem = free_before - torch.cuda.mem_get_info(torch.device(args.device))[0]
+    sc = env.scene
+    physics_graph = sc.record(sc.simulate_physics) if sc.graph is not None else None
+
+    def physics() -> None:
+        if physics_graph is not None:
+            wp.capture_launch(physics_graph)
+        else:
+            sc.simulate_physics()
+
+    gen = torch.Generator(device=env.device)
+    gen.manual_seed(0)
+    actions = [torch.rand(worlds, env.num_actions, generator=gen, device=env.device) * 2 - 1 for _ in range(8)]
+    k = [0]
+
+    def env_step() -> None:
+        env.step(actions[k[0] % len(actions)])
+        k[0] += 1
+
+    t_phys = timed(physics, args.steps, args.device)
+    t_sim = timed(sc.step, args.steps, args.device)
+    t_env = timed(env_step, args.steps, args.device)
+    row = {
+        "worlds": worlds,
+        "substeps": env.cfg.sim.substeps,
+        "physics_steps_per_s": worlds / t_phys,
+        "sim_steps_per_s": worlds / t_sim,
+        "env_steps_per_s": worlds / t_env,
+        "env_over_physics": t_phys / t_env,
+        "first_step_s": first_step_s,
+        "device_mem_mib_per_1k_worlds": mem / 2**20 / worlds * 1000 if mem else None,
+    }
+    del env
+    return row
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--device", default="cpu")
+    parser.add_argument("--worlds", default="4,16", help="comma-separated world counts")
+    parser.add_argument("--steps", type=int, default=50, help="timed control steps per measurement")
+    parser.add_argument("--object", default="sphere_0.5")
+    parser.add_argument("--out", default=None, help="write the rows as JSON here")
+    args = parser.parse_args()
+    rows = [bench_one(args, int(w)) for w in args.worlds.split(",")]
+    card = device_name(args.device)
+    print(f"InHandAnyPose ({args.object}) on {card}; env-steps/s = control steps (20 Hz) × worlds per second")
+    print(f"{'worlds':>7} {'physics/s':>11} {'sim/s':>11} {'env/s':>11} {'env/phys':>9} {'1st step s':>10} {'MiB/1k':>8}")
+    for r in rows:
+        mem = f"{r['device_mem_mib_per_1k_worlds']:.0f}" if r["device_mem_mib_per_1k_worlds"] else "-"
+        print(
+            f"{r['worlds']:>7} {r['physics_steps_per_s']:>11.0f} {r['sim_steps_per_s']:>11.0f} "
+            f"{r['env_steps_per_s']:>11.0f} {r['env_over_physics']:>9.2f} {r['first_step_s']:>10.1f} {mem:>8}"
+        )
+    if args.out:
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.out).write_text(json.dumps({"device": card, "object": args.object, "rows": rows}, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,181 @@
+"""Find stable in-hand grasps per object and cache them in ``objects/grasps/<object>.npz``.
+
+A small sphere put on a palm-up hand rolls off, so episodes start from grasps that are known to
+hold. For each batch of worlds this tool
+
+1. places the object at a random pose just above the palm, gravity off, hand at its nominal posture;
+2. closes the fingers towards a random closing posture over 1 s, keeping the object still;
+3. sets the servo targets a bounded squeeze beyond where the fingers stopped, turns gravity on and
+   lets the grasp settle for 1 s, then records hand joints, targets and object pose (palm frame);
+4. validates the recorded grasp for 2 s under gravity and small random pushes, keeping it only if
+   the object neither drops nor moves more than ``--max-shift``.
+
+Usage:
+    python tools/make_grasps.py --objects sphere_0.5,block_03 --grasps 64
+    python tools/make_grasps.py --objects in_hand            # every in-hand object of the catalog
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+import numpy as np
+import torch
+
+import newton
+import tacbpm_tasks
+from tacbpm_tasks.mdp.grasps import GraspCache, grasp_path, save_grasps
+from tacbpm_tasks.mdp.quat import quat_conj, quat_mul, quat_rotate, random_quat
+
+CLOSE_STEPS = 20
+SETTLE_STEPS = 20
+HOLD_STEPS = 40
+
+
+def set_gravity(env: object, on: bool) -> None:
+    g = np.zeros((env.num_envs, 3), dtype=np.float32)
+    if on:
+        g[:, 2] = -9.81
+    env.scene.model.set_gravity(g)
+    env.scene.notify(int(newton.ModelFlags.MODEL_PROPERTIES))
+
+
+def run_batch(env: object, args: argparse.Namespace, gen: torch.Generator) -> tuple[dict, torch.Tensor]:
+    """One batch of candidates; returns the recorded states and the mask of grasps that held."""
+    sc, N, dev = env.scene, env.num_envs, env.device
+    J = env.num_actions
+    lo, hi, nom = env.lower, env.upper, env.nominal_q
+    # candidate object poses just above the palm
+    half = 0.5 * env.object_longest_side
+    pos = torch.stack(
+        (
+            torch.empty(N, device=dev).uniform_(-0.01, 0.05, generator=gen),
+            torch.empty(N, device=dev).uniform_(-0.02, 0.02, generator=gen),
+            half * torch.empty(N, device=dev).uniform_(0.6, 1.0, generator=gen) + 0.005,
+        ),
+        -1,
+    )
+    quat = random_quat(N, generator=gen, device=dev)
+    # flexion-like joints close most of the way to their upper limit; lateral joints (range symmetric
+    # about the nominal posture, e.g. abduction) spread a little either way
+    lateral = ((hi - nom) - (nom - lo)).abs() < 0.1 * (hi - lo)
+    frac = torch.empty(N, J, device=dev).uniform_(args.close_min, 1.0, generator=gen)
+    spread = torch.empty(N, J, device=dev).uniform_(-0.3, 0.3, generator=gen)
+    q_close = torch.where(lateral, nom + spread * 0.5 * (hi - lo), nom + frac * (hi - nom))
+    q_close = torch.maximum(torch.minimum(q_close, hi), lo)
+    q_open = torch.maximum(nom - 0.3 * (nom - lo), lo).expand(N, -1)
+
+    # half the candidates are fingertip pinches: the object sits between the thumb pad and the pads of
+    # one to three other fingers as they would be at the closing posture (small objects need these)
+    pinch = torch.rand(N, generator=gen, device=dev) < args.pinch_fraction
+    if pinch.any():
+        sc.joint_q[:, env.hand_coords] = q_close
+        sc.reset_worlds(torch.ones(N, dtype=torch.bool, device=dev))
+        env._update_kinematics()
+        tips = env.fingertip_pos
+        use = torch.rand(N, tips.shape[1] - 1, generator=gen, device=dev) < 0.5
+        use[:, 0] |= ~use.any(-1)  # at least the index finger
+        fingers = (tips[:, 1:] * use[..., None]).sum(1) / use.sum(-1, keepdim=True)
+        pos = torch.where(pinch[:, None], 0.5 * (tips[:, 0] + fingers), pos)
+
+    def place_object() -> None:
+        sc.joint_q[:, env.obj_coord : env.obj_coord + 3] = env.palm_pos + quat_rotate(env.palm_quat, pos)
+        sc.joint_q[:, env.obj_coord + 3 : env.obj_coord + 7] = quat_mul(env.palm_quat, quat)
+        sc.joint_qd[:, env.obj_dof : env.obj_dof + 6] = 0.0
+
+    set_gravity(env, False)
+    sc.joint_q[:, env.hand_coords] = q_open
+    sc.joint_qd[:] = 0.0
+    place_object()
+    sc.reset_worlds(torch.ones(N, dtype=torch.bool, device=dev))
+    for k in range(CLOSE_STEPS):
+        sc.joint_target_q[:, env.hand_coords] = q_open + (q_close - q_open) * (k + 1) / CLOSE_STEPS
+        place_object()
+        sc.step()
+    q_now = sc.joint_q[:, env.hand_coords]
+    target = q_now + (q_close - q_now).clamp(-args.squeeze, args.squeeze)
+    sc.joint_target_q[:, env.hand_coords] = target
+    set_gravity(env, True)
+    for _ in range(SETTLE_STEPS):
+        sc.step()
+    env._update_kinematics()
+    record = {
+        "joint_q": env.joint_pos.clone(),
+        "joint_target": target.clone(),
+        "object_pos": env.object_pos.clone(),
+        "object_quat": env.object_quat.clone(),
+    }
+    ok = ~env._detect_drops() & torch.isfinite(sc.joint_q).all(-1)
+    contacts = (sc.tactile_force > 0).sum(-1)
+    ok &= contacts >= args.min_contacts
+    for _ in range(HOLD_STEPS):
+        push = torch.rand(N, generator=gen, device=dev) < args.push_probability
+        dv = (torch.rand(N, 3, generator=gen, device=dev) * 2 - 1) * args.push_velocity
+        sc.joint_qd[:, env.obj_dof : env.obj_dof + 3] += dv * push[:, None]
+        sc.step()
+        env._update_kinematics()
+        ok &= ~env._detect_drops()
+    shift = (env.object_pos - record["object_pos"]).norm(dim=-1)
+    ok &= (shift < args.max_shift) & torch.isfinite(shift)
+    rot = quat_mul(env.object_quat, quat_conj(record["object_quat"]))
+    ok &= torch.isfinite(rot).all(-1)
+    return record, ok
+
+
+def make_for_object(name: str, args: argparse.Namespace) -> GraspCache:
+    env = tacbpm_tasks.make("InHandAnyPose", object=name, num_envs=args.batch, device=args.device, seed=args.seed)
+    gen = torch.Generator(device=env.device)
+    gen.manual_seed(args.seed)
+    kept = {k: [] for k in ("joint_q", "joint_target", "object_pos", "object_quat")}
+    tried = held = 0
+    for _ in range(args.max_batches):
+        record, ok = run_batch(env, args, gen)
+        tried += env.num_envs
+        held += int(ok.sum())
+        for k, v in record.items():
+            kept[k].append(v[ok].cpu().numpy())
+        if held >= args.grasps:
+            break
+    arrays = {k: np.concatenate(v)[: args.grasps] for k, v in kept.items()}
+    return GraspCache(
+        joint_q=arrays["joint_q"],
+        joint_target=arrays["joint_target"],
+        object_pos=arrays["object_pos"],
+        object_quat=arrays["object_quat"],
+        joint_names=env.hand.joint_names,
+        hold_rate=held / max(tried, 1),
+    )
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--objects", default="in_hand", help="comma list, or in_hand for every in-hand object")
+    parser.add_argument("--grasps", type=int, default=64, help="grasps to keep per object")
+    parser.add_argument("--batch", type=int, default=32, help="candidate worlds per batch")
+    parser.add_argument("--max-batches", type=int, default=12)
+    parser.add_argument("--close-min", type=float, default=0.5, help="least closing fraction of flexion joints")
+    parser.add_argument("--pinch-fraction", type=float, default=0.5, help="candidates placed between fingertips")
+    parser.add_argument("--squeeze", type=float, default=0.12, help="target beyond the stopped fingers [rad]")
+    parser.add_argument("--min-contacts", type=int, default=2, help="pads touching the object at record time")
+    parser.add_argument("--max-shift", type=float, default=0.02, help="largest object motion while holding [m]")
+    parser.add_argument("--push-probability", type=float, default=0.1)
+    parser.add_argument("--push-velocity", type=float, default=0.05, help="[m/s]")
+    parser.add_argument("--device", default="cpu")
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    names = tacbpm_tasks.list_objects("in_hand") if args.objects == "in_hand" else args.objects.split(",")
+    for name in names:
+        t0 = time.time()
+        cache = make_for_object(name, args)
+        if len(cache) == 0:
+            print(f"{name}: no stable grasp found ({args.max_batches * args.batch} candidates)", file=sys.stderr)
+            continue
+        save_grasps(grasp_path(name), cache)
+        print(f"{name}: kept {len(cache)} grasps, hold rate {cache.hold_rate:.2f}, {time.time() - t0:.0f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
