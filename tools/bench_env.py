@@ -92,7 +92,6 @@ def bench_one(args: argparse.Namespace, worlds: int) -> dict:
         "first_step_s": first_step_s,
         "device_mem_mib_per_1k_worlds": mem / 2**20 / worlds * 1000 if mem else None,
     }
-    del env
     return row
 
 
@@ -107,7 +106,9 @@ def main() -> int:
     rows = [bench_one(args, int(w)) for w in args.worlds.split(",")]
     card = device_name(args.device)
     print(f"InHandAnyPose ({args.object}) on {card}; env-steps/s = control steps (20 Hz) × worlds per second")
-    print(f"{'worlds':>7} {'physics/s':>11} {'sim/s':>11} {'env/s':>11} {'env/phys':>9} {'1st step s':>10} {'MiB/1k':>8}")
+    print(
+        f"{'worlds':>7} {'physics/s':>11} {'sim/s':>11} {'env/s':>11} {'env/phys':>9} {'1st step s':>10} {'MiB/1k':>8}"
+    )
     for r in rows:
         mem = f"{r['device_mem_mib_per_1k_worlds']:.0f}" if r["device_mem_mib_per_1k_worlds"] else "-"
         print(

@@ -21,10 +21,10 @@ import argparse
 import sys
 import time
 
+import newton
 import numpy as np
 import torch
 
-import newton
 import tacbpm_tasks
 from tacbpm_tasks.mdp.grasps import GraspCache, grasp_path, save_grasps
 from tacbpm_tasks.mdp.quat import quat_conj, quat_mul, quat_rotate, random_quat

@@ -35,6 +35,11 @@ def quat_from_yaw_roll(yaw: float, roll: float) -> tuple[float, float, float, fl
     return (cz * cx, cz * sx, sz * sx, sz * cx)
 
 
+def friction(facts: dict, *, pad: bool = False) -> str:
+    """MJCF friction triple (sliding, torsional, rolling) of a link or a pad."""
+    return fmt(facts["pad_friction" if pad else "link_friction"], 0.005, 0.0001)
+
+
 def capsule_mass(radius: float, length: float, density: float) -> float:
     """Mass [kg] of a capsule with the given radius and segment length."""
     return density * (math.pi * radius**2 * length + 4.0 / 3.0 * math.pi * radius**3)
@@ -75,7 +80,10 @@ def finger_xml(finger: str, spec: dict, facts: dict, indent: str, base_pos: list
             xml += f'{ind}<body name="{knuckle_name(group[0][0])}" pos="{fmt(*pos)}"'
             xml += f' quat="{fmt(*quat)}">\n' if quat is not None else ">\n"
             inertia = 0.4 * KNUCKLE_MASS * (0.005**2)
-            xml += f'{ind}  <inertial pos="0 0 0" mass="{fmt(KNUCKLE_MASS)}" diaginertia="{fmt(inertia, inertia, inertia)}"/>\n'
+            xml += (
+                f'{ind}  <inertial pos="0 0 0" mass="{fmt(KNUCKLE_MASS)}" '
+                f'diaginertia="{fmt(inertia, inertia, inertia)}"/>\n'
+            )
             xml += joint_xml(group[0], servo, ind + "  ")
             joints_out.append(group[0])
             closers.append(ind + "</body>\n")
@@ -90,17 +98,17 @@ def finger_xml(finger: str, spec: dict, facts: dict, indent: str, base_pos: list
             seg = length - r_pad
             xml += (
                 f'{ind}  <geom name="{name}_geom" type="capsule" fromto="0 0 0 {fmt(seg)} 0 0" size="{fmt(r)}" '
-                f'mass="{fmt(capsule_mass(r, seg, density))}" friction="{fmt(facts["link_friction"], 0.005, 0.0001)}"/>\n'
+                f'mass="{fmt(capsule_mass(r, seg, density))}" friction="{friction(facts)}"/>\n'
             )
             pad_mass = density * 4.0 / 3.0 * math.pi * r_pad**3 * 0.5
             xml += (
                 f'{ind}  <geom name="{finger}_pad" type="sphere" pos="{fmt(seg)} 0 0" size="{fmt(r_pad)}" '
-                f'mass="{fmt(pad_mass)}" friction="{fmt(facts["pad_friction"], 0.005, 0.0001)}" rgba="0.9 0.35 0.2 1"/>\n'
+                f'mass="{fmt(pad_mass)}" friction="{friction(facts, pad=True)}" rgba="0.9 0.35 0.2 1"/>\n'
             )
         else:
             xml += (
                 f'{ind}  <geom name="{name}_geom" type="capsule" fromto="0 0 0 {fmt(length)} 0 0" size="{fmt(r)}" '
-                f'mass="{fmt(capsule_mass(r, length, density))}" friction="{fmt(facts["link_friction"], 0.005, 0.0001)}"/>\n'
+                f'mass="{fmt(capsule_mass(r, length, density))}" friction="{friction(facts)}"/>\n'
             )
         closers.append(ind + "</body>\n")
         pos, quat = [length, 0.0, 0.0], None
@@ -132,7 +140,7 @@ def make_hand_xml(facts: dict) -> tuple[str, list[list]]:
             body += (
                 f'{ind}  <geom name="{finger}_metacarpal_geom" type="capsule" '
                 f'fromto="0 0 {fmt(-r)} {fmt(base_rel[0], base_rel[1], -r)}" size="{fmt(r)}" '
-                f'mass="{fmt(capsule_mass(r, length, facts["density"]))}" friction="{fmt(facts["link_friction"], 0.005, 0.0001)}"/>\n'
+                f'mass="{fmt(capsule_mass(r, length, facts["density"]))}" friction="{friction(facts)}"/>\n'
             )
             xml, js = finger_xml(finger, spec, facts, ind + "  ", base_rel)
             body += xml + f"{ind}</body>\n"
@@ -155,7 +163,7 @@ def make_hand_xml(facts: dict) -> tuple[str, list[list]]:
         "  <worldbody>\n"
         '    <body name="palm" pos="0 0 0">\n'
         f'      <geom name="palm_geom" type="box" pos="0 0 {fmt(-hz)}" size="{fmt(hx, hy, hz)}" '
-        f'mass="{fmt(palm["mass"])}" friction="{fmt(facts["link_friction"], 0.005, 0.0001)}"/>\n'
+        f'mass="{fmt(palm["mass"])}" friction="{friction(facts)}"/>\n'
     )
     footer = "    </body>\n  </worldbody>\n  <actuator>\n" + actuators + "  </actuator>\n</mujoco>\n"
     return header + body + footer, joints

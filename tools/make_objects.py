@@ -18,7 +18,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import trimesh
+import trimesh  # noqa: TID253 (a tool, not the package)
 import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -179,8 +179,13 @@ def make_catalog() -> tuple[dict, dict[str, trimesh.Trimesh]]:
         "multiface": [mesh_part("multiface")],
     }
     for name, parts in stand_ins.items():
-        objects[name] = {"family": name.rsplit("_", 1)[0] if name[-1].isdigit() else name, "scale": 1.0,
-                         "friction": 1.0, "parts": parts, "tasks": ["in_hand"]}  # fmt: skip
+        objects[name] = {
+            "family": name.rsplit("_", 1)[0] if name[-1].isdigit() else name,
+            "scale": 1.0,
+            "friction": 1.0,
+            "parts": parts,
+            "tasks": ["in_hand"],
+        }
     tools = {
         "rubber_hammer": [capsule(0.014, 0.085, (0, 0, -0.03)), cylinder(0.022, 0.040, (0, 0, 0.075), axis="x")],
         "small_hammer": [capsule(0.011, 0.065, (0, 0, -0.02)), box(0.035, 0.011, 0.011, (0, 0, 0.060))],

@@ -38,7 +38,7 @@ __all__ = [
 def make(
     task: str,
     *,
-    object: str | None = None,  # noqa: A002
+    object: str | None = None,
     num_envs: int = 8,
     device: str = "cpu",
     seed: int = 0,
@@ -61,7 +61,7 @@ def make(
         KeyError: Unknown task or object.
         ValueError: Invalid option values (e.g. ``num_envs < 1``, a bad device).
     """
-    from tacbpm_tasks.envs.in_hand_any_pose import resolve_objects  # noqa: PLC0415
+    from tacbpm_tasks.envs.in_hand_any_pose import resolve_objects
 
     entry = get_task(task)
     objects = entry.default_objects if object is None else resolve_objects(object)

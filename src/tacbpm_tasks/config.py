@@ -180,8 +180,11 @@ class EnvCfg:
             (self.observation.history >= 1, "observation.history", "must be >= 1"),
             (self.termination.episode_length >= 1, "termination.episode_length", "must be >= 1"),
             (self.termination.success_tolerance > 0, "termination.success_tolerance", "must be > 0"),
-            (0.0 < self.curriculum.start_angle <= self.curriculum.max_angle <= math.pi + 1e-6,
-             "curriculum.start_angle", "needs 0 < start_angle <= max_angle <= pi"),  # fmt: skip
+            (
+                0.0 < self.curriculum.start_angle <= self.curriculum.max_angle <= math.pi + 1e-6,
+                "curriculum.start_angle",
+                "needs 0 < start_angle <= max_angle <= pi",
+            ),
             (self.curriculum.window >= 1, "curriculum.window", "must be >= 1"),
             (0.0 <= self.randomization.push_probability <= 1.0, "randomization.push_probability", "must be in [0, 1]"),
         ]
@@ -190,7 +193,7 @@ class EnvCfg:
             checks.append((0.0 < lo <= hi, f"randomization.{name}", "needs 0 < low <= high"))
         lo, hi = self.tactile.gain_range
         checks.append((0.0 < lo <= hi, "tactile.gain_range", "needs 0 < low <= high"))
-        from tacbpm_tasks.mdp.rewards import REWARD_TERMS  # noqa: PLC0415
+        from tacbpm_tasks.mdp.rewards import REWARD_TERMS
 
         for name in self.reward:
             checks.append((name in REWARD_TERMS, f"reward.{name}", f"is not a reward term ({', '.join(REWARD_TERMS)})"))

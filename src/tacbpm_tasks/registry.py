@@ -61,4 +61,4 @@ def load_env_cfg(task_id: str, **kwargs: object) -> EnvCfg:
 
 
 def _ensure_registered() -> None:
-    from tacbpm_tasks import tasks  # noqa: F401, PLC0415  (explicit task list, imported on first use)
+    from tacbpm_tasks import tasks  # noqa: F401  (explicit task list, imported on first use)

@@ -9,13 +9,16 @@ from tacbpm_tasks.assets import tacbpm_hand_constants as hc
 
 
 def test_hand_generator_reproduces_committed_mjcf(repo_root):
-    run = subprocess.run([sys.executable, "tools/make_hand.py", "--check"], cwd=repo_root, capture_output=True, text=True)
+    run = subprocess.run(
+        [sys.executable, "tools/make_hand.py", "--check"], cwd=repo_root, capture_output=True, text=True
+    )
     assert run.returncode == 0, run.stderr
 
 
 def test_object_generator_reproduces_committed_catalog(repo_root):
-    run = subprocess.run([sys.executable, "tools/make_objects.py", "--check"], cwd=repo_root, capture_output=True,
-                         text=True)
+    run = subprocess.run(
+        [sys.executable, "tools/make_objects.py", "--check"], cwd=repo_root, capture_output=True, text=True
+    )
     assert run.returncode == 0, run.stderr
 
 
@@ -46,17 +49,39 @@ def test_constants_match_the_generated_hand(repo_root):
 def test_layout_of_the_hand_follows_the_sharpawave_table():
     fingers = [j.split("_")[0] for j in hc.JOINT_NAMES]
     assert {f: fingers.count(f) for f in dict.fromkeys(fingers)} == {
-        "thumb": 5, "index": 4, "middle": 4, "ring": 4, "little": 5
+        "thumb": 5,
+        "index": 4,
+        "middle": 4,
+        "ring": 4,
+        "little": 5,
     }
 
 
 def test_catalog_lists_every_object_of_the_papers_tables():
     names = set(tacbpm_tasks.list_objects())
     paper = {f"sphere_{s / 10:.1f}" for s in range(3, 13)} | {
-        "block_01", "block_03", "block_05", "block_08", "block_14", "bottle_01", "bottle_02", "bottle_03",
-        "box_01", "switch_01", "trash_can_01", "trash_can_02", "strawberry", "fruit_02", "corner_block",
-        "multiface", "rubber_hammer", "small_hammer", "blue_brush", "staples_marker", "mallet_hammer",
-    }  # fmt: skip
+        "block_01",
+        "block_03",
+        "block_05",
+        "block_08",
+        "block_14",
+        "bottle_01",
+        "bottle_02",
+        "bottle_03",
+        "box_01",
+        "switch_01",
+        "trash_can_01",
+        "trash_can_02",
+        "strawberry",
+        "fruit_02",
+        "corner_block",
+        "multiface",
+        "rubber_hammer",
+        "small_hammer",
+        "blue_brush",
+        "staples_marker",
+        "mallet_hammer",
+    }
     assert paper <= names
     sphere = tacbpm_tasks.get_object("sphere_0.5")
     assert sphere.parts[0]["radius"] == pytest.approx(0.02)  # 8 cm nominal diameter x 0.5

@@ -38,13 +38,17 @@ def test_hand_spec_needs_five_fingertips_and_existing_names():
     with pytest.raises(ValueError, match="5 bodies"):
         HandSpec(path="robots/tacbpm_hand/hand.xml", joint_names=("a",), fingertip_bodies=("x",))
     spec = tacbpm_tasks.default_hand()
-    bad = HandSpec(path=spec.path, joint_names=(*spec.joint_names[:-1], "little_tip"),
-                   fingertip_bodies=spec.fingertip_bodies)  # fmt: skip
+    bad = HandSpec(
+        path=spec.path, joint_names=(*spec.joint_names[:-1], "little_tip"), fingertip_bodies=spec.fingertip_bodies
+    )
     with pytest.raises(ValueError, match="joint 'little_tip' not found.*index_pip"):
         tacbpm_tasks.make("InHandAnyPose", num_envs=1, robot=bad)
     missing = HandSpec(path=spec.path, joint_names=spec.joint_names[:-1], fingertip_bodies=spec.fingertip_bodies)
     with pytest.raises(ValueError, match="not in HandSpec.joint_names: little_dip"):
         tacbpm_tasks.make("InHandAnyPose", num_envs=1, robot=missing)
     with pytest.raises(FileNotFoundError, match="hand description not found"):
-        tacbpm_tasks.make("InHandAnyPose", num_envs=1, robot=HandSpec(path="nowhere.xml", joint_names=("a",),
-                                                                      fingertip_bodies=tuple("abcde")))
+        tacbpm_tasks.make(
+            "InHandAnyPose",
+            num_envs=1,
+            robot=HandSpec(path="nowhere.xml", joint_names=("a",), fingertip_bodies=tuple("abcde")),
+        )

@@ -1,6 +1,5 @@
 """Episodes that start from the committed grasp cache keep the object in hand while the targets are held."""
 
-import pytest
 import torch
 
 import tacbpm_tasks

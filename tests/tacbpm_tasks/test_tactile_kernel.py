@@ -35,10 +35,25 @@ class Pads:
         wp.launch(
             tactile_update_kernel,
             dim=2,
-            inputs=[fm, fr, pm, self.body_q, self.pad_body, self.pad_offset, self.gain, self.step_counter, self.alpha,
-                    self.threshold, n["force_noise"], n["force_noise_rel"], n["position_noise"], n["dropout"], 7],
+            inputs=[
+                fm,
+                fr,
+                pm,
+                self.body_q,
+                self.pad_body,
+                self.pad_offset,
+                self.gain,
+                self.step_counter,
+                self.alpha,
+                self.threshold,
+                n["force_noise"],
+                n["force_noise_rel"],
+                n["position_noise"],
+                n["dropout"],
+                7,
+            ],
             outputs=[self.force_state, self.pos_state, self.force, self.pos],
-        )  # fmt: skip
+        )
         wp.launch(advance_counter_kernel, dim=1, inputs=[self.step_counter])
         return self.force.numpy(), self.pos.numpy()
 

@@ -65,7 +65,9 @@ def test_closing_the_hand_on_a_sphere_lights_up_the_touching_pads_only():
     # reported positions lie on the fingertip (pad sphere or the distal phalanx behind it)
     assert (sc.tactile_position[touching].norm(dim=-1) < 0.03).all()
     # contact positions seen from the pads point towards the sphere
-    obj_in_pad = quat_rotate_inv(sc.body_q[:, env.fingertip_body_idx, 3:], sc.body_q[:, [env.obj_body], :3]
-                                 - sc.body_q[:, env.fingertip_body_idx, :3])  # fmt: skip
+    obj_in_pad = quat_rotate_inv(
+        sc.body_q[:, env.fingertip_body_idx, 3:],
+        sc.body_q[:, [env.obj_body], :3] - sc.body_q[:, env.fingertip_body_idx, :3],
+    )
     cos = torch.nn.functional.cosine_similarity(obj_in_pad[touching], sc.tactile_position[touching], dim=-1)
     assert (cos > 0).all()

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -43,22 +43,19 @@ class HandSpec:
     """Servo damping [N·m·s/rad] for joints the file gives no position gain."""
     mount_height: float = 0.3
     """Height [m] of the palm frame above the ground; the palm faces +z."""
-    extra: dict = field(default_factory=dict, compare=False, hash=False)
-    """Free-form notes carried into the run config (e.g. the hand's source)."""
 
     def __post_init__(self) -> None:
         if len(self.fingertip_bodies) != NUM_FINGERTIPS:
             raise ValueError(
-                f"HandSpec.fingertip_bodies needs {NUM_FINGERTIPS} bodies (thumb first), got {len(self.fingertip_bodies)}"
+                f"HandSpec.fingertip_bodies needs {NUM_FINGERTIPS} bodies (thumb first), "
+                f"got {len(self.fingertip_bodies)}"
             )
         if len(set(self.joint_names)) != len(self.joint_names) or not self.joint_names:
             raise ValueError("HandSpec.joint_names must be a non-empty list without duplicates")
         if self.pad_shapes is not None and len(self.pad_shapes) != NUM_FINGERTIPS:
             raise ValueError(f"HandSpec.pad_shapes needs {NUM_FINGERTIPS} names, got {len(self.pad_shapes)}")
         if self.nominal_q is not None and len(self.nominal_q) != len(self.joint_names):
-            raise ValueError(
-                f"HandSpec.nominal_q has {len(self.nominal_q)} values for {len(self.joint_names)} joints"
-            )
+            raise ValueError(f"HandSpec.nominal_q has {len(self.nominal_q)} values for {len(self.joint_names)} joints")
 
     @property
     def num_joints(self) -> int:
@@ -138,9 +135,8 @@ def add_hand(builder: newton.ModelBuilder, spec: HandSpec) -> HandLayout:
         ValueError: If a joint, fingertip body or pad shape named in ``spec`` is not in the file, or the
             file's hand has other actuated joints that are not listed.
     """
-    import warp as wp  # noqa: PLC0415
-
-    import newton  # noqa: PLC0415
+    import newton
+    import warp as wp
 
     path = spec.resolved_path()
     body_start, shape_start, joint_start = builder.body_count, builder.shape_count, builder.joint_count
@@ -200,8 +196,16 @@ def add_hand(builder: newton.ModelBuilder, spec: HandSpec) -> HandLayout:
             )
             for tip in tips
         )
-    palm = body_start if spec.palm_body is None else _find_unique(builder.body_label, spec.palm_body, "palm body", body_start)
-    nominal = spec.nominal_q if spec.nominal_q is not None else tuple(0.5 * (lo + hi) for lo, hi in zip(lower, upper))
+    palm = (
+        body_start
+        if spec.palm_body is None
+        else _find_unique(builder.body_label, spec.palm_body, "palm body", body_start)
+    )
+    nominal = (
+        spec.nominal_q
+        if spec.nominal_q is not None
+        else tuple(0.5 * (lo + hi) for lo, hi in zip(lower, upper, strict=True))
+    )
     for c, q in zip(coords, nominal, strict=True):
         builder.joint_q[c] = q
         builder.joint_target_q[c] = q

@@ -84,8 +84,17 @@ def _load_mesh(relpath: str) -> tuple:
     return tuple(map(tuple, verts)), tuple(faces)
 
 
-_AXIS_QUAT = {"z": (0.0, 0.0, 0.0, 1.0), "x": (0.0, 0.70710678, 0.0, 0.70710678), "y": (-0.70710678, 0.0, 0.0, 0.70710678)}
+_AXIS_QUAT = {
+    "z": (0.0, 0.0, 0.0, 1.0),
+    "x": (0.0, 0.70710678, 0.0, 0.70710678),
+    "y": (-0.70710678, 0.0, 0.0, 0.70710678),
+}
 """Rotation (x, y, z, w) taking a z-aligned cylinder/capsule onto the part's axis."""
+
+
+OBJECT_CONDIM = 6
+"""MuJoCo contact dimension of object contacts: sliding, torsional and rolling friction, so a ball
+does not spin or roll on for ever on a palm (MuJoCo's default of 3 has neither)."""
 
 
 def add_object_shapes(
@@ -96,10 +105,9 @@ def add_object_shapes(
     Returns:
         The new shape indices.
     """
-    import numpy as np  # noqa: PLC0415
-    import warp as wp  # noqa: PLC0415
-
-    import newton  # noqa: PLC0415
+    import newton
+    import numpy as np
+    import warp as wp
 
     volumes = []
     for part in spec.parts:
@@ -121,22 +129,37 @@ def add_object_shapes(
         quat = _AXIS_QUAT[part.get("axis", "z")]
         xform = wp.transform(wp.vec3(*part["pos"]), wp.quat(*quat))
         name = f"{label}_part{i}"
+        extra = (
+            {"custom_attributes": {"mujoco:condim": OBJECT_CONDIM}}
+            if "mujoco:condim" in builder.custom_attributes
+            else {}
+        )
         t = part["type"]
         if t == "sphere":
-            s = builder.add_shape_sphere(body, xform=xform, radius=part["radius"], cfg=cfg, label=name)
+            s = builder.add_shape_sphere(body, xform=xform, radius=part["radius"], cfg=cfg, label=name, **extra)
         elif t == "box":
-            s = builder.add_shape_box(body, xform=xform, hx=part["half_size"][0], hy=part["half_size"][1],
-                                      hz=part["half_size"][2], cfg=cfg, label=name)  # fmt: skip
+            s = builder.add_shape_box(
+                body,
+                xform=xform,
+                hx=part["half_size"][0],
+                hy=part["half_size"][1],
+                hz=part["half_size"][2],
+                cfg=cfg,
+                label=name,
+                **extra,
+            )
         elif t == "cylinder":
-            s = builder.add_shape_cylinder(body, xform=xform, radius=part["radius"], half_height=part["half_height"],
-                                           cfg=cfg, label=name)  # fmt: skip
+            s = builder.add_shape_cylinder(
+                body, xform=xform, radius=part["radius"], half_height=part["half_height"], cfg=cfg, label=name, **extra
+            )
         elif t == "capsule":
-            s = builder.add_shape_capsule(body, xform=xform, radius=part["radius"], half_height=part["half_height"],
-                                          cfg=cfg, label=name)  # fmt: skip
+            s = builder.add_shape_capsule(
+                body, xform=xform, radius=part["radius"], half_height=part["half_height"], cfg=cfg, label=name, **extra
+            )
         elif t == "mesh":
             verts, faces = _load_mesh(part["file"])
             mesh = newton.Mesh(np.asarray(verts, dtype=np.float32), np.asarray(faces, dtype=np.int32))
-            s = builder.add_shape_mesh(body, xform=xform, mesh=mesh, cfg=cfg, label=name)
+            s = builder.add_shape_mesh(body, xform=xform, mesh=mesh, cfg=cfg, label=name, **extra)
         else:
             raise ValueError(f"object '{spec.name}': unknown part type '{t}'")
         shapes.append(s)
@@ -145,7 +168,7 @@ def add_object_shapes(
 
 def _mesh_volume(verts: object, faces: object) -> float:
     """Signed volume of a closed triangle mesh (divergence theorem)."""
-    import numpy as np  # noqa: PLC0415
+    import numpy as np
 
     v = np.asarray(verts)[np.asarray(faces)]
     return float(np.einsum("ij,ij->i", v[:, 0], np.cross(v[:, 1], v[:, 2])).sum() / 6.0)

@@ -11,12 +11,12 @@ import math
 import warnings
 from abc import abstractmethod
 
+import newton
 import numpy as np
 import torch
 from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
-import newton
 from tacbpm_tasks.assets.hand import default_hand
 from tacbpm_tasks.assets.objects import get_object
 from tacbpm_tasks.config import EnvCfg
@@ -356,7 +356,7 @@ class TactileHandEnv(VecEnv):
 
     def _model_view(self, name: str) -> torch.Tensor:
         """Torch view of a per-DOF/per-body/per-shape model array, reshaped to (N, per_world, ...)."""
-        import warp as wp  # noqa: PLC0415
+        import warp as wp
 
         t = wp.to_torch(getattr(self.scene.model, name))
         per_world = {

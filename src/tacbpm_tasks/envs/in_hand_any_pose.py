@@ -42,8 +42,14 @@ def resolve_objects(obj: str) -> tuple[str, ...]:
     return tuple(o.strip() for o in obj.split(",") if o.strip())
 
 
-def make_in_hand_env_cfg(*, objects: tuple[str, ...] = ("sphere_0.5",), num_envs: int = 8, device: str = "cpu",
-                         seed: int = 0, play: bool = False) -> EnvCfg:  # fmt: skip
+def make_in_hand_env_cfg(
+    *,
+    objects: tuple[str, ...] = ("sphere_0.5",),
+    num_envs: int = 8,
+    device: str = "cpu",
+    seed: int = 0,
+    play: bool = False,
+) -> EnvCfg:
     """In-Hand-to-AnyPose config; ``play=True`` gives the evaluation setting (full SO(3), 0.2 rad, no curriculum)."""
     cfg = EnvCfg(
         task="InHandAnyPose",
@@ -60,7 +66,8 @@ class InHandAnyPoseEnv(TactileHandEnv):
 
     def __init__(self, cfg: EnvCfg) -> None:
         self.curriculum = GoalCurriculum(cfg.curriculum, cfg.termination.success_tolerance)
-        self.goal_quat = torch.zeros(cfg.scene.num_envs, 4)
+        self.goal_quat: torch.Tensor | None = None
+        """Goal orientation (x, y, z, w), palm frame, (N, 4)."""
         super().__init__(cfg)
 
     def _task_observation(self) -> torch.Tensor:
@@ -69,10 +76,11 @@ class InHandAnyPoseEnv(TactileHandEnv):
     def _reset_task(self, mask: torch.Tensor) -> None:
         ids = mask.nonzero().squeeze(-1)
         n = len(ids)
-        if self.goal_quat.device != self.device or self.goal_quat.shape[0] != self.num_envs:
+        if self.goal_quat is None:  # first reset, from the base constructor
             self.goal_quat = torch.zeros(self.num_envs, 4, device=self.device)
             self.goal_quat[:, 3] = 1.0
             self.rot_err = torch.zeros(self.num_envs, device=self.device)
+            self.prev_rot_err = torch.zeros(self.num_envs, device=self.device)
         if self.curriculum.uniform:
             goal = random_quat(n, generator=self.rng, device=self.device)
         else:
@@ -82,7 +90,7 @@ class InHandAnyPoseEnv(TactileHandEnv):
             goal = quat_mul(delta, self.object_quat[ids])
         self.goal_quat[ids] = goal / goal.norm(dim=-1, keepdim=True)
         self.rot_err[ids] = self._orientation_error()[ids]
-        self.prev_rot_err = self.rot_err.clone()
+        self.prev_rot_err[ids] = self.rot_err[ids]
         self.success[ids] = False
 
     def _orientation_error(self) -> torch.Tensor:

@@ -1,0 +1,1 @@
+"""Newton scene construction, stepping and the tactile kernel."""

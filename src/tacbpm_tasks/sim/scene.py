@@ -11,12 +11,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import newton
 import numpy as np
 import torch
 import warp as wp
-
-import newton
 from newton.sensors import SensorContact
+
 from tacbpm_tasks.assets.hand import HandLayout, HandSpec, add_hand
 from tacbpm_tasks.assets.objects import ObjectSpec, add_object_shapes
 from tacbpm_tasks.config import SimCfg, TactileCfg
@@ -169,7 +169,9 @@ class Scene:
         offsets = []
         for w in range(num_envs):
             for s in self.hand_layout.pad_shapes:
-                offsets.append(shape_tf[w * self.layout.shapes_per_world + s] if s >= 0 else np.r_[0, 0, 0, 0, 0, 0, 1.0])
+                offsets.append(
+                    shape_tf[w * self.layout.shapes_per_world + s] if s >= 0 else np.r_[0, 0, 0, 0, 0, 0, 1.0]
+                )
         n_rows = num_envs * n_pad
         self.pad_body = wp.array(np.asarray(pad_bodies, dtype=np.int32), dtype=wp.int32, device=self.device)
         self.pad_offset = wp.array(np.asarray(offsets, dtype=np.float32), dtype=wp.transform, device=self.device)

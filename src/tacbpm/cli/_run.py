@@ -1,0 +1,116 @@
+"""Run folders and config files shared by the command-line tools.
+
+This is where the method (``tacbpm``) meets the simulation (``tacbpm_tasks``): the CLI builds the
+environment config from the task registry, merges presets and flags, dumps the resolved config to
+the run folder before the runner is built (rsl_rl's PPO pops keys from its dict), and reloads it on
+``--resume``.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import datetime
+import sys
+from pathlib import Path
+from typing import Any, TypeVar
+
+import dacite
+import yaml
+
+T = TypeVar("T")
+_DACITE = dacite.Config(strict=True, cast=[tuple])
+
+
+def make_run_dir(log_root: str, task: str, name: str) -> Path:
+    """``<log_root>/<task>/<timestamp>_<name>/`` (created)."""
+    stamp = datetime.datetime.now().strftime("%Y-%m-%d_%H-%M-%S")
+    run_dir = Path(log_root) / task / (f"{stamp}_{name}" if name else stamp)
+    k = 1
+    while run_dir.exists():  # two runs started within the same second
+        run_dir = run_dir.with_name(f"{run_dir.name}-{k}")
+        k += 1
+    run_dir.mkdir(parents=True)
+    return run_dir
+
+
+def to_plain(obj: Any) -> Any:
+    """Dataclasses and tuples -> dicts and lists (YAML-safe)."""
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return {f.name: to_plain(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, dict):
+        return {k: to_plain(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [to_plain(v) for v in obj]
+    return obj
+
+
+def deep_merge(base: dict, update: dict, path: str = "") -> dict:
+    """``base`` with ``update`` merged in recursively (``update`` wins)."""
+    out = copy.deepcopy(base)
+    for key, value in update.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = deep_merge(out[key], value, f"{path}{key}.")
+        else:
+            out[key] = copy.deepcopy(value)
+    return out
+
+
+def from_plain(cls: type[T], data: dict, *, what: str) -> T:
+    """Build a config dataclass from plain data; unknown keys and wrong types are named in the error.
+
+    Raises:
+        ValueError: If ``data`` does not fit ``cls``.
+    """
+    try:
+        return dacite.from_dict(cls, data, config=_DACITE)
+    except dacite.UnexpectedDataError as err:
+        raise ValueError(f"{what}: unknown key(s) {sorted(err.keys)}") from None
+    except dacite.WrongTypeError as err:
+        raise ValueError(f"{what}: '{err.field_path}' should be {err.field_type}, got {err.value!r}") from None
+    except dacite.MissingValueError as err:
+        raise ValueError(f"{what}: missing value for '{err.field_path}'") from None
+
+
+def apply_overrides(cfg: T, overrides: dict, *, what: str) -> T:
+    """A copy of config ``cfg`` with a (partial) nested dict of overrides applied, strictly checked."""
+    return from_plain(type(cfg), deep_merge(to_plain(cfg), overrides), what=what)
+
+
+def load_yaml(path: str | Path) -> dict:
+    """A YAML mapping from a file.
+
+    Raises:
+        FileNotFoundError: If the file is missing.
+        ValueError: If it does not hold a mapping.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"config file not found: {path}")
+    data = yaml.safe_load(path.read_text()) or {}
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: expected a mapping at the top level")
+    return data
+
+
+def dump_yaml(path: str | Path, data: dict) -> None:
+    """Write plain data as YAML."""
+    Path(path).write_text(yaml.safe_dump(to_plain(data), sort_keys=False))
+
+
+def preset_path(name: str) -> Path:
+    """A preset by file path or by name in the repository's ``cfg/`` folder."""
+    path = Path(name)
+    if path.is_file():
+        return path
+    root = Path(__file__).resolve().parents[3] / "cfg"
+    candidate = root / (name if name.endswith(".yaml") else f"{name}.yaml")
+    if candidate.is_file():
+        return candidate
+    known = sorted(p.stem for p in root.glob("*.yaml")) if root.is_dir() else []
+    raise FileNotFoundError(f"preset '{name}' not found (file path, or one of: {', '.join(known)})")
+
+
+def command_line() -> str:
+    """The command that started this process (stored in the run config)."""
+    return " ".join([Path(sys.argv[0]).name, *sys.argv[1:]])

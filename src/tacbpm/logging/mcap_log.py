@@ -1,0 +1,148 @@
+"""Training logs as MCAP (readable in Foxglove): an rsl_rl ``LogWriter`` and a crash-tolerant reader.
+
+Each scalar tag is a topic ``/scalars/<tag>`` whose JSON messages are ``{"iteration": int, "value": float}``;
+``/config`` holds the resolved configuration and ``/checkpoints`` one event per saved checkpoint. The
+writer flushes a chunk every iteration, so a file cut off by a crash (no footer) still holds everything
+up to the last iteration; :func:`read_scalars` reads such files with the non-seeking reader.
+
+A resumed run appends a new segment to its folder (``log.mcap``, ``log.1.mcap``, ...);
+:func:`read_run_scalars` merges the segments, later ones overriding repeated iterations.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import struct
+import time
+from collections import defaultdict
+from pathlib import Path
+
+from mcap.exceptions import McapError
+from mcap.reader import NonSeekingReader
+from mcap.writer import Writer
+from rsl_rl.utils.log_writer import LogWriter
+
+SCALAR_SCHEMA = {
+    "type": "object",
+    "properties": {"iteration": {"type": "integer"}, "value": {"type": "number"}},
+    "required": ["iteration", "value"],
+}
+JSON_SCHEMA = {"type": "object"}
+
+
+def next_segment(log_dir: Path) -> Path:
+    """The first unused log segment path of a run folder."""
+    path = log_dir / "log.mcap"
+    k = 1
+    while path.exists():
+        path = log_dir / f"log.{k}.mcap"
+        k += 1
+    return path
+
+
+def _jsonable(obj: object) -> object:
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return dataclasses.asdict(obj)
+    return str(obj)
+
+
+class McapLogWriter(LogWriter):
+    """rsl_rl log writer that records every scalar per iteration to an MCAP file in the run folder."""
+
+    def __init__(self, log_dir: str, **_: object) -> None:
+        self.path = next_segment(Path(log_dir))
+        self._file = open(self.path, "wb")  # noqa: SIM115 (kept open for the whole run)
+        self._writer = Writer(self._file, chunk_size=64 * 1024)
+        self._writer.start(profile="", library="tacbpm")
+        self._scalar_schema = self._writer.register_schema(
+            "tacbpm.Scalar", "jsonschema", json.dumps(SCALAR_SCHEMA).encode()
+        )
+        self._json_schema = self._writer.register_schema("tacbpm.Json", "jsonschema", json.dumps(JSON_SCHEMA).encode())
+        self._channels: dict[str, int] = {}
+        self._closed = False
+
+    def _channel(self, topic: str, schema: int) -> int:
+        if topic not in self._channels:
+            self._channels[topic] = self._writer.register_channel(topic, "json", schema)
+        return self._channels[topic]
+
+    def _write(self, topic: str, schema: int, payload: dict) -> None:
+        now = time.time_ns()
+        data = json.dumps(payload, default=_jsonable).encode()
+        self._writer.add_message(self._channel(topic, schema), log_time=now, data=data, publish_time=now)
+
+    def add_scalar(self, tag: str, scalar_value: float, global_step: int) -> None:
+        """Record one scalar of iteration ``global_step``."""
+        self._write(
+            f"/scalars/{tag}", self._scalar_schema, {"iteration": int(global_step), "value": float(scalar_value)}
+        )
+
+    def add_json(self, topic: str, payload: dict) -> None:
+        """Record a free-form JSON message (configs, events)."""
+        self._write(topic, self._json_schema, payload)
+
+    def store_config(self, env_cfg: dict | object, train_cfg: dict) -> None:
+        """Record the environment and training configuration."""
+        self.add_json("/config", {"env": env_cfg, "train": train_cfg})
+        self.flush()
+
+    def save_model(self, model_path: str, it: int) -> None:
+        """Record a checkpoint event."""
+        self.add_json("/checkpoints", {"iteration": int(it), "path": str(model_path)})
+        self.flush()
+
+    def flush(self) -> None:
+        """Write everything so far to disk (called once per iteration)."""
+        if not self._closed:
+            self._writer.flush()
+            self._file.flush()
+
+    def stop(self) -> None:
+        """Write the footer and close the file."""
+        if not self._closed:
+            self._writer.finish()
+            self._file.close()
+            self._closed = True
+
+
+def read_messages(path: str | Path) -> list[tuple[str, dict]]:
+    """All (topic, payload) pairs of one MCAP file, in file order, tolerating a missing footer."""
+    out = []
+    with open(path, "rb") as f:
+        reader = NonSeekingReader(f)
+        try:
+            for _schema, channel, message in reader.iter_messages(log_time_order=False):
+                out.append((channel.topic, json.loads(message.data)))
+        except (McapError, EOFError, ValueError, struct.error):
+            pass  # a file cut off mid-record (crash): keep what was complete
+    return out
+
+
+def read_scalars(path: str | Path) -> dict[str, dict[int, float]]:
+    """Scalars of one MCAP file: tag -> {iteration: value}."""
+    scalars: dict[str, dict[int, float]] = defaultdict(dict)
+    for topic, payload in read_messages(path):
+        if topic.startswith("/scalars/"):
+            scalars[topic[len("/scalars/") :]][int(payload["iteration"])] = float(payload["value"])
+    return dict(scalars)
+
+
+def run_segments(run_dir: str | Path) -> list[Path]:
+    """Log segments of a run folder in write order."""
+    run_dir = Path(run_dir)
+    segments = [run_dir / "log.mcap"] if (run_dir / "log.mcap").exists() else []
+    k = 1
+    while (run_dir / f"log.{k}.mcap").exists():
+        segments.append(run_dir / f"log.{k}.mcap")
+        k += 1
+    return segments
+
+
+def read_run_scalars(run_dir: str | Path) -> dict[str, dict[int, float]]:
+    """Scalars of every segment of a run, merged (a resumed segment overrides repeated iterations)."""
+    merged: dict[str, dict[int, float]] = defaultdict(dict)
+    for segment in run_segments(run_dir):
+        for tag, series in read_scalars(segment).items():
+            merged[tag].update(series)
+    return {tag: dict(sorted(series.items())) for tag, series in merged.items()}

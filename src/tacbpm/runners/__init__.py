@@ -1,0 +1,5 @@
+"""Training runners (rsl_rl runner pattern)."""
+
+from tacbpm.runners.ppo_runner import PpoRunner
+
+__all__ = ["PpoRunner"]

@@ -1,0 +1,240 @@
+"""Several PPO specialists trained in one simulation, one per strided partition of the worlds.
+
+World ``i`` holds object ``i % K`` and belongs to teacher ``i % K`` (the strided layout the distillation
+uses too). Each teacher is an ordinary rsl_rl ``PPO`` (actor-critic, rollout storage, optimizer) built
+on a view of its partition and updated only on its partition's samples; one ``env.step`` advances
+all of them. Eight 1024-world teachers thus share one 8192-world GPU simulation instead of eight runs.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections import deque
+from pathlib import Path
+
+import torch
+from rsl_rl.algorithms import PPO
+from rsl_rl.env import VecEnv
+from rsl_rl.utils import check_nan
+from tensordict import TensorDict
+
+from tacbpm.config import AgentCfg, ppo_train_dict
+from tacbpm.logging.mcap_log import McapLogWriter
+from tacbpm.runners.checkpoint import atomic_save, check_signature, env_signature, rng_state, set_rng_state
+from tacbpm.runners.progress import ProgressBar, episode_scalars
+
+
+class PartitionEnv(VecEnv):
+    """A ``VecEnv``-shaped view of some worlds of an environment (sizes and observations only)."""
+
+    def __init__(self, env: VecEnv, ids: torch.Tensor) -> None:
+        self.env, self.ids = env, ids
+        self.num_envs = len(ids)
+        self.num_actions = env.num_actions
+        self.max_episode_length = env.max_episode_length
+        self.episode_length_buf = env.episode_length_buf[ids]
+        self.device = env.device
+        self.cfg = env.cfg
+
+    def get_observations(self) -> TensorDict:
+        """Observations of the partition's worlds."""
+        return self.env.get_observations()[self.ids]
+
+    def step(self, actions: torch.Tensor) -> tuple:
+        """Not stepped on its own: the runner steps the whole environment."""
+        raise NotImplementedError("partitions are stepped through the full environment")
+
+
+class MultiTeacherRunner:
+    """Train one PPO teacher per object of ``env.cfg.scene.objects`` (strided partitions)."""
+
+    def __init__(
+        self,
+        env: VecEnv,
+        agent: AgentCfg,
+        *,
+        log_dir: str | None,
+        device: str = "cpu",
+        run_config: dict | None = None,
+        progress: bool = True,
+    ) -> None:
+        self.env, self.agent, self.device = env, agent, device
+        self.log_dir = log_dir
+        self.run_config = run_config or {}
+        self.progress = progress
+        self.names = list(dict.fromkeys(env.cfg.scene.objects))
+        k = len(self.names)
+        if env.num_envs % k:
+            raise ValueError(f"{env.num_envs} worlds do not split evenly over {k} teachers")
+        self.ids = [torch.arange(p, env.num_envs, k, device=env.device) for p in range(k)]
+        obs = env.get_observations()
+        self.algs: list[PPO] = []
+        for p, ids in enumerate(self.ids):
+            view = PartitionEnv(env, ids)
+            cfg = ppo_train_dict(agent, len(ids), run_name=self.names[p])
+            cfg["multi_gpu"] = None
+            self.algs.append(PPO.construct_algorithm(obs[ids], view, cfg, device))
+            self.obs_groups = cfg["obs_groups"]
+        self.writer: McapLogWriter | None = None
+        self.env_steps = 0
+        self.current_learning_iteration = 0
+        """Next iteration to run."""
+        self._returns = [deque(maxlen=100) for _ in self.names]
+        self._lengths = [deque(maxlen=100) for _ in self.names]
+
+    def learn(self, max_iterations: int, max_env_steps: int = 0) -> None:
+        """Train all teachers until ``max_iterations`` in total (or the env-step budget)."""
+        env, T = self.env, self.agent.num_steps_per_env
+        if self.log_dir is not None:
+            self.writer = McapLogWriter(self.log_dir)
+            self.writer.store_config(env.cfg, self.run_config)
+        for alg in self.algs:
+            alg.train_mode()
+        obs = env.get_observations().to(self.device)
+        parts = [obs[ids] for ids in self.ids]
+        ret_sum = torch.zeros(env.num_envs, device=self.device)
+        ep_len = torch.zeros(env.num_envs, device=self.device)
+        bar = ProgressBar(
+            total=max_iterations, initial=self.current_learning_iteration, desc="teachers", enabled=self.progress
+        )
+        it = self.current_learning_iteration - 1
+        try:
+            for it in range(self.current_learning_iteration, max_iterations):
+                if max_env_steps and self.env_steps >= max_env_steps:
+                    break
+                start = time.time()
+                ep_extras, done_count, success_count = [], torch.zeros(len(self.names)), torch.zeros(len(self.names))
+                with torch.inference_mode():
+                    for _ in range(T):
+                        actions = torch.empty(env.num_envs, env.num_actions, device=self.device)
+                        for alg, ids, part in zip(self.algs, self.ids, parts, strict=True):
+                            actions[ids] = alg.act(part)
+                        obs, rewards, dones, extras = env.step(actions.to(env.device))
+                        check_nan(obs, rewards, dones)
+                        obs, rewards, dones = obs.to(self.device), rewards.to(self.device), dones.to(self.device)
+                        ep_extras.append(extras["log"])
+                        for p, (alg, ids) in enumerate(zip(self.algs, self.ids, strict=True)):
+                            parts[p] = obs[ids]
+                            alg.process_env_step(
+                                parts[p], rewards[ids], dones[ids], {"time_outs": extras["time_outs"][ids]}
+                            )
+                            done_p = dones[ids].bool()
+                            done_count[p] += int(done_p.sum())
+                            success_count[p] += int((extras["success"][ids] & done_p).sum())
+                        ret_sum += rewards
+                        ep_len += 1
+                        finished = dones.bool()
+                        for p, ids in enumerate(self.ids):
+                            f = finished[ids]
+                            self._returns[p].extend(ret_sum[ids][f].tolist())
+                            self._lengths[p].extend(ep_len[ids][f].tolist())
+                        ret_sum[finished] = 0.0
+                        ep_len[finished] = 0.0
+                    collect_time = time.time() - start
+                    start = time.time()
+                    for alg, part in zip(self.algs, parts, strict=True):
+                        alg.compute_returns(part)
+                losses = [alg.update() for alg in self.algs]
+                learn_time = time.time() - start
+                self.env_steps += T * env.num_envs
+                self.current_learning_iteration = it + 1
+                scalars = self._log(it, collect_time, learn_time, losses, ep_extras, done_count, success_count)
+                bar.update(
+                    fps=scalars["Perf/total_fps"],
+                    reward=scalars.get("Train/mean_reward"),
+                    success=scalars.get("Episode_Termination/success"),
+                    env_steps=self.env_steps,
+                )
+                if self.log_dir is not None and (it + 1) % self.agent.save_interval == 0:
+                    self.save(os.path.join(self.log_dir, f"model_{it}.pt"))
+            if self.log_dir is not None and it >= 0:
+                self.save(os.path.join(self.log_dir, f"model_{it}.pt"))
+        finally:
+            bar.close()
+            if self.writer is not None:
+                self.writer.stop()
+
+    def _log(
+        self,
+        it: int,
+        collect_time: float,
+        learn_time: float,
+        losses: list[dict],
+        ep_extras: list[dict],
+        done_count: torch.Tensor,
+        success_count: torch.Tensor,
+    ) -> dict[str, float]:
+        scalars: dict[str, float] = {}
+        for p, name in enumerate(self.names):
+            prefix = f"Teacher/{name}"
+            for k, v in losses[p].items():
+                scalars[f"{prefix}/Loss/{k}"] = v
+            scalars[f"{prefix}/Loss/learning_rate"] = self.algs[p].learning_rate
+            scalars[f"{prefix}/Policy/mean_std"] = self.algs[p].get_policy().output_std.mean().item()
+            if self._returns[p]:
+                scalars[f"{prefix}/Train/mean_reward"] = sum(self._returns[p]) / len(self._returns[p])
+                scalars[f"{prefix}/Train/mean_episode_length"] = sum(self._lengths[p]) / len(self._lengths[p])
+            if done_count[p] > 0:
+                scalars[f"{prefix}/success_rate"] = float(success_count[p] / done_count[p])
+        all_returns = [r for q in self._returns for r in q]
+        if all_returns:
+            scalars["Train/mean_reward"] = sum(all_returns) / len(all_returns)
+        steps = self.agent.num_steps_per_env * self.env.num_envs
+        scalars["Perf/total_fps"] = steps / max(collect_time + learn_time, 1e-9)
+        scalars["Perf/collection_time"] = collect_time
+        scalars["Perf/learning_time"] = learn_time
+        scalars["Perf/env_steps"] = self.env_steps
+        scalars.update(episode_scalars(ep_extras))
+        if self.writer is not None:
+            for tag, value in scalars.items():
+                self.writer.add_scalar(tag, value, it)
+            self.writer.flush()
+        return scalars
+
+    # ------------------------------------------------------------------ checkpoints
+    def _common(self) -> dict:
+        return {
+            "iter": self.current_learning_iteration - 1,
+            "env_steps": self.env_steps,
+            "config": self.run_config,
+            "signature": env_signature(self.env),
+            "obs_groups": self.obs_groups,
+            "env_state": self.env.state_dict() if hasattr(self.env, "state_dict") else {},
+        }
+
+    def save(self, path: str) -> None:
+        """Write the resumable run checkpoint and, next to it, one PPO checkpoint per teacher."""
+        common = self._common()
+        payload = dict(
+            common,
+            kind="multi_teacher",
+            teachers={n: a.save() for n, a in zip(self.names, self.algs, strict=True)},
+            rng=rng_state(self.env),
+        )
+        atomic_save(payload, path)
+        for name, alg in zip(self.names, self.algs, strict=True):
+            atomic_save(dict(alg.save(), **common, kind="ppo", teacher=name), Path(path).parent / f"teacher_{name}.pt")
+        if self.writer is not None:
+            self.writer.save_model(path, common["iter"])
+
+    def load(self, path: str, *, resume: bool = True) -> None:
+        """Restore a ``save`` checkpoint (all teachers).
+
+        Raises:
+            ValueError: If it is not a multi-teacher checkpoint of this task and teacher set.
+        """
+        payload = torch.load(path, weights_only=False, map_location=self.device)
+        if payload.get("kind") != "multi_teacher":
+            raise ValueError(f"{path} is not a multi-teacher checkpoint")
+        if list(payload["teachers"]) != self.names:
+            raise ValueError(f"{path} has teachers {list(payload['teachers'])}, this run {self.names}")
+        check_signature(payload["signature"], env_signature(self.env), path=Path(path).name)
+        for name, alg in zip(self.names, self.algs, strict=True):
+            alg.load(payload["teachers"][name], None, True)
+        if resume:
+            self.current_learning_iteration = int(payload["iter"]) + 1
+            self.env_steps = int(payload["env_steps"])
+            if hasattr(self.env, "load_state_dict"):
+                self.env.load_state_dict(payload.get("env_state", {}))
+            set_rng_state(payload["rng"], self.env)

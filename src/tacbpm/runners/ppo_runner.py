@@ -1,0 +1,169 @@
+"""PPO training on rsl_rl's ``OnPolicyRunner``: MCAP logs, atomic checkpoints, exact resume, step budgets."""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+import torch
+from rsl_rl.env import VecEnv
+from rsl_rl.runners import OnPolicyRunner
+from rsl_rl.utils import check_nan
+
+from tacbpm.runners.checkpoint import atomic_save, check_signature, env_signature, rng_state, set_rng_state
+from tacbpm.runners.progress import ProgressBar, buffer_mean, episode_scalars
+
+
+class PpoRunner(OnPolicyRunner):
+    """rsl_rl's on-policy runner with the run bookkeeping a long GPU job needs.
+
+    Differences from ``OnPolicyRunner.learn``: iterations count from the checkpoint's last completed
+    one (resume continues with the next, never repeats it); training stops at ``max_iterations`` in
+    total or at an env-step budget; checkpoints are written atomically and hold the optimizer,
+    normalizers, RNG streams, environment curriculum, config and an environment signature; a tqdm
+    bar replaces the per-iteration text block.
+    """
+
+    def __init__(
+        self,
+        env: VecEnv,
+        train_cfg: dict,
+        log_dir: str | None,
+        device: str = "cpu",
+        *,
+        run_config: dict | None = None,
+        progress: bool = True,
+    ) -> None:
+        super().__init__(env, train_cfg, log_dir=log_dir, device=device)
+        self.run_config = run_config or {}
+        """Resolved configuration stored with every checkpoint."""
+        self.progress = progress
+        self.env_steps = 0
+        """Environment steps collected so far (over resumes)."""
+        self.current_learning_iteration = 0
+        """Next iteration to run."""
+
+    # ------------------------------------------------------------------ training loop
+    def learn(self, max_iterations: int, max_env_steps: int = 0) -> None:  # type: ignore[override]
+        """Train until ``max_iterations`` iterations in total (or ``max_env_steps`` collected steps)."""
+        env, alg, cfg = self.env, self.alg, self.cfg
+        steps_per_it = cfg["num_steps_per_env"] * env.num_envs
+        obs = env.get_observations().to(self.device)
+        alg.train_mode()
+        self.logger.init_logging_writer()
+        writer = self.logger.writer
+        bar = ProgressBar(
+            total=max_iterations,
+            initial=self.current_learning_iteration,
+            desc=cfg.get("run_name") or "train",
+            enabled=self.progress,
+        )
+        it = self.current_learning_iteration - 1
+        try:
+            for it in range(self.current_learning_iteration, max_iterations):
+                if max_env_steps and self.env_steps >= max_env_steps:
+                    break
+                start = time.time()
+                with torch.inference_mode():
+                    for _ in range(cfg["num_steps_per_env"]):
+                        actions = alg.act(obs)
+                        obs, rewards, dones, extras = env.step(actions.to(env.device))
+                        check_nan(obs, rewards, dones)
+                        obs, rewards, dones = obs.to(self.device), rewards.to(self.device), dones.to(self.device)
+                        alg.process_env_step(obs, rewards, dones, extras)
+                        self.logger.process_env_step(rewards, dones, extras, None)
+                    collect_time = time.time() - start
+                    start = time.time()
+                    alg.compute_returns(obs)
+                loss_dict = alg.update()
+                learn_time = time.time() - start
+                self.env_steps += steps_per_it
+                self.current_learning_iteration = it + 1
+                scalars = self._log(it, collect_time, learn_time, loss_dict)
+                bar.update(
+                    fps=scalars["Perf/total_fps"],
+                    reward=scalars.get("Train/mean_reward"),
+                    success=scalars.get("Episode_Termination/success"),
+                    env_steps=self.env_steps,
+                )
+                if writer is not None and (it + 1) % cfg["save_interval"] == 0:
+                    self.save(os.path.join(self.logger.log_dir, f"model_{it}.pt"))
+            if writer is not None and it >= 0:
+                self.save(os.path.join(self.logger.log_dir, f"model_{it}.pt"))
+        except BaseException:
+            self.logger.abort_logging_writer()
+            raise
+        finally:
+            bar.close()
+        self.logger.stop_logging_writer()
+
+    def _log(self, it: int, collect_time: float, learn_time: float, loss_dict: dict) -> dict[str, float]:
+        """Write this iteration's scalars to the MCAP log; returns them."""
+        scalars = {f"Loss/{k}": v for k, v in loss_dict.items()}
+        scalars["Loss/learning_rate"] = self.alg.learning_rate
+        scalars["Policy/mean_std"] = self.alg.get_policy().output_std.mean().item()
+        steps = self.cfg["num_steps_per_env"] * self.env.num_envs
+        scalars["Perf/total_fps"] = steps / max(collect_time + learn_time, 1e-9)
+        scalars["Perf/collection_time"] = collect_time
+        scalars["Perf/learning_time"] = learn_time
+        scalars["Perf/env_steps"] = self.env_steps
+        reward, length = buffer_mean(self.logger.rewbuffer), buffer_mean(self.logger.lenbuffer)
+        if reward is not None:
+            scalars["Train/mean_reward"] = reward
+            scalars["Train/mean_episode_length"] = length
+        scalars.update(episode_scalars(self.logger.ep_extras))
+        self.logger.ep_extras.clear()
+        writer = self.logger.writer
+        if writer is not None:
+            for tag, value in scalars.items():
+                writer.add_scalar(tag, value, it)
+            writer.flush()
+        return scalars
+
+    # ------------------------------------------------------------------ checkpoints
+    def save(self, path: str, infos: dict | None = None) -> None:
+        """Atomically write everything a resume needs (see the class docstring)."""
+        payload = self.alg.save()
+        payload.update(
+            iter=self.current_learning_iteration - 1,
+            infos=infos,
+            env_steps=self.env_steps,
+            config=self.run_config,
+            signature=env_signature(self.env),
+            obs_groups=self.cfg["obs_groups"],
+            env_state=self.env.state_dict() if hasattr(self.env, "state_dict") else {},
+            rng=rng_state(self.env),
+            kind="ppo",
+        )
+        atomic_save(payload, path)
+        self.logger.save_model(path, self.current_learning_iteration - 1)
+
+    def load(
+        self,
+        path: str,
+        load_cfg: dict | None = None,
+        strict: bool = True,
+        map_location: str | None = None,
+        *,
+        resume: bool = True,
+    ) -> dict:
+        """Load a checkpoint; with ``resume`` also the iteration, step count, curriculum and RNG streams.
+
+        Raises:
+            ValueError: If the checkpoint belongs to another task or has other dimensions.
+        """
+        payload = torch.load(path, weights_only=False, map_location=map_location or self.device)
+        if payload.get("kind", "ppo") != "ppo":
+            raise ValueError(f"{path} is a '{payload.get('kind')}' checkpoint, not a PPO policy")
+        groups = sorted({g for gs in payload.get("obs_groups", self.cfg["obs_groups"]).values() for g in gs})
+        check_signature(payload["signature"], env_signature(self.env), groups=groups, path=Path(path).name)
+        self.alg.load(payload, load_cfg, strict)
+        if resume:
+            self.current_learning_iteration = int(payload["iter"]) + 1
+            self.env_steps = int(payload.get("env_steps", 0))
+            if hasattr(self.env, "load_state_dict"):
+                self.env.load_state_dict(payload.get("env_state", {}))
+            if "rng" in payload:
+                set_rng_state(payload["rng"], self.env)
+        return payload.get("infos") or {}

@@ -1,0 +1,60 @@
+"""Per-iteration bookkeeping shared by the runners: episode statistics and the progress bar."""
+
+from __future__ import annotations
+
+import statistics
+import sys
+
+import torch
+from tqdm import tqdm
+
+
+def episode_scalars(ep_extras: list[dict]) -> dict[str, float]:
+    """Mean of each ``extras['log']`` key over the steps of one iteration (rsl_rl's aggregation)."""
+    out = {}
+    for key in dict.fromkeys(k for info in ep_extras for k in info):
+        values = []
+        for info in ep_extras:
+            if key not in info:
+                continue
+            v = info[key]
+            v = v.detach().float().flatten().cpu() if isinstance(v, torch.Tensor) else torch.tensor([float(v)])
+            values.append(v)
+        if values:
+            out[key if "/" in key else f"Episode/{key}"] = torch.cat(values).mean().item()
+    return out
+
+
+def buffer_mean(buffer: object) -> float | None:
+    """Mean of a deque of episode returns/lengths, or None if empty."""
+    return statistics.mean(buffer) if len(buffer) > 0 else None
+
+
+class ProgressBar:
+    """tqdm bar over iterations: env-steps/s, mean reward, success rate and ETA."""
+
+    def __init__(self, *, total: int, initial: int, desc: str, enabled: bool = True) -> None:
+        self.bar = tqdm(
+            total=total,
+            initial=initial,
+            desc=desc,
+            unit="it",
+            disable=not enabled,
+            file=sys.stdout,
+            dynamic_ncols=True,
+            mininterval=0.5,
+        )
+
+    def update(self, *, fps: float, reward: float | None, success: float | None, env_steps: int) -> None:
+        """Advance by one iteration and show its numbers."""
+        post = {"steps/s": f"{fps:,.0f}", "env-steps": f"{env_steps:,}"}
+        if reward is not None:
+            post["reward"] = f"{reward:.2f}"
+        if success is not None:
+            post["success"] = f"{success:.1%}"
+        self.bar.set_postfix(post, refresh=False)
+        self.bar.update(1)
+
+    def close(self) -> None:
+        """Finish the bar."""
+        self.bar.close()

@@ -1,0 +1,1 @@
+"""MDP terms: observations, rewards, curriculum, grasp cache, quaternion helpers."""

@@ -1,0 +1,56 @@
+import pytest
+
+from tacbpm.config import AgentCfg, ppo_train_dict
+
+
+def test_paper_minibatch_size_maps_onto_rsl_rl_minibatch_count():
+    agent = AgentCfg(num_steps_per_env=8, mini_batch_size=32768)
+    assert agent.resolved_mini_batches(8192) == 2  # 8192 envs x 8 steps = 65536 samples
+    assert ppo_train_dict(agent, 8192)["algorithm"]["num_mini_batches"] == 2
+    agent.validate(8192)
+    # an eight-teacher partition of 1024 worlds keeps the minibatch count valid
+    assert AgentCfg(num_mini_batches=4).resolved_mini_batches(1024) == 4
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "message"),
+    [
+        ("mini_batch_size", 10_000, "agent.mini_batch_size .* larger than the batch"),
+        ("mini_batch_size", 48, "agent.mini_batch_size .* must divide"),
+        ("num_mini_batches", 0, "agent.num_mini_batches"),
+        ("num_mini_batches", 1000, "agent.num_mini_batches"),
+        ("learning_rate", -1.0, "agent.learning_rate"),
+        ("gamma", 1.5, "agent.gamma"),
+        ("actor_hidden_dims", (), "agent.actor_hidden_dims"),
+    ],
+)
+def test_impossible_values_name_the_key(field, value, message):
+    agent = AgentCfg(**{field: value})
+    with pytest.raises(ValueError, match=message):
+        agent.validate(num_envs=8)  # 8 envs x 16 steps = 128 samples
+
+
+def test_train_dict_passes_classes_not_strings():
+    d = ppo_train_dict(AgentCfg(), 8)
+    assert callable(d["algorithm"]["class_name"]) and callable(d["actor"]["class_name"])
+    assert d["actor"]["hidden_dims"] == [512, 256, 128]
+    assert d["obs_groups"] == {"actor": ["student", "goal", "privileged"], "critic": ["critic"]}
+
+
+def test_every_preset_in_cfg_parses(repo_root):
+    from tacbpm.cli.train import parse_args
+
+    presets = sorted((repo_root / "cfg").glob("*.yaml"))
+    assert presets
+    for preset in presets:
+        args = parse_args(["--preset", str(preset)])
+        assert args.env.scene.num_envs >= 1, preset
+
+
+def test_preset_with_unknown_key_is_rejected(tmp_path):
+    from tacbpm.cli.train import parse_args
+
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("agent: {learning_rat: 0.1}\n")
+    with pytest.raises(ValueError, match="learning_rat"):
+        parse_args(["--preset", str(bad)])
