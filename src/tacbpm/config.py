@@ -56,8 +56,16 @@ class AgentCfg:
     """Hidden layer sizes of the value MLP."""
     activation: str = "elu"
     """Activation of both MLPs."""
-    init_std: float = 0.5
-    """Initial action standard deviation (actions are normalized joint targets in [-1, 1])."""
+    init_std: float = 0.2
+    """Initial action standard deviation (actions are normalized joint targets in [-1, 1]; 0.2 is about
+    0.2 rad on a finger joint, a jitter the grasp survives)."""
+    actor_class: Literal["target_residual", "mlp"] = "target_residual"
+    """Policy mean: previous servo target + MLP (teachers; starts by holding the grasp), or a plain MLP
+    (the raw-action baseline)."""
+    latent_init_std_ratio: float = 0.5
+    """Residual-latent variants: initial σ of Δz as a fraction of the prior's mean σ."""
+    latent_action_std: float = 0.05
+    """Residual-latent variants: the small fixed σ of the executed joint targets (normalized units)."""
     actor_obs: tuple[str, ...] = ("student", "goal", "privileged")
     """Observation groups of the policy (teachers see the privileged object state)."""
     critic_obs: tuple[str, ...] = ("critic",)
@@ -135,11 +143,34 @@ class AgentCfg:
                 raise ValueError(f"invalid agent config: {key} {why}")
 
 
-def ppo_train_dict(agent: AgentCfg, num_envs: int, *, run_name: str = "") -> dict:
-    """The rsl_rl ``OnPolicyRunner`` configuration dict for ``agent`` (classes passed as objects)."""
-    from rsl_rl.algorithms import PPO
+def actor_dict(agent: AgentCfg, env: object) -> dict:
+    """rsl_rl model config of the policy (class passed as an object)."""
     from rsl_rl.models import MLPModel
     from rsl_rl.modules.distribution import GaussianDistribution
+
+    from tacbpm.models.target_residual import TargetResidualMLPModel, newest_target_slice
+
+    cfg = {
+        "class_name": MLPModel,
+        "hidden_dims": list(agent.actor_hidden_dims),
+        "activation": agent.activation,
+        "obs_normalization": True,
+        "distribution_cfg": {"class_name": GaussianDistribution, "init_std": agent.init_std, "std_type": "log"},
+    }
+    if agent.actor_class == "target_residual":
+        cfg["class_name"] = TargetResidualMLPModel
+        cfg["offset_slice"] = newest_target_slice(env.obs_layout["student"], env.num_actions)
+    return cfg
+
+
+def ppo_train_dict(agent: AgentCfg, env: object, *, num_envs: int | None = None, run_name: str = "") -> dict:
+    """The rsl_rl ``OnPolicyRunner`` configuration dict for ``agent`` on ``env`` (classes passed as objects).
+
+    ``num_envs`` overrides the environment's count (a partition of the eight-teacher mode).
+    """
+    num_envs = env.num_envs if num_envs is None else num_envs
+    from rsl_rl.algorithms import PPO
+    from rsl_rl.models import MLPModel
 
     from tacbpm.logging.mcap_log import McapLogWriter
 
@@ -163,13 +194,7 @@ def ppo_train_dict(agent: AgentCfg, num_envs: int, *, run_name: str = "") -> dic
             "use_clipped_value_loss": True,
             "optimizer": "adam",
         },
-        "actor": {
-            "class_name": MLPModel,
-            "hidden_dims": list(agent.actor_hidden_dims),
-            "activation": agent.activation,
-            "obs_normalization": True,
-            "distribution_cfg": {"class_name": GaussianDistribution, "init_std": agent.init_std, "std_type": "log"},
-        },
+        "actor": actor_dict(agent, env),
         "critic": {
             "class_name": MLPModel,
             "hidden_dims": list(agent.critic_hidden_dims),

@@ -103,7 +103,7 @@ def test_eight_teachers_in_one_simulation(tmp_path):
     from tacbpm.runners import PpoRunner
 
     env = tacbpm_tasks.make("InHandAnyPose", object="sphere_0.7", num_envs=2)
-    runner = PpoRunner(env, ppo_train_dict(AgentCfg(), 2), log_dir=None, progress=False)
+    runner = PpoRunner(env, ppo_train_dict(AgentCfg(), env), log_dir=None, progress=False)
     runner.load(str(run / "teacher_sphere_0.7.pt"), resume=False)
     a = torch.load(run / "teacher_sphere_0.3.pt", weights_only=False)["actor_state_dict"]
     b = torch.load(run / "teacher_sphere_0.7.pt", weights_only=False)["actor_state_dict"]
@@ -184,7 +184,7 @@ def test_checkpoint_of_another_hand_is_rejected(smoke_run):
 
     env = tacbpm_tasks.make("InHandAnyPose", object="sphere_0.5", num_envs=2, robot=BOX_HAND)
     agent = AgentCfg()
-    runner = PpoRunner(env, ppo_train_dict(agent, 2), log_dir=None, progress=False)
+    runner = PpoRunner(env, ppo_train_dict(agent, env), log_dir=None, progress=False)
     with pytest.raises(ValueError, match="has 22 actions, the environment 5"):
         runner.load(str(smoke_run / "model_1.pt"))
 

@@ -1,12 +1,17 @@
+from types import SimpleNamespace
+
 import pytest
 
 from tacbpm.config import AgentCfg, ppo_train_dict
+
+# what ppo_train_dict reads from an environment
+FAKE_ENV = SimpleNamespace(num_envs=8, num_actions=22, obs_layout={"student": {"q": slice(0, 66), "u": slice(66, 132)}})
 
 
 def test_paper_minibatch_size_maps_onto_rsl_rl_minibatch_count():
     agent = AgentCfg(num_steps_per_env=8, mini_batch_size=32768)
     assert agent.resolved_mini_batches(8192) == 2  # 8192 envs x 8 steps = 65536 samples
-    assert ppo_train_dict(agent, 8192)["algorithm"]["num_mini_batches"] == 2
+    assert ppo_train_dict(agent, FAKE_ENV, num_envs=8192)["algorithm"]["num_mini_batches"] == 2
     agent.validate(8192)
     # an eight-teacher partition of 1024 worlds keeps the minibatch count valid
     assert AgentCfg(num_mini_batches=4).resolved_mini_batches(1024) == 4
@@ -31,10 +36,12 @@ def test_impossible_values_name_the_key(field, value, message):
 
 
 def test_train_dict_passes_classes_not_strings():
-    d = ppo_train_dict(AgentCfg(), 8)
+    d = ppo_train_dict(AgentCfg(), FAKE_ENV)
     assert callable(d["algorithm"]["class_name"]) and callable(d["actor"]["class_name"])
     assert d["actor"]["hidden_dims"] == [512, 256, 128]
     assert d["obs_groups"] == {"actor": ["student", "goal", "privileged"], "critic": ["critic"]}
+    assert d["actor"]["offset_slice"] == (110, 132)  # the newest previous-target frame of the student state
+    assert "offset_slice" not in ppo_train_dict(AgentCfg(actor_class="mlp"), FAKE_ENV)["actor"]
 
 
 def test_every_preset_in_cfg_parses(repo_root):

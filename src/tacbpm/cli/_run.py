@@ -114,3 +114,29 @@ def preset_path(name: str) -> Path:
 def command_line() -> str:
     """The command that started this process (stored in the run config)."""
     return " ".join([Path(sys.argv[0]).name, *sys.argv[1:]])
+
+
+def resolve_resume(path: str) -> tuple[Path, Path]:
+    """(run folder, checkpoint) of ``--resume`` given a run folder (latest checkpoint) or a checkpoint file.
+
+    Raises:
+        FileNotFoundError: If there is no such folder/file or the folder holds no checkpoint.
+    """
+    from tacbpm.runners.checkpoint import latest_checkpoint
+
+    p = Path(path)
+    if p.is_file():
+        return p.parent, p
+    if not p.is_dir():
+        raise FileNotFoundError(f"--resume: no run folder or checkpoint at {p}")
+    return p, latest_checkpoint(p)
+
+
+def apply_shortcuts(env: object, *, num_envs: int | None, device: str | None, seed: int | None) -> None:
+    """Apply the top-level ``--num-envs``/``--device``/``--seed`` flags to an environment config."""
+    if num_envs is not None:
+        env.scene.num_envs = num_envs
+    if device is not None:
+        env.scene.device = device
+    if seed is not None:
+        env.scene.seed = seed

@@ -1,9 +1,15 @@
-"""``tacbpm-train``: PPO teachers (one sphere specialist, or eight in one simulation).
+"""``tacbpm-train``: PPO teachers (one sphere specialist, or eight in one simulation) and downstream policies.
 
     tacbpm-train --task InHandAnyPose --object sphere_0.5 --num-envs 8192 --device cuda:0
     tacbpm-train --task InHandAnyPose --teachers spheres --num-envs 8192 --device cuda:0
+    tacbpm-train --task InHandAnyPose --object block_03 --prior runs/.../prior.pt          # TacBPM (main)
+    tacbpm-train --task InHandAnyPose --object multi --prior runs/.../prior.pt --variant frozen-decoder
+    tacbpm-train --task InHandAnyPose --object block_03 --variant scratch                  # raw-action PPO
     tacbpm-train --resume runs/InHandAnyPose/<run>                 # continue where it stopped
     tacbpm-train --preset teacher_sphere --agent.learning-rate 1e-4 --env.scene.num-envs 64
+
+Variants (``--variant``, see ``tacbpm.runners.variants``): main (default with --prior), frozen-decoder,
+no-tactile, single-scale, action-residual, pretrained-actor (--pretrained <teacher.pt>), scratch.
 
 Precedence: task defaults < ``--preset`` (a YAML in ``cfg/``) < ``--env.*``/``--agent.*`` flags < the
 shortcuts (``--num-envs``, ``--device``, ``--seed``, ``--max-iterations``). ``--resume`` starts from the
@@ -17,10 +23,22 @@ import dataclasses
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Literal
 
 import tyro
 
-from tacbpm.cli._run import apply_overrides, command_line, dump_yaml, from_plain, load_yaml, make_run_dir, preset_path
+from tacbpm.cli._run import (
+    apply_overrides,
+    apply_shortcuts,
+    command_line,
+    dump_yaml,
+    from_plain,
+    load_yaml,
+    make_run_dir,
+    preset_path,
+    resolve_resume,
+    to_plain,
+)
 from tacbpm.config import AgentCfg, ppo_train_dict
 from tacbpm_tasks.config import EnvCfg
 
@@ -43,6 +61,17 @@ class TrainArgs:
     """Seed of the run (networks, environment, noise); same seed on CPU gives the same first iteration."""
     max_iterations: int | None = None
     """Shortcut for --agent.max-iterations."""
+    prior: str | None = None
+    """Prior bundle (prior.pt from tacbpm-distill) for the downstream variants."""
+    variant: (
+        Literal[
+            "main", "frozen-decoder", "no-tactile", "single-scale", "action-residual", "pretrained-actor", "scratch"
+        ]
+        | None
+    ) = None
+    """Downstream method or baseline; default 'main' when --prior is given, else teacher training."""
+    pretrained: str | None = None
+    """Teacher checkpoint finetuned by --variant pretrained-actor."""
     resume: str | None = None
     """Run folder (or checkpoint file) to continue from."""
     preset: str | None = None
@@ -57,17 +86,6 @@ class TrainArgs:
     agent: AgentCfg = field(default_factory=AgentCfg)
 
 
-def _resolve_resume(path: str) -> tuple[Path, Path]:
-    from tacbpm.runners.checkpoint import latest_checkpoint
-
-    p = Path(path)
-    if p.is_file():
-        return p.parent, p
-    if not p.is_dir():
-        raise FileNotFoundError(f"--resume: no run folder or checkpoint at {p}")
-    return p, latest_checkpoint(p)
-
-
 def _defaults(argv: list[str]) -> TrainArgs:
     """Defaults before the flags: the saved config of a resumed run, or task defaults plus the preset."""
     import tacbpm_tasks
@@ -78,11 +96,14 @@ def _defaults(argv: list[str]) -> TrainArgs:
         pre.add_argument(flag)
     known, _ = pre.parse_known_args(argv)
     if known.resume:
-        run_dir, _ = _resolve_resume(known.resume)
+        run_dir, _ = resolve_resume(known.resume)
         saved = load_yaml(run_dir / "config.yaml")
         return TrainArgs(
             task=saved["task"],
             teachers=saved.get("teachers"),
+            variant=saved.get("variant"),
+            prior=saved.get("prior"),
+            pretrained=saved.get("pretrained"),
             seed=saved.get("seed"),
             name=saved.get("name", ""),
             env=from_plain(EnvCfg, saved["env"], what=f"{run_dir}/config.yaml env"),
@@ -116,16 +137,15 @@ def parse_args(argv: list[str] | None = None) -> TrainArgs:
     env = args.env
     if env.task != args.task:
         env = dataclasses.replace(env, task=args.task)
-    if args.num_envs is not None:
-        env.scene.num_envs = args.num_envs
-    if args.device is not None:
-        env.scene.device = args.device
-    if args.seed is not None:
-        env.scene.seed = args.seed
+    apply_shortcuts(env, num_envs=args.num_envs, device=args.device, seed=args.seed)
     if args.max_iterations is not None:
         args.agent.max_iterations = args.max_iterations
     if args.teachers and not args.resume:
         env.scene.objects = resolve_objects(args.teachers)
+    if args.prior and args.variant is None:
+        args.variant = "main"
+    if args.variant and args.teachers:
+        raise ValueError("--teachers trains sphere specialists; it does not combine with --variant/--prior")
     args.env = env
     args.seed = env.scene.seed
     env.validate()
@@ -144,15 +164,19 @@ def run(args: TrainArgs) -> Path:
     from tacbpm.runners.multi_teacher_runner import MultiTeacherRunner
 
     if args.resume:
-        run_dir, checkpoint = _resolve_resume(args.resume)
+        run_dir, checkpoint = resolve_resume(args.resume)
     else:
-        run_dir = make_run_dir(args.log_root, args.task, args.name or ("teachers" if args.teachers else ""))
+        default_name = "teachers" if args.teachers else (args.variant or "")
+        run_dir = make_run_dir(args.log_root, args.task, args.name or default_name)
         checkpoint = None
     config = {
         "task": args.task,
         "teachers": list(args.env.scene.objects) if args.teachers else None,
         "seed": args.seed,
         "name": args.name,
+        "variant": args.variant,
+        "prior": args.prior,
+        "pretrained": args.pretrained,
         "command": command_line(),
         "env": args.env,
         "agent": args.agent,
@@ -163,12 +187,23 @@ def run(args: TrainArgs) -> Path:
     device = env.device
     if args.teachers:
         runner = MultiTeacherRunner(
-            env, args.agent, log_dir=str(run_dir), device=device, run_config=to_jsonable(config), progress=args.progress
+            env, args.agent, log_dir=str(run_dir), device=device, run_config=to_plain(config), progress=args.progress
         )
-    else:
-        train_cfg = ppo_train_dict(args.agent, env.num_envs, run_name=run_dir.name)
+    elif args.variant:
+        from tacbpm.runners.variants import build_downstream
+
+        run_env, train_cfg, init_hook = build_downstream(
+            args.variant, env, args.agent, prior=args.prior, pretrained=args.pretrained, run_name=run_dir.name
+        )
         runner = PpoRunner(
-            env, train_cfg, log_dir=str(run_dir), device=device, run_config=to_jsonable(config), progress=args.progress
+            run_env, train_cfg, log_dir=str(run_dir), device=device, run_config=to_plain(config), progress=args.progress
+        )
+        if checkpoint is None:
+            init_hook(runner)
+    else:
+        train_cfg = ppo_train_dict(args.agent, env, run_name=run_dir.name)
+        runner = PpoRunner(
+            env, train_cfg, log_dir=str(run_dir), device=device, run_config=to_plain(config), progress=args.progress
         )
     if checkpoint is not None:
         runner.load(str(checkpoint), resume=True)
@@ -176,13 +211,6 @@ def run(args: TrainArgs) -> Path:
     runner.learn(args.agent.max_iterations, args.agent.max_env_steps)
     print(f"run folder: {run_dir}")
     return run_dir
-
-
-def to_jsonable(config: dict) -> dict:
-    """The run config as plain data (stored inside checkpoints)."""
-    from tacbpm.cli._run import to_plain
-
-    return to_plain(config)
 
 
 def main(argv: list[str] | None = None) -> int:

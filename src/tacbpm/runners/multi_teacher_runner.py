@@ -21,6 +21,7 @@ from tensordict import TensorDict
 
 from tacbpm.config import AgentCfg, ppo_train_dict
 from tacbpm.logging.mcap_log import McapLogWriter
+from tacbpm.models.model_cfg import serialize_model_cfg
 from tacbpm.runners.checkpoint import atomic_save, check_signature, env_signature, rng_state, set_rng_state
 from tacbpm.runners.progress import ProgressBar, episode_scalars
 
@@ -72,10 +73,11 @@ class MultiTeacherRunner:
         self.algs: list[PPO] = []
         for p, ids in enumerate(self.ids):
             view = PartitionEnv(env, ids)
-            cfg = ppo_train_dict(agent, len(ids), run_name=self.names[p])
+            cfg = ppo_train_dict(agent, env, num_envs=len(ids), run_name=self.names[p])
             cfg["multi_gpu"] = None
             self.algs.append(PPO.construct_algorithm(obs[ids], view, cfg, device))
             self.obs_groups = cfg["obs_groups"]
+            self.actor_cfg = serialize_model_cfg(cfg["actor"])
         self.writer: McapLogWriter | None = None
         self.env_steps = 0
         self.current_learning_iteration = 0
@@ -200,6 +202,7 @@ class MultiTeacherRunner:
             "config": self.run_config,
             "signature": env_signature(self.env),
             "obs_groups": self.obs_groups,
+            "actor_cfg": self.actor_cfg,
             "env_state": self.env.state_dict() if hasattr(self.env, "state_dict") else {},
         }
 

@@ -11,6 +11,7 @@ from rsl_rl.env import VecEnv
 from rsl_rl.runners import OnPolicyRunner
 from rsl_rl.utils import check_nan
 
+from tacbpm.models.model_cfg import serialize_model_cfg
 from tacbpm.runners.checkpoint import atomic_save, check_signature, env_signature, rng_state, set_rng_state
 from tacbpm.runners.progress import ProgressBar, buffer_mean, episode_scalars
 
@@ -132,6 +133,7 @@ class PpoRunner(OnPolicyRunner):
             config=self.run_config,
             signature=env_signature(self.env),
             obs_groups=self.cfg["obs_groups"],
+            actor_cfg=serialize_model_cfg(self.cfg["actor"]),
             env_state=self.env.state_dict() if hasattr(self.env, "state_dict") else {},
             rng=rng_state(self.env),
             kind="ppo",

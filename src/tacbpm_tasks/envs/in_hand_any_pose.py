@@ -25,7 +25,7 @@ IN_HAND_REWARD_WEIGHTS = {
     "object_pos_drift": -10.0,
     "action_l2": -0.005,
     "action_rate_l2": -0.02,
-    "posture_l2": -0.05,
+    "posture_l2": -0.005,
     "torque_l2": -0.05,
     "work": -0.05,
     "object_drop": -50.0,

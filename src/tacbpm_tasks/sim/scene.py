@@ -143,6 +143,11 @@ class Scene:
             iterations=sim.solver_iterations,
             ls_iterations=sim.ls_iterations,
         )
+        # an unconverged line search in a hard contact step is harmless here: don't print it every step
+        import mujoco_warp
+
+        opt = self.solver.mjw_model.opt
+        opt.warn_overflow = int(opt.warn_overflow) & ~int(mujoco_warp.OverflowType.LS_ITERATIONS)
         if len(objects) > 1:
             bodies = obj_body + self.layout.bodies_per_world * np.arange(num_envs)
             # the solver compiles one MuJoCo model from world 0's layout, so select per world afterwards

@@ -1,0 +1,211 @@
+"""``tacbpm-distill``: online multi-teacher distillation of sphere specialists into a prior bundle.
+
+    tacbpm-distill --task InHandAnyPose --teachers runs/InHandAnyPose/<teachers-run>     # the eight specialists
+    tacbpm-distill --teachers runs/.../<run> --no-tactile                               # the no-tactile prior
+    tacbpm-distill --teachers runs/.../<run> --only sphere_1.0                          # a single-scale prior
+    tacbpm-distill --resume runs/InHandAnyPose/<distill-run>
+    tacbpm-distill --preset distill_paper --teachers ...                                # the paper's settings
+
+``--teachers`` takes run folders (an eight-teacher run contributes its ``teacher_<object>.pt``) or
+checkpoint files, comma-separated. The environment is the teachers' own (same physics, reward and
+goal curriculum state), with one world partition per teacher in the strided layout. The run folder
+gets ``prior.pt`` (normalizer + encoder + prior + decoder + config and name lists) at every save.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import torch
+import tyro
+
+from tacbpm.algorithms.distillation import DistillCfg
+from tacbpm.cli._run import (
+    apply_overrides,
+    apply_shortcuts,
+    command_line,
+    dump_yaml,
+    from_plain,
+    load_yaml,
+    make_run_dir,
+    preset_path,
+    resolve_resume,
+    to_plain,
+)
+from tacbpm_tasks.config import EnvCfg
+
+
+@dataclass(kw_only=True)
+class DistillArgs:
+    """Distill PPO teachers into a latent controller (prior bundle)."""
+
+    task: str = "InHandAnyPose"
+    """Registered task id (must be the teachers')."""
+    teachers: str | None = None
+    """Teacher run folders or checkpoint files, comma-separated."""
+    only: str | None = None
+    """Distill only these teacher objects (comma list), e.g. sphere_1.0 for the single-scale prior."""
+    no_tactile: bool = False
+    """Shortcut for --distill.no-tactile (tactile channels zeroed before normalization)."""
+    num_envs: int | None = None
+    """Shortcut for --env.scene.num-envs (a multiple of the number of teachers)."""
+    device: str | None = None
+    """Shortcut for --env.scene.device (also the training device)."""
+    seed: int | None = None
+    """Seed of the run."""
+    max_iterations: int | None = None
+    """Shortcut for --distill.max-iterations."""
+    resume: str | None = None
+    """Distillation run folder (or checkpoint) to continue."""
+    preset: str | None = None
+    """YAML preset in cfg/ applied before the flags."""
+    name: str = ""
+    """Suffix of the run folder name."""
+    log_root: str = "runs"
+    """Parent folder of runs/<task>/<timestamp>_<name>/."""
+    progress: bool = True
+    """Show the progress bar."""
+    env: EnvCfg = field(default_factory=lambda: EnvCfg(task="InHandAnyPose"))
+    distill: DistillCfg = field(default_factory=DistillCfg)
+
+
+def _teacher_env_default(teachers: list[tuple[str, Path]]) -> tuple[EnvCfg, dict]:
+    """The teachers' environment config (objects = teacher objects, in order) and curriculum state."""
+    payload = torch.load(teachers[0][1], weights_only=False, map_location="cpu")
+    env = from_plain(EnvCfg, payload["config"]["env"], what=f"{teachers[0][1]} env config")
+    env.scene.objects = tuple(name for name, _ in teachers)
+    return env, payload.get("env_state", {})
+
+
+def _select(teachers: list[tuple[str, Path]], only: str | None) -> list[tuple[str, Path]]:
+    if not only:
+        return teachers
+    wanted = [o.strip() for o in only.split(",") if o.strip()]
+    known = {n for n, _ in teachers}
+    missing = [o for o in wanted if o not in known]
+    if missing:
+        raise ValueError(f"--only: no teacher for {missing}; the teachers are {sorted(known)}")
+    return [t for t in teachers if t[0] in wanted]
+
+
+def _defaults(argv: list[str]) -> tuple[DistillArgs, dict]:
+    from tacbpm.runners.teachers import find_teacher_checkpoints
+
+    pre = argparse.ArgumentParser(add_help=False)
+    for flag in ("--teachers", "--only", "--resume", "--preset"):
+        pre.add_argument(flag)
+    known, _ = pre.parse_known_args(argv)
+    if known.resume:
+        run_dir, _ = resolve_resume(known.resume)
+        saved = load_yaml(run_dir / "config.yaml")
+        args = DistillArgs(
+            task=saved["task"],
+            teachers=saved["teachers"],
+            seed=saved.get("seed"),
+            name=saved.get("name", ""),
+            env=from_plain(EnvCfg, saved["env"], what=f"{run_dir}/config.yaml env"),
+            distill=from_plain(DistillCfg, saved["distill"], what=f"{run_dir}/config.yaml distill"),
+        )
+        return args, {}
+    if not known.teachers:
+        raise ValueError("--teachers is required (run folders or checkpoint files of the PPO teachers)")
+    teachers = _select(find_teacher_checkpoints(known.teachers), known.only)
+    env, env_state = _teacher_env_default(teachers)
+    preset = load_yaml(preset_path(known.preset)) if known.preset else {}
+    unknown = set(preset) - {"task", "env", "distill"}
+    if unknown:
+        raise ValueError(f"preset {known.preset}: unknown top-level key(s) {sorted(unknown)}")
+    env = apply_overrides(env, preset.get("env", {}), what=f"preset {known.preset} env")
+    distill = apply_overrides(DistillCfg(), preset.get("distill", {}), what=f"preset {known.preset} distill")
+    teacher_spec = ",".join(str(p) for _, p in teachers)
+    return DistillArgs(task=env.task, teachers=teacher_spec, env=env, distill=distill), env_state
+
+
+def parse_args(argv: list[str] | None = None) -> tuple[DistillArgs, dict]:
+    """Parse the command line; returns the resolved arguments and the teachers' environment state.
+
+    Raises:
+        ValueError: Invalid values (the message names the field).
+    """
+    argv = sys.argv[1:] if argv is None else argv
+    default, env_state = _defaults(argv)
+    args = tyro.cli(DistillArgs, default=default, args=argv, description=__doc__)
+    if args.only and not args.resume:
+        args.teachers = default.teachers  # already narrowed to --only
+    apply_shortcuts(args.env, num_envs=args.num_envs, device=args.device, seed=args.seed)
+    if args.max_iterations is not None:
+        args.distill.max_iterations = args.max_iterations
+    if args.no_tactile:
+        args.distill.no_tactile = True
+    args.seed = args.env.scene.seed
+    args.env.validate()
+    k = len(dict.fromkeys(args.env.scene.objects))
+    if args.env.scene.num_envs % k:
+        raise ValueError(f"num_envs ({args.env.scene.num_envs}) must be a multiple of the {k} teachers")
+    args.distill.validate(args.env.scene.num_envs)
+    return args, env_state
+
+
+def run(args: DistillArgs, env_state: dict) -> Path:
+    """Distill; returns the run folder."""
+    import tacbpm_tasks
+    from tacbpm.runners.checkpoint import env_signature, seed_everything
+    from tacbpm.runners.distillation_runner import DistillationRunner
+    from tacbpm.runners.teachers import FrozenActor, find_teacher_checkpoints
+
+    if args.resume:
+        run_dir, checkpoint = resolve_resume(args.resume)
+    else:
+        suffix = args.name or ("distill_no_tactile" if args.distill.no_tactile else "distill")
+        run_dir, checkpoint = make_run_dir(args.log_root, args.task, suffix), None
+    config = {
+        "task": args.task,
+        "teachers": args.teachers,
+        "seed": args.seed,
+        "name": args.name,
+        "command": command_line(),
+        "env": args.env,
+        "distill": args.distill,
+    }
+    dump_yaml(run_dir / "config.yaml", config)
+    seed_everything(args.seed)
+    env = tacbpm_tasks.make_from_cfg(args.env)
+    if env_state:
+        env.load_state_dict(env_state)  # the teachers' goal curriculum
+    teachers = find_teacher_checkpoints(args.teachers)
+    obs, signature = env.get_observations(), env_signature(env)
+    actors = [FrozenActor(path, obs, signature, env.device) for _, path in teachers]
+    runner = DistillationRunner(
+        env,
+        args.distill,
+        actors,
+        [n for n, _ in teachers],
+        log_dir=str(run_dir),
+        device=env.device,
+        run_config=to_plain(config),
+        progress=args.progress,
+    )
+    if checkpoint is not None:
+        runner.load(str(checkpoint), resume=True)
+        print(f"resuming {run_dir} from {checkpoint.name} (next iteration {runner.current_learning_iteration})")
+    runner.learn(args.distill.max_iterations, args.distill.max_env_steps)
+    print(f"run folder: {run_dir}\nprior bundle: {run_dir / 'prior.pt'}")
+    return run_dir
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``tacbpm-distill``."""
+    try:
+        args, env_state = parse_args(argv)
+    except (ValueError, KeyError, FileNotFoundError) as err:
+        print(f"tacbpm-distill: error: {err}", file=sys.stderr)
+        return 2
+    run(args, env_state)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

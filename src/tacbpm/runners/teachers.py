@@ -1,0 +1,74 @@
+"""Loading trained PPO policies (teachers) as frozen deterministic actors."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import torch
+from tensordict import TensorDict
+
+from tacbpm.models.model_cfg import build_model
+from tacbpm.runners.checkpoint import check_signature, latest_checkpoint
+
+
+def find_teacher_checkpoints(spec: str) -> list[tuple[str, Path]]:
+    """Teacher checkpoints named by ``spec``: comma-separated run folders or ``.pt`` files.
+
+    A folder of an eight-teacher run contributes its ``teacher_<object>.pt`` files; a single-teacher
+    run folder its latest ``model_<it>.pt``. Returns (object name, path) pairs in the given order.
+
+    Raises:
+        FileNotFoundError: If a path does not exist or holds no checkpoint.
+    """
+    found: list[tuple[str, Path]] = []
+    for item in (s.strip() for s in spec.split(",") if s.strip()):
+        path = Path(item)
+        if path.is_dir():
+            files = sorted(path.glob("teacher_*.pt"))
+            paths = files if files else [latest_checkpoint(path)]
+        elif path.is_file():
+            paths = [path]
+        else:
+            raise FileNotFoundError(f"teacher checkpoint or run folder not found: {path}")
+        for p in paths:
+            found.append((teacher_object(p), p))
+    return found
+
+
+def teacher_object(path: Path) -> str:
+    """The object a teacher checkpoint was trained on."""
+    payload = torch.load(path, weights_only=False, map_location="cpu")
+    if "teacher" in payload:
+        return payload["teacher"]
+    objects = payload["config"]["env"]["scene"]["objects"]
+    if len(set(objects)) != 1:
+        raise ValueError(f"{path} was trained on several objects {objects}; pass its teacher_<object>.pt files")
+    return objects[0]
+
+
+class FrozenActor(torch.nn.Module):
+    """A PPO actor restored from its checkpoint, returning the deterministic (mean) action in [-1, 1]."""
+
+    def __init__(self, path: str | Path, obs: TensorDict, signature: dict, device: str) -> None:
+        """Rebuild the actor network of checkpoint ``path`` for observations shaped like ``obs``.
+
+        Raises:
+            ValueError: If the checkpoint does not fit the environment (task, actions, observation sizes).
+        """
+        super().__init__()
+        payload = torch.load(path, weights_only=False, map_location=device)
+        if payload.get("kind") != "ppo":
+            raise ValueError(f"{path} is not a PPO policy checkpoint")
+        groups = {"actor": list(payload["obs_groups"]["actor"])}
+        check_signature(payload["signature"], signature, groups=groups["actor"], path=Path(path).name)
+        self.actor = build_model(payload["actor_cfg"], obs, groups, "actor", signature["num_actions"], device)
+        self.actor.load_state_dict(payload["actor_state_dict"])
+        self.actor.eval()
+        self.actor.requires_grad_(False)
+        self.obs_groups = groups["actor"]
+        self.path = Path(path)
+
+    @torch.no_grad()
+    def forward(self, obs: TensorDict) -> torch.Tensor:
+        """Deterministic normalized joint targets, clipped to the action range."""
+        return self.actor(obs).clamp(-1.0, 1.0)

@@ -1,0 +1,146 @@
+"""Downstream methods and baselines as configurations of one PPO runner (not forks).
+
+========================  ======================================================================
+variant                   policy
+========================  ======================================================================
+``main``                  residual latent Δz on the tactile prior, decoder finetuned (TacBPM)
+``frozen-decoder``        the same with the decoder frozen (strict reuse)
+``no-tactile``            residual latent on the no-tactile prior (tactile zeroed before normalization)
+``single-scale``          residual latent on a prior distilled from one sphere teacher
+``action-residual``       joint-space residual on the prior's decoded action
+``pretrained-actor``      a sphere teacher's actor finetuned; its privileged inputs are zeroed
+``scratch``               raw 22-D action PPO
+========================  ======================================================================
+
+All read ``student`` + ``goal`` only and share the reward, curriculum, env count and PPO settings.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import torch
+from rsl_rl.env import VecEnv
+from tensordict import TensorDict
+
+from tacbpm.config import AgentCfg, ppo_train_dict
+from tacbpm.models.action_residual_actor import ActionResidualActor
+from tacbpm.models.latent_controller import LatentController, check_bundle_fits
+from tacbpm.models.residual_latent_actor import LatentActionEnv, ResidualLatentActor
+from tacbpm.runners.checkpoint import check_signature, env_signature
+
+VARIANTS = ("main", "frozen-decoder", "no-tactile", "single-scale", "action-residual", "pretrained-actor", "scratch")
+LATENT_VARIANTS = ("main", "frozen-decoder", "no-tactile", "single-scale")
+
+
+class ZeroPrivilegedEnv(VecEnv):
+    """Observations with the ``privileged`` group zeroed (what a pretrained teacher actor gets downstream)."""
+
+    def __init__(self, env: VecEnv) -> None:
+        self.env = env
+        self.num_envs, self.num_actions = env.num_envs, env.num_actions
+        self.max_episode_length, self.device, self.cfg = env.max_episode_length, env.device, env.cfg
+
+    @property
+    def episode_length_buf(self) -> torch.Tensor:
+        """The wrapped environment's episode lengths."""
+        return self.env.episode_length_buf
+
+    @episode_length_buf.setter
+    def episode_length_buf(self, value: torch.Tensor) -> None:
+        self.env.episode_length_buf = value
+
+    def _zero(self, obs: TensorDict) -> TensorDict:
+        obs = obs.clone(recurse=False)
+        obs["privileged"] = torch.zeros_like(obs["privileged"])
+        return obs
+
+    def get_observations(self) -> TensorDict:
+        """Observations with zeroed privileged state."""
+        return self._zero(self.env.get_observations())
+
+    def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
+        """Step and zero the privileged state."""
+        obs, rew, done, extras = self.env.step(actions)
+        return self._zero(obs), rew, done, extras
+
+    def __getattr__(self, name: str) -> object:
+        if name == "env":
+            raise AttributeError(name)
+        return getattr(self.env, name)
+
+
+def load_prior(path: str, env: VecEnv, variant: str, device: str) -> LatentController:
+    """Load a prior bundle and check that it fits ``env`` and ``variant``.
+
+    Raises:
+        ValueError: For a bundle of another robot/dimensions, or of the wrong kind for the variant.
+    """
+    controller, meta = LatentController.load_bundle(path, map_location=device)
+    check_bundle_fits(meta, env_signature(env), path=str(path))
+    if variant == "no-tactile" and not meta.get("no_tactile"):
+        raise ValueError(f"--variant no-tactile needs a prior distilled with --no-tactile; {path} has tactile input")
+    if variant in ("main", "frozen-decoder", "single-scale") and meta.get("no_tactile"):
+        raise ValueError(f"--variant {variant} needs a tactile prior; {path} was distilled with --no-tactile")
+    if variant == "single-scale" and len(meta.get("teachers", {})) != 1:
+        raise ValueError(f"--variant single-scale needs a prior of one teacher; {path} has {len(meta['teachers'])}")
+    return controller.to(device)
+
+
+def build_downstream(
+    variant: str, env: VecEnv, agent: AgentCfg, *, prior: str | None, pretrained: str | None, run_name: str = ""
+) -> tuple[VecEnv, dict, Callable[[object], None]]:
+    """The environment the runner steps, its rsl_rl train dict, and a hook run after the runner is built.
+
+    Raises:
+        ValueError: Missing or unfitting ``--prior``/``--pretrained`` for the variant.
+    """
+    device = env.device
+    if variant in (*LATENT_VARIANTS, "action-residual"):
+        if prior is None:
+            raise ValueError(f"--variant {variant} needs --prior <prior.pt>")
+        controller = load_prior(prior, env, variant, device)
+    agent.actor_obs = ("student", "goal")
+    if variant in LATENT_VARIANTS:
+        wrapped = LatentActionEnv(env, controller.latent_dim)
+        cfg = ppo_train_dict(agent, env, run_name=run_name)
+        cfg["actor"] = {
+            "class_name": ResidualLatentActor,
+            "controller": controller,
+            "hidden_dims": list(agent.actor_hidden_dims),
+            "activation": agent.activation,
+            "init_std_ratio": agent.latent_init_std_ratio,
+            "action_std": agent.latent_action_std,
+            "frozen_decoder": variant == "frozen-decoder",
+        }
+        return wrapped, cfg, lambda runner: None
+    if variant == "action-residual":
+        cfg = ppo_train_dict(agent, env, run_name=run_name)
+        cfg["actor"] = {
+            "class_name": ActionResidualActor,
+            "controller": controller,
+            "hidden_dims": list(agent.actor_hidden_dims),
+            "activation": agent.activation,
+            "init_std": agent.init_std,
+        }
+        return env, cfg, lambda runner: None
+    if variant == "scratch":
+        agent.actor_class = "mlp"
+        return env, ppo_train_dict(agent, env, run_name=run_name), lambda runner: None
+    if variant == "pretrained-actor":
+        if pretrained is None:
+            raise ValueError("--variant pretrained-actor needs --pretrained <teacher checkpoint>")
+        teacher = torch.load(pretrained, weights_only=False, map_location=device)
+        check_signature(
+            teacher["signature"], env_signature(env), groups=teacher["obs_groups"]["actor"], path=str(pretrained)
+        )
+        agent.actor_obs = tuple(teacher["obs_groups"]["actor"])
+        agent.actor_class = "target_residual" if "offset_slice" in teacher["actor_cfg"] else "mlp"
+        agent.actor_hidden_dims = tuple(teacher["actor_cfg"]["hidden_dims"])
+        cfg = ppo_train_dict(agent, env, run_name=run_name)
+
+        def load_teacher(runner: object) -> None:
+            runner.alg.get_policy().load_state_dict(teacher["actor_state_dict"])
+
+        return ZeroPrivilegedEnv(env), cfg, load_teacher
+    raise ValueError(f"unknown variant '{variant}'; choose from {', '.join(VARIANTS)}")
