@@ -72,8 +72,8 @@ def test_distillation_reduces_action_error_on_a_fixed_teacher():
     alg = LatentDistillation(model, cfg, num_envs=32, device="cpu")
     w = torch.randn(12 + 4, 3) * 0.3  # the synthetic teacher: a fixed linear map of state and goal
     first = None
-    for it in range(15):
-        for _ in range(cfg.num_steps_per_env):
+    for _ in range(15):
+        for _step in range(cfg.num_steps_per_env):
             s, g = torch.randn(32, 12), torch.randn(32, 4)
             alg.record(s, g, torch.ones(32, 1), torch.cat((s, g), -1) @ w, torch.zeros(32))
         losses = alg.update()

@@ -23,8 +23,10 @@ from tacbpm.models.latent_controller import LatentCfg, LatentController, diag_ga
 
 @dataclass(kw_only=True)
 class DistillCfg:
-    """Distillation settings; the defaults are the paper's (horizon 8, Adam 3e-4, 32768-sample minibatches,
-    five epochs); ``mini_batch_size`` shrinks to the batch on small CPU runs.
+    """Distillation settings.
+
+    The defaults are the paper's (horizon 8, Adam 3e-4, 32768-sample minibatches, five epochs);
+    ``mini_batch_size`` shrinks to the batch on small CPU runs.
     """
 
     num_steps_per_env: int = 8
