@@ -26,6 +26,9 @@ class AgentCfg:
     """Stop once this many environment steps were collected in total (0: no budget)."""
     save_interval: int = 50
     """Iterations between checkpoints (one is always written at the end)."""
+    max_wall_time: float = 0.0
+    """Stop (and checkpoint) once this many seconds have passed in this process (0: no limit); for
+    chaining time-limited jobs with --resume."""
     learning_rate: float = 5.0e-4
     """Adam learning rate (initial value under the adaptive schedule)."""
     schedule: Literal["fixed", "adaptive"] = "adaptive"

@@ -45,17 +45,12 @@ def test_user_hand_block_resting_on_one_pad_reads_its_weight_at_its_centre_of_ma
 
 
 def test_closing_the_hand_on_a_sphere_lights_up_the_touching_pads_only():
-    env = tacbpm_tasks.make("InHandAnyPose", object="sphere_1.0", num_envs=4, seed=1)
+    # start from cached grasps of the 8 cm sphere, then close every joint further for 1.5 s
+    env = tacbpm_tasks.make("InHandAnyPose", object="sphere_1.0", num_envs=4, seed=1, play=True)
     sc = env.scene
-    # sphere on the palm centre, hand open, then close every joint towards its upper limit
-    sc.joint_q[:, env.hand_coords] = env.lower + 0.2 * (env.upper - env.lower)
-    sc.joint_q[:, env.obj_coord : env.obj_coord + 3] = env.palm_pos + torch.tensor([0.02, 0.0, 0.041])
-    sc.joint_qd[:] = 0.0
-    sc.reset_worlds(torch.ones(4, dtype=torch.bool))
-    start = env.normalize_joint(sc.joint_q[:, env.hand_coords]).clone()
-    for k in range(30):
-        a = start + (0.9 - start) * min(1.0, (k + 1) / 15)
-        env.step(a)
+    closed = (env.normalize_joint(env.joint_target) + 0.15).clamp(-1, 1)
+    for _ in range(30):
+        env.step(closed)
     raw = sc.raw_pad_force.norm(dim=-1)
     touching = raw > 2 * env.cfg.tactile.threshold
     free = raw == 0.0

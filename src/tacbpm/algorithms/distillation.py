@@ -37,6 +37,8 @@ class DistillCfg:
     """Stop once this many environment steps were collected (0: no budget)."""
     save_interval: int = 50
     """Iterations between checkpoints and bundle exports."""
+    max_wall_time: float = 0.0
+    """Stop (and checkpoint) after this many seconds in this process (0: no limit)."""
     learning_rate: float = 3.0e-4
     """Adam learning rate (fixed)."""
     num_learning_epochs: int = 5

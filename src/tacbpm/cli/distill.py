@@ -191,7 +191,7 @@ def run(args: DistillArgs, env_state: dict) -> Path:
     if checkpoint is not None:
         runner.load(str(checkpoint), resume=True)
         print(f"resuming {run_dir} from {checkpoint.name} (next iteration {runner.current_learning_iteration})")
-    runner.learn(args.distill.max_iterations, args.distill.max_env_steps)
+    runner.learn(args.distill.max_iterations, args.distill.max_env_steps, args.distill.max_wall_time)
     print(f"run folder: {run_dir}\nprior bundle: {run_dir / 'prior.pt'}")
     return run_dir
 

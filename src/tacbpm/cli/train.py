@@ -208,7 +208,7 @@ def run(args: TrainArgs) -> Path:
     if checkpoint is not None:
         runner.load(str(checkpoint), resume=True)
         print(f"resuming {run_dir} from {checkpoint.name} (next iteration {runner.current_learning_iteration})")
-    runner.learn(args.agent.max_iterations, args.agent.max_env_steps)
+    runner.learn(args.agent.max_iterations, args.agent.max_env_steps, args.agent.max_wall_time)
     print(f"run folder: {run_dir}")
     return run_dir
 

@@ -78,8 +78,9 @@ class DistillationRunner:
             label[ids] = teacher(obs[ids])
         return label
 
-    def learn(self, max_iterations: int, max_env_steps: int = 0) -> None:
+    def learn(self, max_iterations: int, max_env_steps: int = 0, max_wall_time: float = 0.0) -> None:
         """Distill until ``max_iterations`` in total (or the env-step budget)."""
+        wall_start = time.time()
         env, alg, T = self.env, self.alg, self.cfg.num_steps_per_env
         if self.log_dir is not None:
             self.writer = McapLogWriter(self.log_dir)
@@ -92,6 +93,8 @@ class DistillationRunner:
         try:
             for it in range(self.current_learning_iteration, max_iterations):
                 if max_env_steps and self.env_steps >= max_env_steps:
+                    break
+                if max_wall_time and time.time() - wall_start > max_wall_time:
                     break
                 start = time.time()
                 k = len(self.names)

@@ -85,8 +85,9 @@ class MultiTeacherRunner:
         self._returns = [deque(maxlen=100) for _ in self.names]
         self._lengths = [deque(maxlen=100) for _ in self.names]
 
-    def learn(self, max_iterations: int, max_env_steps: int = 0) -> None:
+    def learn(self, max_iterations: int, max_env_steps: int = 0, max_wall_time: float = 0.0) -> None:
         """Train all teachers until ``max_iterations`` in total (or the env-step budget)."""
+        wall_start = time.time()
         env, T = self.env, self.agent.num_steps_per_env
         if self.log_dir is not None:
             self.writer = McapLogWriter(self.log_dir)
@@ -104,6 +105,8 @@ class MultiTeacherRunner:
         try:
             for it in range(self.current_learning_iteration, max_iterations):
                 if max_env_steps and self.env_steps >= max_env_steps:
+                    break
+                if max_wall_time and time.time() - wall_start > max_wall_time:
                     break
                 start = time.time()
                 ep_extras, done_count, success_count = [], torch.zeros(len(self.names)), torch.zeros(len(self.names))

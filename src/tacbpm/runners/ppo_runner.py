@@ -46,8 +46,9 @@ class PpoRunner(OnPolicyRunner):
         """Next iteration to run."""
 
     # ------------------------------------------------------------------ training loop
-    def learn(self, max_iterations: int, max_env_steps: int = 0) -> None:  # type: ignore[override]
+    def learn(self, max_iterations: int, max_env_steps: int = 0, max_wall_time: float = 0.0) -> None:  # type: ignore[override]
         """Train until ``max_iterations`` iterations in total (or ``max_env_steps`` collected steps)."""
+        wall_start = time.time()
         env, alg, cfg = self.env, self.alg, self.cfg
         steps_per_it = cfg["num_steps_per_env"] * env.num_envs
         obs = env.get_observations().to(self.device)
@@ -64,6 +65,8 @@ class PpoRunner(OnPolicyRunner):
         try:
             for it in range(self.current_learning_iteration, max_iterations):
                 if max_env_steps and self.env_steps >= max_env_steps:
+                    break
+                if max_wall_time and time.time() - wall_start > max_wall_time:
                     break
                 start = time.time()
                 with torch.inference_mode():

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import statistics
 import sys
+import time
 
 import torch
 from tqdm import tqdm
@@ -31,9 +32,14 @@ def buffer_mean(buffer: object) -> float | None:
 
 
 class ProgressBar:
-    """tqdm bar over iterations: env-steps/s, mean reward, success rate and ETA."""
+    """tqdm bar over iterations: env-steps/s, mean reward, success rate and ETA.
 
-    def __init__(self, *, total: int, initial: int, desc: str, enabled: bool = True) -> None:
+    Disabled (``--no-progress``, logs, CI), it prints one plain line every ``print_every`` iterations instead.
+    """
+
+    def __init__(self, *, total: int, initial: int, desc: str, enabled: bool = True, print_every: int = 10) -> None:
+        self.enabled, self.print_every, self.it, self.total, self.desc = enabled, print_every, initial, total, desc
+        self.start = time.time()
         self.bar = tqdm(
             total=total,
             initial=initial,
@@ -54,6 +60,10 @@ class ProgressBar:
             post["success"] = f"{success:.1%}"
         self.bar.set_postfix(post, refresh=False)
         self.bar.update(1)
+        self.it += 1
+        if not self.enabled and self.print_every and self.it % self.print_every == 0:
+            text = " ".join(f"{k}={v}" for k, v in post.items())
+            print(f"[{self.desc}] it {self.it}/{self.total} {text} ({time.time() - self.start:.0f} s)", flush=True)
 
     def close(self) -> None:
         """Finish the bar."""

@@ -137,6 +137,10 @@ class TactileHandEnv(VecEnv):
     def _update_task(self) -> None:
         """Task state after a physics step: errors, ``self.success`` (terminal success flags)."""
 
+    def _task_extras(self) -> dict[str, torch.Tensor]:
+        """Task-specific per-world tensors for ``extras`` (taken before the done worlds are reset)."""
+        return {}
+
     def _task_log(self, done: torch.Tensor) -> dict[str, float]:
         """Task-specific scalars for ``extras['log']`` on steps where episodes end."""
         return {}
@@ -183,6 +187,7 @@ class TactileHandEnv(VecEnv):
             "nonfinite": nonfinite,
             "episode_length": self.episode_length_buf.clone(),
             "log": {},
+            **self._task_extras(),
         }
         if done.any():
             extras["log"] = self._episode_log(done, time_out, nonfinite)

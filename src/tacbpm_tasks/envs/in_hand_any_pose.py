@@ -102,6 +102,10 @@ class InHandAnyPoseEnv(TactileHandEnv):
         """Orientation error to the goal [rad], (N,)."""
         self.success = self.rot_err < self.curriculum.tolerance
 
+    def _task_extras(self) -> dict[str, torch.Tensor]:
+        """``rot_err``: orientation error [rad] at the end of this step (the final error of ending episodes)."""
+        return {"rot_err": self.rot_err.clone()}
+
     def _task_log(self, done: torch.Tensor) -> dict[str, float]:
         self.curriculum.update(int(done.sum()), int((self.success & done).sum()))
         return {

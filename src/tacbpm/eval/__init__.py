@@ -1,0 +1,1 @@
+"""Evaluation protocol, the paper's tables and plots."""

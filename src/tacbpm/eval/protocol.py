@@ -1,0 +1,104 @@
+"""The evaluation protocol: a fixed number of randomized attempts per row, batched over worlds.
+
+Each world runs ``ceil(attempts / num_envs)`` episodes in order and the first ``attempts`` episodes
+(world-major within each round) are counted, so every attempt is counted once and short episodes are not
+over-represented. The policy is deterministic, the environment in its evaluation setting (goals uniform
+on SO(3), 0.2 rad tolerance, no curriculum). Success ends an episode; a drop or the time-out is a
+failure; Steps† counts a failed attempt at the episode cap.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from rsl_rl.env import VecEnv
+from tensordict import TensorDict
+
+from tacbpm.eval.stats import mean_ci, rate_ci, wilson_interval
+
+
+@dataclass
+class Attempts:
+    """Per-attempt outcomes of one evaluation row."""
+
+    success: np.ndarray
+    """Success flags, (attempts,)."""
+    drop: np.ndarray
+    """Drop flags, (attempts,)."""
+    length: np.ndarray
+    """Episode length [control steps], (attempts,)."""
+    initial_error: np.ndarray
+    """Orientation error at the episode start [rad], (attempts,)."""
+    final_error: np.ndarray
+    """Orientation error at the episode end [rad], (attempts,)."""
+    cap: int
+    """Episode cap (Steps† of a failed attempt)."""
+
+    @property
+    def steps_dagger(self) -> np.ndarray:
+        """Steps†: the episode length of a success, the cap for a failure."""
+        return np.where(self.success, self.length, self.cap)
+
+    @property
+    def rotation_progress(self) -> np.ndarray:
+        """Fraction of the initial orientation error removed, (e0 − e_end) / e0."""
+        return (self.initial_error - self.final_error) / np.maximum(self.initial_error, 1e-6)
+
+    def summary(self) -> dict[str, float]:
+        """Rates with the paper's normal-approximation 95 % CI, a Wilson interval, Steps† with 1.96·s/√n."""
+        n, k = len(self.success), int(self.success.sum())
+        steps, steps_ci = mean_ci(self.steps_dagger)
+        progress, progress_ci = mean_ci(self.rotation_progress)
+        low, high = wilson_interval(k, n)
+        return {
+            "attempts": n,
+            "success": k / n,
+            "success_ci": rate_ci(k, n),
+            "success_wilson_low": low,
+            "success_wilson_high": high,
+            "steps": steps,
+            "steps_ci": steps_ci,
+            "drop": float(self.drop.mean()),
+            "drop_ci": rate_ci(int(self.drop.sum()), n),
+            "rotation_progress": progress,
+            "rotation_progress_ci": progress_ci,
+        }
+
+
+def evaluate(env: VecEnv, policy: Callable[[TensorDict], torch.Tensor], attempts: int) -> Attempts:
+    """Run ``attempts`` episodes of a deterministic ``policy`` (obs -> joint targets) on ``env``.
+
+    ``env`` must be freshly reset (every world at the start of an episode), e.g. just built.
+    """
+    n = env.num_envs
+    rounds = math.ceil(attempts / n)
+    done_count = torch.zeros(n, dtype=torch.long, device=env.device)
+    records: dict[str, list] = {k: [[] for _ in range(n)] for k in ("success", "drop", "length", "e0", "e1")}
+    e0 = env.rot_err.clone()
+    obs = env.get_observations()
+    with torch.inference_mode():
+        while int(done_count.min()) < rounds:
+            obs, _, dones, extras = env.step(policy(obs))
+            finished = (dones.bool() & (done_count < rounds)).nonzero().squeeze(-1).tolist()
+            for w in finished:
+                records["success"][w].append(bool(extras["success"][w]))
+                records["drop"][w].append(bool(extras["drop"][w] or extras["nonfinite"][w]))
+                records["length"][w].append(int(extras["episode_length"][w]))
+                records["e0"][w].append(float(e0[w]))
+                records["e1"][w].append(float(extras["rot_err"][w]))
+            done_count += dones.long()
+            e0 = torch.where(dones.bool(), env.rot_err, e0)  # the error at the start of the new episodes
+    order = [(r, w) for r in range(rounds) for w in range(n)][:attempts]
+    pick = {k: np.array([v[w][r] for r, w in order]) for k, v in records.items()}
+    return Attempts(
+        success=pick["success"],
+        drop=pick["drop"],
+        length=pick["length"],
+        initial_error=pick["e0"],
+        final_error=pick["e1"],
+        cap=int(env.max_episode_length),
+    )

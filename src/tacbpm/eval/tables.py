@@ -1,0 +1,176 @@
+"""The paper's table layouts as Markdown and CSV.
+
+- :func:`object_table`: one policy, one row per object (success, Wilson interval, Steps†, drop, progress).
+- :func:`generalist_table`: Table II — methods as column pairs (Succ., Steps†), seen rows, Seen Avg.,
+  unseen rows, Unseen Avg.; Avg. rows are means over objects with 1.96·s/√n.
+- :func:`transfer_table`: Table III — methods as rows, objects (and Multi) as column pairs.
+
+The best entry of each row (highest success, fewest steps) is bold.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+from pathlib import Path
+
+from tacbpm.eval.stats import mean_ci
+
+
+def fmt_rate(value: float, ci: float) -> str:
+    """``24.50±2.67%``."""
+    return f"{100 * value:.2f}±{100 * ci:.2f}%"
+
+
+def fmt_mean(value: float, ci: float) -> str:
+    """``79.40±2.27``."""
+    return f"{value:.2f}±{ci:.2f}"
+
+
+def _markdown(header: list[str], rows: list[list[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "| " + " | ".join("---" for _ in header) + " |"]
+    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    return "\n".join(lines) + "\n"
+
+
+def _csv(header: list[str], rows: list[list[object]]) -> str:
+    out = io.StringIO()
+    writer = csv.writer(out, lineterminator="\n")
+    writer.writerow(header)
+    writer.writerows(rows)
+    return out.getvalue()
+
+
+def _bold_best(cells: list[str], values: list[float], *, higher: bool) -> list[str]:
+    valid = [v for v in values if v == v]
+    if not valid:
+        return cells
+    best = max(valid) if higher else min(valid)
+    return [f"**{c}**" if v == best else c for c, v in zip(cells, values, strict=True)]
+
+
+def object_table(summaries: dict[str, dict]) -> tuple[str, str]:
+    """(Markdown, CSV) of one policy on several objects; ``summaries`` maps object -> protocol summary."""
+    header = ["Object", "Attempts", "Succ.", "Wilson 95%", "Steps†", "Drop", "Rot. progress"]
+    csv_header = [
+        "object",
+        "attempts",
+        "success",
+        "success_ci",
+        "success_wilson_low",
+        "success_wilson_high",
+        "steps",
+        "steps_ci",
+        "drop",
+        "drop_ci",
+        "rotation_progress",
+        "rotation_progress_ci",
+    ]
+    md_rows, csv_rows = [], []
+    for obj, s in summaries.items():
+        md_rows.append(
+            [
+                obj,
+                str(s["attempts"]),
+                fmt_rate(s["success"], s["success_ci"]),
+                f"[{100 * s['success_wilson_low']:.2f}, {100 * s['success_wilson_high']:.2f}]%",
+                fmt_mean(s["steps"], s["steps_ci"]),
+                fmt_rate(s["drop"], s["drop_ci"]),
+                fmt_mean(s["rotation_progress"], s["rotation_progress_ci"]),
+            ]
+        )
+        csv_rows.append([obj] + [s[k] for k in csv_header[1:]])
+    return _markdown(header, md_rows), _csv(csv_header, csv_rows)
+
+
+def _avg_row(label: str, methods: list[str], results: dict, objects: list[str]) -> tuple[list[str], list]:
+    cells, raw = [f"**{label}**"], [label]
+    succ_vals, step_vals = [], []
+    for m in methods:
+        succ = [results[m][o]["success"] for o in objects if o in results[m]]
+        steps = [results[m][o]["steps"] for o in objects if o in results[m]]
+        s_mean, s_ci = mean_ci([100 * v for v in succ])
+        t_mean, t_ci = mean_ci(steps)
+        cells += [f"{s_mean:.2f}±{s_ci:.2f}%", fmt_mean(t_mean, t_ci)]
+        raw += [s_mean / 100, s_ci / 100, t_mean, t_ci]
+        succ_vals.append(s_mean)
+        step_vals.append(t_mean)
+    return _mark_pairs(cells, succ_vals, step_vals), raw
+
+
+def _mark_pairs(cells: list[str], succ: list[float], steps: list[float]) -> list[str]:
+    """Bold the best success and the best Steps† among the method column pairs of one row."""
+    s_cells = _bold_best(cells[1::2], succ, higher=True)
+    t_cells = _bold_best(cells[2::2], steps, higher=False)
+    out = [cells[0]]
+    for s, t in zip(s_cells, t_cells, strict=True):
+        out += [s, t]
+    return out
+
+
+def generalist_table(results: dict[str, dict[str, dict]], seen: list[str], unseen: list[str]) -> tuple[str, str]:
+    """Table II layout: ``results`` maps method -> object -> protocol summary."""
+    methods = list(results)
+    header = ["Case"] + [f"{m} {c}" for m in methods for c in ("Succ. ↑", "Steps† ↓")]
+    csv_header = ["case"] + [f"{m}_{c}" for m in methods for c in ("success", "success_ci", "steps", "steps_ci")]
+    md_rows, csv_rows = [], []
+    for group, label in ((seen, "Seen Avg."), (unseen, "Unseen Avg.")):
+        for obj in group:
+            cells, raw, succ, steps = [obj], [obj], [], []
+            for m in methods:
+                s = results[m].get(obj)
+                if s is None:
+                    cells += ["–", "–"]
+                    raw += [None] * 4
+                    succ.append(float("nan"))
+                    steps.append(float("nan"))
+                    continue
+                cells += [fmt_rate(s["success"], s["success_ci"]), fmt_mean(s["steps"], s["steps_ci"])]
+                raw += [s["success"], s["success_ci"], s["steps"], s["steps_ci"]]
+                succ.append(s["success"])
+                steps.append(s["steps"])
+            md_rows.append(_mark_pairs(cells, succ, steps))
+            csv_rows.append(raw)
+        if group:
+            cells, raw = _avg_row(label, methods, results, group)
+            md_rows.append(cells)
+            csv_rows.append(raw)
+    return _markdown(header, md_rows), _csv(csv_header, csv_rows)
+
+
+def transfer_table(results: dict[str, dict[str, dict]], objects: list[str]) -> tuple[str, str]:
+    """Table III layout: methods as rows, ``objects`` (e.g. block_03 … Multi) as Succ./Steps column pairs."""
+    header = ["Method"] + [f"{o} {c}" for o in objects for c in ("Succ. ↑", "Steps ↓")]
+    csv_header = ["method"] + [f"{o}_{c}" for o in objects for c in ("success", "success_ci", "steps", "steps_ci")]
+    best_s = {o: max((r[o]["success"] for r in results.values() if o in r), default=None) for o in objects}
+    best_t = {o: min((r[o]["steps"] for r in results.values() if o in r), default=None) for o in objects}
+    md_rows, csv_rows = [], []
+    for method, per_obj in results.items():
+        cells, raw = [method], [method]
+        for o in objects:
+            s = per_obj.get(o)
+            if s is None:
+                cells += ["–", "–"]
+                raw += [None] * 4
+                continue
+            succ, steps = fmt_rate(s["success"], s["success_ci"]), fmt_mean(s["steps"], s["steps_ci"])
+            cells += [
+                f"**{succ}**" if s["success"] == best_s[o] else succ,
+                f"**{steps}**" if s["steps"] == best_t[o] else steps,
+            ]
+            raw += [s["success"], s["success_ci"], s["steps"], s["steps_ci"]]
+        md_rows.append(cells)
+        csv_rows.append(raw)
+    return _markdown(header, md_rows), _csv(csv_header, csv_rows)
+
+
+def write_table(
+    out_dir: str | Path, name: str, markdown: str, csv_text: str, *, title: str = "", note: str = ""
+) -> tuple[Path, Path]:
+    """Write ``<out_dir>/<name>.md`` and ``.csv``."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    md = (f"# {title}\n\n" if title else "") + markdown + (f"\n{note}\n" if note else "")
+    (out / f"{name}.md").write_text(md)
+    (out / f"{name}.csv").write_text(csv_text)
+    return out / f"{name}.md", out / f"{name}.csv"

@@ -1,0 +1,158 @@
+"""Evaluation protocol, confidence intervals and table layouts."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+from tensordict import TensorDict
+
+from tacbpm.eval.protocol import evaluate
+from tacbpm.eval.stats import mean_ci, rate_ci, wilson_interval
+from tacbpm.eval.tables import generalist_table, object_table, transfer_table
+
+PAPER_SEEN_SCRATCH = [24.50, 25.20, 99.80, 20.40, 14.60, 10.20, 8.40, 5.10]
+PAPER_UNSEEN_SCRATCH = [4.90, 3.30, 18.30, 11.70, 13.80, 13.50, 11.80, 14.50]
+
+
+def test_intervals_reproduce_the_papers_printed_values():
+    assert round(100 * rate_ci(245, 1000), 2) == 2.67  # sphere (0.3), from scratch: 24.50 ± 2.67 %
+    assert round(100 * rate_ci(998, 1000), 2) == 0.28  # sphere (0.5): 99.80 ± 0.28 %
+    mean, ci = mean_ci(PAPER_SEEN_SCRATCH)
+    assert mean == pytest.approx(26.03, abs=0.0051) and round(ci, 2) == 21.29  # Seen Avg. (26.025 printed half-up)
+    mean, ci = mean_ci(PAPER_UNSEEN_SCRATCH)
+    assert mean == pytest.approx(11.47, abs=0.0051) and round(ci, 2) == 3.47  # Unseen Avg. (11.475)
+
+
+def test_wilson_column_equals_the_libraries():
+    from scipy.stats import binomtest
+
+    for k, n in ((245, 1000), (0, 50), (50, 50), (7, 16)):
+        ci = binomtest(k, n).proportion_ci(confidence_level=0.95, method="wilson")
+        assert wilson_interval(k, n) == pytest.approx((ci.low, ci.high), abs=1e-9)
+
+
+class FakeEnv:
+    """Episodes end by success after 3 steps when the action is positive, else time out at 100."""
+
+    def __init__(self, n=4, cap=100):
+        self.num_envs, self.num_actions, self.max_episode_length, self.device = n, 2, cap, "cpu"
+        self.t = torch.zeros(n, dtype=torch.long)
+        self.rot_err = torch.full((n,), 1.0)
+
+    def get_observations(self):
+        return TensorDict({"x": torch.zeros(self.num_envs, 1)}, batch_size=[self.num_envs])
+
+    def step(self, actions):
+        self.t += 1
+        succeed = (actions[:, 0] > 0) & (self.t >= 3)
+        timeout = self.t >= self.max_episode_length
+        done = succeed | timeout
+        extras = {
+            "success": succeed,
+            "drop": torch.zeros_like(done),
+            "nonfinite": torch.zeros_like(done),
+            "episode_length": self.t.clone(),
+            "rot_err": torch.where(succeed, 0.1, 1.0),
+            "time_outs": timeout,
+        }
+        self.t[done] = 0
+        return self.get_observations(), torch.zeros(self.num_envs), done.long(), extras
+
+
+@pytest.mark.parametrize(("sign", "rate", "steps"), [(1.0, 1.0, 3.0), (-1.0, 0.0, 100.0)])
+def test_always_and_never_succeeding_policies(sign, rate, steps):
+    env = FakeEnv(n=4)
+    attempts = evaluate(env, lambda obs: torch.full((4, 2), sign), attempts=10)
+    assert len(attempts.success) == 10  # ceil(10 / 4) = 3 episodes per world, 10 counted
+    s = attempts.summary()
+    assert s["success"] == rate and s["steps"] == steps and s["success_ci"] == 0.0
+    assert s["rotation_progress"] == pytest.approx(0.9 if rate else 0.0)
+
+
+def test_object_table_markdown_fixture():
+    s = {
+        "attempts": 1000,
+        "success": 0.245,
+        "success_ci": rate_ci(245, 1000),
+        "success_wilson_low": 0.2192,
+        "success_wilson_high": 0.2727,
+        "steps": 79.4,
+        "steps_ci": 2.27,
+        "drop": 0.1,
+        "drop_ci": 0.0186,
+        "rotation_progress": 0.4,
+        "rotation_progress_ci": 0.02,
+    }
+    md, csv_text = object_table({"sphere_0.3": s})
+    assert md.splitlines()[2] == (
+        "| sphere_0.3 | 1000 | 24.50±2.67% | [21.92, 27.27]% | 79.40±2.27 | 10.00±1.86% | 0.40±0.02 |"
+    )
+    assert csv_text.splitlines()[1].startswith("sphere_0.3,1000,0.245,")
+
+
+def test_generalist_table_layout_and_best_marks():
+    def row(p, steps):
+        return {"success": p, "success_ci": rate_ci(round(1000 * p), 1000), "steps": steps, "steps_ci": 1.0}
+
+    results = {
+        "From scratch": {
+            "sphere_0.3": row(0.245, 79.4),
+            "sphere_0.4": row(0.252, 79.81),
+            "block_01": row(0.183, 85.26),
+        },
+        "Ours": {"sphere_0.3": row(0.973, 31.07), "sphere_0.4": row(0.984, 27.58), "block_01": row(0.795, 61.1)},
+    }
+    md, _ = generalist_table(results, ["sphere_0.3", "sphere_0.4"], ["block_01"])
+    lines = md.splitlines()
+    assert lines[0] == "| Case | From scratch Succ. ↑ | From scratch Steps† ↓ | Ours Succ. ↑ | Ours Steps† ↓ |"
+    assert lines[2] == "| sphere_0.3 | 24.50±2.67% | 79.40±1.00 | **97.30±1.00%** | **31.07±1.00** |"
+    assert lines[4].startswith("| **Seen Avg.** | 24.85±0.69% |")
+    assert lines[5].startswith("| block_01 |") and lines[6].startswith("| **Unseen Avg.** |")
+    md3, _ = transfer_table(results, ["sphere_0.3", "block_01"])
+    assert md3.splitlines()[3].startswith("| Ours | **97.30±1.00%** | **31.07±1.00** |")
+
+
+def test_eval_cli_on_a_tiny_checkpoint_writes_both_files(tmp_path):
+    runs = tmp_path / "runs"
+    train = [
+        sys.executable,
+        "-m",
+        "tacbpm.cli.train",
+        "--object",
+        "sphere_0.5",
+        "--num-envs",
+        "8",
+        "--max-iterations",
+        "1",
+        "--no-progress",
+        "--log-root",
+        str(runs),
+    ]
+    assert subprocess.run(train, capture_output=True).returncode == 0
+    (ckpt,) = runs.glob("InHandAnyPose/*/model_0.pt")
+    cmd = [
+        sys.executable,
+        "-m",
+        "tacbpm.cli.eval",
+        "--checkpoint",
+        str(ckpt),
+        "--objects",
+        "sphere_0.5,sphere_0.7",
+        "--episodes",
+        "6",
+        "--num-envs",
+        "4",
+        "--out",
+        str(tmp_path / "results"),
+        "--name",
+        "tiny",
+    ]
+    run = subprocess.run(cmd, capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr[-3000:]
+    md = (tmp_path / "results" / "tiny.md").read_text()
+    assert "| sphere_0.5 | 6 |" in md and "| sphere_0.7 | 6 |" in md and "Command: `tacbpm-eval" in md
+    rows = (tmp_path / "results" / "tiny.csv").read_text().splitlines()
+    assert len(rows) == 3 and rows[0].startswith("object,attempts,success")
+    assert np.isfinite(float(rows[1].split(",")[2]))
