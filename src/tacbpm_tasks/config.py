@@ -143,6 +143,16 @@ class RandomizationCfg:
 
 
 @dataclass(kw_only=True)
+class AxisCommandCfg:
+    """Command sampling of the AxisRotation task (other tasks ignore it)."""
+
+    switch_every: float = 0.0
+    """Seconds between command switches within an episode (0: one command per episode)."""
+    fixed_command: int = -1
+    """Command index (0..5 = +x, -x, +y, -y, +z, -z) used by every world (evaluation rows); -1: random."""
+
+
+@dataclass(kw_only=True)
 class EnvCfg:
     """Everything that defines one environment instance."""
 
@@ -158,6 +168,7 @@ class EnvCfg:
     termination: TerminationCfg = field(default_factory=TerminationCfg)
     curriculum: CurriculumCfg = field(default_factory=CurriculumCfg)
     randomization: RandomizationCfg = field(default_factory=RandomizationCfg)
+    command: AxisCommandCfg = field(default_factory=AxisCommandCfg)
     use_grasp_cache: bool = True
     """Start episodes from the committed stable-grasp cache (objects/grasps/); off: from a palm drop."""
 
@@ -186,6 +197,8 @@ class EnvCfg:
                 "needs 0 < start_angle <= max_angle <= pi",
             ),
             (self.curriculum.window >= 1, "curriculum.window", "must be >= 1"),
+            (-1 <= self.command.fixed_command <= 5, "command.fixed_command", "must be -1 or a command index 0..5"),
+            (self.command.switch_every >= 0, "command.switch_every", "must be >= 0"),
             (0.0 <= self.randomization.push_probability <= 1.0, "randomization.push_probability", "must be in [0, 1]"),
         ]
         for name in ("object_scale", "object_mass", "object_friction", "actuator_gain", "gravity_magnitude"):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from tacbpm_tasks.envs.axis_rotation import AxisRotationEnv, make_axis_env_cfg
 from tacbpm_tasks.envs.in_hand_any_pose import InHandAnyPoseEnv, make_in_hand_env_cfg
 from tacbpm_tasks.registry import TaskEntry, register_task
 
@@ -12,5 +13,15 @@ register_task(
         cfg_factory=make_in_hand_env_cfg,
         default_objects=("sphere_0.5",),
         description="In-Hand-to-AnyPose: reorient the held object to a goal orientation (success < 0.2 rad)",
+    ),
+)
+
+register_task(
+    "AxisRotation",
+    TaskEntry(
+        env_class=AxisRotationEnv,
+        cfg_factory=make_axis_env_cfg,
+        default_objects=("block_03",),
+        description="Axis-Conditioned Rotation: rotate the object about one of six signed palm-frame axes",
     ),
 )

@@ -4,6 +4,7 @@
     tacbpm-eval --checkpoint runs/.../prior.pt --bundle-mode prior --objects spheres          # a prior bundle
     tacbpm-eval --table sphere-generalist --runs scratch=A.pt,no-tactile=B.pt,ours=C.pt       # Table II layout
     tacbpm-eval --table transfer --runs scratch=A.pt,frozen-decoder=B.pt,main=C.pt --objects block_03,multi
+    tacbpm-eval --table axis --runs scratch=A.pt,no-tactile=B.pt,ours=C.pt --objects block_03,bottle_02   # Table IV
 
 Each row is ``--episodes`` attempts from a fixed seed (row k uses seed ``--seed + k``), deterministic
 policy, goals uniform on SO(3), success within 0.2 rad. Writes ``<out>/<name>.md`` and ``.csv``.
@@ -34,7 +35,7 @@ class EvalArgs:
     """Policy checkpoint (model_<it>.pt, teacher_<object>.pt) or prior bundle (prior.pt)."""
     objects: str | None = None
     """Comma list of rows; 'spheres' = the eight teacher scales, 'multi' = the Multi set pooled."""
-    table: Literal["sphere-generalist", "transfer"] | None = None
+    table: Literal["sphere-generalist", "transfer", "axis"] | None = None
     """Write one of the paper's layouts from several --runs."""
     runs: str | None = None
     """Methods for --table: name=checkpoint,... (transfer: name=object:ckpt|object:ckpt,... also works)."""
@@ -69,19 +70,32 @@ def _env_cfg(path: str, objects: tuple[str, ...], args: EvalArgs) -> object:
     return env
 
 
-def evaluate_row(path: str, obj: str, args: EvalArgs, seed: int) -> dict:
-    """Protocol summary of one checkpoint on one row (an object, or 'multi' pooled)."""
+def evaluate_row(path: str, obj: str, args: EvalArgs, seed: int, command: int = -1) -> dict:
+    """Protocol summary of one checkpoint on one row (an object, or 'multi' pooled; axis: one command)."""
     import tacbpm_tasks
     from tacbpm.eval.policy import load_policy
-    from tacbpm.eval.protocol import evaluate
+    from tacbpm.eval.protocol import (
+        evaluate,
+        evaluate_axis,
+    )
     from tacbpm.runners.checkpoint import env_signature
     from tacbpm_tasks.envs.in_hand_any_pose import resolve_objects
 
     cfg = _env_cfg(path, resolve_objects(obj), args)
     cfg.scene.seed = seed
+    cfg.command.fixed_command = command
     env = tacbpm_tasks.make_from_cfg(cfg)
     policy, _ = load_policy(path, env.get_observations(), env_signature(env), env.device, bundle_mode=args.bundle_mode)
+    if cfg.task == "AxisRotation":
+        return evaluate_axis(env, policy, args.episodes)
     return evaluate(env, policy, args.episodes).summary()
+
+
+def evaluate_axis_object(path: str, obj: str, args: EvalArgs, seed: int) -> dict[str, dict]:
+    """The six command rows of one object (row seeds seed, seed + 1, ...)."""
+    from tacbpm_tasks.envs.axis_rotation import AXIS_COMMANDS
+
+    return {c: evaluate_row(path, obj, args, seed + k, command=k) for k, c in enumerate(AXIS_COMMANDS)}
 
 
 def _parse_runs(spec: str) -> dict[str, dict[str, str] | str]:
@@ -97,57 +111,80 @@ def _parse_runs(spec: str) -> dict[str, dict[str, str] | str]:
     return runs
 
 
+def _rows(spec: str | None, default: tuple[str, ...]) -> list[str]:
+    rows = [o for o in (spec or ",".join(default)).split(",") if o]
+    return list(SEEN_SPHERES) if rows == ["spheres"] else rows
+
+
+def _tables(args: EvalArgs) -> tuple[str, str, str, str]:
+    """(markdown, csv, file stem, title) for the requested evaluation."""
+    from tacbpm.eval.policy import checkpoint_config
+    from tacbpm.eval.tables import axis_table, generalist_table, object_table, transfer_table
+    from tacbpm_tasks.envs.axis_rotation import AXIS_COMMANDS
+
+    commands = list(AXIS_COMMANDS)
+    if args.table is None:
+        if not args.checkpoint or not args.objects:
+            raise ValueError("give --checkpoint and --objects (or --table with --runs)")
+        rows = _rows(args.objects, ())
+        name = args.name or f"{Path(args.checkpoint).parent.name}_{Path(args.checkpoint).stem}"
+        title = f"{args.checkpoint} ({args.episodes} attempts per row)"
+        if checkpoint_config(args.checkpoint).get("task") == "AxisRotation":
+            per_obj = {
+                o: evaluate_axis_object(args.checkpoint, o, args, args.seed + 10 * k) for k, o in enumerate(rows)
+            }
+            return (*axis_table({"policy": per_obj}, commands), name, title)
+        summaries = {}
+        for k, obj in enumerate(rows):
+            summaries[obj] = evaluate_row(args.checkpoint, obj, args, args.seed + k)
+            print(f"{obj}: success {100 * summaries[obj]['success']:.2f}% over {args.episodes} attempts")
+        return (*object_table(summaries), name, title)
+    if not args.runs:
+        raise ValueError("--table needs --runs name=checkpoint,...")
+    runs = _parse_runs(args.runs)
+    name = args.name or args.table
+    if args.table == "axis":
+        objects = _rows(args.objects, ("block_03",))
+        results = {
+            m: {o: evaluate_axis_object(t, o, args, args.seed + 10 * k) for k, o in enumerate(objects)}
+            for m, t in runs.items()
+        }
+        title = f"axis-conditioned rotation: signed angle [deg] ({args.episodes} attempts per command)"
+        return (*axis_table(results, commands), name, title)
+    if args.table == "sphere-generalist":
+        rows = _rows(args.objects, SEEN_SPHERES + UNSEEN)
+        seen, unseen = [o for o in rows if o in SEEN_SPHERES], [o for o in rows if o not in SEEN_SPHERES]
+        objects = seen + unseen
+    else:
+        objects = _rows(args.objects, TRANSFER_OBJECTS)
+    results: dict[str, dict] = {}
+    for method, target in runs.items():
+        results[method] = {}
+        for k, obj in enumerate(objects):
+            path = target.get(obj) if isinstance(target, dict) else target
+            if path is not None:
+                results[method][obj] = evaluate_row(path, obj, args, args.seed + k)
+                print(f"{method} / {obj}: success {100 * results[method][obj]['success']:.2f}%")
+    title = f"{args.table} ({args.episodes} attempts per row)"
+    if args.table == "sphere-generalist":
+        return (*generalist_table(results, seen, unseen), name, title)
+    return (*transfer_table(results, objects), name, title)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``tacbpm-eval``."""
-    from tacbpm.eval.tables import generalist_table, object_table, transfer_table, write_table
+    from tacbpm.eval.tables import write_table
 
-    args = tyro.cli(EvalArgs, args=sys.argv[1:] if argv is None else argv, description=__doc__)
+    argv = sys.argv[1:] if argv is None else argv
+    args = tyro.cli(EvalArgs, args=argv, description=__doc__)
     try:
         if args.episodes < 1 or args.num_envs < 1:
             raise ValueError("--episodes and --num-envs must be >= 1")
-        if args.table is None:
-            if not args.checkpoint or not args.objects:
-                raise ValueError("give --checkpoint and --objects (or --table with --runs)")
-            rows = [o for o in args.objects.split(",") if o]
-            rows = list(SEEN_SPHERES) if rows == ["spheres"] else rows
-            summaries = {}
-            for k, obj in enumerate(rows):
-                summaries[obj] = evaluate_row(args.checkpoint, obj, args, args.seed + k)
-                print(f"{obj}: success {100 * summaries[obj]['success']:.2f}% over {args.episodes} attempts")
-            md, csv_text = object_table(summaries)
-            name = args.name or f"{Path(args.checkpoint).parent.name}_{Path(args.checkpoint).stem}"
-            title = f"{args.checkpoint} ({args.episodes} attempts per row)"
-        else:
-            if not args.runs:
-                raise ValueError("--table needs --runs name=checkpoint,...")
-            runs = _parse_runs(args.runs)
-            if args.table == "sphere-generalist":
-                seen, unseen = list(SEEN_SPHERES), list(UNSEEN)
-                if args.objects:
-                    rows = [o for o in args.objects.split(",") if o]
-                    seen, unseen = [o for o in rows if o in SEEN_SPHERES], [o for o in rows if o not in SEEN_SPHERES]
-                objects = seen + unseen
-            else:
-                objects = [o for o in (args.objects or ",".join(TRANSFER_OBJECTS)).split(",") if o]
-            results = {}
-            for method, target in runs.items():
-                results[method] = {}
-                for k, obj in enumerate(objects):
-                    path = target.get(obj) if isinstance(target, dict) else target
-                    if path is None:
-                        continue
-                    results[method][obj] = evaluate_row(path, obj, args, args.seed + k)
-                    print(f"{method} / {obj}: success {100 * results[method][obj]['success']:.2f}%")
-            if args.table == "sphere-generalist":
-                md, csv_text = generalist_table(results, seen, unseen)
-            else:
-                md, csv_text = transfer_table(results, objects)
-            name = args.name or args.table
-            title = f"{args.table} ({args.episodes} attempts per row)"
+        md, csv_text, name, title = _tables(args)
     except (ValueError, KeyError, FileNotFoundError) as err:
         print(f"tacbpm-eval: error: {err}", file=sys.stderr)
         return 2
-    command = " ".join(["tacbpm-eval", *(sys.argv[1:] if argv is None else argv)])
+    command = " ".join(["tacbpm-eval", *argv])
     md_path, csv_path = write_table(args.out, name, md, csv_text, title=title, note=f"Command: `{command}`")
     print(f"wrote {md_path} and {csv_path}")
     return 0

@@ -69,36 +69,63 @@ class Attempts:
         }
 
 
-def evaluate(env: VecEnv, policy: Callable[[TensorDict], torch.Tensor], attempts: int) -> Attempts:
-    """Run ``attempts`` episodes of a deterministic ``policy`` (obs -> joint targets) on ``env``.
+def collect_episodes(
+    env: VecEnv, policy: Callable[[TensorDict], torch.Tensor], attempts: int, keys: tuple[str, ...]
+) -> dict[str, np.ndarray]:
+    """Per-episode values of ``extras[key]`` at episode end for ``attempts`` episodes (see the module docstring).
 
-    ``env`` must be freshly reset (every world at the start of an episode), e.g. just built.
+    Also records ``initial_rot_err``: ``env.rot_err`` at each episode's start. ``env`` must be freshly
+    reset (every world at the start of an episode), e.g. just built.
     """
     n = env.num_envs
     rounds = math.ceil(attempts / n)
     done_count = torch.zeros(n, dtype=torch.long, device=env.device)
-    records: dict[str, list] = {k: [[] for _ in range(n)] for k in ("success", "drop", "length", "e0", "e1")}
+    names = (*keys, "initial_rot_err")
+    records: dict[str, list] = {k: [[] for _ in range(n)] for k in names}
     e0 = env.rot_err.clone()
     obs = env.get_observations()
     with torch.inference_mode():
         while int(done_count.min()) < rounds:
             obs, _, dones, extras = env.step(policy(obs))
             finished = (dones.bool() & (done_count < rounds)).nonzero().squeeze(-1).tolist()
+            values = {k: extras[k].float().cpu().numpy() for k in keys}
+            e0_np = e0.cpu().numpy()
             for w in finished:
-                records["success"][w].append(bool(extras["success"][w]))
-                records["drop"][w].append(bool(extras["drop"][w] or extras["nonfinite"][w]))
-                records["length"][w].append(int(extras["episode_length"][w]))
-                records["e0"][w].append(float(e0[w]))
-                records["e1"][w].append(float(extras["rot_err"][w]))
+                for k in keys:
+                    records[k][w].append(values[k][w])
+                records["initial_rot_err"][w].append(e0_np[w])
             done_count += dones.long()
             e0 = torch.where(dones.bool(), env.rot_err, e0)  # the error at the start of the new episodes
     order = [(r, w) for r in range(rounds) for w in range(n)][:attempts]
-    pick = {k: np.array([v[w][r] for r, w in order]) for k, v in records.items()}
+    return {k: np.array([v[w][r] for r, w in order]) for k, v in records.items()}
+
+
+def evaluate(env: VecEnv, policy: Callable[[TensorDict], torch.Tensor], attempts: int) -> Attempts:
+    """Run ``attempts`` In-Hand-to-AnyPose episodes of a deterministic ``policy`` (obs -> joint targets)."""
+    rec = collect_episodes(env, policy, attempts, ("success", "drop", "nonfinite", "episode_length", "rot_err"))
     return Attempts(
-        success=pick["success"],
-        drop=pick["drop"],
-        length=pick["length"],
-        initial_error=pick["e0"],
-        final_error=pick["e1"],
+        success=rec["success"] > 0,
+        drop=(rec["drop"] > 0) | (rec["nonfinite"] > 0),
+        length=rec["episode_length"].astype(int),
+        initial_error=rec["initial_rot_err"],
+        final_error=rec["rot_err"],
         cap=int(env.max_episode_length),
     )
+
+
+def evaluate_axis(env: VecEnv, policy: Callable[[TensorDict], torch.Tensor], attempts: int) -> dict[str, float]:
+    """Axis-rotation row (one object, one command): mean signed/total/perpendicular angle [deg], drop rate,
+    real-robot success rate (> 180° about the axis within 20 s, no drop), each with its 95 % CI.
+    """
+    rec = collect_episodes(
+        env, policy, attempts, ("signed_angle", "total_angle", "perp_angle", "drop", "nonfinite", "axis_success")
+    )
+    dropped = (rec["drop"] > 0) | (rec["nonfinite"] > 0)
+    out = {"attempts": attempts}
+    for key in ("signed_angle", "total_angle", "perp_angle"):
+        out[key], out[f"{key}_ci"] = mean_ci(np.degrees(rec[key]))
+    k = int(dropped.sum())
+    out["drop"], out["drop_ci"] = k / attempts, rate_ci(k, attempts)
+    ok = int(((rec["axis_success"] > 0) & ~dropped).sum())
+    out["success"], out["success_ci"] = ok / attempts, rate_ci(ok, attempts)
+    return out

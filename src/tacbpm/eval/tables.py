@@ -164,6 +164,56 @@ def transfer_table(results: dict[str, dict[str, dict]], objects: list[str]) -> t
     return _markdown(header, md_rows), _csv(csv_header, csv_rows)
 
 
+def axis_table(results: dict[str, dict[str, dict[str, dict]]], commands: list[str]) -> tuple[str, str]:
+    """Table IV layout: objects as rows, methods as columns, the macro-average signed angle [deg] over the
+    six commands (± 1.96·s/√6 over the per-command means); the CSV also has every (object, command) row.
+    """
+    methods = list(results)
+    objects = list(dict.fromkeys(o for m in methods for o in results[m]))
+    header = ["Object", *methods]
+    md_rows = []
+    for obj in objects:
+        cells, values = [obj], []
+        for m in methods:
+            per_cmd = results[m].get(obj, {})
+            mean, ci = mean_ci([per_cmd[c]["signed_angle"] for c in commands if c in per_cmd])
+            cells.append(fmt_mean(mean, ci) if per_cmd else "–")
+            values.append(mean if per_cmd else float("nan"))
+        md_rows.append([cells[0], *_bold_best(cells[1:], values, higher=True)])
+    csv_header = [
+        "method",
+        "object",
+        "command",
+        "attempts",
+        "signed_angle",
+        "signed_angle_ci",
+        "total_angle",
+        "perp_angle",
+        "drop",
+        "success",
+        "success_ci",
+    ]
+    csv_rows = [
+        [
+            m,
+            o,
+            c,
+            r["attempts"],
+            r["signed_angle"],
+            r["signed_angle_ci"],
+            r["total_angle"],
+            r["perp_angle"],
+            r["drop"],
+            r["success"],
+            r["success_ci"],
+        ]
+        for m in methods
+        for o, per in results[m].items()
+        for c, r in per.items()
+    ]
+    return _markdown(header, md_rows), _csv(csv_header, csv_rows)
+
+
 def write_table(
     out_dir: str | Path, name: str, markdown: str, csv_text: str, *, title: str = "", note: str = ""
 ) -> tuple[Path, Path]:

@@ -9,7 +9,6 @@ needed to check it against an environment.
 
 from __future__ import annotations
 
-import math
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -169,8 +168,13 @@ class LatentController(nn.Module):
         return model, payload["meta"]
 
 
-def check_bundle_fits(meta: dict, signature: dict, *, path: str = "prior bundle") -> None:
+def check_bundle_fits(
+    meta: dict, signature: dict, *, path: str = "prior bundle", groups: tuple[str, ...] = ("student", "goal")
+) -> None:
     """Reject a bundle made for another robot or with other dimensions.
+
+    ``groups`` are the observation groups that must match; downstream use (prior and decoder only) needs
+    just ``student``, so a prior distilled on one task serves another with a different goal.
 
     Raises:
         ValueError: Naming the first mismatch.
@@ -180,10 +184,7 @@ def check_bundle_fits(meta: dict, signature: dict, *, path: str = "prior bundle"
     for key in ("num_actions",):
         if meta.get(key) != signature.get(key):
             raise ValueError(f"{path} has {key}={meta.get(key)}, the environment {signature.get(key)}")
-    for group in ("student", "goal"):
+    for group in groups:
         want, have = meta["obs_dims"].get(group), signature["obs_dims"].get(group)
         if want != have:
             raise ValueError(f"{path}: '{group}' has {want} dims in the bundle, {have} in the environment")
-
-
-LOG2PI = math.log(2 * math.pi)

@@ -77,7 +77,7 @@ def load_prior(path: str, env: VecEnv, variant: str, device: str) -> LatentContr
         ValueError: For a bundle of another robot/dimensions, or of the wrong kind for the variant.
     """
     controller, meta = LatentController.load_bundle(path, map_location=device)
-    check_bundle_fits(meta, env_signature(env), path=str(path))
+    check_bundle_fits(meta, env_signature(env), path=str(path), groups=("student",))
     if variant == "no-tactile" and not meta.get("no_tactile"):
         raise ValueError(f"--variant no-tactile needs a prior distilled with --no-tactile; {path} has tactile input")
     if variant in ("main", "frozen-decoder", "single-scale") and meta.get("no_tactile"):

@@ -1,0 +1,150 @@
+"""CLI smoke tests on CPU: eight tiny teachers -> distillation -> downstream variants -> evaluation."""
+
+import subprocess
+import sys
+
+import pytest
+import torch
+
+from tacbpm.logging import read_scalars
+from tacbpm.models.latent_controller import LatentController
+
+
+def cli(module, *args):
+    run = subprocess.run([sys.executable, "-m", f"tacbpm.cli.{module}", *args], capture_output=True, text=True)
+    assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-4000:]
+    return run
+
+
+@pytest.fixture(scope="module")
+def pipeline(tmp_path_factory):
+    root = tmp_path_factory.mktemp("pipe")
+    runs = str(root / "runs")
+    cli(
+        "train",
+        "--teachers",
+        "spheres",
+        "--num-envs",
+        "16",
+        "--max-iterations",
+        "1",
+        "--no-progress",
+        "--log-root",
+        runs,
+        "--name",
+        "teachers",
+    )
+    (teachers,) = (root / "runs" / "InHandAnyPose").glob("*_teachers")
+    cli(
+        "distill",
+        "--teachers",
+        str(teachers),
+        "--num-envs",
+        "16",
+        "--max-iterations",
+        "2",
+        "--no-progress",
+        "--log-root",
+        runs,
+        "--name",
+        "prior",
+    )
+    (distill,) = (root / "runs" / "InHandAnyPose").glob("*_prior")
+    return root, teachers, distill
+
+
+def test_distillation_writes_a_reloadable_bundle_and_its_metrics(pipeline):
+    _, teachers, distill = pipeline
+    model, meta = LatentController.load_bundle(distill / "prior.pt")
+    assert meta["obs_dims"]["student"] == 192 and len(meta["teachers"]) == 8
+    assert model.latent_dim == 16 and model.dims["action"] == 22
+    scalars = read_scalars(distill / "log.mcap")
+    for tag in (
+        "Distill/action_mse",
+        "Distill/kl",
+        "Distill/smoothness",
+        "Distill/beta",
+        "Distill/sphere_0.3/student_teacher_action_mse",
+    ):
+        assert sorted(scalars[tag]) == [0, 1], tag
+
+
+@pytest.mark.parametrize("variant", ["main", "frozen-decoder", "scratch"])
+def test_downstream_variants_train_and_evaluate(pipeline, variant):
+    root, _, distill = pipeline
+    runs = str(root / f"runs_{variant}")
+    cli(
+        "train",
+        "--object",
+        "block_03",
+        "--num-envs",
+        "8",
+        "--max-iterations",
+        "2",
+        "--no-progress",
+        "--log-root",
+        runs,
+        "--variant",
+        variant,
+        *(["--prior", str(distill / "prior.pt")] if variant != "scratch" else []),
+    )
+    (ckpt,) = (root / f"runs_{variant}" / "InHandAnyPose").glob("*/model_1.pt")
+    payload = torch.load(ckpt, weights_only=False)
+    assert payload["config"]["variant"] == variant
+    cli(
+        "eval",
+        "--checkpoint",
+        str(ckpt),
+        "--objects",
+        "block_03",
+        "--episodes",
+        "4",
+        "--num-envs",
+        "4",
+        "--out",
+        str(root / "results"),
+        "--name",
+        variant,
+    )
+    assert (root / "results" / f"{variant}.md").is_file()
+
+
+def test_axis_rotation_trains_on_the_in_hand_prior_and_evaluates(pipeline):
+    root, _, distill = pipeline
+    runs = str(root / "runs_axis")
+    cli(
+        "train",
+        "--task",
+        "AxisRotation",
+        "--object",
+        "block_03",
+        "--num-envs",
+        "8",
+        "--max-iterations",
+        "1",
+        "--no-progress",
+        "--log-root",
+        runs,
+        "--prior",
+        str(distill / "prior.pt"),
+    )
+    (ckpt,) = (root / "runs_axis" / "AxisRotation").glob("*/model_0.pt")
+    cli(
+        "eval",
+        "--checkpoint",
+        str(ckpt),
+        "--objects",
+        "block_03",
+        "--episodes",
+        "2",
+        "--num-envs",
+        "2",
+        "--out",
+        str(root / "results"),
+        "--name",
+        "axis",
+    )
+    md = (root / "results" / "axis.md").read_text()
+    assert md.splitlines()[2].startswith("| Object | policy |") and "| block_03 |" in md
+    rows = (root / "results" / "axis.csv").read_text().splitlines()
+    assert len(rows) == 1 + 6  # one row per signed command
