@@ -54,7 +54,7 @@ def pipeline(tmp_path_factory):
 
 
 def test_distillation_writes_a_reloadable_bundle_and_its_metrics(pipeline):
-    _, teachers, distill = pipeline
+    _, _, distill = pipeline
     model, meta = LatentController.load_bundle(distill / "prior.pt")
     assert meta["obs_dims"]["student"] == 192 and len(meta["teachers"]) == 8
     assert model.latent_dim == 16 and model.dims["action"] == 22

@@ -114,8 +114,10 @@ def evaluate(env: VecEnv, policy: Callable[[TensorDict], torch.Tensor], attempts
 
 
 def evaluate_axis(env: VecEnv, policy: Callable[[TensorDict], torch.Tensor], attempts: int) -> dict[str, float]:
-    """Axis-rotation row (one object, one command): mean signed/total/perpendicular angle [deg], drop rate,
-    real-robot success rate (> 180° about the axis within 20 s, no drop), each with its 95 % CI.
+    """Axis-rotation row (one object, one command) with 95 % CIs.
+
+    Mean signed/total/perpendicular angle [deg], drop rate, and the real-robot success rate
+    (> 180° about the commanded axis within 20 s, no drop).
     """
     rec = collect_episodes(
         env, policy, attempts, ("signed_angle", "total_angle", "perp_angle", "drop", "nonfinite", "axis_success")

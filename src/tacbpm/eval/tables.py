@@ -165,8 +165,10 @@ def transfer_table(results: dict[str, dict[str, dict]], objects: list[str]) -> t
 
 
 def axis_table(results: dict[str, dict[str, dict[str, dict]]], commands: list[str]) -> tuple[str, str]:
-    """Table IV layout: objects as rows, methods as columns, the macro-average signed angle [deg] over the
-    six commands (± 1.96·s/√6 over the per-command means); the CSV also has every (object, command) row.
+    """Table IV layout: objects as rows, methods as columns.
+
+    Cells are the macro-average signed angle [deg] over the six commands (± 1.96·s/√6 over the
+    per-command means); the CSV also has every (object, command) row.
     """
     methods = list(results)
     objects = list(dict.fromkeys(o for m in methods for o in results[m]))
