@@ -36,8 +36,14 @@ def quat_from_yaw_roll(yaw: float, roll: float) -> tuple[float, float, float, fl
 
 
 def friction(facts: dict, *, pad: bool = False) -> str:
-    """MJCF friction triple (sliding, torsional, rolling) of a link or a pad."""
-    return fmt(facts["pad_friction" if pad else "link_friction"], 0.005, 0.0001)
+    """MJCF friction triple (sliding, torsional, rolling) of a link or a pad, plus the link colour."""
+    if pad:
+        return fmt(facts["pad_friction"], 0.005, 0.0001)
+    return fmt(facts["link_friction"], 0.005, 0.0001) + f'" rgba="{LINK_RGBA}'
+
+
+LINK_RGBA = "0.22 0.42 0.85 1"
+"""Colour of the links and palm (the viewer's browser test looks for it)."""
 
 
 def capsule_mass(radius: float, length: float, density: float) -> float:

@@ -4,22 +4,22 @@
   <option timestep="0.005" integrator="implicitfast" cone="elliptic"/>
   <worldbody>
     <body name="palm" pos="0 0 0">
-      <geom name="palm_geom" type="box" pos="0 0 -0.012" size="0.046 0.044 0.012" mass="0.35" friction="0.8 0.005 0.0001"/>
+      <geom name="palm_geom" type="box" pos="0 0 -0.012" size="0.046 0.044 0.012" mass="0.35" friction="0.8 0.005 0.0001" rgba="0.22 0.42 0.85 1"/>
       <body name="thumb_cmc_knuckle" pos="-0.018 -0.04 -0.006" quat="0.664236 -0.664238 0.242466 -0.242465">
         <inertial pos="0 0 0" mass="0.004" diaginertia="4e-08 4e-08 4e-08"/>
         <joint name="thumb_cmc_flex" axis="0 -1 0" range="-0.4 1.2" armature="0.006" damping="0.03" actuatorfrcrange="-2 2"/>
         <body name="thumb_metacarpal" pos="0 0 0">
           <joint name="thumb_cmc_abd" axis="0 0 -1" range="0 1.4" armature="0.006" damping="0.03" actuatorfrcrange="-2 2"/>
-          <geom name="thumb_metacarpal_geom" type="capsule" fromto="0 0 0 0.065 0 0" size="0.0085" mass="0.0190588" friction="0.8 0.005 0.0001"/>
+          <geom name="thumb_metacarpal_geom" type="capsule" fromto="0 0 0 0.065 0 0" size="0.0085" mass="0.0190588" friction="0.8 0.005 0.0001" rgba="0.22 0.42 0.85 1"/>
           <body name="thumb_mcp_knuckle" pos="0.065 0 0">
             <inertial pos="0 0 0" mass="0.004" diaginertia="4e-08 4e-08 4e-08"/>
             <joint name="thumb_mcp_flex" axis="0 -1 0" range="-0.3 1.2" armature="0.004" damping="0.02" actuatorfrcrange="-1.2 1.2"/>
             <body name="thumb_proximal" pos="0 0 0">
               <joint name="thumb_mcp_abd" axis="0 0 1" range="-0.35 0.35" armature="0.004" damping="0.02" actuatorfrcrange="-0.8 0.8"/>
-              <geom name="thumb_proximal_geom" type="capsule" fromto="0 0 0 0.039 0 0" size="0.0085" mass="0.0125671" friction="0.8 0.005 0.0001"/>
+              <geom name="thumb_proximal_geom" type="capsule" fromto="0 0 0 0.039 0 0" size="0.0085" mass="0.0125671" friction="0.8 0.005 0.0001" rgba="0.22 0.42 0.85 1"/>
               <body name="thumb_distal" pos="0.039 0 0">
                 <joint name="thumb_ip" axis="0 -1 0" range="-0.3 1.5" armature="0.002" damping="0.02" actuatorfrcrange="-0.5 0.5"/>
-                <geom name="thumb_distal_geom" type="capsule" fromto="0 0 0 0.0183 0 0" size="0.0085" mass="0.00739879" friction="0.8 0.005 0.0001"/>
+                <geom name="thumb_distal_geom" type="capsule" fromto="0 0 0 0.0183 0 0" size="0.0085" mass="0.00739879" friction="0.8 0.005 0.0001" rgba="0.22 0.42 0.85 1"/>
                 <geom name="thumb_pad" type="sphere" pos="0.0183 0 0" size="0.0093" mass="0.00185311" friction="1 0.005 0.0001" rgba="0.9 0.35 0.2 1"/>
               </body>
             </body>
@@ -31,13 +31,13 @@
         <joint name="index_mcp_abd" axis="0 0 1" range="-0.35 0.35" armature="0.004" damping="0.02" actuatorfrcrange="-0.8 0.8"/>
         <body name="index_proximal" pos="0 0 0">
           <joint name="index_mcp_flex" axis="0 -1 0" range="-0.3 1.6" armature="0.004" damping="0.02" actuatorfrcrange="-1.2 1.2"/>
-          <geom name="index_proximal_geom" type="capsule" fromto="0 0 0 0.047 0 0" size="0.0085" mass="0.0145646" friction="0.8 0.005 0.0001"/>
+          <geom name="index_proximal_geom" type="capsule" fromto="0 0 0 0.047 0 0" size="0.0085" mass="0.0145646" friction="0.8 0.005 0.0001" rgba="0.22 0.42 0.85 1"/>
           <body name="index_middle" pos="0.047 0 0">
             <joint name="index_pip" axis="0 -1 0" range="0 1.75" armature="0.003" damping="0.02" actuatorfrcrange="-0.8 0.8"/>
-            <geom name="index_middle_geom" type="capsule" fromto="0 0 0 0.0315 0 0" size="0.0085" mass="0.0106945" friction="0.8 0.005 0.0001"/>
+            <geom name="index_middle_geom" type="capsule" fromto="0 0 0 0.0315 0 0" size="0.0085" mass="0.0106945" friction="0.8 0.005 0.0001" rgba="0.22 0.42 0.85 1"/>
             <body name="index_distal" pos="0.0315 0 0">
               <joint name="index_dip" axis="0 -1 0" range="0 1.4" armature="0.002" damping="0.02" actuatorfrcrange="-0.5 0.5"/>
-              <geom name="index_distal_geom" type="capsule" fromto="0 0 0 0.0167 0 0" size="0.0085" mass="0.00699931" friction="0.8 0.005 0.0001"/>
+              <geom name="index_distal_geom" type="capsule" fromto="0 0 0 0.0167 0 0" size="0.0085" mass="0.00699931" friction="0.8 0.005 0.0001" rgba="0.22 0.42 0.85 1"/>
               <geom name="index_pad" type="sphere" pos="0.0167 0 0" size="0.0093" mass="0.00185311" friction="1 0.005 0.0001" rgba="0.9 0.35 0.2 1"/>
             </body>
           </body>
@@ -48,13 +48,13 @@
         <joint name="middle_mcp_abd" axis="0 0 1" range="-0.35 0.35" armature="0.004" damping="0.02" actuatorfrcrange="-0.8 0.8"/>
         <body name="middle_proximal" pos="0 0 0">
           <joint name="middle_mcp_flex" axis="0 -1 0" range="-0.3 1.6" armature="0.004" damping="0.02" actuatorfrcrange="-1.2 1.2"/>
-          <geom name="middle_proximal_geom" type="capsule" fromto="0 0 0 0.047 0 0" size="0.0085" mass="0.0145646" friction="0.8 0.005 0.0001"/>
+          <geom name="middle_proximal_geom" type="capsule" fromto="0 0 0 0.047 0 0" size="0.0085" mass="0.0145646" friction="0.8 0.005 0.0001" rgba="0.22 0.42 0.85 1"/>
           <body name="middle_middle" pos="0.047 0 0">
             <joint name="middle_pip" axis="0 -1 0" range="0 1.75" armature="0.003" damping="0.02" actuatorfrcrange="-0.8 0.8"/>
-            <geom name="middle_middle_geom" type="capsule" fromto="0 0 0 0.0315 0 0" size="0.0085" mass="0.0106945" friction="0.8 0.005 0.0001"/>
+            <geom name="middle_middle_geom" type="capsule" fromto="0 0 0 0.0315 0 0" size="0.0085" mass="0.0106945" friction="0.8 0.005 0.0001" rgba="0.22 0.42 0.85 1"/>
             <body name="middle_distal" pos="0.0315 0 0">
               <joint name="middle_dip" axis="0 -1 0" range="0 1.4" armature="0.002" damping="0.02" actuatorfrcrange="-0.5 0.5"/>
-              <geom name="middle_distal_geom" type="capsule" fromto="0 0 0 0.0167 0 0" size="0.0085" mass="0.00699931" friction="0.8 0.005 0.0001"/>
+              <geom name="middle_distal_geom" type="capsule" fromto="0 0 0 0.0167 0 0" size="0.0085" mass="0.00699931" friction="0.8 0.005 0.0001" rgba="0.22 0.42 0.85 1"/>
               <geom name="middle_pad" type="sphere" pos="0.0167 0 0" size="0.0093" mass="0.00185311" friction="1 0.005 0.0001" rgba="0.9 0.35 0.2 1"/>
             </body>
           </body>
@@ -65,13 +65,13 @@
         <joint name="ring_mcp_abd" axis="0 0 1" range="-0.35 0.35" armature="0.004" damping="0.02" actuatorfrcrange="-0.8 0.8"/>
         <body name="ring_proximal" pos="0 0 0">
           <joint name="ring_mcp_flex" axis="0 -1 0" range="-0.3 1.6" armature="0.004" damping="0.02" actuatorfrcrange="-1.2 1.2"/>
-          <geom name="ring_proximal_geom" type="capsule" fromto="0 0 0 0.047 0 0" size="0.0085" mass="0.0145646" friction="0.8 0.005 0.0001"/>
+          <geom name="ring_proximal_geom" type="capsule" fromto="0 0 0 0.047 0 0" size="0.0085" mass="0.0145646" friction="0.8 0.005 0.0001" rgba="0.22 0.42 0.85 1"/>
           <body name="ring_middle" pos="0.047 0 0">
             <joint name="ring_pip" axis="0 -1 0" range="0 1.75" armature="0.003" damping="0.02" actuatorfrcrange="-0.8 0.8"/>
-            <geom name="ring_middle_geom" type="capsule" fromto="0 0 0 0.0315 0 0" size="0.0085" mass="0.0106945" friction="0.8 0.005 0.0001"/>
+            <geom name="ring_middle_geom" type="capsule" fromto="0 0 0 0.0315 0 0" size="0.0085" mass="0.0106945" friction="0.8 0.005 0.0001" rgba="0.22 0.42 0.85 1"/>
             <body name="ring_distal" pos="0.0315 0 0">
               <joint name="ring_dip" axis="0 -1 0" range="0 1.4" armature="0.002" damping="0.02" actuatorfrcrange="-0.5 0.5"/>
-              <geom name="ring_distal_geom" type="capsule" fromto="0 0 0 0.0167 0 0" size="0.0085" mass="0.00699931" friction="0.8 0.005 0.0001"/>
+              <geom name="ring_distal_geom" type="capsule" fromto="0 0 0 0.0167 0 0" size="0.0085" mass="0.00699931" friction="0.8 0.005 0.0001" rgba="0.22 0.42 0.85 1"/>
               <geom name="ring_pad" type="sphere" pos="0.0167 0 0" size="0.0093" mass="0.00185311" friction="1 0.005 0.0001" rgba="0.9 0.35 0.2 1"/>
             </body>
           </body>
@@ -79,19 +79,19 @@
       </body>
       <body name="little_metacarpal" pos="-0.03 0.03 0">
         <joint name="little_cmc" axis="1 0.12 0" range="0 0.6" armature="0.006" damping="0.03" actuatorfrcrange="-2 2"/>
-        <geom name="little_metacarpal_geom" type="capsule" fromto="0 0 -0.0085 0.07 -0.0015 -0.0085" size="0.0085" mass="0.0203112" friction="0.8 0.005 0.0001"/>
+        <geom name="little_metacarpal_geom" type="capsule" fromto="0 0 -0.0085 0.07 -0.0015 -0.0085" size="0.0085" mass="0.0203112" friction="0.8 0.005 0.0001" rgba="0.22 0.42 0.85 1"/>
         <body name="little_mcp_knuckle" pos="0.07 -0.0015 0" quat="0.9992 0 0 -0.0399893">
           <inertial pos="0 0 0" mass="0.004" diaginertia="4e-08 4e-08 4e-08"/>
           <joint name="little_mcp_abd" axis="0 0 1" range="-0.35 0.35" armature="0.004" damping="0.02" actuatorfrcrange="-0.8 0.8"/>
           <body name="little_proximal" pos="0 0 0">
             <joint name="little_mcp_flex" axis="0 -1 0" range="-0.3 1.6" armature="0.004" damping="0.02" actuatorfrcrange="-1.2 1.2"/>
-            <geom name="little_proximal_geom" type="capsule" fromto="0 0 0 0.047 0 0" size="0.0085" mass="0.0145646" friction="0.8 0.005 0.0001"/>
+            <geom name="little_proximal_geom" type="capsule" fromto="0 0 0 0.047 0 0" size="0.0085" mass="0.0145646" friction="0.8 0.005 0.0001" rgba="0.22 0.42 0.85 1"/>
             <body name="little_middle" pos="0.047 0 0">
               <joint name="little_pip" axis="0 -1 0" range="0 1.75" armature="0.003" damping="0.02" actuatorfrcrange="-0.8 0.8"/>
-              <geom name="little_middle_geom" type="capsule" fromto="0 0 0 0.0315 0 0" size="0.0085" mass="0.0106945" friction="0.8 0.005 0.0001"/>
+              <geom name="little_middle_geom" type="capsule" fromto="0 0 0 0.0315 0 0" size="0.0085" mass="0.0106945" friction="0.8 0.005 0.0001" rgba="0.22 0.42 0.85 1"/>
               <body name="little_distal" pos="0.0315 0 0">
                 <joint name="little_dip" axis="0 -1 0" range="0 1.4" armature="0.002" damping="0.02" actuatorfrcrange="-0.5 0.5"/>
-                <geom name="little_distal_geom" type="capsule" fromto="0 0 0 0.0167 0 0" size="0.0085" mass="0.00699931" friction="0.8 0.005 0.0001"/>
+                <geom name="little_distal_geom" type="capsule" fromto="0 0 0 0.0167 0 0" size="0.0085" mass="0.00699931" friction="0.8 0.005 0.0001" rgba="0.22 0.42 0.85 1"/>
                 <geom name="little_pad" type="sphere" pos="0.0167 0 0" size="0.0093" mass="0.00185311" friction="1 0.005 0.0001" rgba="0.9 0.35 0.2 1"/>
               </body>
             </body>

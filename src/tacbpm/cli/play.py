@@ -1,0 +1,224 @@
+"""``tacbpm-play``: watch a policy in the browser, record rollouts to MCAP, replay them.
+
+    tacbpm-play --task InHandAnyPose --object block_03 --checkpoint runs/.../model.pt   # http://localhost:8080
+    tacbpm-play --object sphere_0.5 --policy zero --record rollout.mcap --steps 200 --headless
+    tacbpm-play --replay rollout.mcap
+
+The policy runs deterministically; episode outcomes are printed as they happen. Without a checkpoint
+the policy is zero or random actions. ``--record`` writes joint coordinates, targets, object pose, goal
+and tactile readings of every world at every control step (see ``tacbpm.logging.rollout``), which
+Foxglove and ``--replay`` read.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+import webbrowser
+from dataclasses import dataclass
+from typing import Literal
+
+import tyro
+
+from tacbpm.cli._run import from_plain
+
+
+@dataclass(kw_only=True)
+class PlayArgs:
+    """Run and show a policy, or replay a recording."""
+
+    task: str = "InHandAnyPose"
+    """Registered task id (ignored with --checkpoint: the checkpoint's task is used)."""
+    object: str | None = None
+    """Object(s) to show (default: the checkpoint's, else the task's)."""
+    checkpoint: str | None = None
+    """Policy checkpoint or prior bundle; without one the policy is zero/random actions."""
+    policy: Literal["trained", "zero", "random"] = "trained"
+    """Initial policy source (switchable in the page)."""
+    bundle_mode: Literal["encoder", "prior"] = "encoder"
+    """Prior bundles: goal-conditioned encoder mean, or the goal-free prior mean."""
+    num_envs: int = 1
+    """Simulated worlds."""
+    worlds: int = 1
+    """Worlds shown side by side."""
+    device: str = "cpu"
+    """cpu or cuda:N."""
+    seed: int = 0
+    """Environment seed."""
+    host: str = "127.0.0.1"
+    """Interface the viewer binds to (0.0.0.0 for every interface)."""
+    port: int = 8080
+    """Port of the viewer."""
+    headless: bool = False
+    """Serve the page without opening a browser."""
+    record: str | None = None
+    """Write the rollout to this MCAP file."""
+    replay: str | None = None
+    """Replay this rollout MCAP instead of simulating."""
+    steps: int = 0
+    """Control steps to run (0: until interrupted)."""
+    realtime: bool = True
+    """Pace the loop at the control rate (20 Hz)."""
+
+
+def _env_cfg(args: PlayArgs) -> object:
+    import tacbpm_tasks  # noqa: PLC0415
+    from tacbpm.eval.policy import checkpoint_config  # noqa: PLC0415
+    from tacbpm_tasks.config import EnvCfg  # noqa: PLC0415
+    from tacbpm_tasks.envs.in_hand_any_pose import resolve_objects  # noqa: PLC0415
+
+    if args.checkpoint:
+        config = checkpoint_config(args.checkpoint)
+        cfg = from_plain(EnvCfg, config["env"], what=f"{args.checkpoint} env config")
+        if args.object:
+            cfg.scene.objects = resolve_objects(args.object)
+    else:
+        objects = resolve_objects(args.object) if args.object else tacbpm_tasks.get_task(args.task).default_objects
+        cfg = tacbpm_tasks.load_env_cfg(args.task, objects=objects)
+    cfg.scene.num_envs, cfg.scene.device, cfg.scene.seed = args.num_envs, args.device, args.seed
+    cfg.curriculum.enabled = False
+    return cfg
+
+
+def _frame(env: object) -> dict:
+    out = {
+        "joint_q": env.scene.joint_q,
+        "joint_targets": env.joint_target,
+        "object_pose": __import__("torch").cat((env.object_pos, env.object_quat), -1),
+        "tactile_force": env.scene.tactile_force,
+        "tactile_position": env.scene.tactile_position,
+    }
+    goal = getattr(env, "goal_quat", None)
+    out["goal"] = goal if goal is not None else env.command_axis
+    return {k: v.detach().cpu().numpy() for k, v in out.items()}
+
+
+def play(args: PlayArgs) -> int:
+    """Simulate and show; returns the number of control steps run."""
+    import torch  # noqa: PLC0415
+
+    import tacbpm_tasks  # noqa: PLC0415
+    from tacbpm.cli._run import to_plain  # noqa: PLC0415
+    from tacbpm.eval.policy import load_policy  # noqa: PLC0415
+    from tacbpm.logging.rollout import RolloutWriter  # noqa: PLC0415
+    from tacbpm.runners.checkpoint import env_signature  # noqa: PLC0415
+    from tacbpm_tasks.viewer import PlayViewer  # noqa: PLC0415
+
+    cfg = _env_cfg(args)
+    env = tacbpm_tasks.make_from_cfg(cfg)
+    trained = None
+    if args.checkpoint:
+        trained, what = load_policy(args.checkpoint, env.get_observations(), env_signature(env), env.device,
+                                    bundle_mode=args.bundle_mode)
+        print(f"policy: {what} from {args.checkpoint}")
+    viewer = PlayViewer(env, host=args.host, port=args.port, worlds=args.worlds, has_policy=trained is not None)
+    if args.policy != "trained" or trained is None:
+        viewer.policy_mode = args.policy if args.policy != "trained" else "zero"
+    print(f"viewer: {viewer.url}", flush=True)
+    if not args.headless:
+        webbrowser.open(viewer.url)
+    recorder = None
+    if args.record:
+        recorder = RolloutWriter(args.record, {"env": to_plain(cfg), "joint_names": list(env.hand.joint_names),
+                                               "fingertips": list(env.hand.fingertip_bodies), "dt": cfg.sim.control_dt})
+    gen = torch.Generator(device=env.device).manual_seed(args.seed)
+    obs, step, sim_time, outcomes = env.get_observations(), 0, 0.0, []
+    try:
+        while viewer.is_running() and (args.steps == 0 or step < args.steps):
+            tick = time.time()
+            if viewer.reset_requested:
+                mask = torch.zeros(env.num_envs, dtype=torch.bool, device=env.device)
+                mask[viewer.world] = True
+                env._reset_envs(mask)
+                obs = env._obs = env._compute_observations()
+                viewer.reset_requested = False
+            if viewer.command is not None and hasattr(env, "command"):
+                env.command[viewer.world] = viewer.command
+                env._start_command(torch.arange(env.num_envs, device=env.device) == viewer.world)
+                viewer.command = None
+            if viewer.should_step():
+                with torch.inference_mode():
+                    if viewer.policy_mode == "trained" and trained is not None:
+                        actions = trained(obs)
+                    elif viewer.policy_mode == "random":
+                        actions = torch.rand(env.num_envs, env.num_actions, generator=gen, device=env.device) * 2 - 1
+                    else:
+                        actions = torch.zeros(env.num_envs, env.num_actions, device=env.device)
+                    obs, _, dones, extras = env.step(actions)
+                step += 1
+                sim_time += cfg.sim.control_dt
+                if recorder is not None:
+                    recorder.step(step, sim_time, **_frame(env))
+                for w in dones.nonzero().squeeze(-1).tolist():
+                    success, drop = bool(extras["success"][w]), bool(extras["drop"][w])
+                    length = int(extras["episode_length"][w])
+                    outcomes.append(success)
+                    print(f"step {step}: world {w} {'success' if success else 'drop' if drop else 'time-out'} "
+                          f"after {length} steps", flush=True)
+                    if recorder is not None:
+                        recorder.episode(step, w, success=success, drop=drop, length=length)
+            rate = sum(outcomes[-50:]) / len(outcomes[-50:]) if outcomes else None
+            viewer.render(sim_time, rate)
+            if args.realtime:
+                time.sleep(max(0.0, cfg.sim.control_dt - (time.time() - tick)))
+    except KeyboardInterrupt:
+        pass
+    finally:
+        if recorder is not None:
+            recorder.close()
+            print(f"recorded {step} steps to {args.record}")
+        viewer.close()
+    return step
+
+
+def replay(args: PlayArgs) -> int:
+    """Drive the viewer from a rollout recording; returns the number of frames shown."""
+    import numpy as np  # noqa: PLC0415
+
+    import tacbpm_tasks  # noqa: PLC0415
+    from tacbpm.logging.rollout import read_rollout  # noqa: PLC0415
+    from tacbpm_tasks.config import EnvCfg  # noqa: PLC0415
+    from tacbpm_tasks.viewer import PlayViewer  # noqa: PLC0415
+
+    config, steps, episodes = read_rollout(args.replay)
+    cfg = from_plain(EnvCfg, config["env"], what=f"{args.replay} env config")
+    cfg.scene.device = args.device
+    env = tacbpm_tasks.make_from_cfg(cfg)
+    viewer = PlayViewer(env, host=args.host, port=args.port, worlds=args.worlds, has_policy=False)
+    print(f"viewer: {viewer.url} ({len(steps)} frames, {len(episodes)} episodes)", flush=True)
+    if not args.headless:
+        webbrowser.open(viewer.url)
+    shown = 0
+    try:
+        for frame in steps:
+            if not viewer.is_running() or (args.steps and shown >= args.steps):
+                break
+            while not viewer.should_step() and viewer.is_running():
+                time.sleep(0.02)
+            viewer.show_joint_q(np.asarray(frame["joint_q"], dtype=np.float32), frame["time"])
+            shown += 1
+            if args.realtime:
+                time.sleep(config.get("dt", 0.05))
+    except KeyboardInterrupt:
+        pass
+    finally:
+        viewer.close()
+    return shown
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``tacbpm-play``."""
+    args = tyro.cli(PlayArgs, args=sys.argv[1:] if argv is None else argv, description=__doc__)
+    try:
+        if args.replay:
+            replay(args)
+        else:
+            play(args)
+    except (ValueError, KeyError, FileNotFoundError) as err:
+        print(f"tacbpm-play: error: {err}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

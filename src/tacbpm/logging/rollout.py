@@ -1,0 +1,110 @@
+"""Rollout recordings as MCAP: every control step of every world, readable in Foxglove and by ``tacbpm-play --replay``.
+
+Topics (JSON messages, explicit JSON schemas):
+
+- ``/rollout/config``: the environment config and name lists (first message).
+- ``/rollout/step``: per control step, for all worlds: ``joint_q`` (every joint coordinate, object pose
+  included: enough to replay the scene exactly), ``joint_targets`` [rad], ``object_pose`` (palm frame,
+  position [m] + quaternion xyzw), ``goal`` (goal orientation or axis command), ``tactile_force`` [N]
+  (N, 5) and ``tactile_position`` [m] (N, 5, 3) in the pads' frames.
+- ``/rollout/episode``: one event per finished episode (world, success, drop, length).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+from mcap.writer import Writer
+
+from tacbpm.logging.mcap_log import read_messages
+
+_NUM = {"type": "number"}
+
+
+def _matrix(depth: int) -> dict:
+    schema: dict = _NUM
+    for _ in range(depth):
+        schema = {"type": "array", "items": schema}
+    return schema
+
+
+STEP_SCHEMA = {
+    "type": "object",
+    "properties": {
+        "step": {"type": "integer"},
+        "time": {"type": "number", "description": "simulation time [s]"},
+        "joint_q": _matrix(2),
+        "joint_targets": _matrix(2),
+        "object_pose": _matrix(2),
+        "goal": _matrix(2),
+        "tactile_force": _matrix(2),
+        "tactile_position": _matrix(3),
+    },
+    "required": ["step", "time", "joint_q"],
+}
+EPISODE_SCHEMA = {
+    "type": "object",
+    "properties": {"step": {"type": "integer"}, "world": {"type": "integer"}, "success": {"type": "boolean"},
+                   "drop": {"type": "boolean"}, "length": {"type": "integer"}},
+}
+CONFIG_SCHEMA = {"type": "object"}
+
+
+class RolloutWriter:
+    """Write a rollout MCAP (see the module docstring); flushed every step, so a crash loses nothing."""
+
+    def __init__(self, path: str | Path, config: dict) -> None:
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._file = open(self.path, "wb")  # noqa: SIM115 (open for the whole rollout)
+        self._w = Writer(self._file, chunk_size=256 * 1024)
+        self._w.start(profile="", library="tacbpm")
+        self._channels = {}
+        for topic, schema, name in (("/rollout/config", CONFIG_SCHEMA, "tacbpm.RolloutConfig"),
+                                    ("/rollout/step", STEP_SCHEMA, "tacbpm.RolloutStep"),
+                                    ("/rollout/episode", EPISODE_SCHEMA, "tacbpm.RolloutEpisode")):
+            sid = self._w.register_schema(name, "jsonschema", json.dumps(schema).encode())
+            self._channels[topic] = self._w.register_channel(topic, "json", sid)
+        self._write("/rollout/config", config)
+
+    def _write(self, topic: str, payload: dict) -> None:
+        now = time.time_ns()
+        data = json.dumps(payload, default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o)).encode()
+        self._w.add_message(self._channels[topic], log_time=now, publish_time=now, data=data)
+
+    def step(self, step: int, sim_time: float, **arrays: np.ndarray) -> None:
+        """Record one control step (arrays as in the module docstring)."""
+        self._write("/rollout/step", {"step": step, "time": sim_time, **{k: np.asarray(v) for k, v in arrays.items()}})
+        self._w.flush()
+
+    def episode(self, step: int, world: int, *, success: bool, drop: bool, length: int) -> None:
+        """Record a finished episode."""
+        self._write("/rollout/episode", {"step": step, "world": world, "success": bool(success), "drop": bool(drop),
+                                         "length": int(length)})
+
+    def close(self) -> None:
+        """Write the footer."""
+        self._w.finish()
+        self._file.close()
+
+
+def read_rollout(path: str | Path) -> tuple[dict, list[dict], list[dict]]:
+    """(config, steps, episodes) of a rollout file; tolerates a file cut off by a crash.
+
+    Raises:
+        ValueError: If the file holds no rollout.
+    """
+    config, steps, episodes = None, [], []
+    for topic, payload in read_messages(path):
+        if topic == "/rollout/config":
+            config = payload
+        elif topic == "/rollout/step":
+            steps.append(payload)
+        elif topic == "/rollout/episode":
+            episodes.append(payload)
+    if config is None:
+        raise ValueError(f"{path} is not a tacbpm rollout recording (no /rollout/config message)")
+    return config, steps, episodes
