@@ -17,10 +17,11 @@ import warp as wp
 import newton
 from tacbpm_tasks.envs.base import TactileHandEnv
 
-POLICY_MODES = ("trained", "zero", "random")
+POLICY_MODES = ("trained", "hold", "zero", "random")
+"""Action sources: the loaded policy, the current servo targets held, zero actions, uniform random actions."""
 GHOST_OFFSET = (0.0, 0.0, 0.13)
 """Where the goal ghost is drawn relative to the object [m] (beside it, so both stay visible)."""
-FORCE_SCALE = 0.01
+FORCE_SCALE = 0.03
 """Arrow length per newton of pad force [m/N]."""
 PAD_NAMES = ("thumb", "index", "middle", "ring", "little")
 
@@ -49,7 +50,7 @@ class PlayViewer:
         self.num_visible = max(1, min(worlds, env.num_envs))
         self.world = 0
         """First visible world (the one the GUI acts on)."""
-        self.policy_mode = "trained" if has_policy else "zero"
+        self.policy_mode = "trained" if has_policy else "hold"
         self.reset_requested = False
         self.command: int | None = None
         self._successes: list[float] = []
@@ -163,7 +164,7 @@ class PlayViewer:
         if starts:
             self.viewer.log_arrows("/contacts", wp.array(np.asarray(starts, dtype=np.float32), dtype=wp.vec3),
                                    wp.array(np.asarray(ends, dtype=np.float32), dtype=wp.vec3), (1.0, 0.3, 0.1),
-                                   width=0.003)
+                                   width=0.005)
         else:
             self.viewer.log_arrows("/contacts", None, None, (1.0, 0.3, 0.1), hidden=True)
 

@@ -5,7 +5,7 @@
     tacbpm-play --replay rollout.mcap
 
 The policy runs deterministically; episode outcomes are printed as they happen. Without a checkpoint
-the policy is zero or random actions. ``--record`` writes joint coordinates, targets, object pose, goal
+the policy holds the grasp's servo targets, or gives zero or random actions. ``--record`` writes joint coordinates, targets, object pose, goal
 and tactile readings of every world at every control step (see ``tacbpm.logging.rollout``), which
 Foxglove and ``--replay`` read.
 """
@@ -33,8 +33,8 @@ class PlayArgs:
     """Object(s) to show (default: the checkpoint's, else the task's)."""
     checkpoint: str | None = None
     """Policy checkpoint or prior bundle; without one the policy is zero/random actions."""
-    policy: Literal["trained", "zero", "random"] = "trained"
-    """Initial policy source (switchable in the page)."""
+    policy: Literal["trained", "hold", "zero", "random"] = "trained"
+    """Initial policy source (switchable in the page); 'hold' keeps the current servo targets."""
     bundle_mode: Literal["encoder", "prior"] = "encoder"
     """Prior bundles: goal-conditioned encoder mean, or the goal-free prior mean."""
     num_envs: int = 1
@@ -113,7 +113,7 @@ def play(args: PlayArgs) -> int:
         print(f"policy: {what} from {args.checkpoint}")
     viewer = PlayViewer(env, host=args.host, port=args.port, worlds=args.worlds, has_policy=trained is not None)
     if args.policy != "trained" or trained is None:
-        viewer.policy_mode = args.policy if args.policy != "trained" else "zero"
+        viewer.policy_mode = args.policy if args.policy != "trained" else "hold"
     print(f"viewer: {viewer.url}", flush=True)
     if not args.headless:
         webbrowser.open(viewer.url)
@@ -140,6 +140,8 @@ def play(args: PlayArgs) -> int:
                 with torch.inference_mode():
                     if viewer.policy_mode == "trained" and trained is not None:
                         actions = trained(obs)
+                    elif viewer.policy_mode == "hold":
+                        actions = env.normalize_joint(env.joint_target)
                     elif viewer.policy_mode == "random":
                         actions = torch.rand(env.num_envs, env.num_actions, generator=gen, device=env.device) * 2 - 1
                     else:
