@@ -45,13 +45,20 @@ def test_train_dict_passes_classes_not_strings():
 
 
 def test_every_preset_in_cfg_parses(repo_root):
+    from tacbpm.algorithms.distillation import DistillCfg
+    from tacbpm.cli._run import apply_overrides, load_yaml
     from tacbpm.cli.train import parse_args
 
     presets = sorted((repo_root / "cfg").glob("*.yaml"))
-    assert presets
+    assert len(presets) >= 4
     for preset in presets:
+        if preset.name.startswith("distill"):  # tacbpm-distill presets (need teachers to build the env)
+            distill = apply_overrides(DistillCfg(), load_yaml(preset)["distill"], what=str(preset))
+            distill.validate(8192)
+            assert distill.mini_batch_size == 32768
+            continue
         args = parse_args(["--preset", str(preset)])
-        assert args.env.scene.num_envs >= 1, preset
+        assert args.env.scene.num_envs == 8192, preset
 
 
 def test_preset_with_unknown_key_is_rejected(tmp_path):
