@@ -169,6 +169,8 @@ class EnvCfg:
     curriculum: CurriculumCfg = field(default_factory=CurriculumCfg)
     randomization: RandomizationCfg = field(default_factory=RandomizationCfg)
     command: AxisCommandCfg = field(default_factory=AxisCommandCfg)
+    calibration: str | None = None
+    """Calibration YAML (``tacbpm-calibrate servo``): its fitted servo gains replace the hand file's."""
     use_grasp_cache: bool = True
     """Start episodes from the committed stable-grasp cache (objects/grasps/); off: from a palm drop."""
 

@@ -10,11 +10,11 @@ meshes are uploaded once.
 
 from __future__ import annotations
 
+import newton
 import numpy as np
 import torch
 import warp as wp
 
-import newton
 from tacbpm_tasks.envs.base import TactileHandEnv
 
 POLICY_MODES = ("trained", "hold", "zero", "random")
@@ -29,8 +29,16 @@ PAD_NAMES = ("thumb", "index", "middle", "ring", "little")
 class PlayViewer:
     """Viser viewer of a :class:`TactileHandEnv`."""
 
-    def __init__(self, env: TactileHandEnv, *, host: str = "127.0.0.1", port: int = 8080, worlds: int = 1,
-                 verbose: bool = True, has_policy: bool = True) -> None:
+    def __init__(
+        self,
+        env: TactileHandEnv,
+        *,
+        host: str = "127.0.0.1",
+        port: int = 8080,
+        worlds: int = 1,
+        verbose: bool = True,
+        has_policy: bool = True,
+    ) -> None:
         """Start the web server and upload the scene.
 
         Args:
@@ -41,7 +49,7 @@ class PlayViewer:
             verbose: Print the URL.
             has_policy: Whether a trained policy is loaded (else the policy mode starts at ``zero``).
         """
-        from newton.viewer import ViewerViser  # noqa: PLC0415
+        from newton.viewer import ViewerViser
 
         self.env = env
         self.viewer = ViewerViser(host=host, port=port, verbose=verbose, label="tacbpm-play")
@@ -85,7 +93,7 @@ class PlayViewer:
         if ui.button("reset selected world"):
             self.reset_requested = True
         if hasattr(self.env, "command_axis"):
-            from tacbpm_tasks.envs.axis_rotation import AXIS_COMMANDS  # noqa: PLC0415
+            from tacbpm_tasks.envs.axis_rotation import AXIS_COMMANDS
 
             ui.separator()
             for k, name in enumerate(AXIS_COMMANDS):
@@ -132,7 +140,7 @@ class PlayViewer:
         env = self.env
         if getattr(env, "goal_quat", None) is None:
             return
-        from tacbpm_tasks.mdp.quat import quat_mul, quat_rotate  # noqa: PLC0415
+        from tacbpm_tasks.mdp.quat import quat_mul, quat_rotate
 
         for w in worlds:
             base = env.scene.body_q[w, env.obj_body, :3].cpu() + torch.tensor(GHOST_OFFSET)
@@ -143,9 +151,15 @@ class PlayViewer:
                 p = base + quat_rotate(goal, torch.tensor(local[:3], dtype=torch.float32))
                 q = quat_mul(goal, torch.tensor(local[3:], dtype=torch.float32))
                 xform = wp.array([wp.transform(wp.vec3(*p.tolist()), wp.quat(*q.tolist()))], dtype=wp.transform)
-                self.viewer.log_shapes(f"/goal/w{w}/part{i}", geo, scale, xform,
-                                       colors=wp.array([wp.vec3(0.2, 0.85, 0.35)], dtype=wp.vec3),
-                                       geo_src=src, opacities=wp.array([0.45], dtype=wp.float32))
+                self.viewer.log_shapes(
+                    f"/goal/w{w}/part{i}",
+                    geo,
+                    scale,
+                    xform,
+                    colors=wp.array([wp.vec3(0.2, 0.85, 0.35)], dtype=wp.vec3),
+                    geo_src=src,
+                    opacities=wp.array([0.45], dtype=wp.float32),
+                )
 
     def _draw_contacts(self, worlds: list[int], offsets: np.ndarray | None) -> None:
         sc = self.env.scene
@@ -162,9 +176,13 @@ class PlayViewer:
                     starts.append(start)
                     ends.append(start - FORCE_SCALE * force[w, p])  # the force the pad applies to the object
         if starts:
-            self.viewer.log_arrows("/contacts", wp.array(np.asarray(starts, dtype=np.float32), dtype=wp.vec3),
-                                   wp.array(np.asarray(ends, dtype=np.float32), dtype=wp.vec3), (1.0, 0.3, 0.1),
-                                   width=0.005)
+            self.viewer.log_arrows(
+                "/contacts",
+                wp.array(np.asarray(starts, dtype=np.float32), dtype=wp.vec3),
+                wp.array(np.asarray(ends, dtype=np.float32), dtype=wp.vec3),
+                (1.0, 0.3, 0.1),
+                width=0.005,
+            )
         else:
             self.viewer.log_arrows("/contacts", None, None, (1.0, 0.3, 0.1), hidden=True)
 

@@ -24,9 +24,28 @@ ATTEMPTS = 128
 @pytest.mark.slow
 @pytest.mark.timeout(3600)
 def test_sphere_teacher_learns_on_cpu(tmp_path):
-    cmd = [sys.executable, "-m", "tacbpm.cli.train", "--object", "sphere_0.5", "--num-envs", "64", "--seed", "0",
-           "--max-iterations", "2000", "--agent.max-wall-time", "1500", "--env.curriculum.start-angle", "0.6",
-           "--env.curriculum.max-angle", "0.6", "--log-root", str(tmp_path), "--no-progress"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "tacbpm.cli.train",
+        "--object",
+        "sphere_0.5",
+        "--num-envs",
+        "64",
+        "--seed",
+        "0",
+        "--max-iterations",
+        "2000",
+        "--agent.max-wall-time",
+        "1500",
+        "--env.curriculum.start-angle",
+        "0.6",
+        "--env.curriculum.max-angle",
+        "0.6",
+        "--log-root",
+        str(tmp_path),
+        "--no-progress",
+    ]
     run = subprocess.run(cmd, capture_output=True, text=True)
     assert run.returncode == 0, run.stderr[-3000:]
     (run_dir,) = (tmp_path / "InHandAnyPose").iterdir()
@@ -41,9 +60,11 @@ def test_sphere_teacher_learns_on_cpu(tmp_path):
     env = tacbpm_tasks.make_from_cfg(cfg)
     g = torch.Generator().manual_seed(0)
     random = evaluate(env, lambda obs: torch.rand(64, env.num_actions, generator=g) * 2 - 1, ATTEMPTS).summary()
-    print(f"\nsuccess after {ckpt.name}: trained {trained['success']:.3f} "
-          f"[{trained['success_wilson_low']:.3f}, {trained['success_wilson_high']:.3f}], "
-          f"random {random['success']:.3f}; drop trained {trained['drop']:.3f}, random {random['drop']:.3f}")
+    print(
+        f"\nsuccess after {ckpt.name}: trained {trained['success']:.3f} "
+        f"[{trained['success_wilson_low']:.3f}, {trained['success_wilson_high']:.3f}], "
+        f"random {random['success']:.3f}; drop trained {trained['drop']:.3f}, random {random['drop']:.3f}"
+    )
     assert trained["success"] >= 2 * random["success"]
     assert trained["success"] >= random["success"] + 0.08
     assert trained["drop"] < random["drop"] / 2

@@ -7,11 +7,11 @@ import sys
 import time
 import urllib.request
 
+import newton
 import numpy as np
 import pytest
 import torch
 
-import newton
 import tacbpm_tasks
 from tacbpm.logging.rollout import read_rollout
 
@@ -27,8 +27,20 @@ def free_port():
 @pytest.fixture(scope="module")
 def server():
     port = free_port()
-    cmd = [sys.executable, "-m", "tacbpm.cli.play", "--object", "sphere_1.0", "--policy", "zero", "--headless",
-           "--port", str(port), "--steps", "1000000"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "tacbpm.cli.play",
+        "--object",
+        "sphere_1.0",
+        "--policy",
+        "zero",
+        "--headless",
+        "--port",
+        str(port),
+        "--steps",
+        "1000000",
+    ]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     url = f"http://127.0.0.1:{port}"
     deadline = time.time() + 300
@@ -55,22 +67,34 @@ def test_browser_renders_the_hand_inside_the_3d_canvas(server, tmp_path):
 
     shot = tmp_path / "play.png"
     with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=[
-            "--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--ignore-gpu-blocklist",
-            "--disable-background-networking", "--disable-component-update", "--disable-sync", "--no-first-run"])
+        browser = p.chromium.launch(
+            executable_path=CHROMIUM,
+            headless=True,
+            args=[
+                "--no-sandbox",
+                "--use-angle=swiftshader",
+                "--enable-unsafe-swiftshader",
+                "--ignore-gpu-blocklist",
+                "--disable-background-networking",
+                "--disable-component-update",
+                "--disable-sync",
+                "--no-first-run",
+            ],
+        )
         page = browser.new_page(viewport={"width": 1280, "height": 800})
         page.goto(server)
         page.wait_for_selector("canvas", timeout=120_000)
         time.sleep(10)  # websocket scene upload and a few rendered frames
         page.screenshot(path=str(shot))
-        x, y, w, h = page.eval_on_selector("canvas", "c => {const r = c.getBoundingClientRect();"
-                                                     " return [r.x, r.y, r.width, r.height];}")
+        x, y, w, h = page.eval_on_selector(
+            "canvas", "c => {const r = c.getBoundingClientRect(); return [r.x, r.y, r.width, r.height];}"
+        )
         browser.close()
     from PIL import Image
 
     img = np.asarray(Image.open(shot).convert("RGB")).astype(int)
     # the 3-D canvas left of the GUI panel (the panel has blue buttons of its own)
-    region = img[int(y): int(y + h), int(x): int(x + w) - 380]
+    region = img[int(y) : int(y + h), int(x) : int(x + w) - 380]
     r, g, b = region[..., 0], region[..., 1], region[..., 2]
     hand_blue = (b > 140) & (b > r + 50) & (g < 150) & (r < 120)  # the links' rgba 0.22 0.42 0.85, shaded
     assert hand_blue.sum() > 2000, f"only {hand_blue.sum()} hand-coloured pixels in the canvas"
@@ -78,8 +102,25 @@ def test_browser_renders_the_hand_inside_the_3d_canvas(server, tmp_path):
 
 def test_record_then_replay_reproduces_the_poses(tmp_path):
     path = tmp_path / "rollout.mcap"
-    cmd = [sys.executable, "-m", "tacbpm.cli.play", "--object", "sphere_0.5", "--policy", "random", "--headless",
-           "--num-envs", "2", "--steps", "25", "--record", str(path), "--no-realtime", "--port", str(free_port())]
+    cmd = [
+        sys.executable,
+        "-m",
+        "tacbpm.cli.play",
+        "--object",
+        "sphere_0.5",
+        "--policy",
+        "random",
+        "--headless",
+        "--num-envs",
+        "2",
+        "--steps",
+        "25",
+        "--record",
+        str(path),
+        "--no-realtime",
+        "--port",
+        str(free_port()),
+    ]
     run = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert run.returncode == 0, run.stderr[-3000:]
     config, steps, _ = read_rollout(path)
@@ -96,7 +137,16 @@ def test_record_then_replay_reproduces_the_poses(tmp_path):
         env._update_kinematics()
         pose = torch.cat((env.object_pos, env.object_quat), -1).numpy()
         assert np.allclose(pose, np.asarray(frame["object_pose"]), atol=2e-5)
-    replay = [sys.executable, "-m", "tacbpm.cli.play", "--replay", str(path), "--headless", "--no-realtime",
-              "--port", str(free_port())]
+    replay = [
+        sys.executable,
+        "-m",
+        "tacbpm.cli.play",
+        "--replay",
+        str(path),
+        "--headless",
+        "--no-realtime",
+        "--port",
+        str(free_port()),
+    ]
     run = subprocess.run(replay, capture_output=True, text=True, timeout=600)
     assert run.returncode == 0 and "25 frames" in run.stdout, run.stdout[-2000:] + run.stderr[-2000:]

@@ -29,7 +29,8 @@ def make_bundle(env, path, *, no_tactile=False, teachers=("sphere_0.3", "sphere_
         cfg=SMALL,
         zero_channels=tactile_slices(env) if no_tactile else None,
     )
-    model.update_normalizer(obs["student"].repeat(8, 1) + torch.randn(32, obs["student"].shape[-1]))
+    states = obs["student"].repeat(8, 1)
+    model.update_normalizer(states + torch.randn_like(states))
     meta = {**env_signature(env), "no_tactile": no_tactile, "teachers": dict.fromkeys(teachers, "x")}
     if joint_names is not None:
         meta["joint_names"] = joint_names

@@ -50,6 +50,19 @@ def test_student_layout_and_goal_quaternion(env):
     assert torch.allclose(goal.norm(dim=-1), torch.ones(4), atol=1e-5)
 
 
+def test_student_history_shifts_every_step(env):
+    layout = env.obs_layout["student"]
+    before = env.get_observations()["student"].clone()
+    obs, _, done, _ = env.step(hold(env))
+    kept = done == 0
+    for key in ("q", "u", "tactile_force", "tactile_position"):
+        old = before[:, layout[key]].view(4, 3, -1)
+        new = obs["student"][:, layout[key]].view(4, 3, -1)
+        assert torch.equal(new[kept, :2], old[kept, 1:]), key  # frames t-1, t become t-2, t-1
+    newest_q = obs["student"][:, layout["q"]].view(4, 3, -1)[:, -1]
+    assert torch.allclose(newest_q, env.normalize_joint(env.joint_pos), atol=1e-6)
+
+
 def test_strided_heterogeneous_objects(env):
     assert env.world_object.tolist() == [0, 1, 0, 1]
     cue = env.get_observations()["object_cue"].squeeze(-1)

@@ -62,10 +62,10 @@ class PlayArgs:
 
 
 def _env_cfg(args: PlayArgs) -> object:
-    import tacbpm_tasks  # noqa: PLC0415
-    from tacbpm.eval.policy import checkpoint_config  # noqa: PLC0415
-    from tacbpm_tasks.config import EnvCfg  # noqa: PLC0415
-    from tacbpm_tasks.envs.in_hand_any_pose import resolve_objects  # noqa: PLC0415
+    import tacbpm_tasks
+    from tacbpm.eval.policy import checkpoint_config
+    from tacbpm_tasks.config import EnvCfg
+    from tacbpm_tasks.envs.in_hand_any_pose import resolve_objects
 
     if args.checkpoint:
         config = checkpoint_config(args.checkpoint)
@@ -95,21 +95,22 @@ def _frame(env: object) -> dict:
 
 def play(args: PlayArgs) -> int:
     """Simulate and show; returns the number of control steps run."""
-    import torch  # noqa: PLC0415
+    import torch
 
-    import tacbpm_tasks  # noqa: PLC0415
-    from tacbpm.cli._run import to_plain  # noqa: PLC0415
-    from tacbpm.eval.policy import load_policy  # noqa: PLC0415
-    from tacbpm.logging.rollout import RolloutWriter  # noqa: PLC0415
-    from tacbpm.runners.checkpoint import env_signature  # noqa: PLC0415
-    from tacbpm_tasks.viewer import PlayViewer  # noqa: PLC0415
+    import tacbpm_tasks
+    from tacbpm.cli._run import to_plain
+    from tacbpm.eval.policy import load_policy
+    from tacbpm.logging.rollout import RolloutWriter
+    from tacbpm.runners.checkpoint import env_signature
+    from tacbpm_tasks.viewer import PlayViewer
 
     cfg = _env_cfg(args)
     env = tacbpm_tasks.make_from_cfg(cfg)
     trained = None
     if args.checkpoint:
-        trained, what = load_policy(args.checkpoint, env.get_observations(), env_signature(env), env.device,
-                                    bundle_mode=args.bundle_mode)
+        trained, what = load_policy(
+            args.checkpoint, env.get_observations(), env_signature(env), env.device, bundle_mode=args.bundle_mode
+        )
         print(f"policy: {what} from {args.checkpoint}")
     viewer = PlayViewer(env, host=args.host, port=args.port, worlds=args.worlds, has_policy=trained is not None)
     if args.policy != "trained" or trained is None:
@@ -119,8 +120,16 @@ def play(args: PlayArgs) -> int:
         webbrowser.open(viewer.url)
     recorder = None
     if args.record:
-        recorder = RolloutWriter(args.record, {"env": to_plain(cfg), "joint_names": list(env.hand.joint_names),
-                                               "fingertips": list(env.hand.fingertip_bodies), "dt": cfg.sim.control_dt})
+        recorder = RolloutWriter(
+            args.record,
+            {
+                "env": to_plain(cfg),
+                "joint_names": list(env.hand.joint_names),
+                "joint_coords": env.hand_coords.tolist(),
+                "fingertips": list(env.hand.fingertip_bodies),
+                "dt": cfg.sim.control_dt,
+            },
+        )
     gen = torch.Generator(device=env.device).manual_seed(args.seed)
     obs, step, sim_time, outcomes = env.get_observations(), 0, 0.0, []
     try:
@@ -155,8 +164,11 @@ def play(args: PlayArgs) -> int:
                     success, drop = bool(extras["success"][w]), bool(extras["drop"][w])
                     length = int(extras["episode_length"][w])
                     outcomes.append(success)
-                    print(f"step {step}: world {w} {'success' if success else 'drop' if drop else 'time-out'} "
-                          f"after {length} steps", flush=True)
+                    print(
+                        f"step {step}: world {w} {'success' if success else 'drop' if drop else 'time-out'} "
+                        f"after {length} steps",
+                        flush=True,
+                    )
                     if recorder is not None:
                         recorder.episode(step, w, success=success, drop=drop, length=length)
             rate = sum(outcomes[-50:]) / len(outcomes[-50:]) if outcomes else None
@@ -175,12 +187,12 @@ def play(args: PlayArgs) -> int:
 
 def replay(args: PlayArgs) -> int:
     """Drive the viewer from a rollout recording; returns the number of frames shown."""
-    import numpy as np  # noqa: PLC0415
+    import numpy as np
 
-    import tacbpm_tasks  # noqa: PLC0415
-    from tacbpm.logging.rollout import read_rollout  # noqa: PLC0415
-    from tacbpm_tasks.config import EnvCfg  # noqa: PLC0415
-    from tacbpm_tasks.viewer import PlayViewer  # noqa: PLC0415
+    import tacbpm_tasks
+    from tacbpm.logging.rollout import read_rollout
+    from tacbpm_tasks.config import EnvCfg
+    from tacbpm_tasks.viewer import PlayViewer
 
     config, steps, episodes = read_rollout(args.replay)
     cfg = from_plain(EnvCfg, config["env"], what=f"{args.replay} env config")

@@ -47,8 +47,13 @@ STEP_SCHEMA = {
 }
 EPISODE_SCHEMA = {
     "type": "object",
-    "properties": {"step": {"type": "integer"}, "world": {"type": "integer"}, "success": {"type": "boolean"},
-                   "drop": {"type": "boolean"}, "length": {"type": "integer"}},
+    "properties": {
+        "step": {"type": "integer"},
+        "world": {"type": "integer"},
+        "success": {"type": "boolean"},
+        "drop": {"type": "boolean"},
+        "length": {"type": "integer"},
+    },
 }
 CONFIG_SCHEMA = {"type": "object"}
 
@@ -63,9 +68,11 @@ class RolloutWriter:
         self._w = Writer(self._file, chunk_size=256 * 1024)
         self._w.start(profile="", library="tacbpm")
         self._channels = {}
-        for topic, schema, name in (("/rollout/config", CONFIG_SCHEMA, "tacbpm.RolloutConfig"),
-                                    ("/rollout/step", STEP_SCHEMA, "tacbpm.RolloutStep"),
-                                    ("/rollout/episode", EPISODE_SCHEMA, "tacbpm.RolloutEpisode")):
+        for topic, schema, name in (
+            ("/rollout/config", CONFIG_SCHEMA, "tacbpm.RolloutConfig"),
+            ("/rollout/step", STEP_SCHEMA, "tacbpm.RolloutStep"),
+            ("/rollout/episode", EPISODE_SCHEMA, "tacbpm.RolloutEpisode"),
+        ):
             sid = self._w.register_schema(name, "jsonschema", json.dumps(schema).encode())
             self._channels[topic] = self._w.register_channel(topic, "json", sid)
         self._write("/rollout/config", config)
@@ -82,8 +89,10 @@ class RolloutWriter:
 
     def episode(self, step: int, world: int, *, success: bool, drop: bool, length: int) -> None:
         """Record a finished episode."""
-        self._write("/rollout/episode", {"step": step, "world": world, "success": bool(success), "drop": bool(drop),
-                                         "length": int(length)})
+        self._write(
+            "/rollout/episode",
+            {"step": step, "world": world, "success": bool(success), "drop": bool(drop), "length": int(length)},
+        )
 
     def close(self) -> None:
         """Write the footer."""

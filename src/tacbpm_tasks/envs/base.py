@@ -114,6 +114,7 @@ class TactileHandEnv(VecEnv):
         self.nonfinite_resets = 0
         """Worlds reset because their physics produced non-finite or runaway values (since start)."""
 
+        self._apply_calibration()
         self._randomize_startup()
         self._grasps = self._load_grasp_caches()
         if cfg.sim.use_graph:
@@ -189,6 +190,7 @@ class TactileHandEnv(VecEnv):
             "log": {},
             **self._task_extras(),
         }
+        self._push_frame()
         if done.any():
             extras["log"] = self._episode_log(done, time_out, nonfinite)
             self._reset_envs(done)
@@ -275,7 +277,10 @@ class TactileHandEnv(VecEnv):
         )
 
     def _push_frame(self, fill: torch.Tensor | None = None) -> None:
-        """Append the newest frame to the history; worlds in ``fill`` get it in every slot (episode start)."""
+        """Append the newest frame to every world's history.
+
+        With ``fill``, write it into every slot of the masked worlds only instead (episode start).
+        """
         frame = {
             "q": obs_terms.joint_pos_norm(self),
             "u": obs_terms.joint_target_norm(self),
@@ -283,8 +288,9 @@ class TactileHandEnv(VecEnv):
             "tactile_position": obs_terms.tactile_position(self),
         }
         for key, buf in self._hist.items():
-            buf[:] = torch.cat((buf[:, 1:], frame[key].unsqueeze(1)), dim=1)
-            if fill is not None:
+            if fill is None:
+                buf[:] = torch.cat((buf[:, 1:], frame[key].unsqueeze(1)), dim=1)
+            else:
                 buf[fill] = frame[key][fill].unsqueeze(1).expand(-1, buf.shape[1], -1)
 
     # ------------------------------------------------------------------ resets
@@ -375,6 +381,23 @@ class TactileHandEnv(VecEnv):
         }.get(name, self.scene.layout.shapes_per_world)
         n = self.num_envs * per_world
         return t[:n].view(self.num_envs, per_world, *t.shape[1:])
+
+    def _apply_calibration(self) -> None:
+        """Servo gains from ``cfg.calibration`` (per joint name), before any randomization scales them."""
+        if not self.cfg.calibration:
+            return
+        import yaml
+
+        servo = (yaml.safe_load(open(self.cfg.calibration).read()) or {}).get("servo", {})  # noqa: SIM115
+        unknown = sorted(set(servo) - set(self.hand.joint_names))
+        if unknown:
+            raise ValueError(f"calibration {self.cfg.calibration}: joints {unknown} are not in the hand")
+        ke, kd = self._model_view("joint_target_ke"), self._model_view("joint_target_kd")
+        for j, name in enumerate(self.hand.joint_names):
+            if name in servo:
+                ke[:, self.hand_dofs[j]] = float(servo[name]["kp"])
+                kd[:, self.hand_dofs[j]] = float(servo[name]["kd"])
+        self.scene.notify(int(newton.ModelFlags.JOINT_DOF_PROPERTIES))
 
     def _uniform(self, lo_hi: tuple[float, float], *shape: int) -> torch.Tensor:
         lo, hi = lo_hi

@@ -1,0 +1,148 @@
+"""``tacbpm-export`` and ``tacbpm-calibrate``: a deployable ONNX policy, and sim-to-real calibration files.
+
+    tacbpm-export --checkpoint runs/.../model_999.pt --out policy.onnx
+    tacbpm-calibrate servo --csv sinusoids.csv --out calibration.yaml
+    tacbpm-calibrate tactile --csv presses.csv --out calibration.yaml      # adds to an existing file
+
+The exported graph takes the raw frame history (see ``tacbpm.deploy.export``) and returns the 22 joint
+targets; ``tacbpm.deploy.DeployRuntime`` runs it at 20 Hz. Its metadata holds the joint order, limits,
+control rate and tactile settings.
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+import tyro
+
+from tacbpm.cli._run import from_plain
+
+
+@dataclass(kw_only=True)
+class ExportArgs:
+    """Export a policy to ONNX."""
+
+    checkpoint: str
+    """Downstream policy checkpoint (student + goal inputs) or prior bundle (prior mean)."""
+    out: str = "policy.onnx"
+    """Output file."""
+
+
+def export(args: ExportArgs) -> Path:
+    """Write the ONNX file; returns its path."""
+    import torch
+
+    import tacbpm_tasks
+    from tacbpm.deploy.export import build_exported, export_onnx
+    from tacbpm.eval.policy import checkpoint_config
+    from tacbpm.runners.checkpoint import env_signature
+    from tacbpm_tasks.config import EnvCfg
+
+    cfg = from_plain(EnvCfg, checkpoint_config(args.checkpoint)["env"], what=f"{args.checkpoint} env config")
+    cfg.scene.num_envs, cfg.scene.device = 1, "cpu"
+    env = tacbpm_tasks.make_from_cfg(cfg)
+    obs = env.get_observations()
+    module = build_exported(
+        args.checkpoint, obs, env_signature(env), lower=env.lower, upper=env.upper, ema=cfg.action.ema
+    )
+    with torch.no_grad():
+        module(
+            *(torch.zeros(1, *s) for s in ((cfg.observation.history, env.num_actions),) * 2),
+            torch.zeros(1, cfg.observation.history, env.num_pads),
+            torch.zeros(1, cfg.observation.history, env.num_pads, 3),
+            obs["goal"][:1],
+        )
+    meta = {
+        "task": cfg.task,
+        "checkpoint": str(args.checkpoint),
+        "joint_names": list(env.hand.joint_names),
+        "pad_names": list(env.hand.fingertip_bodies),
+        "lower": env.lower.tolist(),
+        "upper": env.upper.tolist(),
+        "ema": cfg.action.ema,
+        "history": cfg.observation.history,
+        "goal_dim": int(obs["goal"].shape[-1]),
+        "goal": "relative rotation object->goal, palm frame, quaternion (x, y, z, w), w >= 0"
+        if cfg.task == "InHandAnyPose"
+        else "commanded rotation axis, palm frame, unit vector",
+        "control_dt": cfg.sim.control_dt,
+        "tactile_smoothing": cfg.tactile.smoothing,
+        "tactile_threshold": cfg.tactile.threshold,
+        "units": {"joint_pos": "rad", "pad_force": "N", "pad_position": "m, pad frame"},
+    }
+    path = export_onnx(
+        module,
+        args.out,
+        history=cfg.observation.history,
+        num_joints=env.num_actions,
+        num_pads=env.num_pads,
+        goal_dim=meta["goal_dim"],
+        metadata=meta,
+    )
+    print(
+        f"wrote {path}: {len(meta['joint_names'])} joints, {cfg.observation.history}-frame history, "
+        f"{1 / cfg.sim.control_dt:.0f} Hz"
+    )
+    return path
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``tacbpm-export``."""
+    args = tyro.cli(ExportArgs, args=sys.argv[1:] if argv is None else argv, description=__doc__)
+    try:
+        export(args)
+    except (ValueError, KeyError, FileNotFoundError) as err:
+        print(f"tacbpm-export: error: {err}", file=sys.stderr)
+        return 2
+    return 0
+
+
+@dataclass(kw_only=True)
+class CalibrateArgs:
+    """Fit servo gains or tactile maps from measurements."""
+
+    kind: Literal["servo", "tactile"]
+    """What to calibrate."""
+    csv: str
+    """Measurements (columns in tacbpm.deploy.calibration)."""
+    out: str = "calibration.yaml"
+    """Calibration file (updated in place if it exists)."""
+
+
+def calibrate_main(argv: list[str] | None = None) -> int:
+    """Entry point of ``tacbpm-calibrate``."""
+    import tacbpm_tasks
+    from tacbpm.deploy.calibration import Calibration, fit_servo_gains, fit_tactile
+
+    args = tyro.cli(CalibrateArgs, args=sys.argv[1:] if argv is None else argv, description=__doc__)
+    try:
+        cal = Calibration.load(args.out) if Path(args.out).exists() else Calibration()
+        if args.kind == "servo":
+            env = tacbpm_tasks.make("InHandAnyPose", num_envs=1)
+            names = env.hand.joint_names
+            inertia = dict(zip(names, _effective_inertia(env), strict=True))
+            limit = dict(zip(names, env.effort_limit.tolist(), strict=True))
+            cal.servo.update(fit_servo_gains(args.csv, inertia=inertia, torque_limit=limit))
+        else:
+            cal.tactile_maps.update(fit_tactile(args.csv))
+        cal.save(args.out)
+    except (ValueError, KeyError, FileNotFoundError) as err:
+        print(f"tacbpm-calibrate: error: {err}", file=sys.stderr)
+        return 2
+    print(f"wrote {args.out}")
+    return 0
+
+
+def _effective_inertia(env: object) -> list[float]:
+    """Rotor armature per joint [kg·m²] of the default hand (the dominant inertia of a geared servo)."""
+    import warp as wp
+
+    armature = wp.to_torch(env.scene.model.joint_armature)[: env.scene.layout.dofs_per_world]
+    return armature[env.hand_dofs].tolist()
+
+
+if __name__ == "__main__":
+    sys.exit(main())

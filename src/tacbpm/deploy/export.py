@@ -1,0 +1,170 @@
+"""One ONNX graph from raw frame history to joint position targets.
+
+Inputs (batch 1, history H oldest first, J joints, P = 5 pads, thumb first):
+
+==================  ==============  ===========================================================
+``joint_pos``       (1, H, J) rad   measured joint positions
+``prev_targets``    (1, H, J) rad   servo targets sent at those frames
+``pad_force``       (1, H, P) N     processed (smoothed, thresholded) pad forces
+``pad_position``    (1, H, P, 3) m  processed contact points in each pad's frame
+``goal``            (1, G)          the task input (relative goal rotation xyzw, or axis command)
+==================  ==============  ===========================================================
+
+Output ``target`` (1, J) rad: the next servo targets, and ``action`` (1, J) the normalized action. Fused
+inside: the joint-limit normalization, the policy's state normalizer, the prior mean, the residual policy
+mean and the decoder (residual-latent variants) or the MLP, and the action term (scaling to the joint
+limits and the EMA with the last target). The tactile processing is the runtime's (it needs state across
+steps the graph does not keep).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import torch
+import torch.nn as nn
+
+from tacbpm.models.latent_controller import BUNDLE_FORMAT, LatentController
+from tacbpm.models.model_cfg import build_model
+
+DEPLOYABLE_GROUPS = {"student", "goal"}
+
+
+class ExportedPolicy(nn.Module):
+    """Raw frames -> normalized student state -> deterministic policy -> action term (see the module docstring)."""
+
+    def __init__(
+        self,
+        policy: nn.Module,
+        *,
+        mode: str,
+        lower: torch.Tensor,
+        upper: torch.Tensor,
+        ema: float,
+        latent_dim: int = 0,
+        zero_privileged: int = 0,
+    ) -> None:
+        super().__init__()
+        self.policy, self.mode, self.latent_dim, self.zero_privileged = policy, mode, latent_dim, zero_privileged
+        self.register_buffer("lower", lower.float())
+        self.register_buffer("upper", upper.float())
+        self.ema = float(ema)
+
+    def normalize(self, q: torch.Tensor) -> torch.Tensor:
+        """Joint values [rad] -> [-1, 1] over the limits (the environment's normalization)."""
+        return 2.0 * (q - self.lower) / (self.upper - self.lower) - 1.0
+
+    def forward(
+        self,
+        joint_pos: torch.Tensor,
+        prev_targets: torch.Tensor,
+        pad_force: torch.Tensor,
+        pad_position: torch.Tensor,
+        goal: torch.Tensor,
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Next targets [rad] and the normalized action."""
+        b = joint_pos.shape[0]
+        student = torch.cat(
+            (
+                self.normalize(joint_pos).reshape(b, -1),
+                self.normalize(prev_targets).reshape(b, -1),
+                pad_force.reshape(b, -1),
+                pad_position.reshape(b, -1),
+            ),
+            dim=-1,
+        )
+        if self.mode == "prior":
+            action = self.policy.act_prior(student)
+        else:
+            obs = {"student": student, "goal": goal}
+            if self.zero_privileged:
+                obs["privileged"] = torch.zeros(b, self.zero_privileged, dtype=student.dtype)
+            action = self.policy(obs)[..., self.latent_dim :]
+        action = action.clamp(-1.0, 1.0)
+        target = self.lower + 0.5 * (action + 1.0) * (self.upper - self.lower)
+        target = self.ema * target + (1.0 - self.ema) * prev_targets[:, -1]
+        return target, action
+
+
+def build_exported(
+    checkpoint: str | Path, example_obs: dict, signature: dict, *, lower: torch.Tensor, upper: torch.Tensor, ema: float
+) -> ExportedPolicy:
+    """An :class:`ExportedPolicy` for a policy checkpoint or a prior bundle (prior mode).
+
+    Raises:
+        ValueError: For teachers (they read privileged simulator state) and other non-deployable checkpoints.
+    """
+    payload = torch.load(checkpoint, weights_only=False, map_location="cpu")
+    if payload.get("format") == BUNDLE_FORMAT:
+        controller, _ = LatentController.load_bundle(checkpoint)
+        return ExportedPolicy(controller.eval(), mode="prior", lower=lower, upper=upper, ema=ema)
+    if payload.get("kind") != "ppo":
+        raise ValueError(f"{checkpoint} is not a policy checkpoint or a prior bundle")
+    variant = payload.get("config", {}).get("variant")
+    groups = list(payload["obs_groups"]["actor"])
+    if variant != "pretrained-actor" and not set(groups) <= DEPLOYABLE_GROUPS:
+        raise ValueError(
+            f"{checkpoint} reads {groups}: teachers use privileged simulator state and cannot run on "
+            "the real hand; export a downstream policy (student + goal)"
+        )
+    num_actions = payload["signature"]["num_actions"]
+    latent = num_actions - signature["num_actions"]
+    actor = build_model(payload["actor_cfg"], example_obs, {"actor": groups}, "actor", num_actions, "cpu")
+    actor.load_state_dict(payload["actor_state_dict"])
+    privileged = example_obs["privileged"].shape[-1] if variant == "pretrained-actor" else 0
+    return ExportedPolicy(
+        actor.eval(), mode="actor", lower=lower, upper=upper, ema=ema, latent_dim=latent, zero_privileged=privileged
+    )
+
+
+def export_onnx(
+    module: ExportedPolicy,
+    path: str | Path,
+    *,
+    history: int,
+    num_joints: int,
+    num_pads: int,
+    goal_dim: int,
+    metadata: dict,
+) -> Path:
+    """Write the ONNX graph (opset 18) with ``metadata`` (JSON) in its metadata properties."""
+    import onnx
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    inputs = (
+        torch.zeros(1, history, num_joints),
+        torch.zeros(1, history, num_joints),
+        torch.zeros(1, history, num_pads),
+        torch.zeros(1, history, num_pads, 3),
+        torch.zeros(1, goal_dim),
+    )
+    torch.onnx.export(
+        module,
+        inputs,
+        str(path),
+        input_names=["joint_pos", "prev_targets", "pad_force", "pad_position", "goal"],
+        output_names=["target", "action"],
+        opset_version=18,
+        dynamo=False,
+        dynamic_axes={
+            n: {0: "batch"}
+            for n in ("joint_pos", "prev_targets", "pad_force", "pad_position", "goal", "target", "action")
+        },
+    )
+    model = onnx.load(str(path))
+    entry = model.metadata_props.add()
+    entry.key, entry.value = "tacbpm", json.dumps(metadata)
+    onnx.save(model, str(path))
+    return path
+
+
+def read_metadata(path: str | Path) -> dict:
+    """The tacbpm metadata of an exported graph (joint order, limits, rates, tactile settings)."""
+    import onnx
+
+    for entry in onnx.load(str(path)).metadata_props:
+        if entry.key == "tacbpm":
+            return json.loads(entry.value)
+    raise ValueError(f"{path} has no tacbpm metadata (not written by tacbpm-export)")

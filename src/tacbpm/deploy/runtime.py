@@ -1,0 +1,174 @@
+"""Run an exported policy on a real hand at a fixed rate (onnxruntime).
+
+    rt = DeployRuntime("policy.onnx", calibration="calibration.yaml")
+    rt.run(read_sensors=my_read, write_targets=my_write, goal=lambda: goal_quat, rate_hz=20)
+
+``read_sensors()`` returns ``(joint_pos [rad] (J,), pad_force (P,), pad_position (P, 3))`` in the frame
+layout of the README's "Real hand" section: joints in the policy's order, pads thumb first, raw sensor
+readings (the calibration maps them to newtons and metres in each pad's frame). The runtime keeps the
+frame history, repeats the simulation's tactile processing (EMA, threshold, hold-last-position),
+normalizes and clips as in simulation, and never sends a target from a bad frame: a frame of the wrong
+size or with non-finite values raises :class:`FrameError` from :meth:`step`, and :meth:`run` then holds
+the last safe target.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from tacbpm.deploy.calibration import Calibration
+from tacbpm.deploy.export import read_metadata
+from tacbpm.deploy.tactile_filter import TactileFilter
+
+
+class FrameError(ValueError):
+    """A sensor frame that must not reach the policy (wrong size, non-finite values)."""
+
+
+class DeployRuntime:
+    """Frame history + tactile processing + the ONNX policy."""
+
+    def __init__(self, onnx_path: str | Path, *, calibration: str | Path | Calibration | None = None) -> None:
+        import onnxruntime as ort
+
+        self.meta = read_metadata(onnx_path)
+        self.session = ort.InferenceSession(str(onnx_path), providers=["CPUExecutionProvider"])
+        m = self.meta
+        self.H, self.J, self.P, self.G = m["history"], len(m["joint_names"]), len(m["pad_names"]), m["goal_dim"]
+        self.lower = np.asarray(m["lower"], dtype=np.float32)
+        self.upper = np.asarray(m["upper"], dtype=np.float32)
+        self.dt = float(m["control_dt"])
+        if calibration is not None and not isinstance(calibration, Calibration):
+            calibration = Calibration.load(calibration)
+        self.calibration = calibration
+        self.tactile = TactileFilter(self.P, smoothing=m["tactile_smoothing"], threshold=m["tactile_threshold"])
+        self.last_target: np.ndarray | None = None
+        """The last target sent (held when a frame is rejected)."""
+        self._hist: dict[str, np.ndarray] | None = None
+
+    def _check(self, name: str, value: object, shape: tuple[int, ...]) -> np.ndarray:
+        arr = np.asarray(value, dtype=np.float32)
+        if arr.shape != shape:
+            raise FrameError(f"{name} has shape {arr.shape}, expected {shape}")
+        if not np.isfinite(arr).all():
+            raise FrameError(f"{name} has non-finite values: {arr}")
+        return arr
+
+    def reset(self, joint_pos: np.ndarray, targets: np.ndarray | None = None) -> None:
+        """Start a new episode from the current joint positions (history filled with this frame)."""
+        q = self._check("joint_pos", joint_pos, (self.J,))
+        u = q if targets is None else self._check("targets", targets, (self.J,))
+        self.tactile.reset()
+        self._hist = {
+            "joint_pos": np.repeat(q[None], self.H, 0),
+            "prev_targets": np.repeat(u[None], self.H, 0),
+            "pad_force": np.zeros((self.H, self.P), np.float32),
+            "pad_position": np.zeros((self.H, self.P, 3), np.float32),
+        }
+        self.last_target = u.copy()
+
+    def step(
+        self,
+        joint_pos: np.ndarray,
+        pad_force: np.ndarray,
+        pad_position: np.ndarray,
+        goal: np.ndarray,
+        *,
+        processed_tactile: bool = False,
+    ) -> np.ndarray:
+        """One control step: validate, process tactile, update the history, run the policy.
+
+        Args:
+            joint_pos: Measured joint positions [rad], (J,).
+            pad_force: Raw (or, with ``processed_tactile``, already processed) pad forces, (P,).
+            pad_position: Raw (or processed) contact points, (P, 3).
+            goal: Task input, (G,).
+            processed_tactile: The tactile readings are already smoothed/thresholded (replaying simulation).
+
+        Returns:
+            The next servo targets [rad], (J,), clipped to the joint limits.
+
+        Raises:
+            FrameError: For a frame of the wrong size or with non-finite values (nothing is updated).
+        """
+        q = self._check("joint_pos", joint_pos, (self.J,))
+        f = self._check("pad_force", pad_force, (self.P,))
+        p = self._check("pad_position", pad_position, (self.P, 3))
+        g = self._check("goal", goal, (self.G,))
+        if self._hist is None:
+            self.reset(q)
+        if not processed_tactile:
+            if self.calibration is not None:
+                f, p = self.calibration.tactile(f, p)
+            f, p = self.tactile.update(f, p)
+        frame = {"joint_pos": q, "pad_force": f, "pad_position": p}
+        for key, value in frame.items():
+            self._hist[key] = np.concatenate((self._hist[key][1:], value[None]), 0)
+        feeds = {k: v[None].astype(np.float32) for k, v in self._hist.items()}
+        feeds["goal"] = g[None]
+        target = self.session.run(["target"], feeds)[0][0]
+        target = np.clip(target, self.lower, self.upper)
+        self._hist["prev_targets"] = np.concatenate((self._hist["prev_targets"][1:], target[None]), 0)
+        self.last_target = target
+        return target
+
+    def run(
+        self,
+        *,
+        read_sensors: Callable[[], tuple],
+        write_targets: Callable[[np.ndarray], None],
+        goal: Callable[[], np.ndarray],
+        rate_hz: float | None = None,
+        max_steps: int | None = None,
+        on_error: Callable[[FrameError], None] | None = None,
+    ) -> int:
+        """Fixed-rate loop (default: the policy's 20 Hz); returns the steps run. Bad frames hold the last target."""
+        period = 1.0 / rate_hz if rate_hz else self.dt
+        steps, deadline = 0, time.perf_counter()
+        while max_steps is None or steps < max_steps:
+            try:
+                q, f, p = read_sensors()
+                target = self.step(q, f, p, goal())
+            except FrameError as err:
+                if on_error is not None:
+                    on_error(err)
+                if self.last_target is None:
+                    raise
+                target = self.last_target
+            write_targets(target)
+            steps += 1
+            deadline += period
+            time.sleep(max(0.0, deadline - time.perf_counter()))
+        return steps
+
+    def dry_run(self, rollout: str | Path, world: int = 0) -> tuple[np.ndarray, np.ndarray]:
+        """Feed a recorded simulation rollout (``tacbpm-play --record``) through the runtime.
+
+        Returns:
+            (targets the runtime computes, targets recorded in simulation), each (steps, J).
+        """
+        from tacbpm.logging.rollout import read_rollout
+
+        config, steps, _ = read_rollout(rollout)
+        coords = config.get("joint_coords", list(range(self.J)))
+        ours, recorded = [], []
+        for k, frame in enumerate(steps[:-1]):
+            q = np.asarray(frame["joint_q"])[world][coords]
+            if k == 0:
+                self.reset(q, np.asarray(frame["joint_targets"])[world])
+                continue
+            ours.append(
+                self.step(
+                    q,
+                    np.asarray(frame["tactile_force"])[world],
+                    np.asarray(frame["tactile_position"])[world],
+                    np.asarray(frame["goal"])[world],
+                    processed_tactile=True,
+                )
+            )
+            recorded.append(np.asarray(steps[k + 1]["joint_targets"])[world])
+        return np.asarray(ours), np.asarray(recorded)

@@ -1,0 +1,192 @@
+"""Deployment: ONNX parity with the PyTorch policy, tactile parity with the Warp kernel, runtime safety, calibration."""
+
+import csv
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+import warp as wp
+
+import tacbpm_tasks
+from tacbpm.config import AgentCfg
+from tacbpm.deploy import Calibration, DeployRuntime, FrameError, TactileFilter, fit_servo_gains, fit_tactile
+from tacbpm.deploy.calibration import simulate_servo
+from tacbpm.eval.policy import load_policy
+from tacbpm.runners import PpoRunner
+from tacbpm.runners.checkpoint import env_signature
+from tacbpm.runners.variants import build_downstream
+from tacbpm_tasks.sim.tactile import advance_counter_kernel, tactile_update_kernel
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory):
+    """A main-variant policy (untrained, random decoder weights) saved as a checkpoint and exported."""
+    sys.path.insert(0, str(__import__("pathlib").Path(__file__).parent))
+    from test_residual_latent import make_bundle
+
+    tmp = tmp_path_factory.mktemp("deploy")
+    env = tacbpm_tasks.make("InHandAnyPose", object="sphere_0.5", num_envs=2, seed=4, play=True)
+    prior = make_bundle(env, tmp / "prior.pt")
+    agent = AgentCfg(actor_hidden_dims=(64, 64), critic_hidden_dims=(64, 64))
+    run_env, cfg, _ = build_downstream("main", env, agent, prior=str(prior), pretrained=None)
+    runner = PpoRunner(
+        run_env,
+        cfg,
+        log_dir=None,
+        progress=False,
+        run_config={"env": __import__("tacbpm.cli._run", fromlist=["to_plain"]).to_plain(env.cfg), "variant": "main"},
+    )
+    with torch.no_grad():  # make the Δz head non-trivial so the whole graph matters
+        for p in runner.alg.get_policy().policy.parameters():
+            p.add_(0.05 * torch.randn_like(p))
+    runner.current_learning_iteration = 1
+    ckpt = tmp / "model_0.pt"
+    runner.save(str(ckpt))
+    out = tmp / "policy.onnx"
+    run = subprocess.run(
+        [sys.executable, "-m", "tacbpm.cli.export", "--checkpoint", str(ckpt), "--out", str(out)],
+        capture_output=True,
+        text=True,
+    )
+    assert run.returncode == 0, run.stderr[-3000:]
+    return env, ckpt, out
+
+
+def test_onnx_matches_the_pytorch_policy_on_simulation_frames(exported):
+    import onnxruntime as ort
+
+    env, ckpt, onnx_path = exported
+    policy, _ = load_policy(ckpt, env.get_observations(), env_signature(env), "cpu")
+    sess = ort.InferenceSession(str(onnx_path), providers=["CPUExecutionProvider"])
+    H = env.cfg.observation.history
+    hist = {k: [] for k in ("joint_pos", "prev_targets", "pad_force", "pad_position")}
+
+    def push():
+        frame = {
+            "joint_pos": env.joint_pos,
+            "prev_targets": env.joint_target,
+            "pad_force": env.scene.tactile_force,
+            "pad_position": env.scene.tactile_position,
+        }
+        for k, v in frame.items():
+            hist[k] = (hist[k] or [v.clone()] * H)[1:] + [v.clone()]
+
+    obs = env.get_observations()
+    push()
+    worst = 0.0
+    for _ in range(15):
+        feeds = {k: torch.stack(v, 1).numpy() for k, v in hist.items()}
+        feeds["goal"] = obs["goal"].numpy()
+        target_onnx = sess.run(["target"], feeds)[0]
+        with torch.inference_mode():
+            obs, _, dones, _ = env.step(policy(obs))
+        if dones.any():
+            break
+        worst = max(worst, float(np.abs(target_onnx - env.joint_target.numpy()).max()))
+        push()
+    assert worst <= 1e-5
+
+
+def test_runtime_tactile_processing_equals_the_warp_kernel():
+    rng = np.random.default_rng(0)
+    n_pad, steps = 5, 40
+    filt = TactileFilter(n_pad, smoothing=0.5, threshold=0.1)
+    state_f, state_p = wp.zeros(n_pad, dtype=float), wp.zeros(n_pad, dtype=wp.vec3)
+    out_f, out_p = wp.zeros(n_pad, dtype=float), wp.zeros(n_pad, dtype=wp.vec3)
+    counter = wp.zeros(1, dtype=wp.int32)
+    ident = wp.array(np.tile([0, 0, 0, 0, 0, 0, 1.0], (n_pad, 1)).astype(np.float32), dtype=wp.transform)
+    for _ in range(steps):
+        touching = rng.random(n_pad) < 0.6
+        force = np.where(touching, rng.uniform(0.02, 3.0, n_pad), 0.0).astype(np.float32)
+        point = np.where(touching[:, None], rng.normal(0, 0.01, (n_pad, 3)), 0.0).astype(np.float32)
+        normal = np.zeros((n_pad, 1, 3), np.float32)
+        normal[:, 0, 2] = force
+        wp.launch(
+            tactile_update_kernel,
+            dim=n_pad,
+            inputs=[
+                wp.array(normal, dtype=wp.vec3),
+                wp.zeros((n_pad, 1), dtype=wp.vec3),
+                wp.array(point[:, None], dtype=wp.vec3),
+                ident,
+                wp.array(np.arange(n_pad, dtype=np.int32)),
+                ident,
+                wp.ones(n_pad, dtype=float),
+                counter,
+                0.5,
+                0.1,
+                0.0,
+                0.0,
+                0.0,
+                0.0,
+                0,
+            ],
+            outputs=[state_f, state_p, out_f, out_p],
+        )
+        wp.launch(advance_counter_kernel, dim=1, inputs=[counter])
+        f, p = filt.update(force, point)
+        assert np.allclose(f, out_f.numpy(), atol=1e-6)
+        assert np.allclose(p, out_p.numpy(), atol=1e-6)
+
+
+def test_runtime_rejects_bad_frames_and_holds_the_last_safe_target(exported):
+    env, _, onnx_path = exported
+    rt = DeployRuntime(onnx_path)
+    q = env.joint_pos[0].numpy()
+    rt.reset(q, env.joint_target[0].numpy())
+    good = rt.step(q, np.zeros(5), np.zeros((5, 3)), np.array([0, 0, 0, 1.0]))
+    assert good.shape == (22,) and np.isfinite(good).all()
+    with pytest.raises(FrameError, match="joint_pos has shape \\(21,\\)"):
+        rt.step(q[:21], np.zeros(5), np.zeros((5, 3)), np.array([0, 0, 0, 1.0]))
+    with pytest.raises(FrameError, match="pad_force has non-finite"):
+        rt.step(q, np.array([0, np.nan, 0, 0, 0]), np.zeros((5, 3)), np.array([0, 0, 0, 1.0]))
+    assert np.array_equal(rt.last_target, good)
+    frames = iter([(q, np.zeros(5), np.zeros((5, 3))), (q * np.nan, np.zeros(5), np.zeros((5, 3)))])
+    sent, errors = [], []
+    rt.run(
+        read_sensors=lambda: next(frames),
+        write_targets=sent.append,
+        goal=lambda: np.array([0, 0, 0, 1.0]),
+        rate_hz=1000,
+        max_steps=2,
+        on_error=errors.append,
+    )
+    assert len(sent) == 2 and np.array_equal(sent[1], sent[0]) and len(errors) == 1
+    assert rt.meta["joint_names"][0] == "thumb_cmc_flex" and rt.meta["history"] == 3
+
+
+def test_servo_and_tactile_calibration_recover_known_values(tmp_path):
+    t = np.arange(0, 3.0, 0.005)
+    commanded = 0.5 + 0.3 * np.sin(2 * np.pi * 1.0 * t)
+    measured = simulate_servo(commanded, 0.005, kp=4.0, kd=0.15, inertia=0.004, torque_limit=1.2, q0=0.5)
+    with open(tmp_path / "servo.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["time", "joint", "commanded", "measured"])
+        w.writerows([[ti, "index_pip", c, m] for ti, c, m in zip(t, commanded, measured, strict=True)])
+    fit = fit_servo_gains(tmp_path / "servo.csv", inertia={"index_pip": 0.004}, torque_limit={"index_pip": 1.2})
+    assert fit["index_pip"]["kp"] == pytest.approx(4.0, rel=0.05)
+    assert fit["index_pip"]["kd"] == pytest.approx(0.15, rel=0.1)
+    rng = np.random.default_rng(1)
+    with open(tmp_path / "presses.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["pad", "raw_force", "force", "raw_x", "raw_y", "raw_z", "x", "y", "z"])
+        for pad in range(5):
+            for _ in range(8):
+                raw, pt = rng.uniform(10, 500), rng.uniform(-100, 100, 3)
+                w.writerow([pad, raw, 0.01 * raw - 0.05, *pt, *(pt * 1e-4 + [0.001, 0, 0.009])])
+    maps = fit_tactile(tmp_path / "presses.csv")
+    assert maps[2]["force_gain"] == pytest.approx(0.01, rel=1e-6)
+    cal = Calibration(servo=fit, tactile_maps=maps)
+    cal.save(tmp_path / "calibration.yaml")
+    loaded = Calibration.load(tmp_path / "calibration.yaml")
+    force, point = loaded.tactile(np.array([100.0, 0, 0, 0, 0]), np.full((5, 3), 50.0))
+    assert force[0] == pytest.approx(0.95, abs=1e-4) and force[1] == 0.0
+    assert point[0] == pytest.approx([0.006, 0.005, 0.014], abs=1e-5)
+    # simulation loads the servo part
+    cfg = tacbpm_tasks.load_env_cfg("InHandAnyPose", num_envs=1)
+    cfg.calibration = str(tmp_path / "calibration.yaml")
+    env = tacbpm_tasks.make_from_cfg(cfg)
+    j = env.hand.joint_names.index("index_pip")
+    assert env._joint_ke[0, j].item() == pytest.approx(fit["index_pip"]["kp"], rel=1e-6)
