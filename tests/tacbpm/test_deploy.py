@@ -71,7 +71,7 @@ def test_onnx_matches_the_pytorch_policy_on_simulation_frames(exported):
             "pad_position": env.scene.tactile_position,
         }
         for k, v in frame.items():
-            hist[k] = (hist[k] or [v.clone()] * H)[1:] + [v.clone()]
+            hist[k] = [*(hist[k] or [v.clone()] * H)[1:], v.clone()]
 
     obs = env.get_observations()
     push()

@@ -5,9 +5,9 @@
     tacbpm-play --replay rollout.mcap
 
 The policy runs deterministically; episode outcomes are printed as they happen. Without a checkpoint
-the policy holds the grasp's servo targets, or gives zero or random actions. ``--record`` writes joint coordinates, targets, object pose, goal
-and tactile readings of every world at every control step (see ``tacbpm.logging.rollout``), which
-Foxglove and ``--replay`` read.
+the policy holds the grasp's servo targets, or gives zero or random actions. ``--record`` writes joint
+coordinates, targets, object pose, goal and tactile readings of every world at every control step (see
+``tacbpm.logging.rollout``), which Foxglove and ``--replay`` read.
 """
 
 from __future__ import annotations
