@@ -2,6 +2,7 @@
 
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 import torch
@@ -148,3 +149,28 @@ def test_axis_rotation_trains_on_the_in_hand_prior_and_evaluates(pipeline):
     assert md.splitlines()[2].startswith("| Object | policy |") and "| block_03 |" in md
     rows = (root / "results" / "axis.csv").read_text().splitlines()
     assert len(rows) == 1 + 6  # one row per signed command
+
+
+def test_pipeline_tool_records_stages_and_skips_finished_ones(tmp_path):
+    out = tmp_path / "pipe"
+    cmd = [
+        sys.executable,
+        "-m",
+        "tacbpm.cli.pipeline",
+        "--preset",
+        "tiny",
+        "--out",
+        str(out),
+        "--stop-after",
+        "teachers",
+    ]
+    first = subprocess.run(cmd, capture_output=True, text=True)
+    assert first.returncode == 0, first.stderr[-3000:]
+    import yaml
+
+    state = yaml.safe_load((out / "pipeline.yaml").read_text())
+    assert state["preset"] == "tiny" and (Path(state["runs"]["teachers"]) / "model_1.pt").exists()
+    second = subprocess.run(cmd, capture_output=True, text=True)
+    assert second.returncode == 0 and "[teachers] done" in second.stdout
+    other = subprocess.run([*cmd[:4], "fast", *cmd[5:]], capture_output=True, text=True)
+    assert other.returncode != 0 and "started with preset 'tiny'" in other.stderr

@@ -1,0 +1,227 @@
+"""``tacbpm-pipeline``: the whole in-hand pipeline, stage by stage, resumable.
+
+    tacbpm-pipeline --preset tiny                          # every stage on CPU in minutes (the README's run)
+    tacbpm-pipeline --preset fast --device cuda:0          # same protocol, ~1 h of one H100
+    tacbpm-pipeline --preset paper --device cuda:0 --max-stage-seconds 540   # one <= 10-min slice per call
+
+Stages: eight sphere teachers → the tactile prior and the no-tactile prior → downstream ``main``,
+``frozen-decoder`` and ``scratch`` on block_03 and Multi → evaluation tables in ``<out>/results``.
+``<out>/pipeline.yaml`` records each stage's run folder; a rerun skips finished stages and resumes the
+unfinished one from its checkpoint, so a user with a time budget runs it piecewise
+(``--max-stage-seconds`` bounds each stage's training time per call; rerun to continue).
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+import tyro
+import yaml
+
+PRESETS = {
+    #          teacher envs/its, distill envs/its, downstream envs/its, eval attempts/envs
+    "tiny": {"teacher": (16, 2), "distill": (16, 2), "downstream": (8, 2), "eval": (8, 8), "paper_cfg": False},
+    "fast": {
+        "teacher": (8192, 300),
+        "distill": (8192, 150),
+        "downstream": (8192, 200),
+        "eval": (1000, 1000),
+        "paper_cfg": True,
+    },
+    "paper": {
+        "teacher": (8192, 3000),
+        "distill": (8192, 1500),
+        "downstream": (8192, 3000),
+        "eval": (1000, 1000),
+        "paper_cfg": True,
+    },
+}
+DOWNSTREAM = ("main", "frozen-decoder", "scratch")
+DOWNSTREAM_OBJECTS = ("block_03", "multi")
+
+
+@dataclass(kw_only=True)
+class PipelineArgs:
+    """Run (or continue) the in-hand pipeline."""
+
+    preset: Literal["tiny", "fast", "paper"] = "tiny"
+    """Sizes and budgets of every stage."""
+    out: str = "runs/pipeline"
+    """Pipeline folder (state file, run folders, results)."""
+    device: str = "cpu"
+    """cpu or cuda:N."""
+    seed: int = 0
+    """Seed of every stage."""
+    max_stage_seconds: float = 0.0
+    """Training time per stage and call (0: no limit); rerun to continue."""
+    stop_after: str | None = None
+    """Stop after this stage (e.g. 'prior')."""
+
+
+def _cli(module: str, *args: str) -> None:
+    cmd = [sys.executable, "-m", f"tacbpm.cli.{module}", *args]
+    print("$ tacbpm-" + module + " " + " ".join(args), flush=True)
+    subprocess.run(cmd, check=True)
+
+
+def _finished(run_dir: Path, iterations: int) -> bool:
+    return (run_dir / f"model_{iterations - 1}.pt").exists()
+
+
+class Pipeline:
+    """Stage bookkeeping in ``<out>/pipeline.yaml``."""
+
+    def __init__(self, args: PipelineArgs) -> None:
+        self.args, self.p = args, PRESETS[args.preset]
+        self.out = Path(args.out)
+        self.out.mkdir(parents=True, exist_ok=True)
+        self.state_path = self.out / "pipeline.yaml"
+        self.state = yaml.safe_load(self.state_path.read_text()) if self.state_path.exists() else {}
+        if self.state.setdefault("preset", args.preset) != args.preset:
+            raise ValueError(f"{self.out} was started with preset '{self.state['preset']}', not '{args.preset}'")
+        self.timings: dict[str, float] = self.state.setdefault("seconds", {})
+
+    def _save(self) -> None:
+        self.state_path.write_text(yaml.safe_dump(self.state, sort_keys=False))
+
+    def _common(self) -> list[str]:
+        a = self.args
+        out = ["--device", a.device, "--seed", str(a.seed), "--no-progress", "--log-root", str(self.out / "runs")]
+        return out
+
+    def stage(self, name: str, module: str, iterations: int, args: list[str], budget_flag: str) -> Path:
+        """Run or resume one training stage; returns its run folder."""
+        runs = self.state.setdefault("runs", {})
+        limit = [budget_flag, str(self.args.max_stage_seconds)] if self.args.max_stage_seconds else []
+        start = time.time()
+        if name in runs and _finished(Path(runs[name]), iterations):
+            print(f"[{name}] done: {runs[name]}")
+            return Path(runs[name])
+        if name in runs and list(Path(runs[name]).glob("model_*.pt")):
+            _cli(module, "--resume", runs[name], *limit, "--no-progress")
+        else:
+            before = set((self.out / "runs").glob("*/*"))
+            _cli(module, *args, *self._common(), "--name", name, *limit)
+            (run,) = set((self.out / "runs").glob("*/*")) - before
+            runs[name] = str(run)
+        self.timings[name] = self.timings.get(name, 0.0) + time.time() - start
+        self._save()
+        if not _finished(Path(runs[name]), iterations):
+            raise _Paused(name)
+        return Path(runs[name])
+
+    def run(self) -> None:
+        """Every stage in order; stops at --stop-after or when a stage ran out of its time slice."""
+        p, stop = self.p, self.args.stop_after
+        n, it = p["teacher"]
+        teacher_preset = ["--preset", "teachers_spheres"] if p["paper_cfg"] else []
+        teachers = self.stage(
+            "teachers",
+            "train",
+            it,
+            [*teacher_preset, "--teachers", "spheres", "--num-envs", str(n), "--max-iterations", str(it)],
+            "--agent.max-wall-time",
+        )
+        if stop == "teachers":
+            return
+        n, it = p["distill"]
+        distill_preset = ["--preset", "distill_paper"] if p["paper_cfg"] else []
+        priors = {}
+        for name, extra in (("prior", []), ("prior_no_tactile", ["--no-tactile"])):
+            run = self.stage(
+                name,
+                "distill",
+                it,
+                [
+                    *distill_preset,
+                    "--teachers",
+                    str(teachers),
+                    "--num-envs",
+                    str(n),
+                    "--max-iterations",
+                    str(it),
+                    *extra,
+                ],
+                "--distill.max-wall-time",
+            )
+            priors[name] = run / "prior.pt"
+        if stop == "prior":
+            return
+        n, it = p["downstream"]
+        downstream_preset = ["--preset", "downstream_paper"] if p["paper_cfg"] else []
+        policies: dict[str, dict[str, str]] = {}
+        for variant in DOWNSTREAM:
+            for obj in DOWNSTREAM_OBJECTS:
+                prior = [] if variant == "scratch" else ["--prior", str(priors["prior"])]
+                run = self.stage(
+                    f"{variant}_{obj}",
+                    "train",
+                    it,
+                    [
+                        *downstream_preset,
+                        "--object",
+                        obj,
+                        "--variant",
+                        variant,
+                        "--num-envs",
+                        str(n),
+                        "--max-iterations",
+                        str(it),
+                        *prior,
+                    ],
+                    "--agent.max-wall-time",
+                )
+                policies.setdefault(variant, {})[obj] = str(run / f"model_{it - 1}.pt")
+        if stop == "downstream":
+            return
+        attempts, envs = p["eval"]
+        start = time.time()
+        runs = ",".join(f"{v}=" + "|".join(f"{o}:{c}" for o, c in per.items()) for v, per in policies.items())
+        _cli(
+            "eval",
+            "--table",
+            "transfer",
+            "--runs",
+            runs,
+            "--objects",
+            ",".join(DOWNSTREAM_OBJECTS),
+            "--episodes",
+            str(attempts),
+            "--num-envs",
+            str(envs),
+            "--device",
+            self.args.device,
+            "--out",
+            str(self.out / "results"),
+            "--name",
+            "transfer",
+        )
+        self.timings["eval"] = time.time() - start
+        self._save()
+        print(f"pipeline complete: {self.out / 'results' / 'transfer.md'}")
+
+
+class _Paused(Exception):
+    """A stage used its time slice; rerun the pipeline to continue it."""
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``tacbpm-pipeline``."""
+    args = tyro.cli(PipelineArgs, args=sys.argv[1:] if argv is None else argv, description=__doc__)
+    try:
+        Pipeline(args).run()
+    except _Paused as stage:
+        print(f"stage '{stage}' paused at its time limit; rerun the same command to continue")
+    except (ValueError, subprocess.CalledProcessError) as err:
+        print(f"tacbpm-pipeline: error: {err}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
