@@ -112,7 +112,7 @@ class Pipeline:
         self.timings[name] = self.timings.get(name, 0.0) + time.time() - start
         self._save()
         if not _finished(Path(runs[name]), iterations):
-            raise _Paused(name)
+            raise StagePausedError(name)
         return Path(runs[name])
 
     def run(self) -> None:
@@ -206,7 +206,7 @@ class Pipeline:
         print(f"pipeline complete: {self.out / 'results' / 'transfer.md'}")
 
 
-class _Paused(Exception):
+class StagePausedError(Exception):
     """A stage used its time slice; rerun the pipeline to continue it."""
 
 
@@ -215,7 +215,7 @@ def main(argv: list[str] | None = None) -> int:
     args = tyro.cli(PipelineArgs, args=sys.argv[1:] if argv is None else argv, description=__doc__)
     try:
         Pipeline(args).run()
-    except _Paused as stage:
+    except StagePausedError as stage:
         print(f"stage '{stage}' paused at its time limit; rerun the same command to continue")
     except (ValueError, subprocess.CalledProcessError) as err:
         print(f"tacbpm-pipeline: error: {err}", file=sys.stderr)
