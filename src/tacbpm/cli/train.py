@@ -82,6 +82,8 @@ class TrainArgs:
     """Parent folder of runs/<task>/<timestamp>_<name>/."""
     progress: bool = True
     """Show the progress bar."""
+    distributed: bool = False
+    """One simulation per process under torchrun (NCCL on GPU, gloo on CPU); rank 0 logs and checkpoints."""
     env: EnvCfg = field(default_factory=lambda: EnvCfg(task="InHandAnyPose"))
     agent: AgentCfg = field(default_factory=AgentCfg)
 
@@ -138,6 +140,20 @@ def parse_args(argv: list[str] | None = None) -> TrainArgs:
     if env.task != args.task:
         env = dataclasses.replace(env, task=args.task)
     apply_shortcuts(env, num_envs=args.num_envs, device=args.device, seed=args.seed)
+    if args.distributed:
+        import os
+
+        rank, local = int(os.getenv("RANK", "0")), int(os.getenv("LOCAL_RANK", "0"))
+        if int(os.getenv("WORLD_SIZE", "1")) < 2:
+            raise ValueError("--distributed needs torchrun (WORLD_SIZE >= 2)")
+        if args.teachers:
+            raise ValueError(
+                "--distributed runs single-policy PPO (a teacher or a downstream policy); "
+                "the eight-teacher mode runs on one GPU"
+            )
+        if env.scene.device.startswith("cuda"):
+            env.scene.device = f"cuda:{local}"
+        env.scene.seed += rank  # different worlds per rank; the networks are broadcast from rank 0
     if args.max_iterations is not None:
         args.agent.max_iterations = args.max_iterations
     if args.teachers and not args.resume:
@@ -158,13 +174,18 @@ def parse_args(argv: list[str] | None = None) -> TrainArgs:
 
 def run(args: TrainArgs) -> Path:
     """Train; returns the run folder."""
+    import os
+
     import tacbpm_tasks
     from tacbpm.runners import PpoRunner
     from tacbpm.runners.checkpoint import seed_everything
     from tacbpm.runners.multi_teacher_runner import MultiTeacherRunner
 
+    rank = int(os.getenv("RANK", "0")) if args.distributed else 0
     if args.resume:
         run_dir, checkpoint = resolve_resume(args.resume)
+    elif rank > 0:
+        run_dir, checkpoint = None, None  # only rank 0 writes a run folder
     else:
         default_name = "teachers" if args.teachers else (args.variant or "")
         run_dir = make_run_dir(args.log_root, args.task, args.name or default_name)
@@ -181,29 +202,36 @@ def run(args: TrainArgs) -> Path:
         "env": args.env,
         "agent": args.agent,
     }
-    dump_yaml(run_dir / "config.yaml", config)  # before the runner: rsl_rl pops keys from its dict
+    if rank == 0:
+        dump_yaml(run_dir / "config.yaml", config)  # before the runner: rsl_rl pops keys from its dict
+    log_dir = str(run_dir) if rank == 0 else None
     seed_everything(args.seed)
     env = tacbpm_tasks.make_from_cfg(args.env)
     device = env.device
     if args.teachers:
         runner = MultiTeacherRunner(
-            env, args.agent, log_dir=str(run_dir), device=device, run_config=to_plain(config), progress=args.progress
+            env, args.agent, log_dir=log_dir, device=device, run_config=to_plain(config), progress=args.progress
         )
     elif args.variant:
         from tacbpm.runners.variants import build_downstream
 
         run_env, train_cfg, init_hook = build_downstream(
-            args.variant, env, args.agent, prior=args.prior, pretrained=args.pretrained, run_name=run_dir.name
+            args.variant,
+            env,
+            args.agent,
+            prior=args.prior,
+            pretrained=args.pretrained,
+            run_name=run_dir.name if run_dir else "",
         )
         runner = PpoRunner(
-            run_env, train_cfg, log_dir=str(run_dir), device=device, run_config=to_plain(config), progress=args.progress
+            run_env, train_cfg, log_dir=log_dir, device=device, run_config=to_plain(config), progress=args.progress
         )
         if checkpoint is None:
             init_hook(runner)
     else:
-        train_cfg = ppo_train_dict(args.agent, env, run_name=run_dir.name)
+        train_cfg = ppo_train_dict(args.agent, env, run_name=run_dir.name if run_dir else "")
         runner = PpoRunner(
-            env, train_cfg, log_dir=str(run_dir), device=device, run_config=to_plain(config), progress=args.progress
+            env, train_cfg, log_dir=log_dir, device=device, run_config=to_plain(config), progress=args.progress
         )
     if checkpoint is not None:
         runner.load(str(checkpoint), resume=True)

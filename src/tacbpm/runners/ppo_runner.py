@@ -16,6 +16,43 @@ from tacbpm.runners.checkpoint import atomic_save, check_signature, env_signatur
 from tacbpm.runners.progress import ProgressBar, buffer_mean, episode_scalars
 
 
+def configure_distributed(runner: object) -> None:
+    """Rank and world size from torchrun's environment; starts the process group (NCCL on GPU, gloo on CPU).
+
+    Sets ``gpu_world_size``, ``is_distributed``, ``gpu_local_rank``, ``gpu_global_rank`` and
+    ``cfg["multi_gpu"]`` as rsl_rl's ``OnPolicyRunner`` expects.
+
+    Raises:
+        ValueError: If a GPU rank was given another device than ``cuda:{LOCAL_RANK}``.
+    """
+    runner.gpu_world_size = int(os.getenv("WORLD_SIZE", "1"))
+    runner.is_distributed = runner.gpu_world_size > 1
+    runner.gpu_local_rank = int(os.getenv("LOCAL_RANK", "0"))
+    runner.gpu_global_rank = int(os.getenv("RANK", "0"))
+    if not runner.is_distributed:
+        runner.cfg["multi_gpu"] = None
+        return
+    runner.cfg["multi_gpu"] = {
+        "global_rank": runner.gpu_global_rank,
+        "local_rank": runner.gpu_local_rank,
+        "world_size": runner.gpu_world_size,
+    }
+    cuda = str(runner.device).startswith("cuda")
+    if cuda and runner.device != f"cuda:{runner.gpu_local_rank}":
+        raise ValueError(f"rank {runner.gpu_global_rank} must run on cuda:{runner.gpu_local_rank}, got {runner.device}")
+    if not torch.distributed.is_initialized():
+        torch.distributed.init_process_group(
+            backend="nccl" if cuda else "gloo", rank=runner.gpu_global_rank, world_size=runner.gpu_world_size
+        )
+    if cuda:
+        torch.cuda.set_device(runner.gpu_local_rank)
+
+
+def parameter_checksum(module: torch.nn.Module) -> float:
+    """Sum of all parameters (to compare ranks)."""
+    return float(sum(p.detach().double().sum() for p in module.parameters()))
+
+
 class PpoRunner(OnPolicyRunner):
     """rsl_rl's on-policy runner with the run bookkeeping a long GPU job needs.
 
@@ -45,6 +82,10 @@ class PpoRunner(OnPolicyRunner):
         self.current_learning_iteration = 0
         """Next iteration to run."""
 
+    def _configure_multi_gpu(self) -> None:
+        """rsl_rl's setup, extended to CPU: NCCL on ``cuda:{LOCAL_RANK}``, gloo on CPU (torchrun env vars)."""
+        configure_distributed(self)
+
     # ------------------------------------------------------------------ training loop
     def learn(self, max_iterations: int, max_env_steps: int = 0, max_wall_time: float = 0.0) -> None:  # type: ignore[override]
         """Train until ``max_iterations`` iterations in total (or ``max_env_steps`` collected steps)."""
@@ -53,6 +94,8 @@ class PpoRunner(OnPolicyRunner):
         steps_per_it = cfg["num_steps_per_env"] * env.num_envs
         obs = env.get_observations().to(self.device)
         alg.train_mode()
+        if self.is_distributed:
+            alg.broadcast_parameters()  # every rank starts from rank 0's networks
         self.logger.init_logging_writer()
         writer = self.logger.writer
         bar = ProgressBar(
@@ -101,6 +144,11 @@ class PpoRunner(OnPolicyRunner):
         finally:
             bar.close()
         self.logger.stop_logging_writer()
+        if self.is_distributed:
+            print(
+                f"rank {self.gpu_global_rank} parameter checksum {parameter_checksum(alg.get_policy()):.10e}",
+                flush=True,
+            )
 
     def _log(self, it: int, collect_time: float, learn_time: float, loss_dict: dict) -> dict[str, float]:
         """Write this iteration's scalars to the MCAP log; returns them."""
