@@ -157,10 +157,17 @@ def test_killed_run_leaves_readable_log_and_resumable_checkpoint(tmp_path):
         (["--preset", "nope"], "preset 'nope' not found"),
     ],
 )
-def test_bad_flags_are_rejected_naming_the_problem(tmp_path, flags, message):
-    run = train(tmp_path, "--num-envs", "8", "--max-iterations", "1", *flags, check=False, timeout=120)
-    assert run.returncode != 0
-    assert message in run.stderr + run.stdout
+def test_bad_flags_are_rejected_naming_the_problem(tmp_path, capsys, flags, message):
+    from tacbpm.cli.train import main
+
+    try:
+        code = main(["--num-envs", "8", "--max-iterations", "1", "--log-root", str(tmp_path), *flags])
+    except SystemExit as exit_:  # tyro's own errors (unknown flags, wrong types)
+        code = exit_.code
+    assert code != 0
+    out = capsys.readouterr()
+    assert message in out.err + out.out
+    assert not (tmp_path / "InHandAnyPose").exists()  # nothing was started
 
 
 def test_same_seed_same_first_iteration(tmp_path):

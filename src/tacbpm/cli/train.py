@@ -164,6 +164,10 @@ def parse_args(argv: list[str] | None = None) -> TrainArgs:
         raise ValueError("--teachers trains sphere specialists; it does not combine with --variant/--prior")
     args.env = env
     args.seed = env.scene.seed
+    import tacbpm_tasks  # noqa: PLC0415
+
+    for name in env.scene.objects:
+        tacbpm_tasks.get_object(name)
     env.validate()
     partitions = len(env.scene.objects) if args.teachers else 1
     if args.teachers and env.scene.num_envs % partitions:
