@@ -164,7 +164,7 @@ def parse_args(argv: list[str] | None = None) -> TrainArgs:
         raise ValueError("--teachers trains sphere specialists; it does not combine with --variant/--prior")
     args.env = env
     args.seed = env.scene.seed
-    import tacbpm_tasks  # noqa: PLC0415
+    import tacbpm_tasks
 
     for name in env.scene.objects:
         tacbpm_tasks.get_object(name)
