@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 from tacbpm.eval.plots import DEFAULT_CURVES, plot_learning_curves
 
@@ -19,7 +20,7 @@ def main() -> int:
     parser.add_argument("--tags", default=",".join(DEFAULT_CURVES), help="comma-separated scalar tags")
     parser.add_argument("--smoothing", type=int, default=5, help="moving-average window [iterations]")
     args = parser.parse_args()
-    runs = dict(item.split("=", 1) if "=" in item else (item, item) for item in args.runs.split(","))
+    runs = dict(item.split("=", 1) if "=" in item else (Path(item).name, item) for item in args.runs.split(","))
     path = plot_learning_curves(runs, args.out, tags=tuple(args.tags.split(",")), smoothing=args.smoothing)
     print(f"wrote {path}")
     return 0
