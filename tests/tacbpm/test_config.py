@@ -59,6 +59,8 @@ def test_every_preset_in_cfg_parses(repo_root):
             continue
         args = parse_args(["--preset", str(preset)])
         assert args.env.scene.num_envs == 8192, preset
+        if preset.stem == "axis_rotation":
+            assert args.task == "AxisRotation" and args.env.randomization.object_mass == (0.8, 1.2)
 
 
 def test_preset_with_unknown_key_is_rejected(tmp_path):

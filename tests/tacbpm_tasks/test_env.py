@@ -136,3 +136,26 @@ def test_curriculum_goal_angle_is_bounded(env):
     assert (angle <= env.curriculum.max_angle + 1e-4).all()
     assert (angle >= env.curriculum.tolerance).all()
     assert env.curriculum.max_angle < math.pi  # training starts with small goals
+
+
+def test_domain_randomization_applies_per_world_and_stays_finite():
+    cfg = tacbpm_tasks.load_env_cfg("InHandAnyPose", objects=("sphere_0.5",), num_envs=4, seed=7)
+    r = cfg.randomization
+    r.object_scale, r.object_mass, r.object_friction, r.actuator_gain = (0.8, 1.2), (0.8, 1.2), (0.7, 1.3), (0.8, 1.2)
+    r.gravity_magnitude, r.gravity_tilt, r.push_probability, r.push_velocity = (9.0, 10.5), 0.2, 0.5, 0.2
+    cfg.observation.joint_noise = 0.01
+    cfg.tactile.force_noise_rel, cfg.tactile.position_noise, cfg.tactile.dropout = 0.05, 0.001, 0.05
+    cfg.tactile.gain_range = (0.9, 1.1)
+    env = tacbpm_tasks.make_from_cfg(cfg)
+    s = env.object_scale
+    assert len(set(s.tolist())) == 4 and ((s >= 0.8) & (s <= 1.2)).all()
+    radius = env._model_view("shape_scale")[:, env.scene.layout.object_shapes[0], 0]
+    assert torch.allclose(radius, 0.02 * s, atol=1e-6)  # sphere_0.5: 2 cm radius x scale
+    mass = env._model_view("body_mass")[:, env.obj_body]
+    assert torch.allclose(mass, env.object_mass, rtol=1e-5) and not torch.allclose(mass, torch.full((4,), 0.02))
+    assert torch.allclose(env.get_observations()["object_cue"].squeeze(-1), 0.04 * s, atol=1e-6)
+    gravity = torch.as_tensor(env.scene.model.gravity.numpy()[:4])
+    assert ((gravity.norm(dim=-1) >= 9.0) & (gravity.norm(dim=-1) <= 10.5)).all()
+    for _ in range(20):
+        obs, rew, _, _ = env.step(env.normalize_joint(env.joint_target))
+        assert torch.isfinite(rew).all() and all(torch.isfinite(v).all() for v in obs.values())
