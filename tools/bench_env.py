@@ -5,6 +5,7 @@ For each world count it builds the environment once and measures, in the same pr
 - ``physics``: replaying a graph of the substeps alone (collision + MuJoCo-Warp steps), the ceiling;
 - ``sim``: replaying the environment's step graph (physics + contact sensor + tactile kernel);
 - ``env``: ``env.step(random actions)`` — actions, graph, observations, rewards, resets;
+- ``train``: PPO teacher training (rollout + update, the default agent settings), with ``--train-iterations``;
 
 in control steps per second summed over worlds (env-steps/s), plus the time to the first step
 (build, kernel compile/load, graph capture) and the device memory the environment took.
@@ -82,6 +83,19 @@ def bench_one(args: argparse.Namespace, worlds: int) -> dict:
     t_phys = timed(physics, args.steps, args.device)
     t_sim = timed(sc.step, args.steps, args.device)
     t_env = timed(env_step, args.steps, args.device)
+    train_rate = None
+    if args.train_iterations > 0:
+        from tacbpm.config import AgentCfg, ppo_train_dict
+        from tacbpm.runners import PpoRunner
+
+        agent = AgentCfg()
+        runner = PpoRunner(env, ppo_train_dict(agent, env), log_dir=None, device=env.device, progress=False)
+        runner.learn(1)  # warm-up iteration (allocations, kernels)
+        sync(args.device)
+        t0 = time.perf_counter()
+        runner.learn(1 + args.train_iterations)
+        sync(args.device)
+        train_rate = args.train_iterations * agent.num_steps_per_env * worlds / (time.perf_counter() - t0)
     row = {
         "worlds": worlds,
         "substeps": env.cfg.sim.substeps,
@@ -89,6 +103,8 @@ def bench_one(args: argparse.Namespace, worlds: int) -> dict:
         "sim_steps_per_s": worlds / t_sim,
         "env_steps_per_s": worlds / t_env,
         "env_over_physics": t_phys / t_env,
+        "train_steps_per_s": train_rate,
+        "train_over_env": train_rate * t_env / worlds if train_rate else None,
         "first_step_s": first_step_s,
         "device_mem_mib_per_1k_worlds": mem / 2**20 / worlds * 1000 if mem else None,
     }
@@ -101,20 +117,30 @@ def main() -> int:
     parser.add_argument("--worlds", default="4,16", help="comma-separated world counts")
     parser.add_argument("--steps", type=int, default=50, help="timed control steps per measurement")
     parser.add_argument("--object", default="sphere_0.5")
+    parser.add_argument("--train-iterations", type=int, default=0, help="also time PPO training (0: skip)")
     parser.add_argument("--out", default=None, help="write the rows as JSON here")
     args = parser.parse_args()
     rows = [bench_one(args, int(w)) for w in args.worlds.split(",")]
     card = device_name(args.device)
     print(f"InHandAnyPose ({args.object}) on {card}; env-steps/s = control steps (20 Hz) × worlds per second")
-    print(
-        f"{'worlds':>7} {'physics/s':>11} {'sim/s':>11} {'env/s':>11} {'env/phys':>9} {'1st step s':>10} {'MiB/1k':>8}"
-    )
+    header = ["worlds", "physics/s", "sim/s", "env/s", "env/phys", "train/s", "train/env", "1st step s", "MiB/1k"]
+    print(" ".join(f"{h:>11}" for h in header))
     for r in rows:
-        mem = f"{r['device_mem_mib_per_1k_worlds']:.0f}" if r["device_mem_mib_per_1k_worlds"] else "-"
-        print(
-            f"{r['worlds']:>7} {r['physics_steps_per_s']:>11.0f} {r['sim_steps_per_s']:>11.0f} "
-            f"{r['env_steps_per_s']:>11.0f} {r['env_over_physics']:>9.2f} {r['first_step_s']:>10.1f} {mem:>8}"
-        )
+        cells = [
+            r["worlds"],
+            r["physics_steps_per_s"],
+            r["sim_steps_per_s"],
+            r["env_steps_per_s"],
+            r["env_over_physics"],
+            r["train_steps_per_s"],
+            r["train_over_env"],
+            r["first_step_s"],
+            r["device_mem_mib_per_1k_worlds"],
+        ]
+        text = [f"{cells[0]:>11d}"] + [
+            f"{'-':>11}" if c is None else f"{c:>11.0f}" if c >= 10 else f"{c:>11.2f}" for c in cells[1:]
+        ]
+        print(" ".join(text))
     if args.out:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         Path(args.out).write_text(json.dumps({"device": card, "object": args.object, "rows": rows}, indent=2) + "\n")

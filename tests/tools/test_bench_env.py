@@ -1,0 +1,30 @@
+"""CPU smoke run of the throughput benchmark (numbers are not asserted: timings are not tests)."""
+
+import json
+import subprocess
+import sys
+
+
+def test_bench_env_runs_on_cpu_and_writes_json(tmp_path, repo_root):
+    out = tmp_path / "bench.json"
+    cmd = [
+        sys.executable,
+        "tools/bench_env.py",
+        "--device",
+        "cpu",
+        "--worlds",
+        "2",
+        "--steps",
+        "3",
+        "--train-iterations",
+        "1",
+        "--out",
+        str(out),
+    ]
+    run = subprocess.run(cmd, cwd=repo_root, capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr[-3000:]
+    data = json.loads(out.read_text())
+    (row,) = data["rows"]
+    for key in ("physics_steps_per_s", "sim_steps_per_s", "env_steps_per_s", "train_steps_per_s", "first_step_s"):
+        assert row[key] > 0, key
+    assert "CPU" in data["device"] and "env/phys" in run.stdout
