@@ -15,13 +15,12 @@ from rsl_rl.modules import MLP, HiddenState
 from tensordict import TensorDict
 from torch.distributions import Normal
 
+from tacbpm.models._common import FeedForwardModel, scale_last_layer
 from tacbpm.models.latent_controller import LatentController
 
 
-class ActionResidualActor(nn.Module):
+class ActionResidualActor(FeedForwardModel):
     """rsl_rl-compatible Gaussian actor whose mean is the frozen prior action plus a learned residual."""
-
-    is_recurrent: bool = False
 
     def __init__(
         self,
@@ -46,9 +45,7 @@ class ActionResidualActor(nn.Module):
         self.controller.requires_grad_(False)
         in_dim = obs["student"].shape[-1] + obs["goal"].shape[-1]
         self.residual = MLP(in_dim, output_dim, list(hidden_dims), activation)
-        last = [m for m in self.residual.modules() if isinstance(m, nn.Linear)][-1]
-        nn.init.zeros_(last.weight)
-        nn.init.zeros_(last.bias)
+        scale_last_layer(self.residual, 0.0)
         self.log_std = nn.Parameter(torch.full((output_dim,), float(torch.tensor(init_std).log())))
         self._dist: Normal | None = None
 
@@ -97,13 +94,3 @@ class ActionResidualActor(nn.Module):
 
     def update_normalization(self, obs: TensorDict) -> None:
         """No-op: the prior's normalizer is frozen."""
-
-    def reset(self, dones: torch.Tensor | None = None, hidden_state: HiddenState = None) -> None:
-        """No recurrent state."""
-
-    def get_hidden_state(self) -> HiddenState:
-        """No recurrent state."""
-        return None
-
-    def detach_hidden_state(self, dones: torch.Tensor | None = None) -> None:
-        """No recurrent state."""

@@ -30,13 +30,13 @@ from rsl_rl.modules import MLP, HiddenState
 from tensordict import TensorDict
 from torch.distributions import Normal
 
+from tacbpm.models._common import FeedForwardModel, scale_last_layer
 from tacbpm.models.latent_controller import LatentController
+from tacbpm.wrappers import EnvWrapper
 
 
-class ResidualLatentActor(nn.Module):
+class ResidualLatentActor(FeedForwardModel):
     """rsl_rl-compatible actor (the ``MLPModel`` interface PPO uses) over (Δz, a)."""
-
-    is_recurrent: bool = False
 
     def __init__(
         self,
@@ -87,9 +87,7 @@ class ResidualLatentActor(nn.Module):
         self.frozen_decoder = frozen_decoder
         in_dim = obs["student"].shape[-1] + obs["goal"].shape[-1]
         self.policy = MLP(in_dim, z, list(hidden_dims), activation)
-        last = [m for m in self.policy.modules() if isinstance(m, nn.Linear)][-1]
-        nn.init.zeros_(last.weight)
-        nn.init.zeros_(last.bias)
+        scale_last_layer(self.policy, 0.0)
         with torch.no_grad():
             prior_std = self._prior(self._h(obs))[1].exp().mean().item()
         self.log_std_z = nn.Parameter(torch.full((z,), float(torch.tensor(init_std_ratio * prior_std).log())))
@@ -178,50 +176,19 @@ class ResidualLatentActor(nn.Module):
     def update_normalization(self, obs: TensorDict) -> None:
         """No-op: the state normalizer of the prior is frozen."""
 
-    def reset(self, dones: torch.Tensor | None = None, hidden_state: HiddenState = None) -> None:
-        """No recurrent state."""
-
-    def get_hidden_state(self) -> HiddenState:
-        """No recurrent state."""
-        return None
-
-    def detach_hidden_state(self, dones: torch.Tensor | None = None) -> None:
-        """No recurrent state."""
-
     def executed_latent(self, actions: torch.Tensor) -> torch.Tensor:
         """z_task = μ_prior(h) + Δz of the last forward pass and ``actions`` (for the latent t-SNE)."""
         return self._cache["mu_prior"] + actions[..., : self.latent_dim]
 
 
-class LatentActionEnv(VecEnv):
+class LatentActionEnv(EnvWrapper):
     """Forward only the joint-target part of (Δz, a) actions to the wrapped environment."""
 
     def __init__(self, env: VecEnv, latent_dim: int) -> None:
-        self.env, self.latent_dim = env, latent_dim
-        self.num_envs = env.num_envs
+        super().__init__(env)
+        self.latent_dim = latent_dim
         self.num_actions = latent_dim + env.num_actions
-        self.max_episode_length = env.max_episode_length
-        self.device = env.device
-        self.cfg = env.cfg
-
-    @property
-    def episode_length_buf(self) -> torch.Tensor:
-        """The wrapped environment's episode lengths."""
-        return self.env.episode_length_buf
-
-    @episode_length_buf.setter
-    def episode_length_buf(self, value: torch.Tensor) -> None:
-        self.env.episode_length_buf = value
-
-    def get_observations(self) -> TensorDict:
-        """The wrapped environment's observations."""
-        return self.env.get_observations()
 
     def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
         """Step with the joint targets ``actions[:, latent_dim:]``."""
         return self.env.step(actions[:, self.latent_dim :])
-
-    def __getattr__(self, name: str) -> object:
-        if name == "env":
-            raise AttributeError(name)
-        return getattr(self.env, name)

@@ -15,6 +15,8 @@ from rsl_rl.models import MLPModel
 from rsl_rl.modules import HiddenState
 from tensordict import TensorDict
 
+from tacbpm.models._common import scale_last_layer
+
 
 class TargetResidualMLPModel(MLPModel):
     """``MLPModel`` with the previous servo target added to its output."""
@@ -49,10 +51,7 @@ class TargetResidualMLPModel(MLPModel):
             raise ValueError(f"offset slice {offset_slice} has {stop - start} values for {output_dim} actions")
         self.offset_group = offset_group
         self.offset_slice = (int(start), int(stop))
-        last = [m for m in self.mlp.modules() if isinstance(m, torch.nn.Linear)][-1]
-        with torch.no_grad():
-            last.weight.mul_(last_layer_scale)
-            last.bias.zero_()
+        scale_last_layer(self.mlp, last_layer_scale)
 
     def forward(
         self,

@@ -23,7 +23,7 @@ from tacbpm.config import AgentCfg, ppo_train_dict
 from tacbpm.logging.mcap_log import McapLogWriter
 from tacbpm.models.model_cfg import serialize_model_cfg
 from tacbpm.runners.checkpoint import atomic_save, check_signature, env_signature, rng_state, set_rng_state
-from tacbpm.runners.progress import ProgressBar, episode_scalars
+from tacbpm.runners.progress import ProgressBar, budget_exhausted, episode_scalars, perf_scalars, write_scalars
 
 
 class PartitionEnv(VecEnv):
@@ -104,9 +104,12 @@ class MultiTeacherRunner:
         it = self.current_learning_iteration - 1
         try:
             for it in range(self.current_learning_iteration, max_iterations):
-                if max_env_steps and self.env_steps >= max_env_steps:
-                    break
-                if max_wall_time and time.time() - wall_start > max_wall_time:
+                if budget_exhausted(
+                    env_steps=self.env_steps,
+                    max_env_steps=max_env_steps,
+                    wall_start=wall_start,
+                    max_wall_time=max_wall_time,
+                ):
                     break
                 start = time.time()
                 ep_extras, done_count, success_count = [], torch.zeros(len(self.names)), torch.zeros(len(self.names))
@@ -185,16 +188,11 @@ class MultiTeacherRunner:
         all_returns = [r for q in self._returns for r in q]
         if all_returns:
             scalars["Train/mean_reward"] = sum(all_returns) / len(all_returns)
-        steps = self.agent.num_steps_per_env * self.env.num_envs
-        scalars["Perf/total_fps"] = steps / max(collect_time + learn_time, 1e-9)
-        scalars["Perf/collection_time"] = collect_time
-        scalars["Perf/learning_time"] = learn_time
-        scalars["Perf/env_steps"] = self.env_steps
+        scalars.update(
+            perf_scalars(self.agent.num_steps_per_env * self.env.num_envs, collect_time, learn_time, self.env_steps)
+        )
         scalars.update(episode_scalars(ep_extras))
-        if self.writer is not None:
-            for tag, value in scalars.items():
-                self.writer.add_scalar(tag, value, it)
-            self.writer.flush()
+        write_scalars(self.writer, scalars, it)
         return scalars
 
     # ------------------------------------------------------------------ checkpoints

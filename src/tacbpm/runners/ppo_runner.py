@@ -13,7 +13,14 @@ from rsl_rl.utils import check_nan
 
 from tacbpm.models.model_cfg import serialize_model_cfg
 from tacbpm.runners.checkpoint import atomic_save, check_signature, env_signature, rng_state, set_rng_state
-from tacbpm.runners.progress import ProgressBar, buffer_mean, episode_scalars
+from tacbpm.runners.progress import (
+    ProgressBar,
+    budget_exhausted,
+    buffer_mean,
+    episode_scalars,
+    perf_scalars,
+    write_scalars,
+)
 
 
 def configure_distributed(runner: object) -> None:
@@ -107,9 +114,12 @@ class PpoRunner(OnPolicyRunner):
         it = self.current_learning_iteration - 1
         try:
             for it in range(self.current_learning_iteration, max_iterations):
-                if max_env_steps and self.env_steps >= max_env_steps:
-                    break
-                if max_wall_time and time.time() - wall_start > max_wall_time:
+                if budget_exhausted(
+                    env_steps=self.env_steps,
+                    max_env_steps=max_env_steps,
+                    wall_start=wall_start,
+                    max_wall_time=max_wall_time,
+                ):
                     break
                 start = time.time()
                 with torch.inference_mode():
@@ -155,22 +165,16 @@ class PpoRunner(OnPolicyRunner):
         scalars = {f"Loss/{k}": v for k, v in loss_dict.items()}
         scalars["Loss/learning_rate"] = self.alg.learning_rate
         scalars["Policy/mean_std"] = self.alg.get_policy().output_std.mean().item()
-        steps = self.cfg["num_steps_per_env"] * self.env.num_envs
-        scalars["Perf/total_fps"] = steps / max(collect_time + learn_time, 1e-9)
-        scalars["Perf/collection_time"] = collect_time
-        scalars["Perf/learning_time"] = learn_time
-        scalars["Perf/env_steps"] = self.env_steps
+        scalars.update(
+            perf_scalars(self.cfg["num_steps_per_env"] * self.env.num_envs, collect_time, learn_time, self.env_steps)
+        )
         reward, length = buffer_mean(self.logger.rewbuffer), buffer_mean(self.logger.lenbuffer)
         if reward is not None:
             scalars["Train/mean_reward"] = reward
             scalars["Train/mean_episode_length"] = length
         scalars.update(episode_scalars(self.logger.ep_extras))
         self.logger.ep_extras.clear()
-        writer = self.logger.writer
-        if writer is not None:
-            for tag, value in scalars.items():
-                writer.add_scalar(tag, value, it)
-            writer.flush()
+        write_scalars(self.logger.writer, scalars, it)
         return scalars
 
     # ------------------------------------------------------------------ checkpoints

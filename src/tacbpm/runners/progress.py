@@ -26,6 +26,32 @@ def episode_scalars(ep_extras: list[dict]) -> dict[str, float]:
     return out
 
 
+def perf_scalars(steps: int, collect_time: float, learn_time: float, env_steps: int) -> dict[str, float]:
+    """Throughput and timing scalars of one iteration of ``steps`` environment steps."""
+    return {
+        "Perf/total_fps": steps / max(collect_time + learn_time, 1e-9),
+        "Perf/collection_time": collect_time,
+        "Perf/learning_time": learn_time,
+        "Perf/env_steps": env_steps,
+    }
+
+
+def write_scalars(writer: object | None, scalars: dict[str, float], it: int) -> None:
+    """Log every scalar of iteration ``it`` and flush (a no-op without a writer, e.g. on non-zero ranks)."""
+    if writer is None:
+        return
+    for tag, value in scalars.items():
+        writer.add_scalar(tag, value, it)
+    writer.flush()
+
+
+def budget_exhausted(*, env_steps: int, max_env_steps: int, wall_start: float, max_wall_time: float) -> bool:
+    """Whether an env-step budget or a wall-time limit (0: none) has been reached."""
+    if max_env_steps and env_steps >= max_env_steps:
+        return True
+    return bool(max_wall_time) and time.time() - wall_start > max_wall_time
+
+
 def buffer_mean(buffer: object) -> float | None:
     """Mean of a deque of episode returns/lengths, or None if empty."""
     return statistics.mean(buffer) if len(buffer) > 0 else None

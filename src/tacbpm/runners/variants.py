@@ -28,27 +28,14 @@ from tacbpm.models.action_residual_actor import ActionResidualActor
 from tacbpm.models.latent_controller import LatentController, check_bundle_fits
 from tacbpm.models.residual_latent_actor import LatentActionEnv, ResidualLatentActor
 from tacbpm.runners.checkpoint import check_signature, env_signature
+from tacbpm.wrappers import EnvWrapper
 
 VARIANTS = ("main", "frozen-decoder", "no-tactile", "single-scale", "action-residual", "pretrained-actor", "scratch")
 LATENT_VARIANTS = ("main", "frozen-decoder", "no-tactile", "single-scale")
 
 
-class ZeroPrivilegedEnv(VecEnv):
+class ZeroPrivilegedEnv(EnvWrapper):
     """Observations with the ``privileged`` group zeroed (what a pretrained teacher actor gets downstream)."""
-
-    def __init__(self, env: VecEnv) -> None:
-        self.env = env
-        self.num_envs, self.num_actions = env.num_envs, env.num_actions
-        self.max_episode_length, self.device, self.cfg = env.max_episode_length, env.device, env.cfg
-
-    @property
-    def episode_length_buf(self) -> torch.Tensor:
-        """The wrapped environment's episode lengths."""
-        return self.env.episode_length_buf
-
-    @episode_length_buf.setter
-    def episode_length_buf(self, value: torch.Tensor) -> None:
-        self.env.episode_length_buf = value
 
     def _zero(self, obs: TensorDict) -> TensorDict:
         obs = obs.clone(recurse=False)
@@ -63,11 +50,6 @@ class ZeroPrivilegedEnv(VecEnv):
         """Step and zero the privileged state."""
         obs, rew, done, extras = self.env.step(actions)
         return self._zero(obs), rew, done, extras
-
-    def __getattr__(self, name: str) -> object:
-        if name == "env":
-            raise AttributeError(name)
-        return getattr(self.env, name)
 
 
 def load_prior(path: str, env: VecEnv, variant: str, device: str) -> LatentController:
