@@ -190,3 +190,35 @@ def test_servo_and_tactile_calibration_recover_known_values(tmp_path):
     env = tacbpm_tasks.make_from_cfg(cfg)
     j = env.hand.joint_names.index("index_pip")
     assert env._joint_ke[0, j].item() == pytest.approx(fit["index_pip"]["kp"], rel=1e-6)
+
+
+def test_dry_run_from_a_recorded_rollout_reproduces_the_simulated_targets(exported, tmp_path):
+    import socket
+
+    _, ckpt, onnx_path = exported
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    rollout = tmp_path / "rollout.mcap"
+    cmd = [
+        sys.executable,
+        "-m",
+        "tacbpm.cli.play",
+        "--checkpoint",
+        str(ckpt),
+        "--object",
+        "sphere_0.5",
+        "--headless",
+        "--steps",
+        "12",
+        "--record",
+        str(rollout),
+        "--no-realtime",
+        "--port",
+        str(port),
+    ]
+    run = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, run.stderr[-3000:]
+    ours, recorded = DeployRuntime(onnx_path).dry_run(rollout)
+    assert len(ours) >= 5 and ours.shape == recorded.shape
+    assert np.abs(ours - recorded).max() <= 1e-5

@@ -88,8 +88,9 @@ def _frame(env: object) -> dict:
         "tactile_force": env.scene.tactile_force,
         "tactile_position": env.scene.tactile_position,
     }
-    goal = getattr(env, "goal_quat", None)
-    out["goal"] = goal if goal is not None else env.command_axis
+    out["goal"] = env.get_observations()["goal"]  # what the policy reads (relative rotation or axis command)
+    if getattr(env, "goal_quat", None) is not None:
+        out["goal_orientation"] = env.goal_quat
     return {k: v.detach().cpu().numpy() for k, v in out.items()}
 
 
@@ -132,6 +133,8 @@ def play(args: PlayArgs) -> int:
         )
     gen = torch.Generator(device=env.device).manual_seed(args.seed)
     obs, step, sim_time, outcomes = env.get_observations(), 0, 0.0, []
+    if recorder is not None:
+        recorder.step(0, 0.0, **_frame(env))  # the state the first action sees
     try:
         while viewer.is_running() and (args.steps == 0 or step < args.steps):
             tick = time.time()

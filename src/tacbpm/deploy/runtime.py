@@ -148,27 +148,34 @@ class DeployRuntime:
     def dry_run(self, rollout: str | Path, world: int = 0) -> tuple[np.ndarray, np.ndarray]:
         """Feed a recorded simulation rollout (``tacbpm-play --record``) through the runtime.
 
+        Each recorded frame (joints, processed tactile, goal) goes through :meth:`step` with the frame
+        history of the recording (the targets the simulation actually sent), and the result is compared
+        with the target the simulation sent next. Steps where the episode ended are skipped.
+
         Returns:
             (targets the runtime computes, targets recorded in simulation), each (steps, J).
         """
         from tacbpm.logging.rollout import read_rollout
 
-        config, steps, _ = read_rollout(rollout)
+        config, steps, episodes = read_rollout(rollout)
         coords = config.get("joint_coords", list(range(self.J)))
+        ended = {e["step"] for e in episodes if e["world"] == world}
         ours, recorded = [], []
-        for k, frame in enumerate(steps[:-1]):
-            q = np.asarray(frame["joint_q"])[world][coords]
-            if k == 0:
-                self.reset(q, np.asarray(frame["joint_targets"])[world])
-                continue
-            ours.append(
-                self.step(
-                    q,
-                    np.asarray(frame["tactile_force"])[world],
-                    np.asarray(frame["tactile_position"])[world],
-                    np.asarray(frame["goal"])[world],
-                    processed_tactile=True,
-                )
+        self._hist = None
+        for frame, nxt in zip(steps[:-1], steps[1:], strict=True):
+            q = np.asarray(frame["joint_q"], dtype=np.float32)[world][coords]
+            u = np.asarray(frame["joint_targets"], dtype=np.float32)[world]
+            if self._hist is None or frame["step"] in ended:
+                self.reset(q, u)  # a new episode: the history starts full of its first frame
+            self._hist["prev_targets"][-1] = u  # the target the simulation sent for this frame
+            target = self.step(
+                q,
+                np.asarray(frame["tactile_force"])[world],
+                np.asarray(frame["tactile_position"])[world],
+                np.asarray(frame["goal"])[world],
+                processed_tactile=True,
             )
-            recorded.append(np.asarray(steps[k + 1]["joint_targets"])[world])
+            if nxt["step"] not in ended:
+                ours.append(target)
+                recorded.append(np.asarray(nxt["joint_targets"])[world])
         return np.asarray(ours), np.asarray(recorded)

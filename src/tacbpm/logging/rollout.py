@@ -5,8 +5,9 @@ Topics (JSON messages, explicit JSON schemas):
 - ``/rollout/config``: the environment config and name lists (first message).
 - ``/rollout/step``: per control step, for all worlds: ``joint_q`` (every joint coordinate, object pose
   included: enough to replay the scene exactly), ``joint_targets`` [rad], ``object_pose`` (palm frame,
-  position [m] + quaternion xyzw), ``goal`` (goal orientation or axis command), ``tactile_force`` [N]
-  (N, 5) and ``tactile_position`` [m] (N, 5, 3) in the pads' frames.
+  position [m] + quaternion xyzw), ``goal`` (the policy's goal input: rotation object → goal, or the axis
+  command), ``goal_orientation`` (in-hand: the goal orientation, palm frame), ``tactile_force`` [N] (N, 5)
+  and ``tactile_position`` [m] (N, 5, 3) in the pads' frames.
 - ``/rollout/episode``: one event per finished episode (world, success, drop, length).
 """
 
@@ -40,6 +41,7 @@ STEP_SCHEMA = {
         "joint_targets": _matrix(2),
         "object_pose": _matrix(2),
         "goal": _matrix(2),
+        "goal_orientation": _matrix(2),
         "tactile_force": _matrix(2),
         "tactile_position": _matrix(3),
     },
