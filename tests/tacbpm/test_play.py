@@ -124,7 +124,7 @@ def test_record_then_replay_reproduces_the_poses(tmp_path):
     run = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert run.returncode == 0, run.stderr[-3000:]
     config, steps, _ = read_rollout(path)
-    assert len(steps) == 25 and np.asarray(steps[0]["joint_q"]).shape == (2, 29)
+    assert len(steps) == 26 and np.asarray(steps[0]["joint_q"]).shape == (2, 29)  # the initial state + 25 steps
     assert np.asarray(steps[0]["tactile_position"]).shape == (2, 5, 3)
     # replay path: joint coordinates -> forward kinematics -> the recorded object poses
     from tacbpm.cli._run import from_plain
@@ -149,4 +149,4 @@ def test_record_then_replay_reproduces_the_poses(tmp_path):
         str(free_port()),
     ]
     run = subprocess.run(replay, capture_output=True, text=True, timeout=600)
-    assert run.returncode == 0 and "25 frames" in run.stdout, run.stdout[-2000:] + run.stderr[-2000:]
+    assert run.returncode == 0 and "26 frames" in run.stdout, run.stdout[-2000:] + run.stderr[-2000:]

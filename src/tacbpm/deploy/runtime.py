@@ -14,6 +14,7 @@ the last safe target.
 
 from __future__ import annotations
 
+import itertools
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -162,7 +163,7 @@ class DeployRuntime:
         ended = {e["step"] for e in episodes if e["world"] == world}
         ours, recorded = [], []
         self._hist = None
-        for frame, nxt in zip(steps[:-1], steps[1:], strict=True):
+        for frame, nxt in itertools.pairwise(steps):
             q = np.asarray(frame["joint_q"], dtype=np.float32)[world][coords]
             u = np.asarray(frame["joint_targets"], dtype=np.float32)[world]
             if self._hist is None or frame["step"] in ended:
