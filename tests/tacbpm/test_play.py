@@ -61,11 +61,22 @@ def test_server_serves_the_viewer_page(server):
     assert "<html" in html.lower() and "script" in html.lower()
 
 
+def hand_pixels(path, box):
+    """Pixels of the links' colour (rgba 0.22 0.42 0.85, shaded) inside the 3-D canvas, left of the GUI panel."""
+    from PIL import Image
+
+    x, y, w, h = box
+    img = np.asarray(Image.open(path).convert("RGB")).astype(int)
+    region = img[int(y) : int(y + h), int(x) : int(x + w) - 380]  # the panel has blue buttons of its own
+    r, g, b = region[..., 0], region[..., 1], region[..., 2]
+    return int(((b > 140) & (b > r + 50) & (g < 150) & (r < 120)).sum())
+
+
 @pytest.mark.skipif(CHROMIUM is None, reason="needs Debian's chromium (the README's set-up installs it)")
 def test_browser_renders_the_hand_inside_the_3d_canvas(server, tmp_path):
     from playwright.sync_api import sync_playwright
 
-    shot = tmp_path / "play.png"
+    shot, count = tmp_path / "play.png", 0
     with sync_playwright() as p:
         browser = p.chromium.launch(
             executable_path=CHROMIUM,
@@ -84,20 +95,18 @@ def test_browser_renders_the_hand_inside_the_3d_canvas(server, tmp_path):
         page = browser.new_page(viewport={"width": 1280, "height": 800})
         page.goto(server)
         page.wait_for_selector("canvas", timeout=120_000)
-        time.sleep(10)  # websocket scene upload and a few rendered frames
-        page.screenshot(path=str(shot))
-        x, y, w, h = page.eval_on_selector(
+        box = page.eval_on_selector(
             "canvas", "c => {const r = c.getBoundingClientRect(); return [r.x, r.y, r.width, r.height];}"
         )
+        deadline = time.time() + 120  # software WebGL on a busy CPU: the scene can take a while to arrive
+        while time.time() < deadline:
+            time.sleep(5)
+            page.screenshot(path=str(shot))
+            count = hand_pixels(shot, box)
+            if count > 2000:
+                break
         browser.close()
-    from PIL import Image
-
-    img = np.asarray(Image.open(shot).convert("RGB")).astype(int)
-    # the 3-D canvas left of the GUI panel (the panel has blue buttons of its own)
-    region = img[int(y) : int(y + h), int(x) : int(x + w) - 380]
-    r, g, b = region[..., 0], region[..., 1], region[..., 2]
-    hand_blue = (b > 140) & (b > r + 50) & (g < 150) & (r < 120)  # the links' rgba 0.22 0.42 0.85, shaded
-    assert hand_blue.sum() > 2000, f"only {hand_blue.sum()} hand-coloured pixels in the canvas"
+    assert count > 2000, f"only {count} hand-coloured pixels in the canvas (screenshot: {shot})"
 
 
 def test_record_then_replay_reproduces_the_poses(tmp_path):
