@@ -33,8 +33,6 @@ class ExportArgs:
 
 def export(args: ExportArgs) -> Path:
     """Write the ONNX file; returns its path."""
-    import torch
-
     import tacbpm_tasks
     from tacbpm.deploy.export import build_exported, export_onnx
     from tacbpm.eval.policy import checkpoint_config
@@ -48,13 +46,6 @@ def export(args: ExportArgs) -> Path:
     module = build_exported(
         args.checkpoint, obs, env_signature(env), lower=env.lower, upper=env.upper, ema=cfg.action.ema
     )
-    with torch.no_grad():
-        module(
-            *(torch.zeros(1, *s) for s in ((cfg.observation.history, env.num_actions),) * 2),
-            torch.zeros(1, cfg.observation.history, env.num_pads),
-            torch.zeros(1, cfg.observation.history, env.num_pads, 3),
-            obs["goal"][:1],
-        )
     meta = {
         "task": cfg.task,
         "checkpoint": str(args.checkpoint),

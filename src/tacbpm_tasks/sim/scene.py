@@ -192,6 +192,8 @@ class Scene:
         self.control = self.model.control()
         newton.eval_fk(self.model, self.model.joint_q, self.model.joint_qd, self.state_0)
         self._make_views(n_pad)
+        self.articulation_world = wp.to_torch(self.model.articulation_world).long().clamp_min(0)
+        """World of each articulation (for masked forward kinematics), (articulation_count,)."""
         self.graph = None
 
     # ------------------------------------------------------------------ torch views
@@ -293,18 +295,12 @@ class Scene:
         mask = torch.cat([env_mask, env_mask.new_zeros(1)]).to(torch.bool)
         world_mask = wp.from_torch(mask.contiguous(), dtype=wp.bool)
         self.solver.reset(self.state_0, world_mask=world_mask, flags=0)
-        art_mask = wp.from_torch(env_mask[self._articulation_world].contiguous(), dtype=wp.bool)
+        art_mask = wp.from_torch(env_mask[self.articulation_world].contiguous(), dtype=wp.bool)
         newton.eval_fk(self.model, self.state_0.joint_q, self.state_0.joint_qd, self.state_0, mask=art_mask)
         self.tactile_state_force[env_mask] = 0.0
         self.tactile_state_position[env_mask] = 0.0
         self.tactile_force[env_mask] = 0.0
         self.tactile_position[env_mask] = 0.0
-
-    @property
-    def _articulation_world(self) -> torch.Tensor:
-        if not hasattr(self, "_art_world"):
-            self._art_world = wp.to_torch(self.model.articulation_world).long().clamp_min(0)
-        return self._art_world
 
     def notify(self, flags: int) -> None:
         """Tell the solver that model properties changed (start-up randomization)."""
