@@ -163,6 +163,9 @@ def actor_dict(agent: AgentCfg, env: object) -> dict:
     if agent.actor_class == "target_residual":
         cfg["class_name"] = TargetResidualMLPModel
         cfg["offset_slice"] = newest_target_slice(env.obs_layout["student"], env.num_actions)
+        relative = getattr(env, "relative_joint_mask", None)
+        if relative is not None and bool(relative.any()):
+            cfg["offset_mask"] = [not bool(r) for r in relative]
     return cfg
 
 

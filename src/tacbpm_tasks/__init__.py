@@ -54,7 +54,8 @@ def make(
         num_envs: Number of parallel worlds.
         device: ``cpu`` or ``cuda:N``.
         seed: Seed of every random draw of the environment.
-        robot: A user hand (``HandSpec``); ``None`` is the default 22-DoF tactile hand.
+        robot: A user robot (``HandSpec``); ``None`` is the task's default (the 22-DoF tactile hand, or
+            the arm-hand for GraspAnyPose).
         play: Evaluation setting (no curriculum: goals on all of SO(3), final tolerance).
 
     Raises:
@@ -68,7 +69,8 @@ def make(
     for name in objects:
         get_object(name)  # clear error for unknown names before any simulation work
     cfg = load_env_cfg(task, objects=objects, num_envs=num_envs, device=device, seed=seed, play=play)
-    cfg.scene.robot = robot
+    if robot is not None:
+        cfg.scene.robot = robot
     return make_from_cfg(cfg)
 
 

@@ -9,6 +9,24 @@ from tacbpm_tasks.assets.hand import HandSpec
 
 
 @dataclass(kw_only=True)
+class TableCfg:
+    """A static table in every world (the arm-hand task); its top is the task's reference height."""
+
+    enabled: bool = False
+    """Add the table (the in-hand tasks have none)."""
+    center: tuple[float, float] = (0.6, 0.0)
+    """Centre (x, y) [m] of the table top in the world frame (the robot base is at the origin)."""
+    half_size: tuple[float, float] = (0.35, 0.5)
+    """Half extents (x, y) [m] of the table top."""
+    height: float = 0.4
+    """Height [m] of the table top above the ground."""
+    thickness: float = 0.04
+    """Thickness [m] of the table top (a box)."""
+    friction: float = 0.8
+    """Friction coefficient of the table surface."""
+
+
+@dataclass(kw_only=True)
 class SceneCfg:
     """What is simulated and where."""
 
@@ -22,6 +40,8 @@ class SceneCfg:
     """Simulation and tensor device (``cpu`` or ``cuda:N``)."""
     seed: int = 0
     """Seed of every random draw of the environment (resets, goals, randomization, sensor noise)."""
+    table: TableCfg = field(default_factory=TableCfg)
+    """Table (arm-hand task)."""
 
 
 @dataclass(kw_only=True)
@@ -70,6 +90,10 @@ class ActionCfg:
 
     ema: float = 0.6
     """EMA weight of the new target (1.0: no smoothing); u is the smoothed target sent to the servos."""
+    relative_joints: tuple[str, ...] = ()
+    """Joints driven by target increments instead (an arm): u += a · relative_step, within the joint limits."""
+    relative_step: float = 0.05
+    """Largest target increment [rad] per control step of a relative joint (a = ±1)."""
 
 
 @dataclass(kw_only=True)
@@ -153,6 +177,36 @@ class AxisCommandCfg:
 
 
 @dataclass(kw_only=True)
+class GraspCfg:
+    """Grasp-to-AnyPose settings (other tasks ignore them). Positions are relative to the table top centre."""
+
+    keypoint_offset: float = 0.05
+    """Distance [m] of the three off-centre keypoints from the object origin along its axes (times the scale)."""
+    goal_tolerance: float = 0.05
+    """Largest object-to-goal keypoint distance [m] that counts as reaching the goal."""
+    goal_low: tuple[float, float, float] = (-0.15, -0.2, 0.12)
+    """Lower corner [m] of the goal workspace (x, y from the table centre, z above the table top)."""
+    goal_high: tuple[float, float, float] = (0.05, 0.2, 0.35)
+    """Upper corner [m] of the goal workspace."""
+    goal_step: float = 0.15
+    """Largest translation [m] from one goal to the next after a success (within the workspace)."""
+    goal_max_angle: float = math.pi
+    """Largest goal rotation [rad] away from the object's lying orientation (pi: any orientation)."""
+    place_low: tuple[float, float] = (-0.12, -0.12)
+    """Lower corner (x, y) [m] of the initial object placement on the table, from the table centre."""
+    place_high: tuple[float, float] = (0.05, 0.12)
+    """Upper corner (x, y) [m] of the initial object placement."""
+    lift_height: float = 0.1
+    """Height [m] above its resting height at which the lift reward saturates."""
+    continue_after_success: bool = True
+    """Training: a reached goal gives the next one within the episode; off (evaluation): success ends it."""
+    error_cap_cm: float = 20.0
+    """Position error [cm] counted for a failed episode (and the cap of every error)."""
+    error_cap_deg: float = 20.0
+    """Rotation error [deg] counted for a failed episode (and the cap of every error)."""
+
+
+@dataclass(kw_only=True)
 class EnvCfg:
     """Everything that defines one environment instance."""
 
@@ -169,6 +223,7 @@ class EnvCfg:
     curriculum: CurriculumCfg = field(default_factory=CurriculumCfg)
     randomization: RandomizationCfg = field(default_factory=RandomizationCfg)
     command: AxisCommandCfg = field(default_factory=AxisCommandCfg)
+    grasp: GraspCfg = field(default_factory=GraspCfg)
     calibration: str | None = None
     """Calibration YAML (``tacbpm-calibrate servo``): its fitted servo gains replace the hand file's."""
     use_grasp_cache: bool = True
@@ -202,6 +257,20 @@ class EnvCfg:
             (-1 <= self.command.fixed_command <= 5, "command.fixed_command", "must be -1 or a command index 0..5"),
             (self.command.switch_every >= 0, "command.switch_every", "must be >= 0"),
             (0.0 <= self.randomization.push_probability <= 1.0, "randomization.push_probability", "must be in [0, 1]"),
+            (self.action.relative_step > 0, "action.relative_step", "must be > 0"),
+            (self.grasp.goal_tolerance > 0, "grasp.goal_tolerance", "must be > 0"),
+            (self.grasp.keypoint_offset > 0, "grasp.keypoint_offset", "must be > 0"),
+            (
+                all(lo <= hi for lo, hi in zip(self.grasp.goal_low, self.grasp.goal_high, strict=True)),
+                "grasp.goal_low",
+                "must be <= grasp.goal_high in every coordinate",
+            ),
+            (
+                all(lo <= hi for lo, hi in zip(self.grasp.place_low, self.grasp.place_high, strict=True)),
+                "grasp.place_low",
+                "must be <= grasp.place_high in every coordinate",
+            ),
+            (all(h > 0 for h in self.scene.table.half_size), "scene.table.half_size", "must be > 0"),
         ]
         for name in ("object_scale", "object_mass", "object_friction", "actuator_gain", "gravity_magnitude"):
             lo, hi = getattr(self.randomization, name)

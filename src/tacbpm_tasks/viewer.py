@@ -54,7 +54,8 @@ class PlayViewer:
         self.env = env
         self.viewer = ViewerViser(host=host, port=port, verbose=verbose, label="tacbpm-play")
         self.viewer.set_model(env.scene.model)
-        self.viewer.set_world_offsets((0.35, 0.35, 0.0))
+        table = env.cfg.scene.table
+        self.viewer.set_world_offsets((1.6, 1.6, 0.0) if table.enabled else (0.35, 0.35, 0.0))
         self.num_visible = max(1, min(worlds, env.num_envs))
         self.world = 0
         """First visible world (the one the GUI acts on)."""
@@ -63,8 +64,12 @@ class PlayViewer:
         self.command: int | None = None
         self._successes: list[float] = []
         self._show_worlds()
-        palm = env.palm_pos[0].cpu().numpy()
-        self.viewer.set_camera(wp.vec3(palm[0] + 0.32, palm[1] - 0.32, palm[2] + 0.28), pitch=-30.0, yaw=135.0)
+        if table.enabled:  # the arm-hand scene: look at the table from the front left
+            c = (*table.center, table.height)
+            self.viewer.set_camera(wp.vec3(c[0] + 0.9, c[1] - 0.9, c[2] + 0.7), pitch=-30.0, yaw=135.0)
+        else:
+            palm = env.palm_pos[0].cpu().numpy()
+            self.viewer.set_camera(wp.vec3(palm[0] + 0.32, palm[1] - 0.32, palm[2] + 0.28), pitch=-30.0, yaw=135.0)
         self.viewer.register_ui_callback(self._gui)
         self.viewer.set_reset_callback(self._request_reset)
         self._ghost_parts = self._object_parts()
@@ -142,11 +147,16 @@ class PlayViewer:
             return
         from tacbpm_tasks.mdp.quat import quat_mul, quat_rotate
 
+        goal_pos = getattr(env, "goal_pos", None)  # Grasp-to-AnyPose: a goal pose above the table
         for w in worlds:
-            base = env.scene.body_q[w, env.obj_body, :3].cpu() + torch.tensor(GHOST_OFFSET)
+            if goal_pos is not None:
+                base = (env.table_origin + goal_pos[w]).cpu()
+                goal = env.goal_quat[w].cpu()
+            else:  # in-hand: the goal orientation (palm frame), drawn beside the object
+                base = env.scene.body_q[w, env.obj_body, :3].cpu() + torch.tensor(GHOST_OFFSET)
+                goal = quat_mul(env.palm_quat[w].cpu(), env.goal_quat[w].cpu())
             if offsets is not None:
                 base = base + torch.as_tensor(offsets[w], dtype=torch.float32)
-            goal = quat_mul(env.palm_quat[w].cpu(), env.goal_quat[w].cpu())
             for i, (geo, scale, local, src) in enumerate(self._ghost_parts[int(env.world_object[w])]):
                 p = base + quat_rotate(goal, torch.tensor(local[:3], dtype=torch.float32))
                 q = quat_mul(goal, torch.tensor(local[3:], dtype=torch.float32))

@@ -8,9 +8,9 @@ import pytest
 import torch
 from tensordict import TensorDict
 
-from tacbpm.eval.protocol import evaluate
+from tacbpm.eval.protocol import evaluate, grasp_summary
 from tacbpm.eval.stats import mean_ci, rate_ci, wilson_interval
-from tacbpm.eval.tables import generalist_table, object_table, transfer_table
+from tacbpm.eval.tables import generalist_table, grasp_table, object_table, transfer_table
 
 PAPER_SEEN_SCRATCH = [24.50, 25.20, 99.80, 20.40, 14.60, 10.20, 8.40, 5.10]
 PAPER_UNSEEN_SCRATCH = [4.90, 3.30, 18.30, 11.70, 13.80, 13.50, 11.80, 14.50]
@@ -112,6 +112,44 @@ def test_generalist_table_layout_and_best_marks():
     assert lines[5].startswith("| block_01 |") and lines[6].startswith("| **Unseen Avg.** |")
     md3, _ = transfer_table(results, ["sphere_0.3", "block_01"])
     assert md3.splitlines()[3].startswith("| Ours | **97.30±1.00%** | **31.07±1.00** |")
+
+
+def test_grasp_summary_counts_failures_at_the_caps_and_caps_every_error():
+    success = np.array([True, False, False, True])
+    pos = np.array([3.0, 50.0, 5.0, 25.0])  # a failure's own error never counts; 25 cm is capped
+    rot = np.array([2.0, 1.0, 100.0, 30.0])
+    s = grasp_summary(success, pos, rot, cap_cm=20.0, cap_deg=20.0)
+    assert s["attempts"] == 4 and s["success"] == 0.5
+    assert s["success_ci"] == pytest.approx(1.96 * np.sqrt(0.25 / 4))
+    assert s["pos_err_cm"] == pytest.approx((3 + 20 + 20 + 20) / 4)
+    assert s["rot_err_deg"] == pytest.approx((2 + 20 + 20 + 20) / 4)
+    assert s["pos_err_cm_ci"] == pytest.approx(mean_ci([3, 20, 20, 20])[1])
+    never = grasp_summary(np.zeros(8, bool), np.zeros(8), np.zeros(8), cap_cm=20.0, cap_deg=20.0)
+    assert never["pos_err_cm"] == 20.0 and never["rot_err_deg"] == 20.0 and never["success"] == 0.0
+
+
+def test_grasp_table_layout_and_best_marks():
+    def row(p, pos, rot):
+        return {
+            "success": p,
+            "success_ci": 0.01,
+            "pos_err_cm": pos,
+            "pos_err_cm_ci": 0.1,
+            "rot_err_deg": rot,
+            "rot_err_deg_ci": 0.2,
+        }
+
+    results = {
+        "RL from scratch": {"small_hammer": row(0.7773, 8.73, 11.09)},
+        "TacBPM": {"small_hammer": row(0.9756, 5.46, 8.48)},
+    }
+    md, csv_text = grasp_table(results, ["small_hammer"])
+    lines = md.splitlines()
+    assert lines[0].startswith("| Object | RL from scratch Succ. ↑ | RL from scratch Pos. err. [cm] ↓ |")
+    assert lines[2] == (
+        "| small_hammer | 77.73±1.00% | 8.73±0.10 | 11.09±0.20 | **97.56±1.00%** | **5.46±0.10** | **8.48±0.20** |"
+    )
+    assert csv_text.splitlines()[1].startswith("small_hammer,0.7773,0.01,8.73,0.1,11.09,0.2,0.9756")
 
 
 def test_eval_cli_on_a_tiny_checkpoint_writes_both_files(tmp_path):

@@ -94,3 +94,37 @@ def test_catalog_lists_every_object_of_the_papers_tables():
 def test_unknown_object_is_a_clear_error():
     with pytest.raises(KeyError, match="unknown object 'sphere_9'.*block_03"):
         tacbpm_tasks.get_object("sphere_9")
+
+
+def test_arm_hand_generator_reproduces_committed_mjcf(repo_root):
+    run = subprocess.run(
+        [sys.executable, "tools/make_arm_hand.py", "--check"], cwd=repo_root, capture_output=True, text=True
+    )
+    assert run.returncode == 0, run.stderr
+
+
+def test_arm_follows_the_published_panda_kinematics(repo_root):
+    """At q = 0 the Panda's flange is 0.088 m forward and 0.926 m up, pointing down (Franka's DH table)."""
+    import mujoco
+    import numpy as np
+
+    from tacbpm_tasks.assets import tacbpm_arm_hand_constants as ac
+
+    model = mujoco.MjModel.from_xml_path(str(repo_root / ac.MJCF_PATH))
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    flange = data.body("flange")
+    assert flange.xpos == pytest.approx([0.088, 0.0, 0.926], abs=1e-6)
+    assert flange.xmat.reshape(3, 3)[:, 2] == pytest.approx([0.0, 0.0, -1.0], abs=1e-6)
+    joints = {model.joint(i).name for i in range(model.njnt)}
+    assert set(ac.JOINT_NAMES) == joints  # every joint of the file is actuated, hand and arm
+    for name, home in zip(ac.ARM_JOINT_NAMES, ac.ARM_HOME_Q, strict=True):
+        lo, hi = model.joint(name).range
+        assert lo < home < hi, name
+    # home: palm about 0.3 m above the base (the table top), fingers pointing down
+    for name, home in zip(ac.ARM_JOINT_NAMES, ac.ARM_HOME_Q, strict=True):
+        data.qpos[model.joint(name).qposadr[0]] = home
+    mujoco.mj_forward(model, data)
+    palm = data.body("palm")
+    assert 0.2 < palm.xpos[2] < 0.4 and 0.45 < palm.xpos[0] < 0.7
+    assert np.dot(palm.xmat.reshape(3, 3)[:, 0], [0.0, 0.0, -1.0]) > 0.99

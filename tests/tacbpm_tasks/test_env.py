@@ -19,20 +19,25 @@ def hold(env):
     return env.normalize_joint(env.joint_target).clone()
 
 
+STUDENT_DIMS = {"InHandAnyPose": 192, "AxisRotation": 192, "GraspAnyPose": 3 * (2 * 29 + 7 + 4 * 3 + 5 + 15)}
+"""The paper's 192-D in-hand state; the arm-hand state adds palm pose and object keypoints to 29 joints."""
+
+
 @pytest.mark.parametrize("task", tacbpm_tasks.list_tasks())
 def test_every_registered_task_builds_resets_and_steps(task):
     env = tacbpm_tasks.make(task, num_envs=4)
-    J, P, H = len(hc.JOINT_NAMES), len(hc.FINGERTIP_BODIES), env.cfg.observation.history
-    assert env.num_actions == J
+    J, P, H = len(env.hand.joint_names), len(hc.FINGERTIP_BODIES), env.cfg.observation.history
+    assert env.num_actions == J == (29 if task == "GraspAnyPose" else len(hc.JOINT_NAMES))
     g = torch.Generator().manual_seed(0)
     for _ in range(50):
         obs, rew, done, extras = env.step(torch.rand(4, J, generator=g) * 2 - 1)
         assert rew.shape == (4,) and done.shape == (4,) and extras["time_outs"].shape == (4,)
         assert torch.isfinite(rew).all()
-    assert obs["student"].shape == (4, H * (2 * J + P + 3 * P))  # 192 for the paper's hand
-    assert obs["student"].shape[1] == 192
+    frame = sum(s.stop - s.start for s in env.obs_layout["student"].values()) // H
+    assert obs["student"].shape == (4, H * frame) and obs["student"].shape[1] == STUDENT_DIMS[task]
     assert obs["object_cue"].shape == (4, 1)
-    assert obs["privileged"].shape == (4, 13 + 3 + 7 * P)
+    extra_privileged = 14 if task == "GraspAnyPose" else 0  # object and goal pose on the table
+    assert obs["privileged"].shape == (4, 13 + 3 + 7 * P + extra_privileged)
     assert obs["critic"].shape[1] == obs["student"].shape[1] + obs["goal"].shape[1] + obs["privileged"].shape[1]
     for value in obs.values():
         assert torch.isfinite(value).all()

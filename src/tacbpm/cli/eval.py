@@ -5,10 +5,13 @@
     tacbpm-eval --table sphere-generalist --runs scratch=A.pt,no-tactile=B.pt,ours=C.pt       # Table II layout
     tacbpm-eval --table transfer --runs scratch=A.pt,frozen-decoder=B.pt,main=C.pt --objects block_03,multi
     tacbpm-eval --table axis --runs scratch=A.pt,no-tactile=B.pt,ours=C.pt --objects block_03,bottle_02   # Table IV
+    tacbpm-eval --table grasp --runs scratch=A.pt,ours=B.pt --episodes 1024                     # Table V (arm-hand)
 
 Each row is ``--episodes`` attempts from a fixed seed (row k uses seed ``--seed + k``), deterministic
 policy, goals uniform on SO(3), success within 0.2 rad. Writes ``<out>/<name>.md`` and ``.csv``.
-For ``--table transfer`` the runs may be per-object checkpoints: ``main=block_03:A.pt|multi:B.pt``.
+For ``--table transfer`` and ``--table grasp`` the runs may be per-object checkpoints:
+``main=block_03:A.pt|multi:B.pt``. Grasp-to-AnyPose rows (the task is read from the checkpoint) are one
+goal per episode: success (%), position error (cm) and rotation error (deg), failures counted as 20 cm / 20°.
 """
 
 from __future__ import annotations
@@ -25,6 +28,7 @@ from tacbpm.cli._run import from_plain
 SEEN_SPHERES = tuple(f"sphere_{s / 10:.1f}" for s in range(3, 11))
 UNSEEN = ("sphere_1.1", "sphere_1.2", "block_01", "trash_can_01", "switch_01", "box_01", "bottle_03", "strawberry")
 TRANSFER_OBJECTS = ("block_03", "block_05", "bottle_01", "fruit_02", "trash_can_02", "multi")
+GRASP_OBJECTS = ("small_hammer", "blue_brush", "staples_marker", "mallet_hammer")
 
 
 @dataclass(kw_only=True)
@@ -35,7 +39,7 @@ class EvalArgs:
     """Policy checkpoint (model_<it>.pt, teacher_<object>.pt) or prior bundle (prior.pt)."""
     objects: str | None = None
     """Comma list of rows; 'spheres' = the eight teacher scales, 'multi' = the Multi set pooled."""
-    table: Literal["sphere-generalist", "transfer", "axis"] | None = None
+    table: Literal["sphere-generalist", "transfer", "axis", "grasp"] | None = None
     """Write one of the paper's layouts from several --runs."""
     runs: str | None = None
     """Methods for --table: name=checkpoint,... (transfer: name=object:ckpt|object:ckpt,... also works)."""
@@ -67,6 +71,7 @@ def _env_cfg(path: str, objects: tuple[str, ...], args: EvalArgs) -> object:
     env.scene.num_envs = args.num_envs
     env.scene.device = args.device
     env.curriculum.enabled = False  # evaluation: SO(3) goals, final tolerance
+    env.grasp.continue_after_success = False  # Grasp-to-AnyPose: one goal per episode
     return env
 
 
@@ -74,10 +79,7 @@ def evaluate_row(path: str, obj: str, args: EvalArgs, seed: int, command: int = 
     """Protocol summary of one checkpoint on one row (an object, or 'multi' pooled; axis: one command)."""
     import tacbpm_tasks
     from tacbpm.eval.policy import load_policy
-    from tacbpm.eval.protocol import (
-        evaluate,
-        evaluate_axis,
-    )
+    from tacbpm.eval.protocol import evaluate, evaluate_axis, evaluate_grasp
     from tacbpm.runners.checkpoint import env_signature
     from tacbpm_tasks.envs.in_hand_any_pose import resolve_objects
 
@@ -88,6 +90,8 @@ def evaluate_row(path: str, obj: str, args: EvalArgs, seed: int, command: int = 
     policy, _ = load_policy(path, env.get_observations(), env_signature(env), env.device, bundle_mode=args.bundle_mode)
     if cfg.task == "AxisRotation":
         return evaluate_axis(env, policy, args.episodes)
+    if cfg.task == "GraspAnyPose":
+        return evaluate_grasp(env, policy, args.episodes)
     return evaluate(env, policy, args.episodes).summary()
 
 
@@ -119,7 +123,7 @@ def _rows(spec: str | None, default: tuple[str, ...]) -> list[str]:
 def _tables(args: EvalArgs) -> tuple[str, str, str, str]:
     """(markdown, csv, file stem, title) for the requested evaluation."""
     from tacbpm.eval.policy import checkpoint_config
-    from tacbpm.eval.tables import axis_table, generalist_table, object_table, transfer_table
+    from tacbpm.eval.tables import axis_table, generalist_table, grasp_table, object_table, transfer_table
     from tacbpm_tasks.envs.axis_rotation import AXIS_COMMANDS
 
     commands = list(AXIS_COMMANDS)
@@ -129,11 +133,15 @@ def _tables(args: EvalArgs) -> tuple[str, str, str, str]:
         rows = _rows(args.objects, ())
         name = args.name or f"{Path(args.checkpoint).parent.name}_{Path(args.checkpoint).stem}"
         title = f"{args.checkpoint} ({args.episodes} attempts per row)"
-        if checkpoint_config(args.checkpoint).get("task") == "AxisRotation":
+        task = checkpoint_config(args.checkpoint).get("task")
+        if task == "AxisRotation":
             per_obj = {
                 o: evaluate_axis_object(args.checkpoint, o, args, args.seed + 10 * k) for k, o in enumerate(rows)
             }
             return (*axis_table({"policy": per_obj}, commands), name, title)
+        if task == "GraspAnyPose":
+            per_obj = {o: evaluate_row(args.checkpoint, o, args, args.seed + k) for k, o in enumerate(rows)}
+            return (*grasp_table({"policy": per_obj}, rows), name, title)
         summaries = {}
         for k, obj in enumerate(rows):
             summaries[obj] = evaluate_row(args.checkpoint, obj, args, args.seed + k)
@@ -155,6 +163,8 @@ def _tables(args: EvalArgs) -> tuple[str, str, str, str]:
         rows = _rows(args.objects, SEEN_SPHERES + UNSEEN)
         seen, unseen = [o for o in rows if o in SEEN_SPHERES], [o for o in rows if o not in SEEN_SPHERES]
         objects = seen + unseen
+    elif args.table == "grasp":
+        objects = _rows(args.objects, GRASP_OBJECTS)
     else:
         objects = _rows(args.objects, TRANSFER_OBJECTS)
     results: dict[str, dict] = {}
@@ -166,6 +176,8 @@ def _tables(args: EvalArgs) -> tuple[str, str, str, str]:
                 results[method][obj] = evaluate_row(path, obj, args, args.seed + k)
                 print(f"{method} / {obj}: success {100 * results[method][obj]['success']:.2f}%")
     title = f"{args.table} ({args.episodes} attempts per row)"
+    if args.table == "grasp":
+        return (*grasp_table(results, objects), name, title)
     if args.table == "sphere-generalist":
         return (*generalist_table(results, seen, unseen), name, title)
     return (*transfer_table(results, objects), name, title)

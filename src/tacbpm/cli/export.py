@@ -31,6 +31,11 @@ class ExportArgs:
     """Output file."""
 
 
+EXPORTABLE_TASKS = ("InHandAnyPose", "AxisRotation")
+"""Tasks whose state the deploy runtime builds from hand frames alone (GraspAnyPose also needs the palm
+pose and object keypoints from an external pose estimate: not part of the ONNX interface yet)."""
+
+
 def export(args: ExportArgs) -> Path:
     """Write the ONNX file; returns its path."""
     import tacbpm_tasks
@@ -40,6 +45,11 @@ def export(args: ExportArgs) -> Path:
     from tacbpm_tasks.config import EnvCfg
 
     cfg = from_plain(EnvCfg, checkpoint_config(args.checkpoint)["env"], what=f"{args.checkpoint} env config")
+    if cfg.task not in EXPORTABLE_TASKS:
+        raise ValueError(
+            f"{args.checkpoint} is a {cfg.task} policy; the ONNX frame interface covers the in-hand tasks "
+            f"({', '.join(EXPORTABLE_TASKS)}): joint positions, targets, pad readings and the goal"
+        )
     cfg.scene.num_envs, cfg.scene.device = 1, "cpu"
     env = tacbpm_tasks.make_from_cfg(cfg)
     obs = env.get_observations()

@@ -131,3 +131,39 @@ def evaluate_axis(env: VecEnv, policy: Callable[[TensorDict], torch.Tensor], att
     ok = int(((rec["axis_success"] > 0) & ~dropped).sum())
     out["success"], out["success_ci"] = ok / attempts, rate_ci(ok, attempts)
     return out
+
+
+def grasp_summary(
+    success: np.ndarray, pos_err_cm: np.ndarray, rot_err_deg: np.ndarray, *, cap_cm: float, cap_deg: float
+) -> dict[str, float]:
+    """Table V row from per-attempt outcomes: success rate, position [cm] and rotation [deg] errors.
+
+    A failed attempt counts as the caps; every error is capped. Rates and means with the paper's 95 % CI.
+    """
+    success = np.asarray(success, dtype=bool)
+    pos = np.where(success, np.minimum(pos_err_cm, cap_cm), cap_cm)
+    rot = np.where(success, np.minimum(rot_err_deg, cap_deg), cap_deg)
+    n, k = len(success), int(success.sum())
+    out = {"attempts": n, "success": k / n, "success_ci": rate_ci(k, n)}
+    out["pos_err_cm"], out["pos_err_cm_ci"] = mean_ci(pos)
+    out["rot_err_deg"], out["rot_err_deg_ci"] = mean_ci(rot)
+    return out
+
+
+def evaluate_grasp(env: VecEnv, policy: Callable[[TensorDict], torch.Tensor], attempts: int) -> dict[str, float]:
+    """Grasp-to-AnyPose row (one object): success rate, errors [cm, deg] and drops with 95 % CIs.
+
+    ``attempts`` episodes of one goal each (the env in its evaluation setting,
+    ``grasp.continue_after_success=False``); errors are those at the step the goal was reached.
+    """
+    rec = collect_episodes(env, policy, attempts, ("success", "drop", "nonfinite", "pos_err_cm", "rot_err_deg"))
+    out = grasp_summary(
+        rec["success"] > 0,
+        rec["pos_err_cm"],
+        rec["rot_err_deg"],
+        cap_cm=env.cfg.grasp.error_cap_cm,
+        cap_deg=env.cfg.grasp.error_cap_deg,
+    )
+    dropped = (rec["drop"] > 0) | (rec["nonfinite"] > 0)
+    out["drop"], out["drop_ci"] = float(dropped.mean()), rate_ci(int(dropped.sum()), attempts)
+    return out

@@ -4,6 +4,8 @@
 - :func:`generalist_table`: Table II — methods as column pairs (Succ., Steps†), seen rows, Seen Avg.,
   unseen rows, Unseen Avg.; Avg. rows are means over objects with 1.96·s/√n.
 - :func:`transfer_table`: Table III — methods as rows, objects (and Multi) as column pairs.
+- :func:`axis_table`: Table IV — objects as rows, methods as columns of mean signed angle.
+- :func:`grasp_table`: Table V — tools as rows, methods as (Succ., Pos. err., Rot. err.) column triples.
 
 The best entry of each row (highest success, fewest steps) is bold.
 """
@@ -213,6 +215,40 @@ def axis_table(results: dict[str, dict[str, dict[str, dict]]], commands: list[st
         for o, per in results[m].items()
         for c, r in per.items()
     ]
+    return _markdown(header, md_rows), _csv(csv_header, csv_rows)
+
+
+def grasp_table(results: dict[str, dict[str, dict]], objects: list[str]) -> tuple[str, str]:
+    """Table V layout: ``objects`` as rows; per method success [%], position error [cm], rotation error [deg]."""
+    methods = list(results)
+    metrics = (
+        ("success", "Succ. ↑", True),
+        ("pos_err_cm", "Pos. err. [cm] ↓", False),
+        ("rot_err_deg", "Rot. err. [deg] ↓", False),
+    )
+    header = ["Object"] + [f"{m} {label}" for m in methods for _, label, _ in metrics]
+    csv_header = ["object"] + [f"{m}_{k}{suffix}" for m in methods for k, _, _ in metrics for suffix in ("", "_ci")]
+    md_rows, csv_rows = [], []
+    for obj in objects:
+        cells, raw = [obj], [obj]
+        per_metric: dict[str, tuple[list[str], list[float]]] = {k: ([], []) for k, _, _ in metrics}
+        for m in methods:
+            r = results[m].get(obj)
+            for key, _, _ in metrics:
+                if r is None:
+                    per_metric[key][0].append("–")
+                    per_metric[key][1].append(float("nan"))
+                    raw += [None, None]
+                    continue
+                text = fmt_rate(r[key], r[f"{key}_ci"]) if key == "success" else fmt_mean(r[key], r[f"{key}_ci"])
+                per_metric[key][0].append(text)
+                per_metric[key][1].append(r[key])
+                raw += [r[key], r[f"{key}_ci"]]
+        bolded = {k: _bold_best(c, v, higher=h) for (k, _, h), (c, v) in zip(metrics, per_metric.values(), strict=True)}
+        for i in range(len(methods)):
+            cells += [bolded[k][i] for k, _, _ in metrics]
+        md_rows.append(cells)
+        csv_rows.append(raw)
     return _markdown(header, md_rows), _csv(csv_header, csv_rows)
 
 

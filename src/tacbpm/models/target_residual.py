@@ -30,6 +30,7 @@ class TargetResidualMLPModel(MLPModel):
         *,
         offset_group: str = "student",
         offset_slice: tuple[int, int],
+        offset_mask: list[bool] | None = None,
         last_layer_scale: float = 0.01,
         **kwargs: object,
     ) -> None:
@@ -42,6 +43,8 @@ class TargetResidualMLPModel(MLPModel):
             output_dim: Number of actions.
             offset_group: Observation group holding the previous target.
             offset_slice: (start, stop) of the newest normalized previous target inside that group.
+            offset_mask: Per action, whether the previous target is added (``False`` for joints driven by
+                target increments, such as an arm's); ``None``: every action.
             last_layer_scale: Factor on the initial weights of the output layer (small: start by holding).
             **kwargs: ``MLPModel`` arguments (hidden_dims, activation, obs_normalization, distribution_cfg).
         """
@@ -51,6 +54,10 @@ class TargetResidualMLPModel(MLPModel):
             raise ValueError(f"offset slice {offset_slice} has {stop - start} values for {output_dim} actions")
         self.offset_group = offset_group
         self.offset_slice = (int(start), int(stop))
+        mask = torch.ones(output_dim) if offset_mask is None else torch.tensor(offset_mask, dtype=torch.float)
+        if mask.shape != (output_dim,):
+            raise ValueError(f"offset mask has {mask.numel()} entries for {output_dim} actions")
+        self.register_buffer("offset_mask", mask, persistent=False)
         scale_last_layer(self.mlp, last_layer_scale)
 
     def forward(
@@ -62,7 +69,8 @@ class TargetResidualMLPModel(MLPModel):
     ) -> torch.Tensor:
         """Mean = previous target + MLP output; sampled when ``stochastic_output``."""
         start, stop = self.offset_slice
-        out = self.mlp(self.get_latent(obs, masks, hidden_state)) + obs[self.offset_group][..., start:stop]
+        offset = obs[self.offset_group][..., start:stop] * self.offset_mask
+        out = self.mlp(self.get_latent(obs, masks, hidden_state)) + offset
         if self.distribution is not None:
             if stochastic_output:
                 self.distribution.update(out)

@@ -166,6 +166,29 @@ def add_object_shapes(
     return shapes
 
 
+def object_bounds(spec: ObjectSpec) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+    """Axis-aligned bounds (lower, upper corner) [m] of the object's parts in its own frame."""
+    import numpy as np
+
+    lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
+    for part in spec.parts:
+        pos, t = np.asarray(part["pos"], dtype=float), part["type"]
+        if t == "sphere":
+            half = np.full(3, part["radius"])
+        elif t == "box":
+            half = np.asarray(part["half_size"], dtype=float)
+        elif t in ("cylinder", "capsule"):
+            half = np.full(3, part["radius"])
+            along = part["half_height"] + (part["radius"] if t == "capsule" else 0.0)
+            half["xyz".index(part.get("axis", "z"))] = along
+        else:
+            verts = np.asarray(_load_mesh(part["file"])[0])
+            lo, hi = np.minimum(lo, verts.min(0) + pos), np.maximum(hi, verts.max(0) + pos)
+            continue
+        lo, hi = np.minimum(lo, pos - half), np.maximum(hi, pos + half)
+    return tuple(float(v) for v in lo), tuple(float(v) for v in hi)
+
+
 def _mesh_volume(verts: object, faces: object) -> float:
     """Signed volume of a closed triangle mesh (divergence theorem)."""
     import numpy as np

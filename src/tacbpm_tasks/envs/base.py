@@ -58,6 +58,7 @@ class TactileHandEnv(VecEnv):
             tactile=cfg.tactile,
             device=self.device,
             seed=cfg.scene.seed,
+            table=cfg.scene.table,
         )
         self.world_object = self.world_object.to(self.device)
         hl, wl = self.scene.hand_layout, self.scene.layout
@@ -76,8 +77,16 @@ class TactileHandEnv(VecEnv):
         self.effort_limit = torch.tensor(hl.effort_limit, device=dev)
         self.obj_coord, self.obj_dof, self.obj_body = wl.object_coord, wl.object_dof, wl.object_body
         self.fingertip_body_idx = torch.tensor(hl.fingertip_bodies, device=dev)
-        self.palm_pos = self.scene.body_q[:, hl.palm_body, :3].clone()
-        self.palm_quat = self.scene.body_q[:, hl.palm_body, 3:].clone()
+        self.palm_pos = self.scene.body_q[:, hl.palm_body, :3]
+        """Palm position [m], world frame, (N, 3) (a view of the simulation state)."""
+        self.palm_quat = self.scene.body_q[:, hl.palm_body, 3:]
+        """Palm orientation (x, y, z, w), world frame, (N, 4) (a view of the simulation state)."""
+        joint_names = list(self.hand.joint_names)
+        unknown = sorted(set(cfg.action.relative_joints) - set(joint_names))
+        if unknown:
+            raise ValueError(f"invalid env config: action.relative_joints {unknown} are not joints of the robot")
+        self.relative_joint_mask = torch.tensor([n in cfg.action.relative_joints for n in joint_names], device=dev)
+        """Joints driven by target increments (an arm), (J,)."""
 
         # per-world object properties (before randomization)
         spec_t = lambda attr: torch.tensor([getattr(s, attr) for s in self.object_specs], device=dev)  # noqa: E731
@@ -88,23 +97,14 @@ class TactileHandEnv(VecEnv):
         self._is_sphere = torch.tensor([s.family == "sphere" for s in self.object_specs], device=dev)[self.world_object]
 
         # action, target and history buffers
-        J, P, H = self.num_actions, self.num_pads, cfg.observation.history
+        J = self.num_actions
         self.actions = torch.zeros(N, J, device=dev)
         self.prev_actions = torch.zeros(N, J, device=dev)
         self.joint_target = self.nominal_q.repeat(N, 1)
         """Smoothed servo targets u [rad] sent during the last step, shape (N, J)."""
-        self._hist = {
-            "q": torch.zeros(N, H, J, device=dev),
-            "u": torch.zeros(N, H, J, device=dev),
-            "tactile_force": torch.zeros(N, H, P, device=dev),
-            "tactile_position": torch.zeros(N, H, 3 * P, device=dev),
-        }
-        offsets, start = {}, 0
-        for key, buf in self._hist.items():
-            size = buf.shape[1] * buf.shape[2]
-            offsets[key] = slice(start, start + size)
-            start += size
-        self.obs_layout = {"student": offsets}
+        self._hist: dict[str, torch.Tensor] = {}
+        """History buffers of the student state, one per frame term, (N, history, dim); made at the first reset."""
+        self.obs_layout: dict[str, dict[str, slice]] = {"student": {}}
         """Channel slices of each observation group, e.g. ``obs_layout['student']['tactile_force']``."""
 
         self._reward_terms = [(n, REWARD_TERMS[n], w) for n, w in cfg.reward.items() if w != 0.0]
@@ -142,6 +142,25 @@ class TactileHandEnv(VecEnv):
         """Task-specific per-world tensors for ``extras`` (taken before the done worlds are reset)."""
         return {}
 
+    def _success_ends_episode(self) -> bool:
+        """Whether ``self.success`` terminates an episode (else the task moves on to a next goal)."""
+        return True
+
+    def _frame_terms(self) -> dict[str, torch.Tensor]:
+        """The per-frame channels of the student state, in order; each is kept for ``observation.history`` frames."""
+        return {
+            "q": obs_terms.joint_pos_norm(self),
+            "u": obs_terms.joint_target_norm(self),
+            "tactile_force": obs_terms.tactile_force(self),
+            "tactile_position": obs_terms.tactile_position(self),
+        }
+
+    def _privileged_observation(self) -> torch.Tensor:
+        """The ``privileged`` group (teacher-only state), (N, dim)."""
+        return torch.cat(
+            (obs_terms.object_state(self), obs_terms.object_properties(self), obs_terms.fingertip_poses(self)), -1
+        )
+
     def _task_log(self, done: torch.Tensor) -> dict[str, float]:
         """Task-specific scalars for ``extras['log']`` on steps where episodes end."""
         return {}
@@ -160,7 +179,10 @@ class TactileHandEnv(VecEnv):
         self.actions = a
         target = self.lower + 0.5 * (a + 1.0) * (self.upper - self.lower)
         alpha = self.cfg.action.ema
-        self.joint_target = alpha * target + (1.0 - alpha) * self.joint_target
+        smoothed = alpha * target + (1.0 - alpha) * self.joint_target
+        increment = self.joint_target + a * self.cfg.action.relative_step
+        increment = torch.maximum(torch.minimum(increment, self.upper), self.lower)
+        self.joint_target = torch.where(self.relative_joint_mask, increment, smoothed)
         self.scene.joint_target_q[:, self.hand_coords] = self.joint_target
         self._apply_pushes()
         self.scene.step()
@@ -177,7 +199,7 @@ class TactileHandEnv(VecEnv):
             term = torch.where(nonfinite, 0.0, term)
             self._episode_sums[name] += term
             reward += term
-        terminated = self.success | self.dropped | nonfinite
+        terminated = (self.success & self._success_ends_episode()) | self.dropped | nonfinite
         time_out = (self.episode_length_buf >= self.max_episode_length) & ~terminated
         done = terminated | time_out
 
@@ -266,9 +288,7 @@ class TactileHandEnv(VecEnv):
         student = torch.cat([h.flatten(1) for h in self._hist.values()], dim=-1)
         goal = self._task_observation()
         cue = obs_terms.object_longest_side(self)
-        privileged = torch.cat(
-            (obs_terms.object_state(self), obs_terms.object_properties(self), obs_terms.fingertip_poses(self)), -1
-        )
+        privileged = self._privileged_observation()
         critic = torch.cat((student, goal, privileged), -1)
         return TensorDict(
             {"student": student, "goal": goal, "object_cue": cue, "privileged": privileged, "critic": critic},
@@ -281,12 +301,13 @@ class TactileHandEnv(VecEnv):
 
         With ``fill``, write it into every slot of the masked worlds only instead (episode start).
         """
-        frame = {
-            "q": obs_terms.joint_pos_norm(self),
-            "u": obs_terms.joint_target_norm(self),
-            "tactile_force": obs_terms.tactile_force(self),
-            "tactile_position": obs_terms.tactile_position(self),
-        }
+        frame = self._frame_terms()
+        if not self._hist:
+            H, start = self.cfg.observation.history, 0
+            for key, value in frame.items():
+                self._hist[key] = torch.zeros(self.num_envs, H, value.shape[-1], device=self.device)
+                self.obs_layout["student"][key] = slice(start, start + H * value.shape[-1])
+                start += H * value.shape[-1]
         for key, buf in self._hist.items():
             if fill is None:
                 buf[:] = torch.cat((buf[:, 1:], frame[key].unsqueeze(1)), dim=1)
@@ -308,7 +329,10 @@ class TactileHandEnv(VecEnv):
         return caches
 
     def _initial_states(self, ids: torch.Tensor) -> tuple[torch.Tensor, ...]:
-        """Hand joints, servo targets, object position and orientation (palm frame) for worlds ``ids``."""
+        """Hand joints, servo targets, object position and orientation (world frame) for worlds ``ids``.
+
+        The in-hand start: a cached stable grasp (palm frame) per object, with noise, or a palm drop.
+        """
         n, dev, g = len(ids), self.device, self.rng
         q = self.nominal_q.repeat(n, 1)
         u = q.clone()
@@ -331,7 +355,7 @@ class TactileHandEnv(VecEnv):
         pos = pos + (torch.rand(pos.shape, generator=g, device=dev) * 2 - 1) * r.reset_object_noise
         sphere = self._is_sphere[ids]
         quat[sphere] = random_quat(int(sphere.sum()), generator=g, device=dev)  # a sphere's pose is arbitrary
-        return q, u, pos, quat
+        return q, u, self.palm_pos[ids] + quat_rotate(self.palm_quat[ids], pos), quat_mul(self.palm_quat[ids], quat)
 
     def _reset_envs(self, mask: torch.Tensor) -> None:
         ids = mask.nonzero().squeeze(-1)
@@ -341,14 +365,14 @@ class TactileHandEnv(VecEnv):
         q, u, pos, quat = self._initial_states(ids)
         jq, jqd = sc.joint_q[ids], sc.joint_qd[ids]
         jq[:, self.hand_coords] = q
-        jq[:, self.obj_coord : self.obj_coord + 3] = self.palm_pos[ids] + quat_rotate(self.palm_quat[ids], pos)
-        jq[:, self.obj_coord + 3 : self.obj_coord + 7] = quat_mul(self.palm_quat[ids], quat)
+        jq[:, self.obj_coord : self.obj_coord + 3] = pos
+        jq[:, self.obj_coord + 3 : self.obj_coord + 7] = quat
         jqd[:] = 0.0
         sc.joint_q[ids], sc.joint_qd[ids] = jq, jqd
         sc.joint_target_q[ids[:, None], self.hand_coords] = u
         sc.reset_worlds(mask)
         self.joint_target[ids] = u
-        self.actions[ids] = self.normalize_joint(u)
+        self.actions[ids] = torch.where(self.relative_joint_mask, 0.0, self.normalize_joint(u))
         self.prev_actions[ids] = self.actions[ids]
         self.episode_length_buf[ids] = 0
         self._update_kinematics()

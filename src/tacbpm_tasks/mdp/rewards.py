@@ -81,6 +81,34 @@ def object_lin_vel_l2(env: TactileHandEnv) -> torch.Tensor:
     return env.object_linvel.square().sum(-1)
 
 
+def object_ang_vel_l2(env: TactileHandEnv) -> torch.Tensor:
+    """Squared angular velocity of the object [rad²/s²]."""
+    return env.object_angvel.square().sum(-1)
+
+
+def fingertip_approach(env: TactileHandEnv) -> torch.Tensor:
+    """Decrease [m] of the closest-so-far mean fingertip-to-object distance in the last step (grasp task)."""
+    return env.approach_progress
+
+
+def object_lift(env: TactileHandEnv) -> torch.Tensor:
+    """Increase [m] of the highest-so-far object height above its start, up to ``grasp.lift_height`` (grasp task)."""
+    return env.lift_progress
+
+
+def keypoint_progress(env: TactileHandEnv) -> torch.Tensor:
+    """Decrease [m] of the smallest-so-far max object-to-goal keypoint distance in the last step (grasp task)."""
+    return env.keypoint_progress
+
+
+def table_contact(env: TactileHandEnv, threshold: float = 0.5) -> torch.Tensor:
+    """1 while an ``avoid_contact_bodies`` body (arm link, palm) presses on the table with > ``threshold`` [N]."""
+    force = env.scene.table_contact_force
+    if force is None:
+        return torch.zeros(env.num_envs, device=env.device)
+    return (force.norm(dim=-1) > threshold).any(-1).float()
+
+
 REWARD_TERMS = {
     f.__name__: f
     for f in (
@@ -97,6 +125,11 @@ REWARD_TERMS = {
         axis_rot_vel,
         axis_perp_rot_vel,
         object_lin_vel_l2,
+        object_ang_vel_l2,
+        fingertip_approach,
+        object_lift,
+        keypoint_progress,
+        table_contact,
     )
 }
 """Every reward term by name; a task's config picks terms and weights from these."""

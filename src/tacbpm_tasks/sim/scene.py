@@ -19,10 +19,11 @@ from newton.sensors import SensorContact
 
 from tacbpm_tasks.assets.hand import HandLayout, HandSpec, add_hand
 from tacbpm_tasks.assets.objects import ObjectSpec, add_object_shapes
-from tacbpm_tasks.config import SimCfg, TactileCfg
+from tacbpm_tasks.config import SimCfg, TableCfg, TactileCfg
 from tacbpm_tasks.sim.tactile import advance_counter_kernel, tactile_update_kernel
 
 OBJECT_LABEL = "object"
+TABLE_LABEL = "table"
 
 
 def resolve_device(device: str) -> str:
@@ -62,6 +63,8 @@ class WorldLayout:
     """Template-local DOF index of the object's free joint (v_com xyz, omega xyz, world frame)."""
     object_shapes: tuple[int, ...]
     """Template-local shape indices of the object's parts (variant rows when worlds differ)."""
+    table_shape: int = -1
+    """Template-local shape index of the table, -1 without one."""
 
 
 class Scene:
@@ -77,6 +80,7 @@ class Scene:
         tactile: TactileCfg,
         device: str,
         seed: int,
+        table: TableCfg | None = None,
     ) -> None:
         """Build, finalize and prepare the solver.
 
@@ -88,6 +92,8 @@ class Scene:
             tactile: Tactile pad model.
             device: ``cpu`` or ``cuda:N``.
             seed: Seed of the tactile noise stream.
+            table: A static table per world (``enabled``); the hand's ``avoid_contact_bodies`` then get a
+                contact sensor against it.
         """
         self.device = resolve_device(device)
         self.sim_cfg = sim
@@ -101,6 +107,14 @@ class Scene:
         newton.solvers.SolverMuJoCo.register_custom_attributes(template)
         template.rigid_gap = sim.contact_gap
         self.hand_layout: HandLayout = add_hand(template, hand)
+        table_shape = -1
+        if table is not None and table.enabled:
+            cfg = newton.ModelBuilder.ShapeConfig(mu=table.friction)
+            top = wp.transform((*table.center, table.height - 0.5 * table.thickness), wp.quat_identity())
+            hx, hy = table.half_size
+            table_shape = template.add_shape_box(
+                -1, xform=top, hx=hx, hy=hy, hz=0.5 * table.thickness, cfg=cfg, label=TABLE_LABEL
+            )
         rest_z = hand.mount_height + 0.06
         obj_body = template.add_body(xform=wp.transform((0.02, 0.0, rest_z), wp.quat_identity()), label=OBJECT_LABEL)
         shapes_before = template.shape_count
@@ -128,6 +142,7 @@ class Scene:
             object_coord=template.joint_q_start[obj_joint[0]],
             object_dof=template.joint_qd_start[obj_joint[0]],
             object_shapes=object_shapes,
+            table_shape=table_shape,
         )
         builder = newton.ModelBuilder()
         builder.replicate(template, num_envs)
@@ -167,7 +182,19 @@ class Scene:
             counterpart_bodies=[w * B + obj_body for w in range(num_envs)],
             request_contact_attributes=False,
         )
-        self.observables = self.solver.observables(kinds=self.sensor.solver_observable_kinds, contacts=self.contacts)
+        kinds = set(self.sensor.solver_observable_kinds)
+        self.avoid_sensor = None
+        avoid = self.hand_layout.avoid_contact_bodies
+        if table_shape >= 0 and avoid:
+            S = self.layout.shapes_per_world
+            self.avoid_sensor = SensorContact(
+                self.model,
+                sensing_bodies=[w * B + b for w in range(num_envs) for b in avoid],
+                counterpart_shapes=[w * S + table_shape for w in range(num_envs)],
+                request_contact_attributes=False,
+            )
+            kinds |= set(self.avoid_sensor.solver_observable_kinds)
+        self.observables = self.solver.observables(kinds=kinds, contacts=self.contacts)
 
         # tactile buffers (world-major: row = world * n_pad + pad)
         shape_tf = self.model.shape_transform.numpy()
@@ -219,6 +246,12 @@ class Scene:
         """Per-pad sensitivity, shape (num_envs, 5); written by the randomization."""
         self.raw_pad_force = wp.to_torch(self.sensor.force_matrix).view(N, n_pad, -1, 3)[:, :, 0]
         """Net contact force [N] on each fingertip body from the object, world frame, shape (num_envs, 5, 3)."""
+        self.table_contact_force = None
+        """Net contact force [N] from the table on each ``avoid_contact_bodies`` body, world frame,
+        shape (num_envs, n_avoid, 3); ``None`` without a table."""
+        if self.avoid_sensor is not None:
+            n_avoid = len(self.hand_layout.avoid_contact_bodies)
+            self.table_contact_force = wp.to_torch(self.avoid_sensor.force_matrix).view(N, n_avoid, -1, 3)[:, :, 0]
 
     # ------------------------------------------------------------------ stepping
     def simulate(self) -> None:
@@ -239,6 +272,8 @@ class Scene:
         """Contact sensor update and the tactile kernel for the current state."""
         t = self.tactile_cfg
         self.sensor.update(self.state_0, self.contacts, observables=self.observables)
+        if self.avoid_sensor is not None:
+            self.avoid_sensor.update(self.state_0, self.contacts, observables=self.observables)
         wp.launch(
             tactile_update_kernel,
             dim=self.tactile_force_out.shape[0],
