@@ -18,6 +18,7 @@ from typing import Literal
 import torch
 import torch.nn as nn
 
+from tacbpm.distributed import average_gradients
 from tacbpm.models.latent_controller import LatentCfg, LatentController, diag_gaussian_kl
 
 
@@ -103,8 +104,12 @@ class DistillCfg:
 class LatentDistillation:
     """Rollout storage and the update of the latent controller against teacher labels."""
 
-    def __init__(self, student: LatentController, cfg: DistillCfg, *, num_envs: int, device: str) -> None:
+    def __init__(
+        self, student: LatentController, cfg: DistillCfg, *, num_envs: int, device: str, distributed: bool = False
+    ) -> None:
         self.student = student.to(device)
+        self.distributed = distributed
+        """Average gradients over torchrun ranks (each rank distils on its own simulation)."""
         self.cfg = cfg
         self.device = device
         self.optimizer = torch.optim.Adam(student.parameters(), lr=cfg.learning_rate)
@@ -160,6 +165,8 @@ class LatentDistillation:
                 )
                 self.optimizer.zero_grad()
                 losses["loss"].backward()
+                if self.distributed:
+                    average_gradients(student.parameters())
                 nn.utils.clip_grad_norm_(student.parameters(), cfg.max_grad_norm)
                 self.optimizer.step()
                 for k in totals:

@@ -140,3 +140,23 @@ def apply_shortcuts(env: object, *, num_envs: int | None, device: str | None, se
         env.scene.device = device
     if seed is not None:
         env.scene.seed = seed
+
+
+def apply_distributed(env: Any) -> int:
+    """Per-rank settings of a ``--distributed`` run under torchrun (on an ``EnvCfg``); returns the rank.
+
+    Each rank simulates its own worlds on ``cuda:{LOCAL_RANK}`` (GPU) with seed + rank; the networks are
+    broadcast from rank 0, so the seeds only change the experience.
+
+    Raises:
+        ValueError: Outside torchrun (``WORLD_SIZE`` < 2).
+    """
+    import os
+
+    rank, local = int(os.getenv("RANK", "0")), int(os.getenv("LOCAL_RANK", "0"))
+    if int(os.getenv("WORLD_SIZE", "1")) < 2:
+        raise ValueError("--distributed needs torchrun (WORLD_SIZE >= 2)")
+    if env.scene.device.startswith("cuda"):
+        env.scene.device = f"cuda:{local}"
+    env.scene.seed += rank
+    return rank

@@ -5,6 +5,7 @@
     tacbpm-distill --teachers runs/.../<run> --only sphere_1.0                          # a single-scale prior
     tacbpm-distill --resume runs/InHandAnyPose/<distill-run>
     tacbpm-distill --preset distill_paper --teachers ...                                # the paper's settings
+    torchrun --nproc-per-node 2 -m tacbpm.cli.distill --teachers ... --distributed      # one simulation per GPU
 
 ``--teachers`` takes run folders (an eight-teacher run contributes its ``teacher_<object>.pt``) or
 checkpoint files, comma-separated. The environment is the teachers' own (same physics, reward and
@@ -24,6 +25,7 @@ import tyro
 
 from tacbpm.algorithms.distillation import DistillCfg
 from tacbpm.cli._run import (
+    apply_distributed,
     apply_overrides,
     apply_shortcuts,
     command_line,
@@ -68,6 +70,8 @@ class DistillArgs:
     """Parent folder of runs/<task>/<timestamp>_<name>/."""
     progress: bool = True
     """Show the progress bar."""
+    distributed: bool = False
+    """One simulation per process under torchrun (NCCL on GPU, gloo on CPU); rank 0 logs and checkpoints."""
     env: EnvCfg = field(default_factory=lambda: EnvCfg(task="InHandAnyPose"))
     distill: DistillCfg = field(default_factory=DistillCfg)
 
@@ -136,6 +140,8 @@ def parse_args(argv: list[str] | None = None) -> tuple[DistillArgs, dict]:
     if args.only and not args.resume:
         args.teachers = default.teachers  # already narrowed to --only
     apply_shortcuts(args.env, num_envs=args.num_envs, device=args.device, seed=args.seed)
+    if args.distributed:
+        apply_distributed(args.env)
     if args.max_iterations is not None:
         args.distill.max_iterations = args.max_iterations
     if args.no_tactile:
@@ -151,13 +157,18 @@ def parse_args(argv: list[str] | None = None) -> tuple[DistillArgs, dict]:
 
 def run(args: DistillArgs, env_state: dict) -> Path:
     """Distill; returns the run folder."""
+    import os
+
     import tacbpm_tasks
     from tacbpm.runners.checkpoint import env_signature, seed_everything
     from tacbpm.runners.distillation_runner import DistillationRunner
     from tacbpm.runners.teachers import FrozenActor, find_teacher_checkpoints
 
+    rank = int(os.getenv("RANK", "0")) if args.distributed else 0
     if args.resume:
         run_dir, checkpoint = resolve_resume(args.resume)
+    elif rank > 0:
+        run_dir, checkpoint = None, None  # only rank 0 writes a run folder
     else:
         suffix = args.name or ("distill_no_tactile" if args.distill.no_tactile else "distill")
         run_dir, checkpoint = make_run_dir(args.log_root, args.task, suffix), None
@@ -170,7 +181,8 @@ def run(args: DistillArgs, env_state: dict) -> Path:
         "env": args.env,
         "distill": args.distill,
     }
-    dump_yaml(run_dir / "config.yaml", config)
+    if rank == 0:
+        dump_yaml(run_dir / "config.yaml", config)
     seed_everything(args.seed)
     env = tacbpm_tasks.make_from_cfg(args.env)
     if env_state:
@@ -183,7 +195,7 @@ def run(args: DistillArgs, env_state: dict) -> Path:
         args.distill,
         actors,
         [n for n, _ in teachers],
-        log_dir=str(run_dir),
+        log_dir=str(run_dir) if rank == 0 else None,
         device=env.device,
         run_config=to_plain(config),
         progress=args.progress,
@@ -192,7 +204,8 @@ def run(args: DistillArgs, env_state: dict) -> Path:
         runner.load(str(checkpoint), resume=True)
         print(f"resuming {run_dir} from {checkpoint.name} (next iteration {runner.current_learning_iteration})")
     runner.learn(args.distill.max_iterations, args.distill.max_env_steps, args.distill.max_wall_time)
-    print(f"run folder: {run_dir}\nprior bundle: {run_dir / 'prior.pt'}")
+    if run_dir is not None:
+        print(f"run folder: {run_dir}\nprior bundle: {run_dir / 'prior.pt'}")
     return run_dir
 
 

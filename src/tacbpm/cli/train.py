@@ -28,6 +28,7 @@ from typing import Literal
 import tyro
 
 from tacbpm.cli._run import (
+    apply_distributed,
     apply_overrides,
     apply_shortcuts,
     command_line,
@@ -141,19 +142,7 @@ def parse_args(argv: list[str] | None = None) -> TrainArgs:
         env = dataclasses.replace(env, task=args.task)
     apply_shortcuts(env, num_envs=args.num_envs, device=args.device, seed=args.seed)
     if args.distributed:
-        import os
-
-        rank, local = int(os.getenv("RANK", "0")), int(os.getenv("LOCAL_RANK", "0"))
-        if int(os.getenv("WORLD_SIZE", "1")) < 2:
-            raise ValueError("--distributed needs torchrun (WORLD_SIZE >= 2)")
-        if args.teachers:
-            raise ValueError(
-                "--distributed runs single-policy PPO (a teacher or a downstream policy); "
-                "the eight-teacher mode runs on one GPU"
-            )
-        if env.scene.device.startswith("cuda"):
-            env.scene.device = f"cuda:{local}"
-        env.scene.seed += rank  # different worlds per rank; the networks are broadcast from rank 0
+        apply_distributed(env)
     if args.max_iterations is not None:
         args.agent.max_iterations = args.max_iterations
     if args.teachers and not args.resume:

@@ -17,6 +17,7 @@ from rsl_rl.env import VecEnv
 from rsl_rl.utils import check_nan
 
 from tacbpm.algorithms.distillation import DistillCfg, LatentDistillation
+from tacbpm.distributed import broadcast_module, init_distributed, report_checksum
 from tacbpm.logging.mcap_log import McapLogWriter
 from tacbpm.models.latent_controller import LatentController
 from tacbpm.runners.checkpoint import atomic_save, check_signature, env_signature, rng_state, set_rng_state
@@ -64,7 +65,11 @@ class DistillationRunner:
             cfg=cfg.latent,
             zero_channels=tactile_slices(env) if cfg.no_tactile else None,
         )
-        self.alg = LatentDistillation(student, cfg, num_envs=env.num_envs, device=device)
+        self.multi_gpu = init_distributed(device)
+        """torchrun job (rank, world size) or None; ranks average gradients and stay identical."""
+        self.alg = LatentDistillation(
+            student, cfg, num_envs=env.num_envs, device=device, distributed=self.multi_gpu is not None
+        )
         self.log_dir, self.run_config, self.progress = log_dir, run_config or {}, progress
         self.writer: McapLogWriter | None = None
         self.env_steps = 0
@@ -86,6 +91,8 @@ class DistillationRunner:
             self.writer = McapLogWriter(self.log_dir)
             self.writer.store_config(env.cfg, self.run_config)
         obs = env.get_observations().to(self.device)
+        if self.multi_gpu is not None:
+            broadcast_module(alg.student)  # every rank starts from rank 0's networks and statistics
         bar = ProgressBar(
             total=max_iterations, initial=self.current_learning_iteration, desc="distill", enabled=self.progress
         )
@@ -146,6 +153,8 @@ class DistillationRunner:
             bar.close()
             if self.writer is not None:
                 self.writer.stop()
+        if self.multi_gpu is not None:
+            report_checksum(alg.student)
 
     def _log(
         self, it: int, losses: dict, stats: dict, ep_extras: list, collect_time: float, learn_time: float

@@ -20,6 +20,7 @@ from rsl_rl.utils import check_nan
 from tensordict import TensorDict
 
 from tacbpm.config import AgentCfg, ppo_train_dict
+from tacbpm.distributed import init_distributed, report_checksum
 from tacbpm.logging.mcap_log import McapLogWriter
 from tacbpm.models.model_cfg import serialize_model_cfg
 from tacbpm.runners.checkpoint import atomic_save, check_signature, env_signature, rng_state, set_rng_state
@@ -70,11 +71,13 @@ class MultiTeacherRunner:
             raise ValueError(f"{env.num_envs} worlds do not split evenly over {k} teachers")
         self.ids = [torch.arange(p, env.num_envs, k, device=env.device) for p in range(k)]
         obs = env.get_observations()
+        self.multi_gpu = init_distributed(device)
+        """rsl_rl's multi-GPU dict under torchrun (each teacher averages its gradients over ranks), else None."""
         self.algs: list[PPO] = []
         for p, ids in enumerate(self.ids):
             view = PartitionEnv(env, ids)
             cfg = ppo_train_dict(agent, env, num_envs=len(ids), run_name=self.names[p])
-            cfg["multi_gpu"] = None
+            cfg["multi_gpu"] = self.multi_gpu
             self.algs.append(PPO.construct_algorithm(obs[ids], view, cfg, device))
             self.obs_groups = cfg["obs_groups"]
             self.actor_cfg = serialize_model_cfg(cfg["actor"])
@@ -94,6 +97,8 @@ class MultiTeacherRunner:
             self.writer.store_config(env.cfg, self.run_config)
         for alg in self.algs:
             alg.train_mode()
+            if self.multi_gpu is not None:
+                alg.broadcast_parameters()  # every rank starts from rank 0's networks
         obs = env.get_observations().to(self.device)
         parts = [obs[ids] for ids in self.ids]
         ret_sum = torch.zeros(env.num_envs, device=self.device)
@@ -162,6 +167,8 @@ class MultiTeacherRunner:
             bar.close()
             if self.writer is not None:
                 self.writer.stop()
+        if self.multi_gpu is not None:
+            report_checksum(torch.nn.ModuleList([alg.get_policy() for alg in self.algs]))
 
     def _log(
         self,

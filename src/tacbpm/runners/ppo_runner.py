@@ -11,6 +11,7 @@ from rsl_rl.env import VecEnv
 from rsl_rl.runners import OnPolicyRunner
 from rsl_rl.utils import check_nan
 
+from tacbpm.distributed import init_distributed, report_checksum
 from tacbpm.models.model_cfg import serialize_model_cfg
 from tacbpm.runners.checkpoint import atomic_save, check_signature, env_signature, rng_state, set_rng_state
 from tacbpm.runners.progress import (
@@ -21,43 +22,6 @@ from tacbpm.runners.progress import (
     perf_scalars,
     write_scalars,
 )
-
-
-def configure_distributed(runner: object) -> None:
-    """Rank and world size from torchrun's environment; starts the process group (NCCL on GPU, gloo on CPU).
-
-    Sets ``gpu_world_size``, ``is_distributed``, ``gpu_local_rank``, ``gpu_global_rank`` and
-    ``cfg["multi_gpu"]`` as rsl_rl's ``OnPolicyRunner`` expects.
-
-    Raises:
-        ValueError: If a GPU rank was given another device than ``cuda:{LOCAL_RANK}``.
-    """
-    runner.gpu_world_size = int(os.getenv("WORLD_SIZE", "1"))
-    runner.is_distributed = runner.gpu_world_size > 1
-    runner.gpu_local_rank = int(os.getenv("LOCAL_RANK", "0"))
-    runner.gpu_global_rank = int(os.getenv("RANK", "0"))
-    if not runner.is_distributed:
-        runner.cfg["multi_gpu"] = None
-        return
-    runner.cfg["multi_gpu"] = {
-        "global_rank": runner.gpu_global_rank,
-        "local_rank": runner.gpu_local_rank,
-        "world_size": runner.gpu_world_size,
-    }
-    cuda = str(runner.device).startswith("cuda")
-    if cuda and runner.device != f"cuda:{runner.gpu_local_rank}":
-        raise ValueError(f"rank {runner.gpu_global_rank} must run on cuda:{runner.gpu_local_rank}, got {runner.device}")
-    if not torch.distributed.is_initialized():
-        torch.distributed.init_process_group(
-            backend="nccl" if cuda else "gloo", rank=runner.gpu_global_rank, world_size=runner.gpu_world_size
-        )
-    if cuda:
-        torch.cuda.set_device(runner.gpu_local_rank)
-
-
-def parameter_checksum(module: torch.nn.Module) -> float:
-    """Sum of all parameters (to compare ranks)."""
-    return float(sum(p.detach().double().sum() for p in module.parameters()))
 
 
 class PpoRunner(OnPolicyRunner):
@@ -91,7 +55,12 @@ class PpoRunner(OnPolicyRunner):
 
     def _configure_multi_gpu(self) -> None:
         """rsl_rl's setup, extended to CPU: NCCL on ``cuda:{LOCAL_RANK}``, gloo on CPU (torchrun env vars)."""
-        configure_distributed(self)
+        multi_gpu = init_distributed(self.device)
+        self.cfg["multi_gpu"] = multi_gpu
+        self.is_distributed = multi_gpu is not None
+        self.gpu_world_size = multi_gpu["world_size"] if multi_gpu else 1
+        self.gpu_local_rank = multi_gpu["local_rank"] if multi_gpu else 0
+        self.gpu_global_rank = multi_gpu["global_rank"] if multi_gpu else 0
 
     # ------------------------------------------------------------------ training loop
     def learn(self, max_iterations: int, max_env_steps: int = 0, max_wall_time: float = 0.0) -> None:  # type: ignore[override]
@@ -155,10 +124,7 @@ class PpoRunner(OnPolicyRunner):
             bar.close()
         self.logger.stop_logging_writer()
         if self.is_distributed:
-            print(
-                f"rank {self.gpu_global_rank} parameter checksum {parameter_checksum(alg.get_policy()):.10e}",
-                flush=True,
-            )
+            report_checksum(alg.get_policy())
 
     def _log(self, it: int, collect_time: float, learn_time: float, loss_dict: dict) -> dict[str, float]:
         """Write this iteration's scalars to the MCAP log; returns them."""
