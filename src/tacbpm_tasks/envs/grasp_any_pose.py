@@ -58,10 +58,14 @@ GRASP_REWARD_WEIGHTS = {
     "object_lin_vel_l2": -0.1,
     "object_ang_vel_l2": -0.01,
     "table_contact": -1.0,
-    "action_l2": -0.005,
-    "action_rate_l2": -0.02,
+    "action_l2": -0.001,
+    "action_rate_l2": -0.005,
 }
-"""Default (teacher) reward weights; the downstream preset drops ``object_ang_vel_l2`` as in the paper."""
+"""Default (teacher) reward weights; the downstream preset drops ``object_ang_vel_l2`` as in the paper.
+
+The action penalties are a fifth of the in-hand ones: over a 300-step episode the in-hand weights cost
+about 22 per episode while holding still (measured on CPU), more than approach and lift can earn.
+"""
 
 
 def make_grasp_env_cfg(
@@ -278,7 +282,14 @@ class GraspAnyPoseEnv(TactileHandEnv):
         }
 
     def _task_log(self, done: torch.Tensor) -> dict[str, float]:
+        """Scalars over the finished episodes.
+
+        ``Episode_Termination/success`` is the fraction that reached at least one goal (in training a
+        reached goal does not end the episode).
+        """
+        reached = (self.goals_reached[done] > 0) | self.success[done]
         return {
+            "Episode_Termination/success": reached.float().mean(),
             "Metrics/goals_reached": self.goals_reached[done].float().mean(),
             "Metrics/final_keypoint_dist": self.kp_dist[done].mean(),
             "Metrics/final_lift": self.lift[done].mean(),
