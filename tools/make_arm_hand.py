@@ -18,6 +18,7 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import yaml
+from _generated import write_or_check
 
 ROOT = Path(__file__).resolve().parents[1]
 FACTS = ROOT / "robots" / "tacbpm_arm_hand" / "arm_facts.yaml"
@@ -177,16 +178,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--check", action="store_true", help="exit 1 if arm_hand.xml is out of date")
     args = parser.parse_args()
-    text = generate()
-    if args.check:
-        if not OUT.is_file() or OUT.read_text() != text:
-            print(f"{OUT} is out of date: run python tools/make_arm_hand.py", file=sys.stderr)
-            return 1
-        print(f"{OUT} is up to date")
-        return 0
-    OUT.write_text(text)
-    print(f"wrote {OUT}")
-    return 0
+    return write_or_check({OUT: generate()}, check=args.check, tool="make_arm_hand.py")
 
 
 if __name__ == "__main__":

@@ -15,6 +15,7 @@ import sys
 from pathlib import Path
 
 import yaml
+from _generated import write_or_check
 
 ROOT = Path(__file__).resolve().parents[1]
 FACTS = ROOT / "robots" / "tacbpm_hand" / "hand_facts.yaml"
@@ -185,14 +186,7 @@ def main() -> int:
     if len(joints) != 22:
         print(f"expected 22 joints, the facts table gives {len(joints)}", file=sys.stderr)
         return 1
-    if args.check:
-        if not OUT.exists() or OUT.read_text() != xml:
-            print(f"{OUT} is out of date: run python tools/make_hand.py", file=sys.stderr)
-            return 1
-        return 0
-    OUT.write_text(xml)
-    print(f"wrote {OUT.relative_to(ROOT)} ({len(joints)} joints)")
-    return 0
+    return write_or_check({OUT: xml}, check=args.check, tool="make_hand.py")
 
 
 if __name__ == "__main__":

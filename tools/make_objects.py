@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import trimesh  # noqa: TID253 (a tool, not the package)
 import yaml
+from _generated import write_or_check
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "objects"
@@ -229,17 +230,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--check", action="store_true", help="fail if the committed files differ")
     args = parser.parse_args()
-    files = render(*make_catalog())
-    stale = [p for p, text in files.items() if not p.exists() or p.read_text() != text]
-    if args.check:
-        for p in stale:
-            print(f"{p} is out of date: run python tools/make_objects.py", file=sys.stderr)
-        return 1 if stale else 0
-    for p, text in files.items():
-        p.parent.mkdir(parents=True, exist_ok=True)
-        p.write_text(text)
-    print(f"wrote {len(files)} files under {OUT.relative_to(ROOT)}/")
-    return 0
+    return write_or_check(render(*make_catalog()), check=args.check, tool="make_objects.py")
 
 
 if __name__ == "__main__":

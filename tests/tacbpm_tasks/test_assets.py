@@ -8,17 +8,9 @@ import tacbpm_tasks
 from tacbpm_tasks.assets import tacbpm_hand_constants as hc
 
 
-def test_hand_generator_reproduces_committed_mjcf(repo_root):
-    run = subprocess.run(
-        [sys.executable, "tools/make_hand.py", "--check"], cwd=repo_root, capture_output=True, text=True
-    )
-    assert run.returncode == 0, run.stderr
-
-
-def test_object_generator_reproduces_committed_catalog(repo_root):
-    run = subprocess.run(
-        [sys.executable, "tools/make_objects.py", "--check"], cwd=repo_root, capture_output=True, text=True
-    )
+@pytest.mark.parametrize("tool", ["make_hand.py", "make_objects.py", "make_arm_hand.py"])
+def test_generator_reproduces_the_committed_assets(repo_root, tool):
+    run = subprocess.run([sys.executable, f"tools/{tool}", "--check"], cwd=repo_root, capture_output=True, text=True)
     assert run.returncode == 0, run.stderr
 
 
@@ -94,13 +86,6 @@ def test_catalog_lists_every_object_of_the_papers_tables():
 def test_unknown_object_is_a_clear_error():
     with pytest.raises(KeyError, match="unknown object 'sphere_9'.*block_03"):
         tacbpm_tasks.get_object("sphere_9")
-
-
-def test_arm_hand_generator_reproduces_committed_mjcf(repo_root):
-    run = subprocess.run(
-        [sys.executable, "tools/make_arm_hand.py", "--check"], cwd=repo_root, capture_output=True, text=True
-    )
-    assert run.returncode == 0, run.stderr
 
 
 def test_arm_follows_the_published_panda_kinematics(repo_root):
