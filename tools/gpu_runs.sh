@@ -7,7 +7,11 @@
 #   bash tools/gpu_runs.sh eval 1000                 # tacbpm-eval of the latest teacher checkpoint
 #
 # Environment: OUT (where results go, default ./gpu_out), RUNS (run folders, default /tmp/runs),
-# WARP_CACHE_PATH (kernel cache, default /tmp/wcache). Extra wheels in .whl/ are installed first.
+# WARP_CACHE_PATH (kernel cache, default /tmp/wcache). Extra wheels in .whl/ are installed first: the
+# device image lacks tyro and dacite (and tyro's docstring-parser, typeguard); fetch them here with
+#   python3 -m pip download --no-deps --only-binary=:all: --python-version 3.12 --implementation cp \
+#     --platform manylinux2014_x86_64 -d .whl tyro==1.0.17 dacite==1.9.2 docstring-parser==0.18.0 typeguard==4.7.0
+# and carry .whl with the last part of ../shared/device/gpu-bundle's bundle.
 set -uo pipefail
 OUT=${OUT:-$PWD/gpu_out}
 RUNS=${RUNS:-/tmp/runs}
