@@ -19,6 +19,8 @@ def test_grasp_pipeline_trains_distills_finetunes_and_evaluates(tmp_path):
     cli("train", "--task", "GraspAnyPose", "--object", "rubber_hammer", *common, "--name", "teacher")
     root = tmp_path / "runs" / "GraspAnyPose"
     (teacher,) = root.glob("*_teacher")
+    actor_cfg = torch.load(teacher / "model_1.pt", weights_only=False)["actor_cfg"]
+    assert actor_cfg["offset_mask"] == [True] * 22 + [False] * 7  # no previous-target offset on the arm
     cli("distill", "--teachers", str(teacher), *common, "--name", "distill")
     (distill,) = root.glob("*_distill")
     bundle = torch.load(distill / "prior.pt", weights_only=False)

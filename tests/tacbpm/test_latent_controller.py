@@ -122,3 +122,13 @@ def test_target_residual_actor_starts_at_the_previous_target():
     assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in actor.mlp.parameters())
     with pytest.raises(ValueError, match="offset slice"):
         TargetResidualMLPModel(obs, groups, "actor", 4, offset_slice=(15, 20), hidden_dims=[32])
+    # joints driven by target increments (an arm) get no previous-target offset: they start at zero
+    mask = [True, True, True, False, False]
+    arm = TargetResidualMLPModel(
+        obs, groups, "actor", 5, offset_slice=(15, 20), offset_mask=mask, hidden_dims=[32], distribution_cfg=dist
+    )
+    mean = arm(obs)
+    assert torch.allclose(mean[:, :3], obs["student"][:, 15:18], atol=0.05)
+    assert mean[:, 3:].abs().max() < 0.05 and obs["student"][:, 18:20].abs().max() > 0.2
+    with pytest.raises(ValueError, match="offset mask"):
+        TargetResidualMLPModel(obs, groups, "actor", 5, offset_slice=(15, 20), offset_mask=[True], hidden_dims=[32])
