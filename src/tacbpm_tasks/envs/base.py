@@ -87,6 +87,7 @@ class TactileHandEnv(VecEnv):
             raise ValueError(f"invalid env config: action.relative_joints {unknown} are not joints of the robot")
         self.relative_joint_mask = torch.tensor([n in cfg.action.relative_joints for n in joint_names], device=dev)
         """Joints driven by target increments (an arm), (J,)."""
+        self._any_relative = bool(cfg.action.relative_joints)
 
         # per-world object properties (before randomization)
         spec_t = lambda attr: torch.tensor([getattr(s, attr) for s in self.object_specs], device=dev)  # noqa: E731
@@ -180,9 +181,11 @@ class TactileHandEnv(VecEnv):
         target = self.lower + 0.5 * (a + 1.0) * (self.upper - self.lower)
         alpha = self.cfg.action.ema
         smoothed = alpha * target + (1.0 - alpha) * self.joint_target
-        increment = self.joint_target + a * self.cfg.action.relative_step
-        increment = torch.maximum(torch.minimum(increment, self.upper), self.lower)
-        self.joint_target = torch.where(self.relative_joint_mask, increment, smoothed)
+        if self._any_relative:
+            increment = self.joint_target + a * self.cfg.action.relative_step
+            increment = torch.maximum(torch.minimum(increment, self.upper), self.lower)
+            smoothed = torch.where(self.relative_joint_mask, increment, smoothed)
+        self.joint_target = smoothed
         self.scene.joint_target_q[:, self.hand_coords] = self.joint_target
         self._apply_pushes()
         self.scene.step()

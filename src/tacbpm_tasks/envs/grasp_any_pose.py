@@ -222,7 +222,7 @@ class GraspAnyPoseEnv(TactileHandEnv):
         self.lift_progress = (self.lift - self.best_lift).clamp_min(0.0)
         self.best_lift = torch.maximum(self.best_lift, self.lift)
         self.success = self.kp_dist < self.cfg.grasp.goal_tolerance
-        self._success_errors = (self.pos_err.clone(), self.rot_err.clone())
+        self._success_errors = (self.pos_err, self.rot_err)  # _measure below makes new tensors, these stay
         if self.cfg.grasp.continue_after_success and bool(self.success.any()):
             ids = self.success.nonzero().squeeze(-1)
             self.goals_reached[ids] += 1

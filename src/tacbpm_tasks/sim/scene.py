@@ -63,8 +63,6 @@ class WorldLayout:
     """Template-local DOF index of the object's free joint (v_com xyz, omega xyz, world frame)."""
     object_shapes: tuple[int, ...]
     """Template-local shape indices of the object's parts (variant rows when worlds differ)."""
-    table_shape: int = -1
-    """Template-local shape index of the table, -1 without one."""
 
 
 class Scene:
@@ -142,7 +140,6 @@ class Scene:
             object_coord=template.joint_q_start[obj_joint[0]],
             object_dof=template.joint_qd_start[obj_joint[0]],
             object_shapes=object_shapes,
-            table_shape=table_shape,
         )
         builder = newton.ModelBuilder()
         builder.replicate(template, num_envs)
