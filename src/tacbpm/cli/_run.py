@@ -132,6 +132,10 @@ def resolve_resume(path: str) -> tuple[Path, Path]:
     return p, latest_checkpoint(p)
 
 
+USER_ERRORS = (ValueError, KeyError, FileNotFoundError)
+"""What bad input raises (unknown names, invalid values, missing files): the CLIs print it and exit 2."""
+
+
 def apply_shortcuts(env: object, *, num_envs: int | None, device: str | None, seed: int | None) -> None:
     """Apply the top-level ``--num-envs``/``--device``/``--seed`` flags to an environment config."""
     if num_envs is not None:

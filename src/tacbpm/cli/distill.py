@@ -25,6 +25,7 @@ import tyro
 
 from tacbpm.algorithms.distillation import DistillCfg
 from tacbpm.cli._run import (
+    USER_ERRORS,
     apply_distributed,
     apply_overrides,
     apply_shortcuts,
@@ -213,7 +214,7 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of ``tacbpm-distill``."""
     try:
         args, env_state = parse_args(argv)
-    except (ValueError, KeyError, FileNotFoundError) as err:
+    except USER_ERRORS as err:
         print(f"tacbpm-distill: error: {err}", file=sys.stderr)
         return 2
     run(args, env_state)

@@ -23,7 +23,7 @@ from typing import Literal
 
 import tyro
 
-from tacbpm.cli._run import from_plain
+from tacbpm.cli._run import USER_ERRORS, from_plain
 
 SEEN_SPHERES = tuple(f"sphere_{s / 10:.1f}" for s in range(3, 11))
 UNSEEN = ("sphere_1.1", "sphere_1.2", "block_01", "trash_can_01", "switch_01", "box_01", "bottle_03", "strawberry")
@@ -193,7 +193,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.episodes < 1 or args.num_envs < 1:
             raise ValueError("--episodes and --num-envs must be >= 1")
         md, csv_text, name, title = _tables(args)
-    except (ValueError, KeyError, FileNotFoundError) as err:
+    except USER_ERRORS as err:
         print(f"tacbpm-eval: error: {err}", file=sys.stderr)
         return 2
     command = " ".join(["tacbpm-eval", *argv])

@@ -18,7 +18,7 @@ from typing import Literal
 
 import tyro
 
-from tacbpm.cli._run import from_plain
+from tacbpm.cli._run import USER_ERRORS, from_plain
 
 
 @dataclass(kw_only=True)
@@ -95,7 +95,7 @@ def main(argv: list[str] | None = None) -> int:
     args = tyro.cli(ExportArgs, args=sys.argv[1:] if argv is None else argv, description=__doc__)
     try:
         export(args)
-    except (ValueError, KeyError, FileNotFoundError) as err:
+    except USER_ERRORS as err:
         print(f"tacbpm-export: error: {err}", file=sys.stderr)
         return 2
     return 0
@@ -130,7 +130,7 @@ def calibrate_main(argv: list[str] | None = None) -> int:
         else:
             cal.tactile_maps.update(fit_tactile(args.csv))
         cal.save(args.out)
-    except (ValueError, KeyError, FileNotFoundError) as err:
+    except USER_ERRORS as err:
         print(f"tacbpm-calibrate: error: {err}", file=sys.stderr)
         return 2
     print(f"wrote {args.out}")

@@ -20,7 +20,7 @@ from typing import Literal
 
 import tyro
 
-from tacbpm.cli._run import from_plain
+from tacbpm.cli._run import USER_ERRORS, from_plain
 
 
 @dataclass(kw_only=True)
@@ -231,7 +231,7 @@ def main(argv: list[str] | None = None) -> int:
             replay(args)
         else:
             play(args)
-    except (ValueError, KeyError, FileNotFoundError) as err:
+    except USER_ERRORS as err:
         print(f"tacbpm-play: error: {err}", file=sys.stderr)
         return 2
     return 0

@@ -28,6 +28,7 @@ from typing import Literal
 import tyro
 
 from tacbpm.cli._run import (
+    USER_ERRORS,
     apply_distributed,
     apply_overrides,
     apply_shortcuts,
@@ -238,7 +239,7 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of ``tacbpm-train``."""
     try:
         args = parse_args(argv)
-    except (ValueError, KeyError, FileNotFoundError) as err:
+    except USER_ERRORS as err:
         print(f"tacbpm-train: error: {err}", file=sys.stderr)
         return 2
     run(args)
