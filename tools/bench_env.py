@@ -10,8 +10,13 @@ For each world count it builds the environment once and measures, in the same pr
 in control steps per second summed over worlds (env-steps/s), plus the time to the first step
 (build, kernel compile/load, graph capture) and the device memory the environment took.
 
+With ``--profile K`` the torch profiler records K more ``env.step`` calls per world count and writes
+the ops table (host and device time, sorted by host time) to ``profile_<worlds>.txt`` next to
+``--out``; on CUDA the row also counts the host-device synchronizations one ``env.step`` makes
+(``torch.cuda.set_sync_debug_mode``), the syncs that keep the host from queueing ahead.
+
     python tools/bench_env.py --device cpu --worlds 4,16 --steps 50
-    python tools/bench_env.py --device cuda:0 --worlds 1024,4096,8192 --out results/bench.json
+    python tools/bench_env.py --device cuda:0 --worlds 1024,4096,8192 --profile 20 --out results/bench.json
 """
 
 from __future__ import annotations
@@ -21,6 +26,7 @@ import json
 import platform
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import torch
@@ -96,6 +102,9 @@ def bench_one(args: argparse.Namespace, worlds: int) -> dict:
         runner.learn(1 + args.train_iterations)
         sync(args.device)
         train_rate = args.train_iterations * agent.num_steps_per_env * worlds / (time.perf_counter() - t0)
+    syncs = count_syncs(env_step) if args.device.startswith("cuda") else None
+    if args.profile > 0:
+        profile_env(env_step, args, worlds)
     row = {
         "worlds": worlds,
         "substeps": env.cfg.sim.substeps,
@@ -107,8 +116,40 @@ def bench_one(args: argparse.Namespace, worlds: int) -> dict:
         "train_over_env": train_rate * t_env / worlds if train_rate else None,
         "first_step_s": first_step_s,
         "device_mem_mib_per_1k_worlds": mem / 2**20 / worlds * 1000 if mem else None,
+        "host_syncs_per_env_step": syncs,
     }
     return row
+
+
+def count_syncs(fn: object, steps: int = 10) -> float:
+    """Mean number of synchronizing torch calls per call of ``fn`` (CUDA only)."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        torch.cuda.set_sync_debug_mode("warn")
+        try:
+            for _ in range(steps):
+                fn()
+        finally:
+            torch.cuda.set_sync_debug_mode("default")
+    return sum("synchroniz" in str(w.message) for w in caught) / steps
+
+
+def profile_env(fn: object, args: argparse.Namespace, worlds: int) -> Path:
+    """Record ``args.profile`` calls of ``fn`` with the torch profiler and write the ops table."""
+    from torch.profiler import ProfilerActivity, profile
+
+    activities = [ProfilerActivity.CPU] + ([ProfilerActivity.CUDA] if args.device.startswith("cuda") else [])
+    sync(args.device)
+    with profile(activities=activities) as prof:
+        for _ in range(args.profile):
+            fn()
+        sync(args.device)
+    out_dir = Path(args.out).parent if args.out else Path(".")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    path = out_dir / f"profile_{worlds}.txt"
+    table = prof.key_averages().table(sort_by="self_cpu_time_total", row_limit=40)
+    path.write_text(f"env.step x {args.profile}, {worlds} worlds, {device_name(args.device)}\n{table}\n")
+    return path
 
 
 def main() -> int:
@@ -118,12 +159,24 @@ def main() -> int:
     parser.add_argument("--steps", type=int, default=50, help="timed control steps per measurement")
     parser.add_argument("--object", default="sphere_0.5")
     parser.add_argument("--train-iterations", type=int, default=0, help="also time PPO training (0: skip)")
+    parser.add_argument("--profile", type=int, default=0, help="profile this many env steps per world count (0: skip)")
     parser.add_argument("--out", default=None, help="write the rows as JSON here")
     args = parser.parse_args()
     rows = [bench_one(args, int(w)) for w in args.worlds.split(",")]
     card = device_name(args.device)
     print(f"InHandAnyPose ({args.object}) on {card}; env-steps/s = control steps (20 Hz) × worlds per second")
-    header = ["worlds", "physics/s", "sim/s", "env/s", "env/phys", "train/s", "train/env", "1st step s", "MiB/1k"]
+    header = [
+        "worlds",
+        "physics/s",
+        "sim/s",
+        "env/s",
+        "env/phys",
+        "train/s",
+        "train/env",
+        "1st step s",
+        "MiB/1k",
+        "syncs/step",
+    ]
     print(" ".join(f"{h:>11}" for h in header))
     for r in rows:
         cells = [
@@ -136,6 +189,7 @@ def main() -> int:
             r["train_over_env"],
             r["first_step_s"],
             r["device_mem_mib_per_1k_worlds"],
+            r["host_syncs_per_env_step"],
         ]
         text = [f"{cells[0]:>11d}"] + [
             f"{'-':>11}" if c is None else f"{c:>11.0f}" if c >= 10 else f"{c:>11.2f}" for c in cells[1:]

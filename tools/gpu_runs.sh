@@ -28,7 +28,7 @@ latest_ckpt() { ls "$1"/model_*.pt 2>/dev/null | sort -t_ -k2 -n | tail -1; }
 
 case "${1:-}" in
   bench)
-    python tools/bench_env.py --device cuda:0 --worlds "${2:-1024,4096,8192}" --steps "${3:-100}" \
+    python tools/bench_env.py --device cuda:0 --worlds "${2:-1024,4096,8192}" --steps "${3:-100}" --profile 20 \
       --train-iterations 3 --out "$OUT/bench.json" 2>&1 | tee "$OUT/bench.log"
     ;;
   train)

@@ -112,8 +112,7 @@ class TactileHandEnv(VecEnv):
         self._episode_sums = {n: torch.zeros(N, device=dev) for n, _, _ in self._reward_terms}
         self.success = torch.zeros(N, dtype=torch.bool, device=dev)
         self.dropped = torch.zeros(N, dtype=torch.bool, device=dev)
-        self.nonfinite_resets = 0
-        """Worlds reset because their physics produced non-finite or runaway values (since start)."""
+        self._nonfinite_count = torch.zeros((), dtype=torch.long, device=dev)
 
         self._apply_calibration()
         self._randomize_startup()
@@ -261,13 +260,18 @@ class TactileHandEnv(VecEnv):
         finite &= torch.isfinite(sc.body_q).flatten(1).all(-1) & torch.isfinite(sc.tactile_force).all(-1)
         sane = sc.joint_qd.abs().amax(-1) < MAX_SANE_VELOCITY
         bad = ~(finite & sane)
-        if bad.any():
-            self.nonfinite_resets += int(bad.sum())
-            # keep NaNs out of every reduction until the reset rewrites these worlds
-            for t in (sc.joint_q, sc.joint_qd, sc.body_q, sc.body_qd, sc.tactile_force, sc.tactile_position):
-                t[bad] = torch.nan_to_num(t[bad], nan=0.0, posinf=0.0, neginf=0.0)
-            sc.joint_qd[bad] = 0.0
+        # Keep NaNs out of every reduction until the reset rewrites these worlds. Done for all worlds
+        # without asking whether any is bad: finite values pass unchanged, and the host never waits here.
+        for t in (sc.joint_q, sc.joint_qd, sc.body_q, sc.body_qd, sc.tactile_force, sc.tactile_position):
+            torch.nan_to_num_(t, nan=0.0, posinf=0.0, neginf=0.0)
+        sc.joint_qd.masked_fill_(bad[:, None], 0.0)
+        self._nonfinite_count += bad.sum()
         return bad
+
+    @property
+    def nonfinite_resets(self) -> int:
+        """Worlds reset because their physics produced non-finite or runaway values (since start)."""
+        return int(self._nonfinite_count)
 
     def _detect_drops(self) -> torch.Tensor:
         t = self.cfg.termination
