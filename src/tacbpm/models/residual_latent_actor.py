@@ -160,7 +160,7 @@ class ResidualLatentActor(FeedForwardModel):
         """Entropy of the pair distribution (Δz term + the constant a term)."""
         n = self._cache["mu_dz"].shape[0]
         ent_z = Normal(torch.zeros_like(self.std_z), self.std_z).entropy().sum()
-        ent_a = Normal(torch.zeros(()), self.action_std).entropy() * self.num_joints
+        ent_a = Normal(torch.zeros_like(self.action_std), self.action_std).entropy() * self.num_joints
         return (ent_z + ent_a).expand(n)
 
     @property

@@ -108,30 +108,24 @@ class DistillationRunner:
                     break
                 start = time.time()
                 k = len(self.names)
-                stats = {
-                    "done": torch.zeros(k),
-                    "success": torch.zeros(k),
-                    "drop": torch.zeros(k),
-                    "gap": torch.zeros(k),
-                }
+                stats = {key: torch.zeros(k, device=self.device) for key in ("done", "success", "drop", "gap")}
                 ep_extras = []
                 with torch.inference_mode():
                     for _ in range(T):
                         action = alg.act(obs["student"], obs["goal"], obs["object_cue"])
                         label = self.labels(obs)
-                        for p, ids in enumerate(self.ids):
-                            stats["gap"][p] += (action[ids] - label[ids]).square().sum(-1).mean().item() / T
+                        # world i belongs to teacher i % k (strided): per-teacher sums stay on the device
+                        stats["gap"] += (action - label).square().sum(-1).view(-1, k).mean(0) / T
                         state, goal, cue = obs["student"], obs["goal"], obs["object_cue"]
                         obs, rewards, dones, extras = env.step(action.to(env.device))
                         check_nan(obs, rewards, dones)
                         obs, dones = obs.to(self.device), dones.to(self.device)
                         alg.record(state, goal, cue, label, dones)
                         ep_extras.append(extras["log"])
-                        for p, ids in enumerate(self.ids):
-                            done = dones[ids].bool()
-                            stats["done"][p] += int(done.sum())
-                            stats["success"][p] += int((extras["success"][ids] & done).sum())
-                            stats["drop"][p] += int((extras["drop"][ids] & done).sum())
+                        done = dones.bool()
+                        stats["done"] += done.view(-1, k).sum(0)
+                        stats["success"] += (extras["success"].to(self.device) & done).view(-1, k).sum(0)
+                        stats["drop"] += (extras["drop"].to(self.device) & done).view(-1, k).sum(0)
                 collect_time = time.time() - start
                 start = time.time()
                 losses = alg.update()
@@ -160,6 +154,7 @@ class DistillationRunner:
         self, it: int, losses: dict, stats: dict, ep_extras: list, collect_time: float, learn_time: float
     ) -> dict[str, float]:
         scalars = {f"Distill/{k}": v for k, v in losses.items()}
+        stats = {key: value.cpu() for key, value in stats.items()}
         for p, name in enumerate(self.names):
             scalars[f"Distill/{name}/student_teacher_action_mse"] = float(stats["gap"][p])
             if stats["done"][p] > 0:

@@ -117,7 +117,10 @@ class MultiTeacherRunner:
                 ):
                     break
                 start = time.time()
-                ep_extras, done_count, success_count = [], torch.zeros(len(self.names)), torch.zeros(len(self.names))
+                k = len(self.names)
+                ep_extras = []
+                done_count = torch.zeros(k, device=self.device)
+                success_count = torch.zeros(k, device=self.device)
                 with torch.inference_mode():
                     for _ in range(T):
                         actions = torch.empty(env.num_envs, env.num_actions, device=self.device)
@@ -132,16 +135,18 @@ class MultiTeacherRunner:
                             alg.process_env_step(
                                 parts[p], rewards[ids], dones[ids], {"time_outs": extras["time_outs"][ids]}
                             )
-                            done_p = dones[ids].bool()
-                            done_count[p] += int(done_p.sum())
-                            success_count[p] += int((extras["success"][ids] & done_p).sum())
+                        # world i belongs to teacher i % k (strided): per-teacher sums stay on the device
+                        finished = dones.bool()
+                        done_count += finished.view(-1, k).sum(0)
+                        success_count += (extras["success"].to(self.device) & finished).view(-1, k).sum(0)
                         ret_sum += rewards
                         ep_len += 1
-                        finished = dones.bool()
-                        for p, ids in enumerate(self.ids):
-                            f = finished[ids]
-                            self._returns[p].extend(ret_sum[ids][f].tolist())
-                            self._lengths[p].extend(ep_len[ids][f].tolist())
+                        # one device-to-host copy per step for the episode buffers
+                        ret_h, len_h, fin_h = torch.stack((ret_sum, ep_len, finished.float())).cpu()
+                        for p in range(k):
+                            f = fin_h[p::k].bool()
+                            self._returns[p].extend(ret_h[p::k][f].tolist())
+                            self._lengths[p].extend(len_h[p::k][f].tolist())
                         ret_sum[finished] = 0.0
                         ep_len[finished] = 0.0
                     collect_time = time.time() - start
@@ -181,6 +186,7 @@ class MultiTeacherRunner:
         success_count: torch.Tensor,
     ) -> dict[str, float]:
         scalars: dict[str, float] = {}
+        done_count, success_count = done_count.cpu(), success_count.cpu()
         for p, name in enumerate(self.names):
             prefix = f"Teacher/{name}"
             for k, v in losses[p].items():
