@@ -1,9 +1,14 @@
 """Throughput of the InHandAnyPose environment next to the bare physics of the same scene.
 
-For each world count it builds the environment once and measures, in the same process:
+For each world count it builds the environment once and measures, in the same process, while the
+environment runs on random actions (so the physics sees the same contacts, drops and resets in every
+measurement — the solver's cost depends on them: a hand resting on a settled object converges in fewer
+iterations than one thrashing under random targets):
 
-- ``physics``: replaying a graph of the substeps alone (collision + MuJoCo-Warp steps), the ceiling;
-- ``sim``: replaying the environment's step graph (physics + contact sensor + tactile kernel);
+- ``physics``: the substeps alone (collision + MuJoCo-Warp steps, replayed as their own graph) in place
+  of the env's step graph on every other env step, timed around the replay: the ceiling;
+- ``sim``: the env's step graph (physics + contact sensor + tactile kernel) on the steps in between,
+  timed around the replay;
 - ``env``: ``env.step(random actions)`` — actions, graph, observations, rewards, resets;
 - ``train``: PPO teacher training (rollout + update, the default agent settings), with ``--train-iterations``;
 
@@ -11,7 +16,7 @@ in control steps per second summed over worlds (env-steps/s), plus the time to t
 (build, kernel compile/load, graph capture) and the device memory the environment took.
 
 With ``--profile K`` the torch profiler records K more ``env.step`` calls per world count and writes
-the ops table (host and device time, sorted by host time) to ``profile_<worlds>.txt`` next to
+the ops table (host and device time, sorted by host time) to ``profile_<device>_<worlds>.txt`` next to
 ``--out``; on CUDA the row also counts the host-device synchronizations one ``env.step`` makes
 (``torch.cuda.set_sync_debug_mode``), the syncs that keep the host from queueing ahead.
 
@@ -52,6 +57,36 @@ def timed(fn: object, steps: int, device: str) -> float:
     return (time.perf_counter() - t0) / steps
 
 
+def scene_step_times(env: object, variants: list, env_step: object, steps: int, device: str) -> list[float]:
+    """Seconds per call of each of ``variants`` standing in for the env's scene step, timed alone.
+
+    The variants take turns, one per env step (``steps`` env steps each), so all of them see the same
+    states; the rest of each env step runs as usual.
+    """
+    totals = [0.0] * len(variants)
+    turn = [0]
+
+    def timed_scene_step() -> None:
+        i = turn[0] % len(variants)
+        sync(device)
+        t0 = time.perf_counter()
+        variants[i]()
+        sync(device)
+        totals[i] += time.perf_counter() - t0
+        turn[0] += 1
+
+    env.scene.step = timed_scene_step  # shadows the method for these steps only
+    try:
+        for _ in range(len(variants)):  # warm-up
+            env_step()
+        totals[:] = [0.0] * len(variants)
+        for _ in range(steps * len(variants)):
+            env_step()
+    finally:
+        del env.scene.step
+    return [t / steps for t in totals]
+
+
 def device_name(device: str) -> str:
     if device.startswith("cuda"):
         return torch.cuda.get_device_name(torch.device(device))
@@ -86,9 +121,12 @@ def bench_one(args: argparse.Namespace, worlds: int) -> dict:
         env.step(actions[k[0] % len(actions)])
         k[0] += 1
 
-    t_phys = timed(physics, args.steps, args.device)
-    t_sim = timed(sc.step, args.steps, args.device)
+    t_phys, t_sim = scene_step_times(env, [physics, sc.step], env_step, args.steps, args.device)
     t_env = timed(env_step, args.steps, args.device)
+    # before training: the rollout leaves the env's buffers as inference tensors
+    syncs = count_syncs(env_step) if args.device.startswith("cuda") else None
+    if args.profile > 0:
+        profile_env(env_step, args, worlds)
     train_rate = None
     if args.train_iterations > 0:
         from tacbpm.config import AgentCfg, ppo_train_dict
@@ -102,9 +140,6 @@ def bench_one(args: argparse.Namespace, worlds: int) -> dict:
         runner.learn(1 + args.train_iterations)
         sync(args.device)
         train_rate = args.train_iterations * agent.num_steps_per_env * worlds / (time.perf_counter() - t0)
-    syncs = count_syncs(env_step) if args.device.startswith("cuda") else None
-    if args.profile > 0:
-        profile_env(env_step, args, worlds)
     row = {
         "worlds": worlds,
         "substeps": env.cfg.sim.substeps,
@@ -146,7 +181,7 @@ def profile_env(fn: object, args: argparse.Namespace, worlds: int) -> Path:
         sync(args.device)
     out_dir = Path(args.out).parent if args.out else Path(".")
     out_dir.mkdir(parents=True, exist_ok=True)
-    path = out_dir / f"profile_{worlds}.txt"
+    path = out_dir / f"profile_{args.device.replace(':', '')}_{worlds}.txt"
     table = prof.key_averages().table(sort_by="self_cpu_time_total", row_limit=40)
     path.write_text(f"env.step x {args.profile}, {worlds} worlds, {device_name(args.device)}\n{table}\n")
     return path

@@ -11,7 +11,9 @@
 # device image lacks tyro and dacite (and tyro's docstring-parser, typeguard); fetch them here with
 #   python3 -m pip download --no-deps --only-binary=:all: --python-version 3.12 --implementation cp \
 #     --platform manylinux2014_x86_64 -d .whl tyro==1.0.17 dacite==1.9.2 docstring-parser==0.18.0 typeguard==4.7.0
-# and carry .whl with the last part of ../shared/device/gpu-bundle's bundle.
+# and carry .whl with the last part of ../shared/device/gpu-bundle's bundle. Carry .cache/cuda-kernels too
+# (tools/cuda_kernels.py, ~10 MiB): the scene's kernels precompiled for sm_90, so the GPU does not spend
+# minutes compiling them one by one (Warp's load lines say "(cached)" when they were used).
 set -uo pipefail
 OUT=${OUT:-$PWD/gpu_out}
 RUNS=${RUNS:-/tmp/runs}
@@ -20,6 +22,11 @@ mkdir -p "$OUT" "$RUNS"
 if ls .whl/*.whl >/dev/null 2>&1 && [ ! -f /tmp/site/.tacbpm-whl ]; then
   python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --target /tmp/site .whl/*.whl \
     && touch /tmp/site/.tacbpm-whl
+fi
+# CUDA kernels compiled ahead on a CPU machine (python tools/cuda_kernels.py --arch 90), carried with the bundle
+if [ -d .cache/cuda-kernels ]; then
+  cache="$WARP_CACHE_PATH/$(python3 -c 'import warp; print(warp.config.version)')"
+  mkdir -p "$cache" && cp -rn .cache/cuda-kernels/. "$cache/" && echo "kernel cache: $(ls "$cache" | wc -l) modules"
 fi
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee -a "$OUT/gpu.txt"
 
@@ -30,6 +37,7 @@ case "${1:-}" in
   bench)
     python tools/bench_env.py --device cuda:0 --worlds "${2:-1024,4096,8192}" --steps "${3:-100}" --profile 20 \
       --train-iterations 3 --out "$OUT/bench.json" 2>&1 | tee "$OUT/bench.log"
+    echo "module loads: $(grep -c '(compiled)' "$OUT/bench.log") compiled, $(grep -c '(cached)' "$OUT/bench.log") cached"
     ;;
   train)
     secs=${2:-420}

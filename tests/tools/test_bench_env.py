@@ -30,5 +30,5 @@ def test_bench_env_runs_on_cpu_and_writes_json(tmp_path, repo_root):
     for key in ("physics_steps_per_s", "sim_steps_per_s", "env_steps_per_s", "train_steps_per_s", "first_step_s"):
         assert row[key] > 0, key
     assert "CPU" in data["device"] and "env/phys" in run.stdout
-    profile = (tmp_path / "profile_2.txt").read_text()
+    profile = (tmp_path / "profile_cpu_2.txt").read_text()
     assert "env.step x 2, 2 worlds" in profile and "aten::" in profile

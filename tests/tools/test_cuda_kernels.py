@@ -1,0 +1,19 @@
+"""The ahead-of-time CUDA kernel cache is built on a machine without a GPU (slow: NVRTC compiles ~60 modules)."""
+
+import subprocess
+import sys
+
+import pytest
+
+
+@pytest.mark.slow
+def test_cuda_kernels_writes_sm90_binaries_with_their_metadata(tmp_path, repo_root):
+    out = tmp_path / "cuda-kernels"
+    cmd = [sys.executable, "tools/cuda_kernels.py", "--arch", "90", "--out", str(out)]
+    run = subprocess.run(cmd, cwd=repo_root, capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr[-3000:]
+    tactile = [d for d in out.iterdir() if d.name.startswith("wp_tacbpm_tasks.sim.tactile_")]
+    assert len(tactile) == 1, sorted(d.name for d in out.iterdir())
+    files = {f.suffixes[-1] for f in tactile[0].iterdir()}
+    assert {".cubin", ".meta"} <= files
+    assert len(list(out.glob("*/*.sm90.cubin"))) >= 40
