@@ -197,8 +197,15 @@ def main() -> int:
     parser.add_argument("--profile", type=int, default=0, help="profile this many env steps per world count (0: skip)")
     parser.add_argument("--out", default=None, help="write the rows as JSON here")
     args = parser.parse_args()
-    rows = [bench_one(args, int(w)) for w in args.worlds.split(",")]
     card = device_name(args.device)
+    rows = []
+    for w in args.worlds.split(","):
+        rows.append(bench_one(args, int(w)))
+        print(json.dumps(rows[-1]), flush=True)
+        if args.out:  # after every row: a job stopped by its time limit keeps the rows it finished
+            Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+            report = {"device": card, "object": args.object, "rows": rows}
+            Path(args.out).write_text(json.dumps(report, indent=2) + "\n")
     print(f"InHandAnyPose ({args.object}) on {card}; env-steps/s = control steps (20 Hz) × worlds per second")
     header = [
         "worlds",
@@ -230,9 +237,6 @@ def main() -> int:
             f"{'-':>11}" if c is None else f"{c:>11.0f}" if c >= 10 else f"{c:>11.2f}" for c in cells[1:]
         ]
         print(" ".join(text))
-    if args.out:
-        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.out).write_text(json.dumps({"device": card, "object": args.object, "rows": rows}, indent=2) + "\n")
     return 0
 
 
