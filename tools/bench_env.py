@@ -94,14 +94,15 @@ def device_name(device: str) -> str:
 
 
 def bench_one(args: argparse.Namespace, worlds: int) -> dict:
-    free_before = torch.cuda.mem_get_info(torch.device(args.device))[0] if args.device.startswith("cuda") else 0
+    cuda = args.device.startswith("cuda")
+    free_before = torch.cuda.mem_get_info(torch.device(args.device))[0] if cuda else 0
     t0 = time.perf_counter()
     env = tacbpm_tasks.make("InHandAnyPose", object=args.object, num_envs=worlds, device=args.device)
     env.step(torch.zeros(worlds, env.num_actions, device=env.device))
     sync(args.device)
     first_step_s = time.perf_counter() - t0
     mem = 0
-    if args.device.startswith("cuda"):
+    if cuda:
         mem = free_before - torch.cuda.mem_get_info(torch.device(args.device))[0]
     sc = env.scene
     physics_graph = sc.record(sc.simulate_physics) if sc.graph is not None else None
@@ -124,7 +125,7 @@ def bench_one(args: argparse.Namespace, worlds: int) -> dict:
     t_phys, t_sim = scene_step_times(env, [physics, sc.step], env_step, args.steps, args.device)
     t_env = timed(env_step, args.steps, args.device)
     # before training: the rollout leaves the env's buffers as inference tensors
-    syncs = count_syncs(env_step) if args.device.startswith("cuda") else None
+    syncs = count_syncs(env_step) if cuda else None
     if args.profile > 0:
         profile_env(env_step, args, worlds)
     train_rate = None
