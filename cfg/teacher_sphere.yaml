@@ -1,5 +1,8 @@
-# One sphere specialist (PPO teacher) at the paper's scale: 8192 worlds on one GPU.
+# One sphere specialist (PPO teacher) at the paper's scale: 8192 worlds on one GPU, budgeted in env steps.
 #   tacbpm-train --preset teacher_sphere --object sphere_0.5 --device cuda:0
+# Goals continue past success in training (the task default), one curriculum decides per attempt, and the
+# learner sees rewards x 0.01 (value targets ~1 instead of ~100 under rsl_rl's value clip of 0.2).
+# Results per variant: results/ab/teachers.md (tools/ab_teacher.py).
 task: InHandAnyPose
 object: sphere_0.5
 env:
@@ -11,5 +14,7 @@ agent:
   learning_rate: 5.0e-4
   schedule: adaptive
   desired_kl: 0.016
+  reward_scale: 0.01
   max_iterations: 3000
+  max_env_steps: 60000000
   save_interval: 50

@@ -13,7 +13,14 @@ iterations than one thrashing under random targets):
 - ``train``: PPO teacher training (rollout + update, the default agent settings), with ``--train-iterations``;
 
 in control steps per second summed over worlds (env-steps/s), plus the time to the first step
-(build, kernel compile/load, graph capture) and the device memory the environment took.
+(build, kernel compile/load, graph capture), the device memory the environment took, the largest
+constraint-row and contact counts the solver met (to size ``sim.njmax``/``sim.nconmax``) and the
+worlds reset for non-finite physics during the run.
+
+``--variants`` repeats every row with other physics settings (``SimCfg`` fields), named, e.g.
+``--variants "base:;iters10:solver_iterations=10,ls_iterations=10;noground:ground_plane=false"``: the
+numbers of one run on one card are then comparable (a setting is kept only if the hold test, the
+non-finite count and a teacher A/B agree, see the README).
 
 With ``--profile K`` the torch profiler records K more ``env.step`` calls per world count and writes
 the ops table (host and device time, sorted by host time) to ``profile_<device>_<worlds>.txt`` next to
@@ -22,6 +29,7 @@ the ops table (host and device time, sorted by host time) to ``profile_<device>_
 
     python tools/bench_env.py --device cpu --worlds 4,16 --steps 50
     python tools/bench_env.py --device cuda:0 --worlds 1024,4096,8192 --profile 20 --out results/bench.json
+    python tools/bench_env.py --device cuda:0 --worlds 8192 --variants "base:;iters10:solver_iterations=10"
 """
 
 from __future__ import annotations
@@ -93,11 +101,35 @@ def device_name(device: str) -> str:
     return f"CPU ({platform.processor() or platform.machine()}, {torch.get_num_threads()} threads)"
 
 
-def bench_one(args: argparse.Namespace, worlds: int) -> dict:
+def parse_variants(spec: str) -> list[tuple[str, dict]]:
+    """``name:key=value,key=value;name2:...`` -> [(name, {SimCfg field: value})] (values parsed as YAML)."""
+    import yaml
+
+    out = []
+    for item in (v.strip() for v in spec.split(";") if v.strip()):
+        name, _, body = item.partition(":")
+        pairs = [kv.split("=", 1) for kv in body.split(",") if kv.strip()]
+        out.append((name, {k.strip(): yaml.safe_load(v) for k, v in pairs}))
+    return out or [("base", {})]
+
+
+def make_env(args: argparse.Namespace, worlds: int, sim: dict) -> object:
+    cfg = tacbpm_tasks.load_env_cfg("InHandAnyPose", objects=(args.object,), num_envs=worlds, device=args.device)
+    for key, value in sim.items():
+        if not hasattr(cfg.sim, key):
+            raise SystemExit(f"--variants: SimCfg has no field '{key}'")
+        setattr(cfg.sim, key, value)
+    return tacbpm_tasks.make_from_cfg(cfg)
+
+
+def bench_one(
+    args: argparse.Namespace, worlds: int, variant: str = "base", sim: dict | None = None, *, first: bool = True
+) -> dict:
+    """One row: ``worlds`` worlds with the physics settings ``sim``; profile and training only for ``first``."""
     cuda = args.device.startswith("cuda")
     free_before = torch.cuda.mem_get_info(torch.device(args.device))[0] if cuda else 0
     t0 = time.perf_counter()
-    env = tacbpm_tasks.make("InHandAnyPose", object=args.object, num_envs=worlds, device=args.device)
+    env = make_env(args, worlds, sim or {})
     env.step(torch.zeros(worlds, env.num_actions, device=env.device))
     sync(args.device)
     first_step_s = time.perf_counter() - t0
@@ -124,12 +156,13 @@ def bench_one(args: argparse.Namespace, worlds: int) -> dict:
 
     t_phys, t_sim = scene_step_times(env, [physics, sc.step], env_step, args.steps, args.device)
     t_env = timed(env_step, args.steps, args.device)
+    peak_rows, peak_contacts = solver_peaks(env, env_step, args.steps)
     # before training: the rollout leaves the env's buffers as inference tensors
     syncs = count_syncs(env_step) if cuda else None
-    if args.profile > 0:
+    if args.profile > 0 and first:
         profile_env(env_step, args, worlds)
     train_rate = None
-    if args.train_iterations > 0:
+    if args.train_iterations > 0 and first:
         from tacbpm.config import AgentCfg, ppo_train_dict
         from tacbpm.runners import PpoRunner
 
@@ -143,6 +176,8 @@ def bench_one(args: argparse.Namespace, worlds: int) -> dict:
         train_rate = args.train_iterations * agent.num_steps_per_env * worlds / (time.perf_counter() - t0)
     row = {
         "worlds": worlds,
+        "variant": variant,
+        "sim": sim or {},
         "substeps": env.cfg.sim.substeps,
         "physics_steps_per_s": worlds / t_phys,
         "sim_steps_per_s": worlds / t_sim,
@@ -153,8 +188,26 @@ def bench_one(args: argparse.Namespace, worlds: int) -> dict:
         "first_step_s": first_step_s,
         "device_mem_mib_per_1k_worlds": mem / 2**20 / worlds * 1000 if mem else None,
         "host_syncs_per_env_step": syncs,
+        "nonfinite_resets": env.nonfinite_resets,
+        "peak_constraint_rows": peak_rows,
+        "njmax": int(sc.solver.mjw_data.njmax),
+        "peak_contacts": peak_contacts,
+        "naconmax": int(sc.solver.mjw_data.naconmax),
     }
     return row
+
+
+def solver_peaks(env: object, env_step: object, steps: int) -> tuple[int, int]:
+    """Largest constraint rows of any world and largest contact count over ``steps`` more env steps (untimed)."""
+    mjd = env.scene.solver.mjw_data
+    nefc, nacon = wp.to_torch(mjd.nefc), wp.to_torch(mjd.nacon)
+    rows = torch.zeros((), dtype=nefc.dtype, device=nefc.device)
+    contacts = torch.zeros((), dtype=nacon.dtype, device=nacon.device)
+    for _ in range(steps):
+        env_step()
+        rows = torch.maximum(rows, nefc.max())
+        contacts = torch.maximum(contacts, nacon.max())
+    return int(rows), int(contacts)
 
 
 def count_syncs(fn: object, steps: int = 10) -> float:
@@ -197,18 +250,22 @@ def main() -> int:
     parser.add_argument("--train-iterations", type=int, default=0, help="also time PPO training (0: skip)")
     parser.add_argument("--profile", type=int, default=0, help="profile this many env steps per world count (0: skip)")
     parser.add_argument("--out", default=None, help="write the rows as JSON here")
+    parser.add_argument("--variants", default="", help="physics settings to compare: name:key=value,...;name2:...")
     args = parser.parse_args()
     card = device_name(args.device)
     rows = []
+    variants = parse_variants(args.variants)
     for w in args.worlds.split(","):
-        rows.append(bench_one(args, int(w)))
-        print(json.dumps(rows[-1]), flush=True)
-        if args.out:  # after every row: a job stopped by its time limit keeps the rows it finished
-            Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-            report = {"device": card, "object": args.object, "rows": rows}
-            Path(args.out).write_text(json.dumps(report, indent=2) + "\n")
+        for k, (name, sim) in enumerate(variants):
+            rows.append(bench_one(args, int(w), name, sim, first=k == 0))
+            print(json.dumps(rows[-1]), flush=True)
+            if args.out:  # after every row: a job stopped by its time limit keeps the rows it finished
+                Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+                report = {"device": card, "object": args.object, "rows": rows}
+                Path(args.out).write_text(json.dumps(report, indent=2) + "\n")
     print(f"InHandAnyPose ({args.object}) on {card}; env-steps/s = control steps (20 Hz) × worlds per second")
     header = [
+        "variant",
         "worlds",
         "physics/s",
         "sim/s",
@@ -234,7 +291,7 @@ def main() -> int:
             r["device_mem_mib_per_1k_worlds"],
             r["host_syncs_per_env_step"],
         ]
-        text = [f"{cells[0]:>11d}"] + [
+        text = [f"{r['variant']:>11}", f"{cells[0]:>11d}"] + [
             f"{'-':>11}" if c is None else f"{c:>11.0f}" if c >= 10 else f"{c:>11.2f}" for c in cells[1:]
         ]
         print(" ".join(text))

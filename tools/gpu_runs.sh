@@ -1,29 +1,24 @@
 #!/bin/bash
 # The GPU runs behind the README's GPU numbers, one stage per call of a time-limited GPU job
-# (each stage ends well inside 10 minutes; a run that stops is continued with --resume).
+# (each stage ends well inside 10 minutes; a stage that stops is continued by running it again).
 #
-#   bash tools/gpu_runs.sh bench 1024,4096,8192      # tools/bench_env.py -> $OUT/bench.json
-#   bash tools/gpu_runs.sh train 420                 # sphere_0.5 teacher, 8192 envs, 420 s, resumes if a run exists
-#   bash tools/gpu_runs.sh eval 1000                 # tacbpm-eval of the latest teacher checkpoint
+#   bash tools/gpu_runs.sh bench 1024,8192 [STEPS]   # tools/bench_env.py -> $OUT/bench.json; with .base/ (an
+#                                                   # earlier commit's src/ and tools/) also $OUT/bench_base.json
+#   bash tools/gpu_runs.sh physics 8192 [STEPS]      # the physics-setting variants of $PHYSICS_VARIANTS
+#   bash tools/gpu_runs.sh ab SECONDS [VARIANTS]     # tools/ab_teacher.py: teacher A/B rows -> $OUT/teachers.md
+#   bash tools/gpu_runs.sh train SECONDS             # sphere_0.5 teacher, resumes if a run exists
+#   bash tools/gpu_runs.sh eval EPISODES             # tacbpm-eval of the latest teacher checkpoint
 #
 # Environment: OUT (where results go, default ./gpu_out), RUNS (run folders, default /tmp/runs),
-# WARP_CACHE_PATH (kernel cache, default /tmp/wcache). Extra wheels in .whl/ are installed first: the
-# device image lacks tyro and dacite (and tyro's docstring-parser, typeguard); fetch them here with
-#   python3 -m pip download --no-deps --only-binary=:all: --python-version 3.12 --implementation cp \
-#     --platform manylinux2014_x86_64 -d .whl tyro==1.0.17 dacite==1.9.2 docstring-parser==0.18.0 typeguard==4.7.0
-# and carry .whl with the last part of ../shared/device/gpu-bundle's bundle. Carry .cache/cuda-kernels too
-# (tools/cuda_kernels.py, ~10 MiB): the scene's kernels precompiled for sm_90, so the GPU does not spend
-# minutes compiling them one by one (Warp's load lines say "(cached)" when they were used).
+# WARP_CACHE_PATH (kernel cache, default /tmp/wcache), COMMIT (recorded in the A/B rows). Stage the
+# packages first with ../shared/device/gpu-bundle's parts (the last one writes /tmp/gpu-env.sh) and
+# carry .cache/cuda-kernels (tools/cuda_kernels.py, ~10 MiB): the scene's kernels precompiled for sm_90,
+# so the GPU does not spend minutes compiling them (Warp's load lines say "(cached)" when they were used).
 set -uo pipefail
 OUT=${OUT:-$PWD/gpu_out}
 RUNS=${RUNS:-/tmp/runs}
 export WARP_CACHE_PATH=${WARP_CACHE_PATH:-/tmp/wcache} PYTHONUNBUFFERED=1
 mkdir -p "$OUT" "$RUNS"
-if ls .whl/*.whl >/dev/null 2>&1 && [ ! -f /tmp/site/.tacbpm-whl ]; then
-  python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --target /tmp/site .whl/*.whl \
-    && touch /tmp/site/.tacbpm-whl
-fi
-# CUDA kernels compiled ahead on a CPU machine (python tools/cuda_kernels.py --arch 90), carried with the bundle
 if [ -d .cache/cuda-kernels ]; then
   cache="$WARP_CACHE_PATH/$(python3 -c 'import warp; print(warp.config.version)')"
   mkdir -p "$cache" && cp -rn .cache/cuda-kernels/. "$cache/" && echo "kernel cache: $(ls "$cache" | wc -l) modules"
@@ -31,13 +26,30 @@ fi
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee -a "$OUT/gpu.txt"
 
 latest_run() { ls -d "$RUNS"/InHandAnyPose/*/ 2>/dev/null | sort | tail -1; }
-latest_ckpt() { ls "$1"/model_*.pt 2>/dev/null | sort -t_ -k2 -n | tail -1; }
+# the checkpoint with the highest iteration number (model_350.pt after model_99.pt)
+latest_ckpt() { ls "$1"/model_*.pt 2>/dev/null | awk -F'model_' '{split($NF, a, "."); print a[1], $0}' | sort -n | tail -1 | cut -d' ' -f2-; }
+loads() { echo "module loads: $(grep -c '(compiled)' "$1") compiled, $(grep -c '(cached)' "$1") cached"; }
+PHYSICS_VARIANTS=${PHYSICS_VARIANTS:-"base:;noground:ground_plane=false;iters10:solver_iterations=10,ls_iterations=10;tol1e-6:tolerance=1e-6;njmax256:njmax=256"}
 
 case "${1:-}" in
   bench)
-    python tools/bench_env.py --device cuda:0 --worlds "${2:-1024,4096,8192}" --steps "${3:-100}" --profile 20 \
+    python tools/bench_env.py --device cuda:0 --worlds "${2:-1024,8192}" --steps "${3:-100}" --profile 20 \
       --train-iterations 3 --out "$OUT/bench.json" 2>&1 | tee "$OUT/bench.log"
-    echo "module loads: $(grep -c '(compiled)' "$OUT/bench.log") compiled, $(grep -c '(cached)' "$OUT/bench.log") cached"
+    loads "$OUT/bench.log"
+    if [ -d .base/src ]; then  # the same benchmark at an earlier commit, in the same call on the same card
+      PYTHONPATH="/tmp/site:$PWD/.base/src" TACBPM_ASSETS="$PWD" python .base/tools/bench_env.py --device cuda:0 \
+        --worlds "${2:-1024,8192}" --steps "${3:-100}" --profile 20 --train-iterations 3 \
+        --out "$OUT/base/bench.json" 2>&1 | tee "$OUT/bench_base.log"
+      mv "$OUT/base/bench.json" "$OUT/bench_base.json" 2>/dev/null
+    fi
+    ;;
+  physics)
+    python tools/bench_env.py --device cuda:0 --worlds "${2:-8192}" --steps "${3:-50}" --variants "$PHYSICS_VARIANTS" \
+      --out "$OUT/bench_physics.json" 2>&1 | tee "$OUT/bench_physics.log"
+    ;;
+  ab)
+    python tools/ab_teacher.py --device cuda:0 --root "$RUNS/ab" --out "$OUT" --max-seconds "${2:-480}" \
+      ${3:+--only "$3"} ${COMMIT:+--commit "$COMMIT"} 2>&1 | tee -a "$OUT/ab.log"
     ;;
   train)
     secs=${2:-420}
@@ -56,8 +68,9 @@ case "${1:-}" in
     run=$(latest_run)
     ckpt=$(latest_ckpt "$run")
     python -m tacbpm.cli.eval --checkpoint "$ckpt" --objects sphere_0.5 --episodes "${2:-1000}" \
-      --num-envs 1024 --device cuda:0 --out "$OUT" 2>&1 | tee "$OUT/eval.log"
+      --num-envs 1000 --device cuda:0 --out "$OUT" 2>&1 | tee "$OUT/eval.log"
     ;;
   *)
-    echo "usage: $0 bench WORLDS [STEPS] | train SECONDS | eval EPISODES" >&2; exit 2 ;;
+    echo "usage: $0 bench WORLDS [STEPS] | physics WORLDS [STEPS] | ab SECONDS [VARIANTS] | train SECONDS | eval EPISODES" >&2
+    exit 2 ;;
 esac

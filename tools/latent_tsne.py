@@ -15,18 +15,18 @@ import numpy as np
 import torch
 
 import tacbpm_tasks
-from tacbpm.cli._run import from_plain
+from tacbpm.cli._run import env_cfg_from_dict
 from tacbpm.eval.plots import plot_latent_tsne
 from tacbpm.eval.policy import checkpoint_config
 from tacbpm.models.latent_controller import LatentController
 from tacbpm.models.model_cfg import build_model
-from tacbpm_tasks.config import EnvCfg
 
 
 def prior_samples(prior: str, steps: int, num_envs: int, device: str) -> np.ndarray:
     controller, _ = LatentController.load_bundle(prior, map_location=device)
-    cfg = from_plain(EnvCfg, checkpoint_config(prior)["env"], what=prior)
-    cfg.scene.num_envs, cfg.scene.device, cfg.curriculum.enabled = num_envs, device, False
+    cfg = env_cfg_from_dict(checkpoint_config(prior)["env"], what=prior)
+    cfg.scene.num_envs, cfg.scene.device = num_envs, device
+    evaluation_setting(cfg)
     env = tacbpm_tasks.make_from_cfg(cfg)
     obs, out = env.get_observations(), []
     with torch.inference_mode():
@@ -42,8 +42,9 @@ def executed_latents(checkpoint: str, steps: int, num_envs: int, device: str) ->
     payload = torch.load(checkpoint, weights_only=False, map_location=device)
     if payload.get("config", {}).get("variant") not in ("main", "frozen-decoder", "no-tactile", "single-scale"):
         raise SystemExit(f"{checkpoint} is not a residual-latent policy")
-    cfg = from_plain(EnvCfg, payload["config"]["env"], what=checkpoint)
-    cfg.scene.num_envs, cfg.scene.device, cfg.curriculum.enabled = num_envs, device, False
+    cfg = env_cfg_from_dict(payload["config"]["env"], what=checkpoint)
+    cfg.scene.num_envs, cfg.scene.device = num_envs, device
+    evaluation_setting(cfg)
     env = tacbpm_tasks.make_from_cfg(cfg)
     obs = env.get_observations()
     groups = {"actor": list(payload["obs_groups"]["actor"])}

@@ -1,7 +1,7 @@
 """Learning curves (PNG) from runs' MCAP logs.
 
 python tools/plot_curves.py --runs main=runs/InHandAnyPose/<a>,scratch=runs/InHandAnyPose/<b> --out curves.png
-python tools/plot_curves.py --runs teachers=runs/.../<run> --tags Teacher/sphere_0.5/success_rate --out t.png
+python tools/plot_curves.py --runs teachers=runs/.../<run> --tags Teacher/sphere_0.5/Attempts/success_rate --out t.png
 """
 
 from __future__ import annotations

@@ -53,6 +53,10 @@ class AgentCfg:
     """Weight of the entropy bonus."""
     max_grad_norm: float = 1.0
     """Gradient-norm clip."""
+    reward_scale: float = 1.0
+    """Factor on the rewards the learner sees (value targets and advantages); logs keep the task's units."""
+    clipped_value_loss: bool = True
+    """rsl_rl's clipped value loss (the value may move by at most ``clip_param`` per update and sample)."""
     actor_hidden_dims: tuple[int, ...] = (512, 256, 128)
     """Hidden layer sizes of the policy MLP."""
     critic_hidden_dims: tuple[int, ...] = (512, 256, 128)
@@ -106,6 +110,7 @@ class AgentCfg:
             (0 <= self.lam <= 1, "agent.lam", "must be in [0, 1]"),
             (self.clip_param > 0, "agent.clip_param", "must be > 0"),
             (self.init_std > 0, "agent.init_std", "must be > 0"),
+            (self.reward_scale > 0, "agent.reward_scale", "must be > 0"),
             (
                 len(self.actor_hidden_dims) > 0 and min(self.actor_hidden_dims) > 0,
                 "agent.actor_hidden_dims",
@@ -197,7 +202,7 @@ def ppo_train_dict(agent: AgentCfg, env: object, *, num_envs: int | None = None,
             "value_loss_coef": agent.value_loss_coef,
             "entropy_coef": agent.entropy_coef,
             "max_grad_norm": agent.max_grad_norm,
-            "use_clipped_value_loss": True,
+            "use_clipped_value_loss": agent.clipped_value_loss,
             "optimizer": "adam",
         },
         "actor": actor_dict(agent, env),
@@ -209,5 +214,6 @@ def ppo_train_dict(agent: AgentCfg, env: object, *, num_envs: int | None = None,
         },
         "logger": {"class_name": McapLogWriter},
         "check_for_nan": True,
+        "reward_scale": agent.reward_scale,
         "run_name": run_name,
     }

@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING
 
 from tacbpm_tasks.assets.hand import HandSpec, default_hand
 from tacbpm_tasks.assets.objects import get_object, list_objects
-from tacbpm_tasks.config import EnvCfg
+from tacbpm_tasks.config import EnvCfg, evaluation_setting, upgrade_env_dict
 from tacbpm_tasks.registry import get_task, list_tasks, load_env_cfg
 
 if TYPE_CHECKING:
@@ -26,12 +26,14 @@ __all__ = [
     "HandSpec",
     "__version__",
     "default_hand",
+    "evaluation_setting",
     "get_object",
     "list_objects",
     "list_tasks",
     "load_env_cfg",
     "make",
     "make_from_cfg",
+    "upgrade_env_dict",
 ]
 
 
@@ -56,7 +58,8 @@ def make(
         seed: Seed of every random draw of the environment.
         robot: A user robot (``HandSpec``); ``None`` is the task's default (the 22-DoF tactile hand, or
             the arm-hand for GraspAnyPose).
-        play: Evaluation setting (no curriculum: goals on all of SO(3), final tolerance).
+        play: Evaluation setting (:func:`evaluation_setting`: no curriculum, goals on all of SO(3) at the
+            final tolerance, one goal per episode).
 
     Raises:
         KeyError: Unknown task or object.

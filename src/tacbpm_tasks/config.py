@@ -62,6 +62,16 @@ class SimCfg:
     """Contact detection gap [m]; Newton's default of 0.1 m makes far shapes zero-force contacts."""
     use_graph: bool = True
     """Capture the control step (substeps, contact sensing, tactile kernel) as one graph."""
+    ground_plane: bool = True
+    """Add a ground plane (nothing rests on it in the in-hand tasks: a dropped object is detected by height)."""
+    tolerance: float | None = None
+    """MuJoCo solver tolerance (early exit of the Newton iterations); None: Newton's default."""
+    ls_tolerance: float | None = None
+    """MuJoCo line-search tolerance; None: Newton's default."""
+    njmax: int | None = None
+    """Constraint rows per world MuJoCo-Warp allocates; None: Newton's worst-case estimate."""
+    nconmax: int | None = None
+    """Contact points per world MuJoCo-Warp allocates; None: Newton's estimate."""
 
 
 @dataclass(kw_only=True)
@@ -108,21 +118,28 @@ class ObservationCfg:
 
 @dataclass(kw_only=True)
 class TerminationCfg:
-    """Episode ends: success, drop, time-out."""
+    """Episode ends and goal attempts: success, drop, time-outs."""
 
     success_tolerance: float = 0.2
     """Orientation error [rad] that counts as success (the evaluation value)."""
+    continue_after_success: bool = True
+    """Training: a reached goal gives its bonus, the next goal is drawn and the episode goes on (it ends on a
+    drop or at ``episode_length``). Off (the evaluation setting): success ends the episode."""
+    goal_timeout: int = 100
+    """Control steps one goal may take (5 s at 20 Hz, the paper's Steps† cap; 0: no limit). While goals
+    continue, an unreached goal is then abandoned (a failed attempt) and the next one drawn; the
+    evaluation setting caps each episode (one attempt) at this length."""
     drop_height: float = 0.03
     """Object below the palm surface by this much [m] counts as dropped."""
     max_distance: float = 0.15
     """Object farther than this from the palm centre [m] counts as dropped."""
-    episode_length: int = 100
-    """Control steps until time-out (5 s at 20 Hz; the paper's Steps† cap)."""
+    episode_length: int = 400
+    """Control steps until time-out (20 s at 20 Hz: several goals' worth while goals continue)."""
 
 
 @dataclass(kw_only=True)
 class CurriculumCfg:
-    """Goal-angle curriculum, advanced by the success rate; shared by every method and baseline."""
+    """Goal-angle curriculum, advanced by the success rate per attempt (one goal); shared by every method."""
 
     enabled: bool = True
     """Off: goals uniform on SO(3) with the final tolerance (the evaluation setting)."""
@@ -135,9 +152,15 @@ class CurriculumCfg:
     start_tolerance: float = 0.4
     """Initial success tolerance [rad]; shrinks to the termination tolerance as the angle grows."""
     success_rate: float = 0.6
-    """Success rate over the last window of episodes that advances the curriculum."""
+    """Success rate per attempt since the last decision that widens the goal angle by ``angle_step``."""
+    retreat_rate: float = 0.0
+    """Success rate per attempt below which a decision narrows the goal angle again (0: never)."""
     window: int = 200
-    """Finished episodes per advancement decision."""
+    """Fewest finished attempts per decision."""
+    attempts_per_world: float = 1.0
+    """Finished attempts per world of the partition per decision (the window grows with the world count)."""
+    per_object: bool = False
+    """One curriculum per object of the scene (the strided teacher partitions), else one for all worlds."""
 
 
 @dataclass(kw_only=True)
@@ -198,8 +221,6 @@ class GraspCfg:
     """Upper corner (x, y) [m] of the initial object placement."""
     lift_height: float = 0.1
     """Height [m] above its resting height at which the lift reward saturates."""
-    continue_after_success: bool = True
-    """Training: a reached goal gives the next one within the episode; off (evaluation): success ends it."""
     error_cap_cm: float = 20.0
     """Position error [cm] counted for a failed episode (and the cap of every error)."""
     error_cap_deg: float = 20.0
@@ -254,6 +275,13 @@ class EnvCfg:
                 "needs 0 < start_angle <= max_angle <= pi",
             ),
             (self.curriculum.window >= 1, "curriculum.window", "must be >= 1"),
+            (self.curriculum.attempts_per_world >= 0, "curriculum.attempts_per_world", "must be >= 0"),
+            (
+                0.0 <= self.curriculum.retreat_rate < self.curriculum.success_rate <= 1.0,
+                "curriculum.retreat_rate",
+                "needs 0 <= retreat_rate < success_rate <= 1",
+            ),
+            (self.termination.goal_timeout >= 0, "termination.goal_timeout", "must be >= 0"),
             (-1 <= self.command.fixed_command <= 5, "command.fixed_command", "must be -1 or a command index 0..5"),
             (self.command.switch_every >= 0, "command.switch_every", "must be >= 0"),
             (0.0 <= self.randomization.push_probability <= 1.0, "randomization.push_probability", "must be in [0, 1]"),
@@ -284,3 +312,37 @@ class EnvCfg:
         for ok, key, why in checks:
             if not ok:
                 raise ValueError(f"invalid env config: {key} {why}")
+
+
+def evaluation_setting(cfg: EnvCfg) -> EnvCfg:
+    """Turn ``cfg`` into the evaluation protocol's setting (in place; also returned).
+
+    Goals on all of SO(3) at the final tolerance (no curriculum) and one goal per episode: success ends
+    it, and where goals have a time-out (In-Hand-to-AnyPose: 100 steps) that is the episode cap.
+    Training and evaluation differ only here.
+    """
+    cfg.curriculum.enabled = False
+    cfg.termination.continue_after_success = False
+    if cfg.termination.goal_timeout > 0:
+        cfg.termination.episode_length = cfg.termination.goal_timeout
+    return cfg
+
+
+def upgrade_env_dict(data: dict) -> dict:
+    """A saved environment config (plain dict) of an earlier version, in the current schema (a copy).
+
+    Before goals continued past success, ``grasp.continue_after_success`` was the arm-hand task's switch
+    and every In-Hand-to-AnyPose episode was one goal of ``termination.episode_length`` steps.
+    """
+    import copy
+
+    data = copy.deepcopy(data)
+    term = data.setdefault("termination", {})
+    grasp = data.get("grasp", {})
+    if "continue_after_success" in grasp:
+        term.setdefault("continue_after_success", grasp.pop("continue_after_success"))
+    if "goal_timeout" not in term:
+        in_hand = data.get("task") == "InHandAnyPose"
+        term["goal_timeout"] = term.get("episode_length", 100) if in_hand else 0
+        term.setdefault("continue_after_success", data.get("task") == "GraspAnyPose")
+    return data

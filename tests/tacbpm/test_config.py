@@ -58,9 +58,35 @@ def test_every_preset_in_cfg_parses(repo_root):
             assert distill.mini_batch_size == 32768
             continue
         args = parse_args(["--preset", str(preset)])
-        assert args.env.scene.num_envs == 8192, preset
+        assert args.env.scene.num_envs >= 8192, preset  # GPU-scale presets
         if preset.stem == "axis_rotation":
             assert args.task == "AxisRotation" and args.env.randomization.object_mass == (0.8, 1.2)
+
+
+def test_every_teacher_ab_variant_parses(repo_root, tmp_path):
+    """tools/ab_teacher.py merges each variant into its base preset: every one must be a valid run config."""
+    import yaml
+
+    from tacbpm.cli._run import deep_merge, load_yaml, preset_path
+    from tacbpm.cli.train import parse_args
+
+    spec = yaml.safe_load((repo_root / "cfg" / "ab" / "teachers.yaml").read_text())
+    base = load_yaml(preset_path(spec["preset"]))
+    for name, overrides in spec["variants"].items():
+        merged = tmp_path / f"{name}.yaml"
+        merged.write_text(yaml.safe_dump(deep_merge(base, overrides or {})))
+        args = parse_args(["--preset", str(merged), "--object", spec["object"]])
+
+        def check(obj, tree, path):
+            for key, value in tree.items():
+                if isinstance(value, dict) and not isinstance(obj, dict):
+                    check(getattr(obj, key), value, f"{path}.{key}")
+                else:
+                    got = obj[key] if isinstance(obj, dict) else getattr(obj, key)
+                    assert got == value, f"{name}: {path}.{key} is {got!r}, the variant says {value!r}"
+
+        check(args, overrides or {}, "")  # every override reached the resolved config
+    assert "recipe" in spec["variants"] and spec["variants"]["recipe"] in ({}, None)
 
 
 def test_preset_with_unknown_key_is_rejected(tmp_path):

@@ -12,11 +12,10 @@ import pytest
 import torch
 
 import tacbpm_tasks
-from tacbpm.cli._run import from_plain
+from tacbpm.cli._run import env_cfg_from_dict
 from tacbpm.eval.policy import checkpoint_config, load_policy
 from tacbpm.eval.protocol import evaluate
 from tacbpm.runners.checkpoint import env_signature, latest_checkpoint
-from tacbpm_tasks.config import EnvCfg
 
 ATTEMPTS = 128
 
@@ -50,7 +49,7 @@ def test_sphere_teacher_learns_on_cpu(tmp_path):
     assert run.returncode == 0, run.stderr[-3000:]
     (run_dir,) = (tmp_path / "InHandAnyPose").iterdir()
     ckpt = latest_checkpoint(run_dir)
-    cfg = from_plain(EnvCfg, checkpoint_config(ckpt)["env"], what="run config")
+    cfg = env_cfg_from_dict(checkpoint_config(ckpt)["env"], what="run config")
     cfg.scene.num_envs, cfg.scene.seed = 64, 123
 
     env = tacbpm_tasks.make_from_cfg(cfg)

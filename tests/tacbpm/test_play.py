@@ -136,10 +136,9 @@ def test_record_then_replay_reproduces_the_poses(tmp_path):
     assert len(steps) == 26 and np.asarray(steps[0]["joint_q"]).shape == (2, 29)  # the initial state + 25 steps
     assert np.asarray(steps[0]["tactile_position"]).shape == (2, 5, 3)
     # replay path: joint coordinates -> forward kinematics -> the recorded object poses
-    from tacbpm.cli._run import from_plain
-    from tacbpm_tasks.config import EnvCfg
+    from tacbpm.cli._run import env_cfg_from_dict
 
-    env = tacbpm_tasks.make_from_cfg(from_plain(EnvCfg, config["env"], what="rollout"))
+    env = tacbpm_tasks.make_from_cfg(env_cfg_from_dict(config["env"], what="rollout"))
     for frame in (steps[0], steps[12], steps[-1]):
         env.scene.joint_q[:] = torch.as_tensor(np.asarray(frame["joint_q"], dtype=np.float32))
         newton.eval_fk(env.scene.model, env.scene.state_0.joint_q, env.scene.state_0.joint_qd, env.scene.state_0)

@@ -7,6 +7,7 @@ import torch
 
 import tacbpm_tasks
 from tacbpm_tasks.assets import tacbpm_hand_constants as hc
+from tacbpm_tasks.mdp.quat import quat_angle, quat_conj, quat_mul
 
 
 @pytest.fixture(scope="module")
@@ -93,29 +94,66 @@ def test_sphere_leaving_the_hand_triggers_the_drop_termination(env):
     assert env.object_pos[0, 2] > -env.cfg.termination.drop_height
 
 
-def test_goal_equal_to_current_orientation_is_a_success(env):
+def test_in_training_a_reached_goal_draws_the_next_and_the_episode_goes_on(env):
+    env.pop_episode_log()
     env.goal_quat[1] = env.object_quat[1]
+    length = int(env.episode_length_buf[1])
+    old_goal = env.goal_quat[1].clone()
+    _, rew, done, extras = env.step(hold(env))
+    assert extras["success"][1] and done[1] == 0  # a success, and no episode end
+    assert int(env.episode_length_buf[1]) == length + 1 and int(env.goal_steps[1]) == 0
+    assert not torch.allclose(env.goal_quat[1], old_goal)  # the next goal is drawn ...
+    assert env.rot_err[1] > env.curriculum.world_tolerance()[1]  # ... beyond the tolerance
+    assert rew[1] > 0.5 * env.cfg.reward["goal_reached"]  # the bonus was paid on the success step
+    total, _ = env.pop_episode_log()
+    assert total["Attempts/count"] >= 1 and total["Attempts/success_rate"] > 0
+
+
+def test_in_the_evaluation_setting_success_ends_the_attempt():
+    env = tacbpm_tasks.make("InHandAnyPose", object="sphere_0.5", num_envs=2, seed=2, play=True)
+    assert env.max_episode_length == env.cfg.termination.goal_timeout == 100
+    env.goal_quat[0] = env.object_quat[0]
     _, _, done, extras = env.step(hold(env))
-    assert extras["success"][1] and done[1] == 1 and not extras["time_outs"][1]
-    assert extras["log"]["Episode_Termination/success"] > 0
+    assert extras["success"][0] and done[0] == 1 and not extras["time_outs"][0]
+    assert env.episode_length_buf[0] == 0  # a new attempt started
+    total, _ = env.pop_episode_log()
+    assert total["Episode_Termination/success"] == 1.0 and total["Attempts/count"] == 1
+
+
+def test_success_per_attempt_counts_abandoned_goals_as_failures():
+    """1 of 4 attempts reaches its goal, 3 goals time out: 0.25, not the 1.0 of "finished episodes"."""
+    env = tacbpm_tasks.make("InHandAnyPose", object="sphere_0.5", num_envs=4, seed=4)
+    env.pop_episode_log()
+    env.goal_quat[0] = env.object_quat[0]
+    far = torch.tensor([1.0, 0.0, 0.0, 0.0])  # half a turn away
+    env.goal_quat[1:] = quat_mul(far.expand(3, 4), env.object_quat[1:])
+    env.goal_steps[1:] = env.cfg.termination.goal_timeout - 1
+    _, _, done, extras = env.step(hold(env))
+    assert done.sum() == 0 and extras["success"].tolist() == [True, False, False, False]
+    assert (env.goal_steps == 0).all()  # four new goals
+    total, _ = env.pop_episode_log()
+    assert total["Attempts/count"] == 4 and total["Attempts/success_rate"] == 0.25
+    assert "Episode_Termination/success" not in total  # no episode ended
 
 
 def test_time_out_at_the_episode_cap(env):
     env.episode_length_buf[3] = env.max_episode_length - 1
-    env.goal_quat[3] = torch.tensor([1.0, 0.0, 0.0, 0.0])
+    env.goal_quat[3] = quat_mul(torch.tensor([1.0, 0.0, 0.0, 0.0]), env.object_quat[3])
+    env.goal_steps[3] = 0
     _, _, done, extras = env.step(hold(env))
-    if not (extras["success"][3] or extras["drop"][3]):
-        assert extras["time_outs"][3] and done[3] == 1
+    assert not extras["success"][3] and not extras["drop"][3]  # held still, half a turn from the goal
+    assert extras["time_outs"][3] and done[3] == 1 and env.episode_length_buf[3] == 0
 
 
 def test_non_finite_world_is_reset_and_counted_not_propagated(env):
     before = env.nonfinite_resets
+    env.pop_episode_log()
     length_3 = int(env.episode_length_buf[3])
     env.scene.joint_qd[2, 0] = float("nan")
     obs, rew, done, extras = env.step(hold(env))
     assert extras["nonfinite"].tolist() == [False, False, True, False]
     assert done[2] == 1 and rew[2] == 0.0
-    assert extras["log"]["Episode_Termination/nonfinite"] == 1.0
+    assert env.pop_episode_log()[0]["Episode_Termination/nonfinite"] == 1.0
     assert env.nonfinite_resets == before + 1
     for value in obs.values():
         assert torch.isfinite(value).all()
@@ -124,23 +162,24 @@ def test_non_finite_world_is_reset_and_counted_not_propagated(env):
     assert torch.isfinite(rew).all() and not extras["nonfinite"].any()
 
 
-def test_bad_actions_are_rejected_or_sanitized(env):
+def test_bad_actions_are_rejected_or_sanitized_and_counted(env):
     with pytest.raises(ValueError, match="actions must have shape"):
         env.step(torch.zeros(4, 21))
+    env.pop_episode_log()
     a = hold(env)
     a[0, 0] = float("nan")
+    a[2, :3] = float("inf")
     obs, *_ = env.step(a)
     assert torch.isfinite(obs["student"]).all()
+    assert env.pop_episode_log()[0]["Actions/nonfinite"] == 4
 
 
 def test_curriculum_goal_angle_is_bounded(env):
-    from tacbpm_tasks.mdp.quat import quat_angle, quat_conj, quat_mul
-
     env._reset_task(torch.ones(4, dtype=torch.bool))
     angle = quat_angle(quat_mul(env.goal_quat, quat_conj(env.object_quat)))
-    assert (angle <= env.curriculum.max_angle + 1e-4).all()
-    assert (angle >= env.curriculum.tolerance).all()
-    assert env.curriculum.max_angle < math.pi  # training starts with small goals
+    assert (angle <= env.curriculum.world_max_angle() + 1e-4).all()
+    assert (angle >= env.curriculum.world_tolerance()).all()
+    assert (env.curriculum.max_angle < math.pi).all()  # training starts with small goals
 
 
 def test_domain_randomization_applies_per_world_and_stays_finite():

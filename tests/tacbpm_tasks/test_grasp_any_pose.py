@@ -122,7 +122,7 @@ def test_object_off_the_table_is_a_drop():
 
 def test_evaluation_setting_ends_the_episode_at_the_goal():
     cfg = tacbpm_tasks.load_env_cfg("GraspAnyPose", objects=("small_hammer",), num_envs=2, device="cpu", play=True)
-    assert cfg.grasp.continue_after_success is False
+    assert cfg.termination.continue_after_success is False
     env = tacbpm_tasks.make_from_cfg(cfg)
     pos, quat = env._object_world()
     env.goal_pos[:], env.goal_quat[:] = pos, quat

@@ -1,5 +1,6 @@
 import math
 
+import numpy as np
 import torch
 
 from tacbpm_tasks.mdp.quat import (
@@ -37,3 +38,28 @@ def test_random_quat_is_unit_and_uniformish():
     assert torch.allclose(q.norm(dim=-1), torch.ones(20000), atol=1e-5)
     # Haar measure: the angle t has density (1 - cos t) / pi, so E[cos(t / 2)] = 4 / (3 pi)
     assert abs(q[:, 3].abs().mean().item() - 4 / (3 * math.pi)) < 0.01
+
+
+def _angles(lo, hi, n=20000, seed=0):
+    from tacbpm_tasks.mdp.quat import quat_angle, random_rotation_so3
+
+    g = torch.Generator().manual_seed(seed)
+    q = random_rotation_so3(torch.full((n,), lo), torch.full((n,), hi), generator=g)
+    assert torch.allclose(q.norm(dim=-1), torch.ones(n), atol=1e-5)
+    return quat_angle(q).double().numpy()
+
+
+def test_goal_angles_follow_the_so3_density():
+    """KS test against SO(3)'s angle CDF (θ − sin θ)/π, whole range and truncated; a uniform angle fails it."""
+    from scipy.stats import kstest
+
+    def cdf(lo, hi):
+        f = lambda t: t - np.sin(t)  # noqa: E731
+        return lambda t: (f(np.clip(t, lo, hi)) - f(lo)) / (f(hi) - f(lo))
+
+    assert kstest(_angles(0.0, math.pi), cdf(0.0, math.pi)).pvalue > 0.01
+    assert kstest(_angles(0.5, 2.0, seed=1), cdf(0.5, 2.0)).pvalue > 0.01
+    uniform = np.random.default_rng(0).uniform(0.0, math.pi, 20000)  # the old sampler's angles
+    assert kstest(uniform, cdf(0.0, math.pi)).pvalue < 1e-6
+    a = _angles(0.3, 0.31, n=100, seed=2)
+    assert ((a >= 0.3 - 1e-5) & (a <= 0.31 + 1e-5)).all()

@@ -72,6 +72,17 @@ def from_plain(cls: type[T], data: dict, *, what: str) -> T:
         raise ValueError(f"{what}: missing value for '{err.field_path}'") from None
 
 
+def env_cfg_from_dict(data: dict, *, what: str) -> Any:
+    """An ``EnvCfg`` from a saved config (run folder, checkpoint), earlier versions' keys upgraded first.
+
+    Raises:
+        ValueError: If ``data`` does not fit the schema.
+    """
+    from tacbpm_tasks import EnvCfg, upgrade_env_dict
+
+    return from_plain(EnvCfg, upgrade_env_dict(data), what=what)
+
+
 def apply_overrides(cfg: T, overrides: dict, *, what: str) -> T:
     """A copy of config ``cfg`` with a (partial) nested dict of overrides applied, strictly checked."""
     return from_plain(type(cfg), deep_merge(to_plain(cfg), overrides), what=what)

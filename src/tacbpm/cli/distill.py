@@ -31,6 +31,7 @@ from tacbpm.cli._run import (
     apply_shortcuts,
     command_line,
     dump_yaml,
+    env_cfg_from_dict,
     from_plain,
     load_yaml,
     make_run_dir,
@@ -80,7 +81,7 @@ class DistillArgs:
 def _teacher_env_default(teachers: list[tuple[str, Path]]) -> tuple[EnvCfg, dict]:
     """The teachers' environment config (objects = teacher objects, in order) and curriculum state."""
     payload = torch.load(teachers[0][1], weights_only=False, map_location="cpu")
-    env = from_plain(EnvCfg, payload["config"]["env"], what=f"{teachers[0][1]} env config")
+    env = env_cfg_from_dict(payload["config"]["env"], what=f"{teachers[0][1]} env config")
     env.scene.objects = tuple(name for name, _ in teachers)
     return env, payload.get("env_state", {})
 
@@ -111,7 +112,7 @@ def _defaults(argv: list[str]) -> tuple[DistillArgs, dict]:
             teachers=saved["teachers"],
             seed=saved.get("seed"),
             name=saved.get("name", ""),
-            env=from_plain(EnvCfg, saved["env"], what=f"{run_dir}/config.yaml env"),
+            env=env_cfg_from_dict(saved["env"], what=f"{run_dir}/config.yaml env"),
             distill=from_plain(DistillCfg, saved["distill"], what=f"{run_dir}/config.yaml distill"),
         )
         return args, {}

@@ -23,7 +23,7 @@ from typing import Literal
 
 import tyro
 
-from tacbpm.cli._run import USER_ERRORS, from_plain
+from tacbpm.cli._run import USER_ERRORS, env_cfg_from_dict
 
 SEEN_SPHERES = tuple(f"sphere_{s / 10:.1f}" for s in range(3, 11))
 UNSEEN = ("sphere_1.1", "sphere_1.2", "block_01", "trash_can_01", "switch_01", "box_01", "bottle_03", "strawberry")
@@ -61,18 +61,16 @@ class EvalArgs:
 
 def _env_cfg(path: str, objects: tuple[str, ...], args: EvalArgs) -> object:
     from tacbpm.eval.policy import checkpoint_config
-    from tacbpm_tasks.config import EnvCfg
+    from tacbpm_tasks import evaluation_setting
 
     config = checkpoint_config(path)
     if "env" not in config:
         raise ValueError(f"{path} stores no environment config; evaluate a checkpoint written by tacbpm")
-    env = from_plain(EnvCfg, config["env"], what=f"{path} env config")
+    env = env_cfg_from_dict(config["env"], what=f"{path} env config")
     env.scene.objects = objects
     env.scene.num_envs = args.num_envs
     env.scene.device = args.device
-    env.curriculum.enabled = False  # evaluation: SO(3) goals, final tolerance
-    env.grasp.continue_after_success = False  # Grasp-to-AnyPose: one goal per episode
-    return env
+    return evaluation_setting(env)  # SO(3) goals at the final tolerance, one goal per episode
 
 
 def evaluate_row(path: str, obj: str, args: EvalArgs, seed: int, command: int = -1) -> dict:

@@ -18,7 +18,7 @@ from typing import Literal
 
 import tyro
 
-from tacbpm.cli._run import USER_ERRORS, from_plain
+from tacbpm.cli._run import USER_ERRORS, env_cfg_from_dict
 
 
 @dataclass(kw_only=True)
@@ -42,9 +42,8 @@ def export(args: ExportArgs) -> Path:
     from tacbpm.deploy.export import build_exported, export_onnx
     from tacbpm.eval.policy import checkpoint_config
     from tacbpm.runners.checkpoint import env_signature
-    from tacbpm_tasks.config import EnvCfg
 
-    cfg = from_plain(EnvCfg, checkpoint_config(args.checkpoint)["env"], what=f"{args.checkpoint} env config")
+    cfg = env_cfg_from_dict(checkpoint_config(args.checkpoint)["env"], what=f"{args.checkpoint} env config")
     if cfg.task not in EXPORTABLE_TASKS:
         raise ValueError(
             f"{args.checkpoint} is a {cfg.task} policy; the ONNX frame interface covers the in-hand tasks "

@@ -20,7 +20,7 @@ from typing import Literal
 
 import tyro
 
-from tacbpm.cli._run import USER_ERRORS, from_plain
+from tacbpm.cli._run import USER_ERRORS, env_cfg_from_dict
 
 
 @dataclass(kw_only=True)
@@ -64,20 +64,18 @@ class PlayArgs:
 def _env_cfg(args: PlayArgs) -> object:
     import tacbpm_tasks
     from tacbpm.eval.policy import checkpoint_config
-    from tacbpm_tasks.config import EnvCfg
     from tacbpm_tasks.envs.in_hand_any_pose import resolve_objects
 
     if args.checkpoint:
         config = checkpoint_config(args.checkpoint)
-        cfg = from_plain(EnvCfg, config["env"], what=f"{args.checkpoint} env config")
+        cfg = env_cfg_from_dict(config["env"], what=f"{args.checkpoint} env config")
         if args.object:
             cfg.scene.objects = resolve_objects(args.object)
     else:
         objects = resolve_objects(args.object) if args.object else tacbpm_tasks.get_task(args.task).default_objects
         cfg = tacbpm_tasks.load_env_cfg(args.task, objects=objects)
     cfg.scene.num_envs, cfg.scene.device, cfg.scene.seed = args.num_envs, args.device, args.seed
-    cfg.curriculum.enabled = False
-    return cfg
+    return tacbpm_tasks.evaluation_setting(cfg)
 
 
 def _frame(env: object) -> dict:
@@ -145,8 +143,8 @@ def play(args: PlayArgs) -> int:
                 obs = env._obs = env._compute_observations()
                 viewer.reset_requested = False
             if viewer.command is not None and hasattr(env, "command"):
-                env.command[viewer.world] = viewer.command
-                env._start_command(torch.arange(env.num_envs, device=env.device) == viewer.world)
+                world = torch.arange(env.num_envs, device=env.device) == viewer.world
+                env._start_command(world, torch.full((env.num_envs,), viewer.command, device=env.device))
                 viewer.command = None
             if viewer.should_step():
                 with torch.inference_mode():
@@ -194,11 +192,10 @@ def replay(args: PlayArgs) -> int:
 
     import tacbpm_tasks
     from tacbpm.logging.rollout import read_rollout
-    from tacbpm_tasks.config import EnvCfg
     from tacbpm_tasks.viewer import PlayViewer
 
     config, steps, episodes = read_rollout(args.replay)
-    cfg = from_plain(EnvCfg, config["env"], what=f"{args.replay} env config")
+    cfg = env_cfg_from_dict(config["env"], what=f"{args.replay} env config")
     cfg.scene.device = args.device
     env = tacbpm_tasks.make_from_cfg(cfg)
     viewer = PlayViewer(env, host=args.host, port=args.port, worlds=args.worlds, has_policy=False)

@@ -34,6 +34,7 @@ from tacbpm.cli._run import (
     apply_shortcuts,
     command_line,
     dump_yaml,
+    env_cfg_from_dict,
     from_plain,
     load_yaml,
     make_run_dir,
@@ -110,7 +111,7 @@ def _defaults(argv: list[str]) -> TrainArgs:
             pretrained=saved.get("pretrained"),
             seed=saved.get("seed"),
             name=saved.get("name", ""),
-            env=from_plain(EnvCfg, saved["env"], what=f"{run_dir}/config.yaml env"),
+            env=env_cfg_from_dict(saved["env"], what=f"{run_dir}/config.yaml env"),
             agent=from_plain(AgentCfg, saved["agent"], what=f"{run_dir}/config.yaml agent"),
         )
     preset = load_yaml(preset_path(known.preset)) if known.preset else {}
@@ -148,6 +149,7 @@ def parse_args(argv: list[str] | None = None) -> TrainArgs:
         args.agent.max_iterations = args.max_iterations
     if args.teachers and not args.resume:
         env.scene.objects = resolve_objects(args.teachers)
+        env.curriculum.per_object = True  # one goal curriculum per teacher partition
     if args.prior and args.variant is None:
         args.variant = "main"
     if args.variant and args.teachers:

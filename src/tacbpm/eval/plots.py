@@ -8,7 +8,7 @@ import numpy as np
 
 from tacbpm.logging.mcap_log import read_run_scalars
 
-DEFAULT_CURVES = ("Train/mean_reward", "Episode_Termination/success", "Train/mean_episode_length")
+DEFAULT_CURVES = ("Train/mean_reward", "Attempts/success_rate", "Train/mean_episode_length")
 
 
 def plot_learning_curves(

@@ -14,14 +14,20 @@ from pathlib import Path
 
 import torch
 from rsl_rl.env import VecEnv
-from rsl_rl.utils import check_nan
 
 from tacbpm.algorithms.distillation import DistillCfg, LatentDistillation
 from tacbpm.distributed import broadcast_module, init_distributed, report_checksum
 from tacbpm.logging.mcap_log import McapLogWriter
 from tacbpm.models.latent_controller import LatentController
 from tacbpm.runners.checkpoint import atomic_save, check_signature, env_signature, rng_state, set_rng_state
-from tacbpm.runners.progress import ProgressBar, budget_exhausted, episode_scalars, perf_scalars, write_scalars
+from tacbpm.runners.progress import (
+    EpisodeReturns,
+    ProgressBar,
+    budget_exhausted,
+    env_episode_log,
+    perf_scalars,
+    write_scalars,
+)
 from tacbpm.runners.teachers import FrozenActor
 
 
@@ -96,6 +102,7 @@ class DistillationRunner:
         bar = ProgressBar(
             total=max_iterations, initial=self.current_learning_iteration, desc="distill", enabled=self.progress
         )
+        returns = EpisodeReturns(env.num_envs, self.device)
         it = self.current_learning_iteration - 1
         try:
             for it in range(self.current_learning_iteration, max_iterations):
@@ -108,35 +115,29 @@ class DistillationRunner:
                     break
                 start = time.time()
                 k = len(self.names)
-                stats = {key: torch.zeros(k, device=self.device) for key in ("done", "success", "drop", "gap")}
-                ep_extras = []
+                gap = torch.zeros(k, device=self.device)
                 with torch.inference_mode():
                     for _ in range(T):
                         action = alg.act(obs["student"], obs["goal"], obs["object_cue"])
                         label = self.labels(obs)
                         # world i belongs to teacher i % k (strided): per-teacher sums stay on the device
-                        stats["gap"] += (action - label).square().sum(-1).view(-1, k).mean(0) / T
+                        gap += (action - label).square().sum(-1).view(-1, k).mean(0) / T
                         state, goal, cue = obs["student"], obs["goal"], obs["object_cue"]
-                        obs, rewards, dones, extras = env.step(action.to(env.device))
-                        check_nan(obs, rewards, dones)
-                        obs, dones = obs.to(self.device), dones.to(self.device)
+                        obs, rewards, dones, _ = env.step(action.to(env.device))
+                        obs, rewards, dones = obs.to(self.device), rewards.to(self.device), dones.to(self.device)
+                        returns.step(obs, rewards, dones)
                         alg.record(state, goal, cue, label, dones)
-                        ep_extras.append(extras["log"])
-                        done = dones.bool()
-                        stats["done"] += done.view(-1, k).sum(0)
-                        stats["success"] += (extras["success"].to(self.device) & done).view(-1, k).sum(0)
-                        stats["drop"] += (extras["drop"].to(self.device) & done).view(-1, k).sum(0)
                 collect_time = time.time() - start
                 start = time.time()
                 losses = alg.update()
                 learn_time = time.time() - start
                 self.env_steps += T * env.num_envs
                 self.current_learning_iteration = it + 1
-                scalars = self._log(it, losses, stats, ep_extras, collect_time, learn_time)
+                scalars = self._log(it, losses, gap, returns, collect_time, learn_time)
                 bar.update(
                     fps=scalars["Perf/total_fps"],
                     reward=None,
-                    success=scalars.get("Episode_Termination/success"),
+                    success=scalars.get("Attempts/success_rate"),
                     env_steps=self.env_steps,
                 )
                 if self.log_dir is not None and (it + 1) % self.cfg.save_interval == 0:
@@ -151,19 +152,20 @@ class DistillationRunner:
             report_checksum(alg.student)
 
     def _log(
-        self, it: int, losses: dict, stats: dict, ep_extras: list, collect_time: float, learn_time: float
+        self, it: int, losses: dict, gap: torch.Tensor, returns: EpisodeReturns, collect_time: float, learn_time: float
     ) -> dict[str, float]:
+        """Losses, the student-teacher action gap and the student's episode statistics per teacher partition."""
         scalars = {f"Distill/{k}": v for k, v in losses.items()}
-        stats = {key: value.cpu() for key, value in stats.items()}
-        for p, name in enumerate(self.names):
-            scalars[f"Distill/{name}/student_teacher_action_mse"] = float(stats["gap"][p])
-            if stats["done"][p] > 0:
-                scalars[f"Distill/{name}/success_rate"] = float(stats["success"][p] / stats["done"][p])
-                scalars[f"Distill/{name}/drop_rate"] = float(stats["drop"][p] / stats["done"][p])
+        env_total, env_parts = env_episode_log(self.env, len(self.names))
+        for p, (name, g) in enumerate(zip(self.names, gap.tolist(), strict=True)):
+            scalars[f"Distill/{name}/student_teacher_action_mse"] = g
+            for key, v in env_parts[p].items():
+                scalars[f"Distill/{name}/{key}"] = v
+        scalars.update(returns.pop()[0])
+        scalars.update(env_total)
         scalars.update(
             perf_scalars(self.cfg.num_steps_per_env * self.env.num_envs, collect_time, learn_time, self.env_steps)
         )
-        scalars.update(episode_scalars(ep_extras))
         write_scalars(self.writer, scalars, it)
         return scalars
 

@@ -10,13 +10,11 @@ from __future__ import annotations
 
 import os
 import time
-from collections import deque
 from pathlib import Path
 
 import torch
 from rsl_rl.algorithms import PPO
 from rsl_rl.env import VecEnv
-from rsl_rl.utils import check_nan
 from tensordict import TensorDict
 
 from tacbpm.config import AgentCfg, ppo_train_dict
@@ -24,7 +22,14 @@ from tacbpm.distributed import init_distributed, report_checksum
 from tacbpm.logging.mcap_log import McapLogWriter
 from tacbpm.models.model_cfg import serialize_model_cfg
 from tacbpm.runners.checkpoint import atomic_save, check_signature, env_signature, rng_state, set_rng_state
-from tacbpm.runners.progress import ProgressBar, budget_exhausted, episode_scalars, perf_scalars, write_scalars
+from tacbpm.runners.progress import (
+    EpisodeReturns,
+    ProgressBar,
+    budget_exhausted,
+    env_episode_log,
+    perf_scalars,
+    write_scalars,
+)
 
 
 class PartitionEnv(VecEnv):
@@ -85,8 +90,6 @@ class MultiTeacherRunner:
         self.env_steps = 0
         self.current_learning_iteration = 0
         """Next iteration to run."""
-        self._returns = [deque(maxlen=100) for _ in self.names]
-        self._lengths = [deque(maxlen=100) for _ in self.names]
 
     def learn(self, max_iterations: int, max_env_steps: int = 0, max_wall_time: float = 0.0) -> None:
         """Train all teachers until ``max_iterations`` in total (or the env-step budget)."""
@@ -101,8 +104,9 @@ class MultiTeacherRunner:
                 alg.broadcast_parameters()  # every rank starts from rank 0's networks
         obs = env.get_observations().to(self.device)
         parts = [obs[ids] for ids in self.ids]
-        ret_sum = torch.zeros(env.num_envs, device=self.device)
-        ep_len = torch.zeros(env.num_envs, device=self.device)
+        k = len(self.names)
+        returns = EpisodeReturns(env.num_envs, self.device, partitions=k)
+        scale = self.agent.reward_scale
         bar = ProgressBar(
             total=max_iterations, initial=self.current_learning_iteration, desc="teachers", enabled=self.progress
         )
@@ -117,38 +121,20 @@ class MultiTeacherRunner:
                 ):
                     break
                 start = time.time()
-                k = len(self.names)
-                ep_extras = []
-                done_count = torch.zeros(k, device=self.device)
-                success_count = torch.zeros(k, device=self.device)
                 with torch.inference_mode():
                     for _ in range(T):
                         actions = torch.empty(env.num_envs, env.num_actions, device=self.device)
                         for alg, ids, part in zip(self.algs, self.ids, parts, strict=True):
                             actions[ids] = alg.act(part)
                         obs, rewards, dones, extras = env.step(actions.to(env.device))
-                        check_nan(obs, rewards, dones)
                         obs, rewards, dones = obs.to(self.device), rewards.to(self.device), dones.to(self.device)
-                        ep_extras.append(extras["log"])
+                        returns.step(obs, rewards, dones)
+                        time_outs = extras["time_outs"].to(self.device)
                         for p, (alg, ids) in enumerate(zip(self.algs, self.ids, strict=True)):
                             parts[p] = obs[ids]
                             alg.process_env_step(
-                                parts[p], rewards[ids], dones[ids], {"time_outs": extras["time_outs"][ids]}
+                                parts[p], rewards[ids] * scale, dones[ids], {"time_outs": time_outs[ids]}
                             )
-                        # world i belongs to teacher i % k (strided): per-teacher sums stay on the device
-                        finished = dones.bool()
-                        done_count += finished.view(-1, k).sum(0)
-                        success_count += (extras["success"].to(self.device) & finished).view(-1, k).sum(0)
-                        ret_sum += rewards
-                        ep_len += 1
-                        # one device-to-host copy per step for the episode buffers
-                        ret_h, len_h, fin_h = torch.stack((ret_sum, ep_len, finished.float())).cpu()
-                        for p in range(k):
-                            f = fin_h[p::k].bool()
-                            self._returns[p].extend(ret_h[p::k][f].tolist())
-                            self._lengths[p].extend(len_h[p::k][f].tolist())
-                        ret_sum[finished] = 0.0
-                        ep_len[finished] = 0.0
                     collect_time = time.time() - start
                     start = time.time()
                     for alg, part in zip(self.algs, parts, strict=True):
@@ -157,11 +143,11 @@ class MultiTeacherRunner:
                 learn_time = time.time() - start
                 self.env_steps += T * env.num_envs
                 self.current_learning_iteration = it + 1
-                scalars = self._log(it, collect_time, learn_time, losses, ep_extras, done_count, success_count)
+                scalars = self._log(it, collect_time, learn_time, losses, returns)
                 bar.update(
                     fps=scalars["Perf/total_fps"],
                     reward=scalars.get("Train/mean_reward"),
-                    success=scalars.get("Episode_Termination/success"),
+                    success=scalars.get("Attempts/success_rate"),
                     env_steps=self.env_steps,
                 )
                 if self.log_dir is not None and (it + 1) % self.agent.save_interval == 0:
@@ -176,35 +162,26 @@ class MultiTeacherRunner:
             report_checksum(torch.nn.ModuleList([alg.get_policy() for alg in self.algs]))
 
     def _log(
-        self,
-        it: int,
-        collect_time: float,
-        learn_time: float,
-        losses: list[dict],
-        ep_extras: list[dict],
-        done_count: torch.Tensor,
-        success_count: torch.Tensor,
+        self, it: int, collect_time: float, learn_time: float, losses: list[dict], returns: EpisodeReturns
     ) -> dict[str, float]:
+        """Per-teacher (``Teacher/<object>/...``) and overall scalars of this iteration, written to the log."""
+        k = len(self.names)
+        ret_total, ret_parts = returns.pop()
+        env_total, env_parts = env_episode_log(self.env, k)
         scalars: dict[str, float] = {}
-        done_count, success_count = done_count.cpu(), success_count.cpu()
         for p, name in enumerate(self.names):
             prefix = f"Teacher/{name}"
-            for k, v in losses[p].items():
-                scalars[f"{prefix}/Loss/{k}"] = v
+            for key, v in losses[p].items():
+                scalars[f"{prefix}/Loss/{key}"] = v
             scalars[f"{prefix}/Loss/learning_rate"] = self.algs[p].learning_rate
             scalars[f"{prefix}/Policy/mean_std"] = self.algs[p].get_policy().output_std.mean().item()
-            if self._returns[p]:
-                scalars[f"{prefix}/Train/mean_reward"] = sum(self._returns[p]) / len(self._returns[p])
-                scalars[f"{prefix}/Train/mean_episode_length"] = sum(self._lengths[p]) / len(self._lengths[p])
-            if done_count[p] > 0:
-                scalars[f"{prefix}/success_rate"] = float(success_count[p] / done_count[p])
-        all_returns = [r for q in self._returns for r in q]
-        if all_returns:
-            scalars["Train/mean_reward"] = sum(all_returns) / len(all_returns)
+            for key, v in {**ret_parts[p], **env_parts[p]}.items():
+                scalars[f"{prefix}/{key}"] = v
+        scalars.update(ret_total)
+        scalars.update(env_total)
         scalars.update(
             perf_scalars(self.agent.num_steps_per_env * self.env.num_envs, collect_time, learn_time, self.env_steps)
         )
-        scalars.update(episode_scalars(ep_extras))
         write_scalars(self.writer, scalars, it)
         return scalars
 

@@ -9,16 +9,15 @@ from pathlib import Path
 import torch
 from rsl_rl.env import VecEnv
 from rsl_rl.runners import OnPolicyRunner
-from rsl_rl.utils import check_nan
 
 from tacbpm.distributed import init_distributed, report_checksum
 from tacbpm.models.model_cfg import serialize_model_cfg
 from tacbpm.runners.checkpoint import atomic_save, check_signature, env_signature, rng_state, set_rng_state
 from tacbpm.runners.progress import (
+    EpisodeReturns,
     ProgressBar,
     budget_exhausted,
-    buffer_mean,
-    episode_scalars,
+    env_episode_log,
     perf_scalars,
     write_scalars,
 )
@@ -80,6 +79,8 @@ class PpoRunner(OnPolicyRunner):
             desc=cfg.get("run_name") or "train",
             enabled=self.progress,
         )
+        returns = EpisodeReturns(env.num_envs, self.device)
+        scale = cfg.get("reward_scale", 1.0)
         it = self.current_learning_iteration - 1
         try:
             for it in range(self.current_learning_iteration, max_iterations):
@@ -95,10 +96,9 @@ class PpoRunner(OnPolicyRunner):
                     for _ in range(cfg["num_steps_per_env"]):
                         actions = alg.act(obs)
                         obs, rewards, dones, extras = env.step(actions.to(env.device))
-                        check_nan(obs, rewards, dones)
                         obs, rewards, dones = obs.to(self.device), rewards.to(self.device), dones.to(self.device)
-                        alg.process_env_step(obs, rewards, dones, extras)
-                        self.logger.process_env_step(rewards, dones, extras, None)
+                        returns.step(obs, rewards, dones)
+                        alg.process_env_step(obs, rewards * scale, dones, extras)
                     collect_time = time.time() - start
                     start = time.time()
                     alg.compute_returns(obs)
@@ -106,11 +106,11 @@ class PpoRunner(OnPolicyRunner):
                 learn_time = time.time() - start
                 self.env_steps += steps_per_it
                 self.current_learning_iteration = it + 1
-                scalars = self._log(it, collect_time, learn_time, loss_dict)
+                scalars = self._log(it, collect_time, learn_time, loss_dict, returns)
                 bar.update(
                     fps=scalars["Perf/total_fps"],
                     reward=scalars.get("Train/mean_reward"),
-                    success=scalars.get("Episode_Termination/success"),
+                    success=scalars.get("Attempts/success_rate"),
                     env_steps=self.env_steps,
                 )
                 if writer is not None and (it + 1) % cfg["save_interval"] == 0:
@@ -126,20 +126,18 @@ class PpoRunner(OnPolicyRunner):
         if self.is_distributed:
             report_checksum(alg.get_policy())
 
-    def _log(self, it: int, collect_time: float, learn_time: float, loss_dict: dict) -> dict[str, float]:
-        """Write this iteration's scalars to the MCAP log; returns them."""
+    def _log(
+        self, it: int, collect_time: float, learn_time: float, loss_dict: dict, returns: EpisodeReturns
+    ) -> dict[str, float]:
+        """Write this iteration's scalars to the MCAP log; returns them (the one host read of the iteration)."""
         scalars = {f"Loss/{k}": v for k, v in loss_dict.items()}
         scalars["Loss/learning_rate"] = self.alg.learning_rate
         scalars["Policy/mean_std"] = self.alg.get_policy().output_std.mean().item()
         scalars.update(
             perf_scalars(self.cfg["num_steps_per_env"] * self.env.num_envs, collect_time, learn_time, self.env_steps)
         )
-        reward, length = buffer_mean(self.logger.rewbuffer), buffer_mean(self.logger.lenbuffer)
-        if reward is not None:
-            scalars["Train/mean_reward"] = reward
-            scalars["Train/mean_episode_length"] = length
-        scalars.update(episode_scalars(self.logger.ep_extras))
-        self.logger.ep_extras.clear()
+        scalars.update(returns.pop()[0])
+        scalars.update(env_episode_log(self.env)[0])
         write_scalars(self.logger.writer, scalars, it)
         return scalars
 

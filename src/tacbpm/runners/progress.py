@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import statistics
 import sys
 import time
 
@@ -10,20 +9,62 @@ import torch
 from tqdm import tqdm
 
 
-def episode_scalars(ep_extras: list[dict]) -> dict[str, float]:
-    """Mean of each ``extras['log']`` key over the steps of one iteration (rsl_rl's aggregation)."""
-    out = {}
-    for key in dict.fromkeys(k for info in ep_extras for k in info):
-        values = []
-        for info in ep_extras:
-            if key not in info:
-                continue
-            v = info[key]
-            v = v.detach().float().flatten().cpu() if isinstance(v, torch.Tensor) else torch.tensor([float(v)])
-            values.append(v)
-        if values:
-            out[key if "/" in key else f"Episode/{key}"] = torch.cat(values).mean().item()
-    return out
+class EpisodeReturns:
+    """Returns and lengths of finishing episodes and a finiteness check, kept on the device.
+
+    ``step`` is called once per control step and never reads the device from the host; ``pop`` reads the
+    sums once per iteration, per strided partition (world ``i`` in partition ``i % partitions``).
+    """
+
+    def __init__(self, num_envs: int, device: str | torch.device, partitions: int = 1) -> None:
+        if partitions < 1 or num_envs % partitions:
+            raise ValueError(f"{num_envs} worlds do not split into {partitions} strided partitions")
+        self.partitions = partitions
+        self._ret = torch.zeros(num_envs, device=device)
+        self._len = torch.zeros(num_envs, device=device)
+        self._sums = torch.zeros(3, num_envs, device=device)
+        """Finished episodes' returns, lengths and count per world since the last pop."""
+        self._nonfinite = torch.zeros((), dtype=torch.long, device=device)
+
+    def step(self, obs: object, rewards: torch.Tensor, dones: torch.Tensor) -> None:
+        """Account one step's rewards (N,) and dones (N,); count non-finite rewards and observations."""
+        self._nonfinite += (~torch.isfinite(rewards)).sum()
+        for value in obs.values():
+            self._nonfinite += (~torch.isfinite(value)).sum()
+        self._ret += rewards
+        self._len += 1.0
+        done = dones.bool()
+        self._sums += torch.stack((self._ret, self._len, torch.ones_like(self._ret))) * done
+        self._ret.masked_fill_(done, 0.0)
+        self._len.masked_fill_(done, 0.0)
+
+    def pop(self) -> tuple[dict[str, float], list[dict[str, float]]]:
+        """(all worlds, per partition) ``Train/mean_reward`` and ``Train/mean_episode_length`` since the last pop.
+
+        Raises:
+            RuntimeError: If a reward or an observation was not finite (the environment should never emit one).
+        """
+        k = self.partitions
+        sums = torch.cat((self._sums.view(3, -1, k).sum(1), self._nonfinite.expand(1, k).float())).cpu()
+        self._sums.zero_()
+        if sums[3, 0] > 0:
+            raise RuntimeError(f"{int(sums[3, 0])} non-finite rewards or observations in this iteration")
+
+        def scalars(ret: float, length: float, count: float) -> dict[str, float]:
+            if count == 0:
+                return {}
+            return {"Train/mean_reward": ret / count, "Train/mean_episode_length": length / count}
+
+        total = scalars(*(float(v) for v in sums[:3].sum(1)))
+        return total, [scalars(*(float(v) for v in sums[:3, p])) for p in range(k)]
+
+
+def env_episode_log(env: object, partitions: int = 1) -> tuple[dict[str, float], list[dict[str, float]]]:
+    """The environment's episode statistics since the last call (its ``pop_episode_log``), or none."""
+    pop = getattr(env, "pop_episode_log", None)
+    if pop is None:
+        return {}, [{} for _ in range(partitions)]
+    return pop(partitions)
 
 
 def perf_scalars(steps: int, collect_time: float, learn_time: float, env_steps: int) -> dict[str, float]:
@@ -50,11 +91,6 @@ def budget_exhausted(*, env_steps: int, max_env_steps: int, wall_start: float, m
     if max_env_steps and env_steps >= max_env_steps:
         return True
     return bool(max_wall_time) and time.time() - wall_start > max_wall_time
-
-
-def buffer_mean(buffer: object) -> float | None:
-    """Mean of a deque of episode returns/lengths, or None if empty."""
-    return statistics.mean(buffer) if len(buffer) > 0 else None
 
 
 class ProgressBar:

@@ -65,7 +65,7 @@ def make_axis_env_cfg(
     return EnvCfg(
         task="AxisRotation",
         scene=SceneCfg(num_envs=num_envs, objects=tuple(objects), device=device, seed=seed),
-        termination=TerminationCfg(episode_length=400),
+        termination=TerminationCfg(episode_length=400, goal_timeout=0, continue_after_success=False),
         randomization=RandomizationCfg(),
         reward=dict(AXIS_REWARD_WEIGHTS),
     )
@@ -105,34 +105,31 @@ class AxisRotationEnv(TactileHandEnv):
             self.command_steps = torch.zeros(n, dtype=torch.long, device=self.device)
             self._prev_quat = self.object_quat.clone()
             self._vectors = AXIS_VECTORS.to(self.device)
-        ids = mask.nonzero().squeeze(-1)
-        self.command[ids] = self._draw_commands(len(ids))
         self._start_command(mask)
-        self.success[ids] = False
+        self.success = self.success & ~mask
 
-    def _start_command(self, mask: torch.Tensor) -> None:
-        self.command_axis[mask] = self._vectors[self.command[mask]]
-        self.signed_angle[mask] = 0.0
-        self.total_angle[mask] = 0.0
-        self.perp_angle[mask] = 0.0
-        self.command_steps[mask] = 0
-        self._prev_quat[mask] = self.object_quat[mask]
+    def _start_command(self, mask: torch.Tensor, command: torch.Tensor | None = None) -> None:
+        """A new command for the masked worlds (``command`` per world, else drawn) and cleared accumulators there."""
+        new = self._draw_commands(self.num_envs) if command is None else command.to(self.device)
+        self.command = torch.where(mask, new, self.command)
+        self.command_axis = torch.where(mask[:, None], self._vectors[self.command], self.command_axis)
+        for name in ("signed_angle", "total_angle", "perp_angle"):
+            setattr(self, name, getattr(self, name).masked_fill(mask, 0.0))
+        self.command_steps = self.command_steps.masked_fill(mask, 0)
+        self._prev_quat = torch.where(mask[:, None], self.object_quat, self._prev_quat)
 
     def _update_task(self) -> None:
         delta = rotation_vector(quat_mul(self.object_quat, quat_conj(self._prev_quat)))
         self._prev_quat = self.object_quat.clone()
         along = (delta * self.command_axis).sum(-1)
-        self.signed_angle += along
-        self.total_angle += delta.norm(dim=-1)
-        self.perp_angle += (delta - along.unsqueeze(-1) * self.command_axis).norm(dim=-1)
-        self.command_steps += 1
+        self.signed_angle = self.signed_angle + along
+        self.total_angle = self.total_angle + delta.norm(dim=-1)
+        self.perp_angle = self.perp_angle + (delta - along.unsqueeze(-1) * self.command_axis).norm(dim=-1)
+        self.command_steps = self.command_steps + 1
         self.success = torch.zeros_like(self.success)  # commanded rotation never ends an episode
         every = self.cfg.command.switch_every
         if every > 0:
-            switch = self.command_steps >= round(every / self.cfg.sim.control_dt)
-            if switch.any():
-                self.command[switch] = self._draw_commands(int(switch.sum()))
-                self._start_command(switch)
+            self._start_command(self.command_steps >= round(every / self.cfg.sim.control_dt))
 
     def _task_extras(self) -> dict[str, torch.Tensor]:
         """Accumulators of the current command (before the done worlds reset) and the real-robot success rule."""
@@ -146,9 +143,5 @@ class AxisRotationEnv(TactileHandEnv):
             "rot_err": torch.zeros_like(self.signed_angle),
         }
 
-    def _task_log(self, done: torch.Tensor) -> dict[str, float]:
-        return {
-            "Metrics/signed_angle": self.signed_angle[done].mean(),
-            "Metrics/total_angle": self.total_angle[done].mean(),
-            "Metrics/perp_angle": self.perp_angle[done].mean(),
-        }
+    def _episode_metrics(self) -> dict[str, torch.Tensor]:
+        return {"signed_angle": self.signed_angle, "total_angle": self.total_angle, "perp_angle": self.perp_angle}

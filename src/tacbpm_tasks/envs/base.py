@@ -1,18 +1,20 @@
 """The tactile hand environment: an rsl_rl ``VecEnv`` over a replicated Newton scene.
 
 Tasks subclass :class:`TactileHandEnv` and supply the goal observation, the task state update
-(errors, success) and the goal resets; everything else — actions, tactile history, randomization,
-drops, time-outs, non-finite recovery and logging — is shared.
+(errors, success) and the goal draws; everything else — actions, tactile history, randomization,
+drops, time-outs, goal attempts, non-finite recovery and the episode statistics — is shared.
+
+The step has fixed shapes and never reads the device from the host: every world is processed every
+step, resets blend freshly drawn states into the done worlds with ``torch.where``, and what finished
+episodes and attempts measured is summed on the device (:meth:`TactileHandEnv.pop_episode_log` reads
+it once per iteration).
 """
 
 from __future__ import annotations
 
-import math
 import warnings
 from abc import abstractmethod
 
-import newton
-import numpy as np
 import torch
 from rsl_rl.env import VecEnv
 from tensordict import TensorDict
@@ -20,9 +22,12 @@ from tensordict import TensorDict
 from tacbpm_tasks.assets.hand import default_hand
 from tacbpm_tasks.assets.objects import get_object
 from tacbpm_tasks.config import EnvCfg
+from tacbpm_tasks.mdp import events
 from tacbpm_tasks.mdp import observations as obs_terms
-from tacbpm_tasks.mdp.grasps import GraspCache, load_grasps
-from tacbpm_tasks.mdp.quat import quat_conj, quat_mul, quat_rotate, quat_rotate_inv, random_quat
+from tacbpm_tasks.mdp.actions import JointTargetAction
+from tacbpm_tasks.mdp.episode_stats import EpisodeStats
+from tacbpm_tasks.mdp.grasps import load_grasps
+from tacbpm_tasks.mdp.quat import quat_conj, quat_mul, quat_rotate, quat_rotate_inv
 from tacbpm_tasks.mdp.rewards import REWARD_TERMS
 from tacbpm_tasks.sim.scene import Scene, resolve_device
 
@@ -48,26 +53,28 @@ class TactileHandEnv(VecEnv):
         names = list(dict.fromkeys(cfg.scene.objects))
         self.object_specs = [get_object(n) for n in names]
         N = cfg.scene.num_envs
-        self.world_object = torch.tensor([names.index(cfg.scene.objects[i % len(cfg.scene.objects)]) for i in range(N)])
-        """Index into ``object_specs`` per world (strided layout), shape (N,)."""
+        world_object = [names.index(cfg.scene.objects[i % len(cfg.scene.objects)]) for i in range(N)]
         self.scene = Scene(
             hand=self.hand,
             objects=self.object_specs,
-            world_objects=self.world_object.numpy(),
+            world_objects=torch.tensor(world_object).numpy(),
             sim=cfg.sim,
             tactile=cfg.tactile,
             device=self.device,
             seed=cfg.scene.seed,
             table=cfg.scene.table,
         )
-        self.world_object = self.world_object.to(self.device)
-        hl, wl = self.scene.hand_layout, self.scene.layout
         dev = self.device
+        self.world_object = torch.tensor(world_object, device=dev)
+        """Index into ``object_specs`` per world (strided layout), shape (N,)."""
+        hl, wl = self.scene.hand_layout, self.scene.layout
         self.num_envs = N
         self.num_actions = len(hl.joint_dofs)
         self.num_pads = len(hl.fingertip_bodies)
         self.max_episode_length = cfg.termination.episode_length
         self.episode_length_buf = torch.zeros(N, dtype=torch.long, device=dev)
+        self.goal_steps = torch.zeros(N, dtype=torch.long, device=dev)
+        """Control steps since the current goal was drawn, (N,)."""
         self.hand_coords = torch.tensor(hl.joint_coords, device=dev)
         self.hand_dofs = torch.tensor(hl.joint_dofs, device=dev)
         self.lower = torch.tensor(hl.lower, device=dev)
@@ -87,7 +94,9 @@ class TactileHandEnv(VecEnv):
             raise ValueError(f"invalid env config: action.relative_joints {unknown} are not joints of the robot")
         self.relative_joint_mask = torch.tensor([n in cfg.action.relative_joints for n in joint_names], device=dev)
         """Joints driven by target increments (an arm), (J,)."""
-        self._any_relative = bool(cfg.action.relative_joints)
+        self.action_term = JointTargetAction(
+            cfg.action, lower=self.lower, upper=self.upper, relative_mask=self.relative_joint_mask
+        )
 
         # per-world object properties (before randomization)
         spec_t = lambda attr: torch.tensor([getattr(s, attr) for s in self.object_specs], device=dev)  # noqa: E731
@@ -95,7 +104,8 @@ class TactileHandEnv(VecEnv):
         self.object_mass = spec_t("mass")[self.world_object]
         self.object_friction = spec_t("friction")[self.world_object]
         self.object_longest_side = spec_t("longest_side")[self.world_object]
-        self._is_sphere = torch.tensor([s.family == "sphere" for s in self.object_specs], device=dev)[self.world_object]
+        self.is_sphere = torch.tensor([s.family == "sphere" for s in self.object_specs], device=dev)[self.world_object]
+        """Whether each world's object is a sphere (its orientation at reset is arbitrary), (N,)."""
 
         # action, target and history buffers
         J = self.num_actions
@@ -108,15 +118,21 @@ class TactileHandEnv(VecEnv):
         self.obs_layout: dict[str, dict[str, slice]] = {"student": {}}
         """Channel slices of each observation group, e.g. ``obs_layout['student']['tactile_force']``."""
 
-        self._reward_terms = [(n, REWARD_TERMS[n], w) for n, w in cfg.reward.items() if w != 0.0]
-        self._episode_sums = {n: torch.zeros(N, device=dev) for n, _, _ in self._reward_terms}
+        self._reward_names = [n for n, w in cfg.reward.items() if w != 0.0]
+        self._reward_funcs = [REWARD_TERMS[n] for n in self._reward_names]
+        self._reward_weights = torch.tensor([cfg.reward[n] for n in self._reward_names], device=dev)
+        self._episode_sums = torch.zeros(N, len(self._reward_names), device=dev)
+        """Weighted reward terms summed over the current episode, (N, terms)."""
         self.success = torch.zeros(N, dtype=torch.bool, device=dev)
         self.dropped = torch.zeros(N, dtype=torch.bool, device=dev)
+        self.stats = EpisodeStats(N, dev)
+        """Sums of what finished episodes and attempts measured (read by :meth:`pop_episode_log`)."""
         self._nonfinite_count = torch.zeros((), dtype=torch.long, device=dev)
 
-        self._apply_calibration()
-        self._randomize_startup()
-        self._grasps = self._load_grasp_caches()
+        events.apply_calibration(self)
+        events.randomize_startup(self)
+        self.grasp_table = events.GraspTable(self._load_grasp_caches(), J, dev)
+        """Stable initial grasps of every object, on the device."""
         if cfg.sim.use_graph:
             self.scene.capture()
         self._update_kinematics()
@@ -132,19 +148,39 @@ class TactileHandEnv(VecEnv):
 
     @abstractmethod
     def _reset_task(self, mask: torch.Tensor) -> None:
-        """New goals/commands for the masked worlds (called after their state was reset)."""
+        """Episode start of the masked worlds (after their state was reset): first goals/commands, task state.
+
+        Fixed shapes: write with ``torch.where(mask, new, old)``, never index by the mask.
+        """
+
+    def _next_goal(self, mask: torch.Tensor) -> None:
+        """A new goal for the masked worlds while their episode goes on (a goal reached or timed out).
+
+        Tasks whose goals continue past success (``termination.continue_after_success``) override this.
+        """
 
     @abstractmethod
     def _update_task(self) -> None:
-        """Task state after a physics step: errors, ``self.success`` (terminal success flags)."""
+        """Task state after a physics step: errors, ``self.success`` (the current goal is reached)."""
+
+    def _on_attempts(self, attempt_end: torch.Tensor, success: torch.Tensor) -> None:
+        """The goal attempts that ended this step (``success``: reached), (N,) bool each; e.g. for a curriculum.
+
+        An attempt ends when its goal is reached or abandoned: a drop, the goal's time-out, the episode's
+        end or a physics reset.
+        """
 
     def _task_extras(self) -> dict[str, torch.Tensor]:
         """Task-specific per-world tensors for ``extras`` (taken before the done worlds are reset)."""
         return {}
 
-    def _success_ends_episode(self) -> bool:
-        """Whether ``self.success`` terminates an episode (else the task moves on to a next goal)."""
-        return True
+    def _episode_metrics(self) -> dict[str, torch.Tensor]:
+        """Per-world values at episode end, averaged over finished episodes in the log (``Metrics/<name>``)."""
+        return {}
+
+    def _log_state(self) -> dict[str, torch.Tensor]:
+        """Per-world state averaged over the worlds of a partition when the log is read (e.g. curricula)."""
+        return {}
 
     def _frame_terms(self) -> dict[str, torch.Tensor]:
         """The per-frame channels of the student state, in order; each is kept for ``observation.history`` frames."""
@@ -161,9 +197,9 @@ class TactileHandEnv(VecEnv):
             (obs_terms.object_state(self), obs_terms.object_properties(self), obs_terms.fingertip_poses(self)), -1
         )
 
-    def _task_log(self, done: torch.Tensor) -> dict[str, float]:
-        """Task-specific scalars for ``extras['log']`` on steps where episodes end."""
-        return {}
+    def _initial_states(self) -> tuple[torch.Tensor, ...]:
+        """Fresh start states for every world: q, u [rad] (N, J), object position, orientation, world frame."""
+        return events.in_hand_initial_states(self)
 
     # ------------------------------------------------------------------ VecEnv
     def get_observations(self) -> TensorDict:
@@ -171,39 +207,39 @@ class TactileHandEnv(VecEnv):
         return self._obs
 
     def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
-        """Apply normalized joint targets in [-1, 1] for one control period (see the class docstring)."""
+        """Apply normalized joint targets in [-1, 1] for one control period (see the module docstring)."""
         if actions.shape != (self.num_envs, self.num_actions):
             raise ValueError(f"actions must have shape {(self.num_envs, self.num_actions)}, got {tuple(actions.shape)}")
-        a = torch.nan_to_num(actions.to(self.device), nan=0.0).clamp(-1.0, 1.0)
         self.prev_actions = self.actions
-        self.actions = a
-        target = self.lower + 0.5 * (a + 1.0) * (self.upper - self.lower)
-        alpha = self.cfg.action.ema
-        smoothed = alpha * target + (1.0 - alpha) * self.joint_target
-        if self._any_relative:
-            increment = self.joint_target + a * self.cfg.action.relative_step
-            increment = torch.maximum(torch.minimum(increment, self.upper), self.lower)
-            smoothed = torch.where(self.relative_joint_mask, increment, smoothed)
-        self.joint_target = smoothed
+        self.actions, self.joint_target, bad_actions = self.action_term(actions.to(self.device), self.joint_target)
         self.scene.joint_target_q[:, self.hand_coords] = self.joint_target
-        self._apply_pushes()
+        events.apply_pushes(self)
         self.scene.step()
         self.episode_length_buf += 1
+        self.goal_steps += 1
 
         nonfinite = self._detect_blowups()
         self._update_kinematics()
         self._update_task()
         self.success &= ~nonfinite
         self.dropped = self._detect_drops() & ~nonfinite & ~self.success
-        reward = torch.zeros(self.num_envs, device=self.device)
-        for name, func, weight in self._reward_terms:
-            term = torch.nan_to_num(func(self), nan=0.0, posinf=0.0, neginf=0.0) * weight
-            term = torch.where(nonfinite, 0.0, term)
-            self._episode_sums[name] += term
-            reward += term
-        terminated = (self.success & self._success_ends_episode()) | self.dropped | nonfinite
+        terms = torch.stack([f(self) for f in self._reward_funcs], dim=-1) * self._reward_weights
+        terms = torch.nan_to_num(terms, nan=0.0, posinf=0.0, neginf=0.0).masked_fill(nonfinite[:, None], 0.0)
+        self._episode_sums += terms
+        reward = terms.sum(-1)
+
+        t = self.cfg.termination
+        continuing = t.continue_after_success
+        terminated = self.dropped | nonfinite | (self.success & (not continuing))
         time_out = (self.episode_length_buf >= self.max_episode_length) & ~terminated
         done = terminated | time_out
+        if continuing:  # a reached or expired goal is replaced by the next one; the episode goes on
+            expired = (self.goal_steps >= t.goal_timeout) & ~self.success if t.goal_timeout > 0 else None
+            new_goal = (self.success if expired is None else self.success | expired) & ~done
+            attempt_end = done | new_goal
+        else:
+            attempt_end = done
+        self._on_attempts(attempt_end, self.success & attempt_end)
 
         extras: dict = {
             "time_outs": time_out,
@@ -211,17 +247,100 @@ class TactileHandEnv(VecEnv):
             "drop": self.dropped.clone(),
             "nonfinite": nonfinite,
             "episode_length": self.episode_length_buf.clone(),
-            "log": {},
             **self._task_extras(),
         }
         self._push_frame()
-        if done.any():
-            extras["log"] = self._episode_log(done, time_out, nonfinite)
-            self._reset_envs(done)
+        self._record_episodes(done, time_out, nonfinite, bad_actions, attempt_end)
+        if continuing:
+            self._next_goal(new_goal)
+            self.goal_steps.masked_fill_(new_goal, 0)
+        self._reset_envs(done)
         self._obs = self._compute_observations()
         return self._obs, reward, done.long(), extras
 
+    # ------------------------------------------------------------------ episode statistics
+    def _record_episodes(
+        self,
+        done: torch.Tensor,
+        time_out: torch.Tensor,
+        nonfinite: torch.Tensor,
+        bad_actions: torch.Tensor,
+        attempt_end: torch.Tensor,
+    ) -> None:
+        """Add what ended this step to :attr:`stats` (device only) and clear the finished episodes' sums."""
+        d = done.float()
+        channels = {
+            "episodes": d,
+            "attempts": attempt_end.float(),
+            "attempt_success": (self.success & attempt_end).float(),
+            "end/success": (self.success & done).float(),
+            "end/drop": (self.dropped & done).float(),
+            "end/time_out": (time_out & done).float(),
+            "end/nonfinite": (nonfinite & done).float(),
+            "episode/episode_length": self.episode_length_buf * d,
+            "count/nonfinite_actions": bad_actions.float(),
+        }
+        ended = self._episode_sums * d[:, None]
+        for j, name in enumerate(self._reward_names):
+            channels[f"reward/{name}"] = ended[:, j]
+        for name, value in self._episode_metrics().items():
+            channels[f"episode/{name}"] = torch.nan_to_num(value.float()) * d
+        self.stats.add(channels)
+        self._episode_sums.masked_fill_(done[:, None], 0.0)
+
+    def pop_episode_log(self, partitions: int = 1) -> tuple[dict[str, float], list[dict[str, float]]]:
+        """Scalars of the episodes and attempts finished since the last call, then reset (one host read).
+
+        Args:
+            partitions: Also report per strided partition (world ``i`` in partition ``i % partitions``; the
+                teacher partitions of the eight-teacher mode).
+
+        Returns:
+            (all worlds, one dict per partition). Keys: ``Episode_Reward/<term>`` (mean episode sum),
+            ``Episode_Termination/{success,drop,time_out}`` (fractions of finished episodes),
+            ``Episode_Termination/nonfinite`` (physics resets), ``Metrics/episode_length`` and the task's
+            ``Metrics/*``, ``Attempts/success_rate`` (goals reached / goals attempted), ``Attempts/count``,
+            ``Actions/nonfinite`` (non-finite action entries) and the task's state (e.g. ``Curriculum/*``).
+        """
+        sums = self.stats.pop(partitions)
+        state = {k: v.view(-1, partitions).mean(0).cpu() for k, v in self._log_state().items()}
+        if not sums:
+            return {}, [{} for _ in range(partitions)]
+
+        def scalars(s: dict[str, torch.Tensor], st: dict[str, torch.Tensor]) -> dict[str, float]:
+            out: dict[str, float] = {k: float(v) for k, v in st.items()}
+            episodes, attempts = float(s["episodes"]), float(s["attempts"])
+            out["Attempts/count"] = attempts
+            out["Episode_Termination/nonfinite"] = float(s["end/nonfinite"])
+            out["Actions/nonfinite"] = float(s["count/nonfinite_actions"])
+            if attempts > 0:
+                out["Attempts/success_rate"] = float(s["attempt_success"]) / attempts
+            if episodes > 0:
+                for name, value in s.items():
+                    kind, _, key = name.partition("/")
+                    if kind == "reward":
+                        out[f"Episode_Reward/{key}"] = float(value) / episodes
+                    elif kind == "end" and key != "nonfinite":
+                        out[f"Episode_Termination/{key}"] = float(value) / episodes
+                    elif kind == "episode":
+                        out[f"Metrics/{key}"] = float(value) / episodes
+            return out
+
+        total = scalars({k: v.sum() for k, v in sums.items()}, {k: v.mean() for k, v in state.items()})
+        parts = [
+            scalars({k: v[p] for k, v in sums.items()}, {k: v[p] for k, v in state.items()}) for p in range(partitions)
+        ]
+        return total, parts
+
     # ------------------------------------------------------------------ helpers
+    @property
+    def tactile(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """(pad forces [N] (N, pads), contact positions [m] in each pad's frame (N, pads, 3)), thumb first.
+
+        Both are zero on a pad below the contact threshold: the force says whether the position is valid.
+        """
+        return self.scene.tactile_force, self.scene.tactile_position
+
     def normalize_joint(self, q: torch.Tensor) -> torch.Tensor:
         """Map joint values [rad] to [-1, 1] over the joint limits."""
         return 2.0 * (q - self.lower) / (self.upper - self.lower) - 1.0
@@ -235,9 +354,7 @@ class TactileHandEnv(VecEnv):
         """Joint positions normalized to [-1, 1] (no observation noise), (N, J)."""
         self.joint_vel = sc.joint_qd[:, self.hand_dofs]
         """Joint velocities [rad/s], (N, J)."""
-        ke = self._joint_ke
-        kd = self._joint_kd
-        torque = ke * (self.joint_target - self.joint_pos) - kd * self.joint_vel
+        torque = self._joint_ke * (self.joint_target - self.joint_pos) - self._joint_kd * self.joint_vel
         self.joint_torque = torch.maximum(torch.minimum(torque, self.effort_limit), -self.effort_limit)
         """Servo torques [N·m] of the PD law with its torque limit, (N, J)."""
         obj = sc.body_q[:, self.obj_body]
@@ -277,20 +394,6 @@ class TactileHandEnv(VecEnv):
         t = self.cfg.termination
         return (self.object_pos[:, 2] < -t.drop_height) | (self.object_pos[:, :2].norm(dim=-1) > t.max_distance)
 
-    def _episode_log(self, done: torch.Tensor, time_out: torch.Tensor, nonfinite: torch.Tensor) -> dict:
-        log = {}
-        for name, total in self._episode_sums.items():
-            log[f"Episode_Reward/{name}"] = total[done].mean()
-            total[done] = 0.0
-        n = done.sum()
-        log["Episode_Termination/success"] = (self.success & done).sum() / n
-        log["Episode_Termination/drop"] = (self.dropped & done).sum() / n
-        log["Episode_Termination/time_out"] = (time_out & done).sum() / n
-        log["Episode_Termination/nonfinite"] = (nonfinite & done).sum().float()
-        log["Metrics/episode_length"] = self.episode_length_buf[done].float().mean()
-        log.update(self._task_log(done))
-        return log
-
     def _compute_observations(self) -> TensorDict:
         student = torch.cat([h.flatten(1) for h in self._hist.values()], dim=-1)
         goal = self._task_observation()
@@ -306,7 +409,7 @@ class TactileHandEnv(VecEnv):
     def _push_frame(self, fill: torch.Tensor | None = None) -> None:
         """Append the newest frame to every world's history.
 
-        With ``fill``, write it into every slot of the masked worlds only instead (episode start).
+        With ``fill``, write it into every slot of the masked worlds instead (episode start), others unchanged.
         """
         frame = self._frame_terms()
         if not self._hist:
@@ -316,13 +419,14 @@ class TactileHandEnv(VecEnv):
                 self.obs_layout["student"][key] = slice(start, start + H * value.shape[-1])
                 start += H * value.shape[-1]
         for key, buf in self._hist.items():
+            new = frame[key].unsqueeze(1)
             if fill is None:
-                buf[:] = torch.cat((buf[:, 1:], frame[key].unsqueeze(1)), dim=1)
+                buf.copy_(torch.cat((buf[:, 1:], new), dim=1))
             else:
-                buf[fill] = frame[key][fill].unsqueeze(1).expand(-1, buf.shape[1], -1)
+                buf.copy_(torch.where(fill[:, None, None], new.expand_as(buf), buf))
 
     # ------------------------------------------------------------------ resets
-    def _load_grasp_caches(self) -> list[GraspCache | None]:
+    def _load_grasp_caches(self) -> list:
         caches = []
         for spec in self.object_specs:
             cache = load_grasps(spec.name, self.hand.joint_names) if self.cfg.use_grasp_cache else None
@@ -335,158 +439,39 @@ class TactileHandEnv(VecEnv):
             caches.append(cache)
         return caches
 
-    def _initial_states(self, ids: torch.Tensor) -> tuple[torch.Tensor, ...]:
-        """Hand joints, servo targets, object position and orientation (world frame) for worlds ``ids``.
-
-        The in-hand start: a cached stable grasp (palm frame) per object, with noise, or a palm drop.
-        """
-        n, dev, g = len(ids), self.device, self.rng
-        q = self.nominal_q.repeat(n, 1)
-        u = q.clone()
-        pos = torch.zeros(n, 3, device=dev)
-        quat = random_quat(n, generator=g, device=dev)
-        pos[:, 0] = 0.01
-        pos[:, 2] = 0.5 * self.object_longest_side[ids] + 0.01
-        for k, cache in enumerate(self._grasps):
-            sel = (self.world_object[ids] == k).nonzero().squeeze(-1)
-            if cache is None or len(sel) == 0:
-                continue
-            pick = torch.randint(len(cache), (len(sel),), generator=g, device=dev)
-            q[sel] = torch.as_tensor(cache.joint_q, device=dev)[pick]
-            u[sel] = torch.as_tensor(cache.joint_target, device=dev)[pick]
-            pos[sel] = torch.as_tensor(cache.object_pos, device=dev)[pick] * self.object_scale[ids[sel], None]
-            quat[sel] = torch.as_tensor(cache.object_quat, device=dev)[pick]
-        r = self.cfg.randomization
-        q = q + (torch.rand(q.shape, generator=g, device=dev) * 2 - 1) * r.reset_joint_noise
-        q = torch.maximum(torch.minimum(q, self.upper), self.lower)
-        pos = pos + (torch.rand(pos.shape, generator=g, device=dev) * 2 - 1) * r.reset_object_noise
-        sphere = self._is_sphere[ids]
-        quat[sphere] = random_quat(int(sphere.sum()), generator=g, device=dev)  # a sphere's pose is arbitrary
-        return q, u, self.palm_pos[ids] + quat_rotate(self.palm_quat[ids], pos), quat_mul(self.palm_quat[ids], quat)
-
     def _reset_envs(self, mask: torch.Tensor) -> None:
-        ids = mask.nonzero().squeeze(-1)
-        if len(ids) == 0:
-            return
-        sc = self.scene
-        q, u, pos, quat = self._initial_states(ids)
-        jq, jqd = sc.joint_q[ids], sc.joint_qd[ids]
-        jq[:, self.hand_coords] = q
-        jq[:, self.obj_coord : self.obj_coord + 3] = pos
-        jq[:, self.obj_coord + 3 : self.obj_coord + 7] = quat
-        jqd[:] = 0.0
-        sc.joint_q[ids], sc.joint_qd[ids] = jq, jqd
-        sc.joint_target_q[ids[:, None], self.hand_coords] = u
+        """Start new episodes in the masked worlds (every world is written; the others keep their values)."""
+        sc, m = self.scene, mask[:, None]
+        q, u, pos, quat = self._initial_states()
+        sc.joint_q[:, self.hand_coords] = torch.where(m, q, sc.joint_q[:, self.hand_coords])
+        obj = slice(self.obj_coord, self.obj_coord + 7)
+        sc.joint_q[:, obj] = torch.where(m, torch.cat((pos, quat), -1), sc.joint_q[:, obj])
+        sc.joint_qd.masked_fill_(m, 0.0)
+        sc.joint_target_q[:, self.hand_coords] = torch.where(m, u, sc.joint_target_q[:, self.hand_coords])
         sc.reset_worlds(mask)
-        self.joint_target[ids] = u
-        self.actions[ids] = torch.where(self.relative_joint_mask, 0.0, self.normalize_joint(u))
-        self.prev_actions[ids] = self.actions[ids]
-        self.episode_length_buf[ids] = 0
+        self.joint_target = torch.where(m, u, self.joint_target)
+        start_actions = torch.where(self.relative_joint_mask, 0.0, self.normalize_joint(u))
+        self.actions = torch.where(m, start_actions, self.actions)
+        self.prev_actions = torch.where(m, start_actions, self.prev_actions)
+        self.episode_length_buf.masked_fill_(mask, 0)
+        self.goal_steps.masked_fill_(mask, 0)
         self._update_kinematics()
-        self.object_start_pos[ids] = self.object_pos[ids]
+        self.object_start_pos = torch.where(m, self.object_pos, self.object_start_pos)
         self._reset_task(mask)
         self._push_frame(fill=mask)
 
     # ------------------------------------------------------------------ randomization
     @property
     def _joint_ke(self) -> torch.Tensor:
-        return self._model_view("joint_target_ke")[:, self.hand_dofs]
+        return events.model_view(self, "joint_target_ke")[:, self.hand_dofs]
 
     @property
     def _joint_kd(self) -> torch.Tensor:
-        return self._model_view("joint_target_kd")[:, self.hand_dofs]
+        return events.model_view(self, "joint_target_kd")[:, self.hand_dofs]
 
     def _model_view(self, name: str) -> torch.Tensor:
         """Torch view of a per-DOF/per-body/per-shape model array, reshaped to (N, per_world, ...)."""
-        import warp as wp
-
-        t = wp.to_torch(getattr(self.scene.model, name))
-        per_world = {
-            "joint_target_ke": self.scene.layout.dofs_per_world,
-            "joint_target_kd": self.scene.layout.dofs_per_world,
-            "body_mass": self.scene.layout.bodies_per_world,
-            "body_inv_mass": self.scene.layout.bodies_per_world,
-            "body_inertia": self.scene.layout.bodies_per_world,
-            "body_inv_inertia": self.scene.layout.bodies_per_world,
-            "body_com": self.scene.layout.bodies_per_world,
-        }.get(name, self.scene.layout.shapes_per_world)
-        n = self.num_envs * per_world
-        return t[:n].view(self.num_envs, per_world, *t.shape[1:])
-
-    def _apply_calibration(self) -> None:
-        """Servo gains from ``cfg.calibration`` (per joint name), before any randomization scales them."""
-        if not self.cfg.calibration:
-            return
-        import yaml
-
-        servo = (yaml.safe_load(open(self.cfg.calibration).read()) or {}).get("servo", {})  # noqa: SIM115
-        unknown = sorted(set(servo) - set(self.hand.joint_names))
-        if unknown:
-            raise ValueError(f"calibration {self.cfg.calibration}: joints {unknown} are not in the hand")
-        ke, kd = self._model_view("joint_target_ke"), self._model_view("joint_target_kd")
-        for j, name in enumerate(self.hand.joint_names):
-            if name in servo:
-                ke[:, self.hand_dofs[j]] = float(servo[name]["kp"])
-                kd[:, self.hand_dofs[j]] = float(servo[name]["kd"])
-        self.scene.notify(int(newton.ModelFlags.JOINT_DOF_PROPERTIES))
-
-    def _uniform(self, lo_hi: tuple[float, float], *shape: int) -> torch.Tensor:
-        lo, hi = lo_hi
-        return lo + (hi - lo) * torch.rand(*shape, generator=self.rng, device=self.device)
-
-    def _randomize_startup(self) -> None:
-        """Per-world physical properties: object scale/mass/friction, servo gains, gravity, pad gains."""
-        r, N, flags = self.cfg.randomization, self.num_envs, 0
-        trivial = lambda rng: rng[0] == rng[1] == 1.0  # noqa: E731
-        shapes = list(self.scene.layout.object_shapes)
-        if not trivial(r.object_scale) or not trivial(r.object_mass):
-            s = self._uniform(r.object_scale, N)
-            m = self._uniform(r.object_mass, N)
-            self.object_scale = s
-            self.object_longest_side = self.object_longest_side * s
-            scale, tf = self._model_view("shape_scale"), self._model_view("shape_transform")
-            radius = self._model_view("shape_collision_radius")
-            scale[:, shapes] *= s[:, None, None]
-            tf[:, shapes, :3] *= s[:, None, None]
-            radius[:, shapes] *= s[:, None]
-            mass_factor = s**3 * m
-            self.object_mass = self.object_mass * mass_factor
-            b = self.obj_body
-            self._model_view("body_mass")[:, b] *= mass_factor
-            self._model_view("body_inv_mass")[:, b] /= mass_factor
-            self._model_view("body_inertia")[:, b] *= (mass_factor * s**2)[:, None, None]
-            self._model_view("body_inv_inertia")[:, b] /= (mass_factor * s**2)[:, None, None]
-            self._model_view("body_com")[:, b] *= s[:, None]
-            flags |= int(newton.ModelFlags.SHAPE_PROPERTIES | newton.ModelFlags.BODY_INERTIAL_PROPERTIES)
-        if not trivial(r.object_friction):
-            f = self._uniform(r.object_friction, N)
-            self.object_friction = self.object_friction * f
-            self._model_view("shape_material_mu")[:, shapes] *= f[:, None]
-            flags |= int(newton.ModelFlags.SHAPE_PROPERTIES)
-        if not trivial(r.actuator_gain):
-            g = self._uniform(r.actuator_gain, N, self.num_actions)
-            ke, kd = self._model_view("joint_target_ke"), self._model_view("joint_target_kd")
-            ke[:, self.hand_dofs] *= g
-            kd[:, self.hand_dofs] *= g
-            flags |= int(newton.ModelFlags.JOINT_DOF_PROPERTIES)
-        if r.gravity_magnitude != (9.81, 9.81) or r.gravity_tilt > 0.0:
-            mag = self._uniform(r.gravity_magnitude, N)
-            tilt = torch.rand(N, generator=self.rng, device=self.device) * r.gravity_tilt
-            phi = torch.rand(N, generator=self.rng, device=self.device) * 2 * math.pi
-            grav = torch.stack((tilt.sin() * phi.cos(), tilt.sin() * phi.sin(), -tilt.cos()), -1) * mag[:, None]
-            self.scene.model.set_gravity(grav.cpu().numpy().astype(np.float32))
-            flags |= int(newton.ModelFlags.MODEL_PROPERTIES)
-        self.scene.pad_gains[:] = self._uniform(self.cfg.tactile.gain_range, N, self.num_pads)
-        if flags:
-            self.scene.notify(flags)
-
-    def _apply_pushes(self) -> None:
-        r = self.cfg.randomization
-        if r.push_probability <= 0.0 or r.push_velocity <= 0.0:
-            return
-        hit = torch.rand(self.num_envs, generator=self.rng, device=self.device) < r.push_probability
-        dv = (torch.rand(self.num_envs, 3, generator=self.rng, device=self.device) * 2 - 1) * r.push_velocity
-        self.scene.joint_qd[:, self.obj_dof : self.obj_dof + 3] += dv * hit[:, None]
+        return events.model_view(self, name)
 
     # ------------------------------------------------------------------ state for checkpoints
     def state_dict(self) -> dict:

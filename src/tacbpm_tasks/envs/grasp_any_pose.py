@@ -11,7 +11,7 @@ reached when the largest object-to-goal keypoint distance falls below ``grasp.go
 Reward (weights in the config): fingertip approach + lift + keypoint progress + goal bonus − action,
 object-velocity and arm–table-contact penalties, after DexPBT's staged arm-hand rewards. In training a
 reached goal is replaced by the next one and the episode goes on; in evaluation
-(``continue_after_success=False``) it ends the episode, and the Table V errors are the position [cm]
+(``termination.continue_after_success=False``) it ends the episode, and the Table V errors are the position [cm]
 and rotation [deg] errors at that step, a failed episode counting as the caps (20 cm, 20°).
 
 Frames: positions in observations are relative to the table top's centre (world axes) unless stated;
@@ -27,7 +27,7 @@ import torch
 from tacbpm_tasks.assets import tacbpm_arm_hand_constants as arm_consts
 from tacbpm_tasks.assets.hand import default_arm_hand
 from tacbpm_tasks.assets.objects import object_bounds
-from tacbpm_tasks.config import ActionCfg, EnvCfg, GraspCfg, SceneCfg, TableCfg, TerminationCfg
+from tacbpm_tasks.config import ActionCfg, EnvCfg, GraspCfg, SceneCfg, TableCfg, TerminationCfg, evaluation_setting
 from tacbpm_tasks.envs.base import TactileHandEnv
 from tacbpm_tasks.mdp.quat import (
     quat_angle,
@@ -37,8 +37,7 @@ from tacbpm_tasks.mdp.quat import (
     quat_mul,
     quat_rotate,
     quat_rotate_inv,
-    random_quat,
-    random_rotation_within,
+    random_rotation_so3,
 )
 
 GRASP_TEACHER_OBJECTS = ("rubber_hammer",)
@@ -77,7 +76,7 @@ def make_grasp_env_cfg(
     play: bool = False,
 ) -> EnvCfg:
     """Grasp-to-AnyPose config; ``play=True`` is the evaluation setting (one goal per episode)."""
-    return EnvCfg(
+    cfg = EnvCfg(
         task="GraspAnyPose",
         scene=SceneCfg(
             num_envs=num_envs,
@@ -88,11 +87,12 @@ def make_grasp_env_cfg(
             table=TableCfg(enabled=True),
         ),
         action=ActionCfg(relative_joints=arm_consts.ARM_JOINT_NAMES),
-        termination=TerminationCfg(episode_length=300),
-        grasp=GraspCfg(continue_after_success=not play),
+        termination=TerminationCfg(episode_length=300, goal_timeout=0),
+        grasp=GraspCfg(),
         reward=dict(GRASP_REWARD_WEIGHTS),
         use_grasp_cache=False,
     )
+    return evaluation_setting(cfg) if play else cfg
 
 
 class GraspAnyPoseEnv(TactileHandEnv):
@@ -125,7 +125,6 @@ class GraspAnyPoseEnv(TactileHandEnv):
         self.tip_dist, self.best_tip_dist, self.approach_progress = zeros(n), zeros(n), zeros(n)
         self.lift, self.best_lift, self.lift_progress = zeros(n), zeros(n), zeros(n)
         self.pos_err, self.rot_err = zeros(n), zeros(n)
-        self._success_errors = (zeros(n), zeros(n))
         self.start_height = zeros(n)
         """Object height [m] above the table top at the episode start, (N,)."""
         self.goals_reached = torch.zeros(n, dtype=torch.long, device=dev)
@@ -149,17 +148,17 @@ class GraspAnyPoseEnv(TactileHandEnv):
         return self.goal_pos.unsqueeze(1) + quat_rotate(q, self.keypoint_local)
 
     # ------------------------------------------------------------------ resets
-    def _initial_states(self, ids: torch.Tensor) -> tuple[torch.Tensor, ...]:
-        """Home posture (with noise) and the object lying on the table at a random place and yaw."""
+    def _initial_states(self) -> tuple[torch.Tensor, ...]:
+        """Home posture (with noise) and the object lying on the table at a random place and yaw, every world."""
         if self.goal_pos is None:
             self._setup_task()
-        n, dev, g, gc = len(ids), self.device, self.rng, self.cfg.grasp
+        n, dev, g, gc = self.num_envs, self.device, self.rng, self.cfg.grasp
         q = self.nominal_q.repeat(n, 1)
         q = q + (torch.rand(q.shape, generator=g, device=dev) * 2 - 1) * self.cfg.randomization.reset_joint_noise
         q = torch.maximum(torch.minimum(q, self.upper), self.lower)
         lo, hi = torch.tensor(gc.place_low, device=dev), torch.tensor(gc.place_high, device=dev)
         xy = lo + (hi - lo) * torch.rand(n, 2, generator=g, device=dev)
-        pos = self.table_origin + torch.cat((xy, (self.rest_height[ids] + 0.003).unsqueeze(-1)), -1)
+        pos = self.table_origin + torch.cat((xy, (self.rest_height + 0.003).unsqueeze(-1)), -1)
         yaw = torch.rand(n, generator=g, device=dev) * 2 * math.pi
         z = torch.zeros(n, 3, device=dev)
         z[:, 2] = 1.0
@@ -167,34 +166,41 @@ class GraspAnyPoseEnv(TactileHandEnv):
         return q, q.clone(), pos, quat
 
     def _reset_task(self, mask: torch.Tensor) -> None:
-        ids = mask.nonzero().squeeze(-1)
-        self._sample_goals(ids, first=True)
-        self.goals_reached[ids] = 0
+        self._sample_goals(mask, first=True)
+        self.goals_reached = self.goals_reached.masked_fill(mask, 0)
         pos, _ = self._object_world()
-        self.start_height[ids] = pos[ids, 2]
+        self.start_height = torch.where(mask, pos[:, 2], self.start_height)
         self._measure()
-        self.best_kp_dist[ids] = self.kp_dist[ids]
-        self.best_tip_dist[ids] = self.tip_dist[ids]
-        self.best_lift[ids] = 0.0
-        self.success[ids] = False
+        self.best_kp_dist = torch.where(mask, self.kp_dist, self.best_kp_dist)
+        self.best_tip_dist = torch.where(mask, self.tip_dist, self.best_tip_dist)
+        self.best_lift = self.best_lift.masked_fill(mask, 0.0)
+        self.success = self.success & ~mask
 
-    def _sample_goals(self, ids: torch.Tensor, *, first: bool) -> None:
-        """New goal poses for worlds ``ids``: anywhere in the workspace, or a bounded step from the last goal."""
-        n, dev, g, gc = len(ids), self.device, self.rng, self.cfg.grasp
+    def _next_goal(self, mask: torch.Tensor) -> None:
+        self.goals_reached = self.goals_reached + (mask & self.success).long()
+        self._sample_goals(mask, first=False)
+        self._measure()
+        self.best_kp_dist = torch.where(mask, self.kp_dist, self.best_kp_dist)
+
+    def _sample_goals(self, mask: torch.Tensor, *, first: bool) -> None:
+        """New goal poses for the masked worlds: anywhere in the workspace, or a bounded step from the last goal.
+
+        Orientations: uniform on SO(3) around the lying pose, or SO(3)'s density up to ``grasp.goal_max_angle``.
+        """
+        n, dev, g, gc = self.num_envs, self.device, self.rng, self.cfg.grasp
         lo, hi = torch.tensor(gc.goal_low, device=dev), torch.tensor(gc.goal_high, device=dev)
         if first:
             pos = lo + (hi - lo) * torch.rand(n, 3, generator=g, device=dev)
         else:
             step = (torch.rand(n, 3, generator=g, device=dev) * 2 - 1) * gc.goal_step
-            pos = torch.maximum(torch.minimum(self.goal_pos[ids] + step, hi), lo)
-        self.goal_pos[ids] = pos
-        if gc.goal_max_angle >= math.pi:
-            delta = random_quat(n, generator=g, device=dev)  # uniform on SO(3)
-        else:
-            delta = random_rotation_within(0.0, gc.goal_max_angle, n, generator=g, device=dev)
+            pos = torch.maximum(torch.minimum(self.goal_pos + step, hi), lo)
+        m = mask[:, None]
+        self.goal_pos = torch.where(m, pos, self.goal_pos)
+        top = torch.full((n,), min(gc.goal_max_angle, math.pi), device=dev)
+        delta = random_rotation_so3(torch.zeros_like(top), top, generator=g)
         _, quat = self._object_world()
-        goal = quat_mul(delta, quat[ids] if first else self.goal_quat[ids])
-        self.goal_quat[ids] = goal / goal.norm(dim=-1, keepdim=True)
+        goal = quat_mul(delta, quat if first else self.goal_quat)
+        self.goal_quat = torch.where(m, goal / goal.norm(dim=-1, keepdim=True), self.goal_quat)
 
     # ------------------------------------------------------------------ task state
     def _measure(self) -> None:
@@ -222,16 +228,6 @@ class GraspAnyPoseEnv(TactileHandEnv):
         self.lift_progress = (self.lift - self.best_lift).clamp_min(0.0)
         self.best_lift = torch.maximum(self.best_lift, self.lift)
         self.success = self.kp_dist < self.cfg.grasp.goal_tolerance
-        self._success_errors = (self.pos_err, self.rot_err)  # _measure below makes new tensors, these stay
-        if self.cfg.grasp.continue_after_success and bool(self.success.any()):
-            ids = self.success.nonzero().squeeze(-1)
-            self.goals_reached[ids] += 1
-            self._sample_goals(ids, first=False)
-            self._measure()
-            self.best_kp_dist[ids] = self.kp_dist[ids]
-
-    def _success_ends_episode(self) -> bool:
-        return not self.cfg.grasp.continue_after_success
 
     def _detect_drops(self) -> torch.Tensor:
         """The object fell off the table (below its top) or left the table's area."""
@@ -267,30 +263,23 @@ class GraspAnyPoseEnv(TactileHandEnv):
 
     # ------------------------------------------------------------------ extras and logs
     def _task_extras(self) -> dict[str, torch.Tensor]:
-        """Table V errors at the end of this step, capped at ``grasp.error_cap_*``.
+        """Table V errors at the end of this step (before a reached goal is replaced), capped at ``grasp.error_cap_*``.
 
-        ``pos_err_cm`` and ``rot_err_deg`` (of the reached goal on a success step), ``rot_err`` [rad] and
-        ``goals_reached``.
+        ``pos_err_cm`` and ``rot_err_deg``, ``rot_err`` [rad] and ``goals_reached`` (before this step's).
         """
         gc = self.cfg.grasp
-        pos_err, rot_err = self._success_errors
         return {
-            "pos_err_cm": (100.0 * pos_err).clamp_max(gc.error_cap_cm),
-            "rot_err_deg": torch.rad2deg(rot_err).clamp_max(gc.error_cap_deg),
-            "rot_err": rot_err,
+            "pos_err_cm": (100.0 * self.pos_err).clamp_max(gc.error_cap_cm),
+            "rot_err_deg": torch.rad2deg(self.rot_err).clamp_max(gc.error_cap_deg),
+            "rot_err": self.rot_err.clone(),
             "goals_reached": self.goals_reached.clone(),
         }
 
-    def _task_log(self, done: torch.Tensor) -> dict[str, float]:
-        """Scalars over the finished episodes.
-
-        ``Episode_Termination/success`` is the fraction that reached at least one goal (in training a
-        reached goal does not end the episode).
-        """
-        reached = (self.goals_reached[done] > 0) | self.success[done]
+    def _episode_metrics(self) -> dict[str, torch.Tensor]:
+        """Goals per episode, the share of episodes that reached at least one, final keypoint distance and lift."""
         return {
-            "Episode_Termination/success": reached.float().mean(),
-            "Metrics/goals_reached": self.goals_reached[done].float().mean(),
-            "Metrics/final_keypoint_dist": self.kp_dist[done].mean(),
-            "Metrics/final_lift": self.lift[done].mean(),
+            "goals_reached": (self.goals_reached + self.success.long()).float(),
+            "reached_any_goal": ((self.goals_reached > 0) | self.success).float(),
+            "final_keypoint_dist": self.kp_dist,
+            "final_lift": self.lift,
         }

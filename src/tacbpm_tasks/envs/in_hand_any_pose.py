@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import torch
 
-from tacbpm_tasks.config import EnvCfg, SceneCfg
+from tacbpm_tasks.config import EnvCfg, SceneCfg, evaluation_setting
 from tacbpm_tasks.envs.base import TactileHandEnv
 from tacbpm_tasks.mdp import observations as obs_terms
 from tacbpm_tasks.mdp.curriculum import GoalCurriculum
-from tacbpm_tasks.mdp.quat import quat_angle, quat_conj, quat_mul, random_quat, random_rotation_within
+from tacbpm_tasks.mdp.quat import quat_angle, quat_conj, quat_mul, random_rotation_so3
 
 SPHERE_TEACHER_OBJECTS = tuple(f"sphere_{s / 10:.1f}" for s in range(3, 11))
 """The eight sphere specialists' objects, scales 0.3 … 1.0."""
@@ -50,48 +50,74 @@ def make_in_hand_env_cfg(
     seed: int = 0,
     play: bool = False,
 ) -> EnvCfg:
-    """In-Hand-to-AnyPose config; ``play=True`` gives the evaluation setting (full SO(3), 0.2 rad, no curriculum)."""
+    """In-Hand-to-AnyPose config.
+
+    Training: goals continue past success within 20 s episodes, 5 s per goal, with the goal-angle
+    curriculum. ``play=True`` gives the evaluation setting (:func:`evaluation_setting`: one goal per
+    episode on all of SO(3), 0.2 rad, 100 steps).
+    """
     cfg = EnvCfg(
         task="InHandAnyPose",
         scene=SceneCfg(num_envs=num_envs, objects=tuple(objects), device=device, seed=seed),
         reward=dict(IN_HAND_REWARD_WEIGHTS),
     )
-    if play:
-        cfg.curriculum.enabled = False
-    return cfg
+    return evaluation_setting(cfg) if play else cfg
 
 
 class InHandAnyPoseEnv(TactileHandEnv):
-    """Goal orientations sampled on SO(3) (with a goal-angle curriculum); success ends the episode."""
+    """Goal orientations on SO(3) with a goal-angle curriculum per partition; goals continue in training."""
 
     def __init__(self, cfg: EnvCfg) -> None:
-        self.curriculum = GoalCurriculum(cfg.curriculum, cfg.termination.success_tolerance)
         self.goal_quat: torch.Tensor | None = None
         """Goal orientation (x, y, z, w), palm frame, (N, 4)."""
         super().__init__(cfg)
 
+    def _setup_task(self) -> None:
+        """Buffers and the curriculum (first reset, from the base constructor)."""
+        n, dev = self.num_envs, self.device
+        self.goal_quat = torch.zeros(n, 4, device=dev)
+        self.goal_quat[:, 3] = 1.0
+        self.rot_err = torch.zeros(n, device=dev)
+        """Orientation error to the goal [rad], (N,)."""
+        self.prev_rot_err = torch.zeros(n, device=dev)
+        per_object = self.cfg.curriculum.per_object
+        partition = self.world_object if per_object else torch.zeros_like(self.world_object)
+        self.curriculum = GoalCurriculum(
+            self.cfg.curriculum,
+            self.cfg.termination.success_tolerance,
+            partition,
+            len(self.object_specs) if per_object else 1,
+        )
+
     def _task_observation(self) -> torch.Tensor:
         return obs_terms.goal_relative_rotation(self)
 
-    def _reset_task(self, mask: torch.Tensor) -> None:
-        ids = mask.nonzero().squeeze(-1)
-        n = len(ids)
-        if self.goal_quat is None:  # first reset, from the base constructor
-            self.goal_quat = torch.zeros(self.num_envs, 4, device=self.device)
-            self.goal_quat[:, 3] = 1.0
-            self.rot_err = torch.zeros(self.num_envs, device=self.device)
-            self.prev_rot_err = torch.zeros(self.num_envs, device=self.device)
-        if self.curriculum.uniform:
-            goal = random_quat(n, generator=self.rng, device=self.device)
+    def _draw_goals(self, mask: torch.Tensor) -> None:
+        """New goals for the masked worlds, relative to the object's current orientation.
+
+        Angles follow SO(3)'s density up to the curriculum's largest angle, at least a little beyond the
+        success tolerance while the curriculum runs (no attempt starts solved); uniform on SO(3) without it.
+        """
+        hi = self.curriculum.world_max_angle()
+        if self.cfg.curriculum.enabled:
+            lo = torch.minimum(self.curriculum.world_tolerance() + GOAL_MARGIN, hi)
         else:
-            # at least a little beyond the tolerance, so no episode starts already solved
-            lo = min(self.curriculum.tolerance + GOAL_MARGIN, self.curriculum.max_angle)
-            delta = random_rotation_within(lo, self.curriculum.max_angle, n, generator=self.rng, device=self.device)
-            goal = quat_mul(delta, self.object_quat[ids])
-        self.goal_quat[ids] = goal / goal.norm(dim=-1, keepdim=True)
-        self.rot_err[ids] = self._orientation_error()[ids]
-        self.prev_rot_err[ids] = self.rot_err[ids]
-        self.success[ids] = False
+            lo = torch.zeros_like(hi)
+        goal = quat_mul(random_rotation_so3(lo, hi, generator=self.rng), self.object_quat)
+        goal = goal / goal.norm(dim=-1, keepdim=True)
+        self.goal_quat = torch.where(mask[:, None], goal, self.goal_quat)
+        err = self._orientation_error()
+        self.rot_err = torch.where(mask, err, self.rot_err)
+        self.prev_rot_err = torch.where(mask, err, self.prev_rot_err)
+
+    def _reset_task(self, mask: torch.Tensor) -> None:
+        if self.goal_quat is None:
+            self._setup_task()
+        self._draw_goals(mask)
+        self.success = self.success & ~mask
+
+    def _next_goal(self, mask: torch.Tensor) -> None:
+        self._draw_goals(mask)
 
     def _orientation_error(self) -> torch.Tensor:
         return quat_angle(quat_mul(self.goal_quat, quat_conj(self.object_quat)))
@@ -99,19 +125,22 @@ class InHandAnyPoseEnv(TactileHandEnv):
     def _update_task(self) -> None:
         self.prev_rot_err = self.rot_err
         self.rot_err = self._orientation_error()
-        """Orientation error to the goal [rad], (N,)."""
-        self.success = self.rot_err < self.curriculum.tolerance
+        self.success = self.rot_err < self.curriculum.world_tolerance()
+
+    def _on_attempts(self, attempt_end: torch.Tensor, success: torch.Tensor) -> None:
+        self.curriculum.record(attempt_end, success)
 
     def _task_extras(self) -> dict[str, torch.Tensor]:
         """``rot_err``: orientation error [rad] at the end of this step (the final error of ending episodes)."""
         return {"rot_err": self.rot_err.clone()}
 
-    def _task_log(self, done: torch.Tensor) -> dict[str, float]:
-        self.curriculum.update(int(done.sum()), int((self.success & done).sum()))
+    def _episode_metrics(self) -> dict[str, torch.Tensor]:
+        return {"final_rot_err": self.rot_err}
+
+    def _log_state(self) -> dict[str, torch.Tensor]:
         return {
-            "Curriculum/max_goal_angle": torch.tensor(self.curriculum.max_angle),
-            "Curriculum/tolerance": torch.tensor(self.curriculum.tolerance),
-            "Metrics/final_rot_err": self.rot_err[done].mean(),
+            "Curriculum/max_goal_angle": self.curriculum.world_max_angle(),
+            "Curriculum/tolerance": self.curriculum.world_tolerance(),
         }
 
     def state_dict(self) -> dict:

@@ -69,9 +69,40 @@ def random_axis(n: int, *, generator: torch.Generator, device: str | torch.devic
     return v / v.norm(dim=-1, keepdim=True).clamp_min(1e-9)
 
 
-def random_rotation_within(
-    min_angle: float, max_angle: float, n: int, *, generator: torch.Generator, device: str | torch.device
+_SO3_TABLES: dict[str, tuple[torch.Tensor, torch.Tensor]] = {}
+_SO3_GRID = 4097
+
+
+def _so3_angle_table(device: torch.device | str) -> tuple[torch.Tensor, torch.Tensor]:
+    """Angles θ on [0, π] and the unnormalized SO(3) angle CDF θ − sin θ at them (per device, made once)."""
+    key = str(device)
+    if key not in _SO3_TABLES:
+        theta = torch.linspace(0.0, math.pi, _SO3_GRID, dtype=torch.float64)
+        _SO3_TABLES[key] = (theta.float().to(device), (theta - theta.sin()).float().to(device))
+    return _SO3_TABLES[key]
+
+
+def random_rotation_so3(
+    min_angle: torch.Tensor, max_angle: torch.Tensor, *, generator: torch.Generator
 ) -> torch.Tensor:
-    """Rotations with a uniform random axis and an angle uniform in [min_angle, max_angle], shape (n, 4)."""
-    angle = min_angle + torch.rand(n, generator=generator, device=device) * (max_angle - min_angle)
-    return quat_from_axis_angle(random_axis(n, generator=generator, device=device), angle)
+    """Uniform rotations on SO(3) restricted to angles in [min_angle, max_angle] (per row), shape (n, 4).
+
+    The axis is uniform and the angle has SO(3)'s density (1 − cos θ)/π truncated to the interval, drawn
+    by inverting the CDF θ − sin θ on a table (fixed shapes, no host reads). With [0, π] this is the
+    uniform distribution on SO(3).
+
+    Args:
+        min_angle: Smallest angle [rad] per row, (n,).
+        max_angle: Largest angle [rad] per row, (n,), >= ``min_angle``.
+        generator: Random stream.
+    """
+    theta, cdf = _so3_angle_table(min_angle.device)
+    lo = min_angle - torch.sin(min_angle)
+    hi = max_angle - torch.sin(max_angle)
+    n, dev = min_angle.shape[0], min_angle.device
+    u = lo + torch.rand(n, generator=generator, device=dev) * (hi - lo)
+    idx = torch.searchsorted(cdf, u.contiguous()).clamp(1, _SO3_GRID - 1)
+    c0, c1 = cdf[idx - 1], cdf[idx]
+    frac = ((u - c0) / (c1 - c0).clamp_min(1e-12)).clamp(0.0, 1.0)
+    angle = torch.minimum(torch.maximum(theta[idx - 1] + frac * (theta[idx] - theta[idx - 1]), min_angle), max_angle)
+    return quat_from_axis_angle(random_axis(n, generator=generator, device=dev), angle)

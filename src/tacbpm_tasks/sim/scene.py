@@ -143,8 +143,19 @@ class Scene:
         )
         builder = newton.ModelBuilder()
         builder.replicate(template, num_envs)
-        builder.add_ground_plane()
+        if sim.ground_plane:
+            builder.add_ground_plane()
         self.model = builder.finalize(device=self.device)
+        optional = {
+            k: v
+            for k, v in (
+                ("tolerance", sim.tolerance),
+                ("ls_tolerance", sim.ls_tolerance),
+                ("njmax", sim.njmax),
+                ("nconmax", sim.nconmax),
+            )
+            if v is not None
+        }
         self.solver = newton.solvers.SolverMuJoCo(
             self.model,
             use_mujoco_contacts=False,
@@ -154,6 +165,7 @@ class Scene:
             impratio=sim.impratio,
             iterations=sim.solver_iterations,
             ls_iterations=sim.ls_iterations,
+            **optional,
         )
         # an unconverged line search in a hard contact step is harmless here: don't print it every step
         import mujoco_warp
@@ -329,10 +341,11 @@ class Scene:
         self.solver.reset(self.state_0, world_mask=world_mask, flags=0)
         art_mask = wp.from_torch(env_mask[self.articulation_world].contiguous(), dtype=wp.bool)
         newton.eval_fk(self.model, self.state_0.joint_q, self.state_0.joint_qd, self.state_0, mask=art_mask)
-        self.tactile_state_force[env_mask] = 0.0
-        self.tactile_state_position[env_mask] = 0.0
-        self.tactile_force[env_mask] = 0.0
-        self.tactile_position[env_mask] = 0.0
+        m = env_mask[:, None]
+        self.tactile_state_force.masked_fill_(m, 0.0)
+        self.tactile_state_position.masked_fill_(m[..., None], 0.0)
+        self.tactile_force.masked_fill_(m, 0.0)
+        self.tactile_position.masked_fill_(m[..., None], 0.0)
 
     def notify(self, flags: int) -> None:
         """Tell the solver that model properties changed (start-up randomization)."""

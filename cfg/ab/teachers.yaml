@@ -1,0 +1,16 @@
+# Teacher A/B variants for tools/ab_teacher.py: each is the base preset plus its overrides, trained to the same
+# env-step budget on one GPU and evaluated with the protocol. Results: results/ab/teachers.md.
+preset: teacher_sphere
+object: sphere_0.5
+env_steps: 60000000
+eval_episodes: 1000
+eval_envs: 1000
+variants:
+  recipe: {}                                                # the preset as it is
+  no-reward-scale: {agent: {reward_scale: 1.0}}             # raw reward units under the value clip
+  no-dist-inv: {env: {reward: {object_rot_dist_inv: 0.0}}}  # progress + bonus only (potential-based shaping)
+  one-goal-episodes:                                        # 2c4b137's episodes: success ends the episode
+    env: {termination: {continue_after_success: false, episode_length: 100}}
+  no-curriculum: {env: {curriculum: {enabled: false}}}      # SO(3) goals and 0.2 rad from the start
+  iters10:                                                  # cheaper physics (tools/bench_env.py --variants)
+    env: {sim: {solver_iterations: 10, ls_iterations: 10}}

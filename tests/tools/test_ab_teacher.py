@@ -1,0 +1,47 @@
+"""The teacher A/B harness on CPU: rows per variant, resumable calls, overrides that reach the run."""
+
+import json
+import subprocess
+import sys
+
+import yaml
+
+
+def run_ab(repo_root, variants, root, out, *extra):
+    cmd = [sys.executable, "tools/ab_teacher.py", "--variants", str(variants), "--device", "cpu"]
+    cmd += ["--root", str(root), "--out", str(out), "--commit", "test", *extra]
+    done = subprocess.run(cmd, cwd=repo_root, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr[-3000:] + done.stdout[-2000:]
+    return done.stdout
+
+
+def test_ab_rows_are_resumable_and_carry_their_overrides(repo_root, tmp_path):
+    small = {"scene": {"num_envs": 8}}
+    spec = {
+        "preset": "teacher_sphere",
+        "object": "sphere_0.5",
+        "env_steps": 8 * 16 * 2,  # two iterations
+        "eval_episodes": 8,
+        "eval_envs": 8,
+        "variants": {
+            "a": {"env": small},
+            "b": {"env": {**small, "reward": {"object_rot_dist_inv": 0.0}}, "agent": {"reward_scale": 1.0}},
+        },
+    }
+    variants = tmp_path / "ab.yaml"
+    variants.write_text(yaml.safe_dump(spec))
+    root, out = tmp_path / "root", tmp_path / "out"
+    run_ab(repo_root, variants, root, out, "--only", "a")
+    rows = [json.loads(line) for line in (out / "rows.jsonl").read_text().splitlines()]
+    assert [r["variant"] for r in rows] == ["a"] and rows[0]["env_steps"] == 256
+    assert rows[0]["summary"]["attempts"] == 8 and rows[0]["card"] == "CPU"
+    log = run_ab(repo_root, variants, root, out)  # a is done: only b trains
+    assert "tacbpm.cli.train" in log and log.count("--name") == 1
+    rows = [json.loads(line) for line in (out / "rows.jsonl").read_text().splitlines()]
+    assert [r["variant"] for r in rows] == ["a", "b"]
+    table = (out / "teachers.md").read_text()
+    assert "| a | test | CPU | CPU |" in table and '"object_rot_dist_inv": 0.0' in table
+    (run_b,) = (root / "b").glob("InHandAnyPose/*")
+    config = yaml.safe_load((run_b / "config.yaml").read_text())
+    assert config["env"]["reward"]["object_rot_dist_inv"] == 0.0 and config["agent"]["reward_scale"] == 1.0
+    assert (out / "b.tar").is_file()

@@ -1,0 +1,267 @@
+"""Teacher A/B runs: config variants trained back to back at one env-step budget, evaluated, one row each.
+
+Each variant is evaluated with the protocol (1000 attempts, SO(3), 0.2 rad) and gets one row of a Markdown
+table; the whole thing is resumable.
+
+Variants come from a YAML file (``cfg/ab/teachers.yaml``): a base ``tacbpm-train`` preset, an object, the
+env-step budget and, per variant, the env/agent overrides merged over the preset. Each variant trains in
+``<root>/<variant>/`` and is evaluated once its budget is spent; a call that runs out of ``--max-seconds``
+stops the training at a checkpoint and the next call resumes it (``tacbpm-train --resume``). Finished rows
+live in ``<root>/rows.jsonl``; every call rewrites ``<out>/teachers.md`` from them, and copies each newly
+finished variant's run (config, log, checkpoints) to ``<out>/<variant>.tar``.
+
+    python tools/ab_teacher.py --device cuda:0 --root /tmp/ab --out $OUT --max-seconds 540 --commit abc1234
+    python tools/ab_teacher.py --only recipe,no-dist-inv ...            # a subset, in this order
+    python tools/ab_teacher.py --checkpoint-row 2c4b137=teacher.pt --device cpu --root results/ab --out results/ab
+    python tools/ab_teacher.py --render --root results/ab --out results/ab      # the table from rows.jsonl
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tarfile
+import time
+from pathlib import Path
+
+import yaml
+
+REPO = Path(__file__).resolve().parents[1]
+COLUMNS = (
+    "variant",
+    "commit",
+    "card",
+    "eval on",
+    "env steps",
+    "train min",
+    "success [%]",
+    "Wilson 95 %",
+    "Steps†",
+    "drop [%]",
+    "overrides",
+)
+
+
+def card(device: str) -> str:
+    """The device's name as the table shows it."""
+    import torch
+
+    if device.startswith("cuda"):
+        return torch.cuda.get_device_name(torch.device(device))
+    return "CPU"
+
+
+def latest_run(root: Path) -> Path | None:
+    """The newest run folder (``<root>/<task>/<stamp>_<name>``) that holds a checkpoint."""
+    runs = sorted(p for p in root.glob("*/*") if p.is_dir() and list(p.glob("model_*.pt")))
+    return runs[-1] if runs else None
+
+
+def train_seconds(scalars: dict[str, dict[int, float]]) -> float:
+    """Collection + update time [s] summed over the logged iterations."""
+    return sum(scalars.get("Perf/collection_time", {}).values()) + sum(scalars.get("Perf/learning_time", {}).values())
+
+
+def run_progress(run: Path) -> tuple[int, float]:
+    """(env steps of the newest checkpoint, training seconds: collection + update time summed over iterations)."""
+    import torch
+
+    from tacbpm.logging.mcap_log import read_run_scalars
+    from tacbpm.runners.checkpoint import latest_checkpoint
+
+    steps = int(torch.load(latest_checkpoint(run), map_location="cpu", weights_only=False).get("env_steps", 0))
+    scalars = read_run_scalars(run)
+    seconds = sum(scalars.get("Perf/collection_time", {}).values()) + sum(
+        scalars.get("Perf/learning_time", {}).values()
+    )
+    return steps, seconds
+
+
+def evaluate(checkpoint: Path, spec: dict, device: str) -> dict:
+    """The protocol's summary of ``checkpoint`` on the variants' object (``tacbpm-eval``'s row, seed 0)."""
+    from tacbpm.cli.eval import EvalArgs, evaluate_row
+
+    args = EvalArgs(episodes=spec["eval_episodes"], num_envs=spec["eval_envs"], device=device)
+    return evaluate_row(str(checkpoint), spec["object"], args, seed=0)
+
+
+def checkpoint_row(name: str, path: Path, spec: dict, args: argparse.Namespace, commit: str) -> dict:
+    """A row for an existing checkpoint (e.g. an earlier commit's teacher): evaluated here, trained elsewhere.
+
+    Training seconds come from the MCAP log beside it (``<stem>.mcap``) when there is one.
+    """
+    import torch
+
+    from tacbpm.logging.mcap_log import read_scalars
+
+    payload = torch.load(path, map_location="cpu", weights_only=False)
+    log = path.with_suffix(".mcap")
+    seconds = train_seconds(read_scalars(log)) if log.is_file() else 0.0
+    return {
+        "variant": name,
+        "commit": commit,
+        "card": args.row_card,
+        "eval_card": card(args.device),
+        "env_steps": int(payload.get("env_steps", 0)),
+        "train_seconds": seconds,
+        "summary": evaluate(path, spec, args.device),
+        "overrides": {},
+    }
+
+
+def train(variant: str, spec: dict, overrides: dict, vroot: Path, args: argparse.Namespace, seconds: float) -> None:
+    """Train (or continue) one variant for at most ``seconds`` of wall time, in a subprocess like a user would."""
+    run = latest_run(vroot)
+    cmd = [sys.executable, "-m", "tacbpm.cli.train"]
+    if run is not None:
+        cmd += ["--resume", str(run)]
+    else:
+        from tacbpm.cli._run import deep_merge, load_yaml, preset_path
+
+        preset = deep_merge(load_yaml(preset_path(spec["preset"])), overrides)
+        preset_file = vroot / "preset.yaml"
+        vroot.mkdir(parents=True, exist_ok=True)
+        preset_file.write_text(yaml.safe_dump(preset, sort_keys=False))
+        cmd += ["--preset", str(preset_file), "--object", spec["object"], "--device", args.device]
+        cmd += ["--log-root", str(vroot), "--name", variant, "--seed", str(args.seed)]
+        cmd += ["--agent.max-env-steps", str(int(spec["env_steps"]))]
+    cmd += ["--agent.max-wall-time", str(int(seconds)), "--no-progress"]
+    print("+", " ".join(cmd), flush=True)
+    subprocess.run(cmd, cwd=REPO, check=True)
+
+
+def write_table(rows: list[dict], path: Path, spec: dict) -> None:
+    lines = [
+        f"# Teacher A/B: {spec['object']}, {int(spec['env_steps']):,} env steps per variant",
+        "",
+        "Each row: `tacbpm-train` with the base preset "
+        f"`{spec['preset']}` plus the variant's overrides, then `tacbpm-eval` ({spec['eval_episodes']} attempts,",
+        "goals uniform on SO(3), success within 0.2 rad, 100-step cap); success ± the paper's 95 % normal interval.",
+        "`train min`: collection + update time summed over iterations. Made by `tools/ab_teacher.py`.",
+        "",
+        "| " + " | ".join(COLUMNS) + " |",
+        "|" + "---|" * len(COLUMNS),
+    ]
+    for r in rows:
+        s = r["summary"]
+        cells = [
+            r["variant"],
+            r["commit"],
+            r["card"],
+            r["eval_card"],
+            f"{r['env_steps'] / 1e6:.1f} M",
+            f"{r['train_seconds'] / 60:.1f}",
+            f"{100 * s['success']:.1f} ± {100 * s['success_ci']:.1f}",
+            f"{100 * s['success_wilson_low']:.1f}–{100 * s['success_wilson_high']:.1f}",
+            f"{s['steps']:.1f}",
+            f"{100 * s['drop']:.1f}",
+            f"`{json.dumps(r['overrides'])}`" if r["overrides"] else "—",
+        ]
+        lines.append("| " + " | ".join(cells) + " |")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text("\n".join(lines) + "\n")
+
+
+def load_rows(root: Path) -> list[dict]:
+    path = root / "rows.jsonl"
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()] if path.is_file() else []
+
+
+def add_row(root: Path, row: dict) -> None:
+    root.mkdir(parents=True, exist_ok=True)
+    with open(root / "rows.jsonl", "a") as f:
+        f.write(json.dumps(row) + "\n")
+
+
+def pack(run: Path, out: Path, variant: str, keep_every: int) -> None:
+    """The run's config, logs and every ``keep_every``-th checkpoint (plus the last) as ``<out>/<variant>.tar``."""
+    ckpts = sorted(run.glob("model_*.pt"), key=lambda p: int(p.stem.split("_")[1]))
+    keep = [p for p in ckpts if (int(p.stem.split("_")[1]) + 1) % keep_every == 0] + ckpts[-1:]
+    out.mkdir(parents=True, exist_ok=True)
+    with tarfile.open(out / f"{variant}.tar", "w") as tar:
+        for p in [*run.glob("config*.yaml"), *run.glob("log*.mcap"), *dict.fromkeys(keep)]:
+            tar.add(p, arcname=f"{variant}/{p.name}")
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--variants", default=str(REPO / "cfg" / "ab" / "teachers.yaml"))
+    parser.add_argument("--only", default="", help="comma list of variants to run, in this order (default: all)")
+    parser.add_argument("--device", default="cuda:0")
+    parser.add_argument("--root", default="runs/ab", help="run folders and rows.jsonl (keep it across calls)")
+    parser.add_argument("--out", default="results/ab", help="where teachers.md and the run tarballs go")
+    parser.add_argument("--max-seconds", type=float, default=0.0, help="wall-time budget of this call (0: none)")
+    parser.add_argument("--eval-reserve", type=float, default=90.0, help="seconds kept for each evaluation")
+    parser.add_argument("--commit", default=None, help="commit to record (default: git rev-parse --short HEAD)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--keep-every", type=int, default=100, help="checkpoints kept in the tarballs (iterations)")
+    parser.add_argument("--checkpoint-row", default=None, help="NAME=CKPT: evaluate an existing checkpoint as a row")
+    parser.add_argument("--row-card", default="?", help="the card --checkpoint-row was trained on")
+    parser.add_argument("--render", action="store_true", help="only rewrite <out>/teachers.md from <root>/rows.jsonl")
+    args = parser.parse_args()
+    start = time.time()
+    spec = yaml.safe_load(Path(args.variants).read_text())
+    root, out = Path(args.root), Path(args.out)
+    commit = (
+        args.commit
+        or subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], cwd=REPO, capture_output=True, text=True
+        ).stdout.strip()
+    )
+    rows = load_rows(root)
+    done = {r["variant"] for r in rows}
+    if args.checkpoint_row:
+        name, path = args.checkpoint_row.split("=", 1)
+        rows.append(checkpoint_row(name, Path(path), spec, args, commit))
+        add_row(root, rows[-1])
+    names = [] if args.render else [n for n in (args.only.split(",") if args.only else spec["variants"]) if n]
+    unknown = [n for n in names if n not in spec["variants"]]
+    if unknown:
+        print(f"unknown variant(s) {unknown}; the file has {list(spec['variants'])}", file=sys.stderr)
+        return 2
+    for name in names:
+        if name in done:
+            continue
+        vroot = root / name
+        overrides = spec["variants"][name] or {}
+        left = args.max_seconds - (time.time() - start) - args.eval_reserve if args.max_seconds else 1e9
+        run = latest_run(vroot)
+        steps = run_progress(run)[0] if run else 0
+        if steps < int(spec["env_steps"]):
+            if left < 60:
+                print(f"{name}: {left:.0f} s left in this call, not enough to train; run again to continue")
+                break
+            train(name, spec, overrides, vroot, args, left)
+            run = latest_run(vroot)
+            steps = run_progress(run)[0]
+        if steps < int(spec["env_steps"]):
+            print(f"{name}: {steps:,} of {int(spec['env_steps']):,} env steps; run again to continue")
+            break
+        from tacbpm.runners.checkpoint import latest_checkpoint
+
+        steps, seconds = run_progress(run)
+        summary = evaluate(latest_checkpoint(run), spec, args.device)
+        row = {
+            "variant": name,
+            "commit": commit,
+            "card": card(args.device),
+            "eval_card": card(args.device),
+            "env_steps": steps,
+            "train_seconds": seconds,
+            "summary": summary,
+            "overrides": overrides,
+        }
+        add_row(root, row)
+        rows.append(row)
+        print(f"{name}: success {100 * summary['success']:.1f} % after {steps:,} env steps ({seconds / 60:.1f} min)")
+        pack(run, out, name, args.keep_every)
+        write_table(rows, out / "teachers.md", spec)
+    write_table(rows, out / "teachers.md", spec)
+    (out / "rows.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
