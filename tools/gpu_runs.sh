@@ -29,7 +29,7 @@ latest_run() { ls -d "$RUNS"/InHandAnyPose/*/ 2>/dev/null | sort | tail -1; }
 # the checkpoint with the highest iteration number (model_350.pt after model_99.pt)
 latest_ckpt() { ls "$1"/model_*.pt 2>/dev/null | awk -F'model_' '{split($NF, a, "."); print a[1], $0}' | sort -n | tail -1 | cut -d' ' -f2-; }
 loads() { echo "module loads: $(grep -c '(compiled)' "$1") compiled, $(grep -c '(cached)' "$1") cached"; }
-PHYSICS_VARIANTS=${PHYSICS_VARIANTS:-"base:;noground:ground_plane=false;iters10:solver_iterations=10,ls_iterations=10;tol1e-6:tolerance=1e-6;njmax256:njmax=256"}
+PHYSICS_VARIANTS=${PHYSICS_VARIANTS:-"base:;noground:ground_plane=false;iters10:solver_iterations=10,ls_iterations=10;tol1e-6:tolerance=1e-6;njmax384:njmax=384"}
 
 case "${1:-}" in
   bench)
@@ -39,13 +39,14 @@ case "${1:-}" in
     if [ -d .base/src ]; then  # the same benchmark at an earlier commit, in the same call on the same card
       PYTHONPATH="/tmp/site:$PWD/.base/src" TACBPM_ASSETS="$PWD" python .base/tools/bench_env.py --device cuda:0 \
         --worlds "${2:-1024,8192}" --steps "${3:-100}" --profile 20 --train-iterations 3 \
-        --out "$OUT/base/bench.json" 2>&1 | tee "$OUT/bench_base.log"
-      mv "$OUT/base/bench.json" "$OUT/bench_base.json" 2>/dev/null
+        --out "$OUT/base/bench.json" > /tmp/bench_base.log 2>&1
+      tail -n 4 /tmp/bench_base.log; mv "$OUT/base/bench.json" "$OUT/bench_base.json" 2>/dev/null
     fi
     ;;
   physics)
     python tools/bench_env.py --device cuda:0 --worlds "${2:-8192}" --steps "${3:-50}" --variants "$PHYSICS_VARIANTS" \
-      --out "$OUT/bench_physics.json" 2>&1 | tee "$OUT/bench_physics.log"
+      --out "$OUT/bench_physics.json" > /tmp/bench_physics.log 2>&1
+    grep -v "^Module\|^Warp\|^   " /tmp/bench_physics.log | tail -n 8
     ;;
   ab)
     python tools/ab_teacher.py --device cuda:0 --root "$RUNS/ab" --out "$OUT" --max-seconds "${2:-480}" \

@@ -2,7 +2,7 @@
 # env-step budget on one GPU and evaluated with the protocol. Results: results/ab/teachers.md.
 preset: teacher_sphere
 object: sphere_0.5
-env_steps: 60000000
+env_steps: 45875200       # 350 iterations of 8192 worlds x 16 steps: the 2c4b137 reference teacher's budget
 eval_episodes: 1000
 eval_envs: 1000
 variants:
