@@ -40,7 +40,7 @@ COLUMNS = (
     "Wilson 95 %",
     "Steps†",
     "drop [%]",
-    "overrides",
+    "overrides (or what the row is)",
 )
 
 
@@ -108,6 +108,7 @@ def checkpoint_row(name: str, path: Path, spec: dict, args: argparse.Namespace, 
         "train_seconds": seconds,
         "summary": evaluate(path, spec, args.device),
         "overrides": {},
+        "note": f"checkpoint {path.name}, trained with its own commit's config",
     }
 
 
@@ -157,7 +158,7 @@ def write_table(rows: list[dict], path: Path, spec: dict) -> None:
             f"{100 * s['success_wilson_low']:.1f}–{100 * s['success_wilson_high']:.1f}",
             f"{s['steps']:.1f}",
             f"{100 * s['drop']:.1f}",
-            f"`{json.dumps(r['overrides'])}`" if r["overrides"] else "—",
+            r.get("note") or (f"`{json.dumps(r['overrides'])}`" if r["overrides"] else "—"),
         ]
         lines.append("| " + " | ".join(cells) + " |")
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -216,7 +217,10 @@ def main() -> int:
         name, path = args.checkpoint_row.split("=", 1)
         rows.append(checkpoint_row(name, Path(path), spec, args, commit))
         add_row(root, rows[-1])
-    names = [] if args.render else [n for n in (args.only.split(",") if args.only else spec["variants"]) if n]
+    if args.render or (args.checkpoint_row and not args.only):
+        names = []  # only the table (and the checkpoint's row)
+    else:
+        names = [n for n in (args.only.split(",") if args.only else spec["variants"]) if n]
     unknown = [n for n in names if n not in spec["variants"]]
     if unknown:
         print(f"unknown variant(s) {unknown}; the file has {list(spec['variants'])}", file=sys.stderr)

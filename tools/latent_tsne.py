@@ -26,7 +26,7 @@ def prior_samples(prior: str, steps: int, num_envs: int, device: str) -> np.ndar
     controller, _ = LatentController.load_bundle(prior, map_location=device)
     cfg = env_cfg_from_dict(checkpoint_config(prior)["env"], what=prior)
     cfg.scene.num_envs, cfg.scene.device = num_envs, device
-    evaluation_setting(cfg)
+    tacbpm_tasks.evaluation_setting(cfg)
     env = tacbpm_tasks.make_from_cfg(cfg)
     obs, out = env.get_observations(), []
     with torch.inference_mode():
@@ -44,7 +44,7 @@ def executed_latents(checkpoint: str, steps: int, num_envs: int, device: str) ->
         raise SystemExit(f"{checkpoint} is not a residual-latent policy")
     cfg = env_cfg_from_dict(payload["config"]["env"], what=checkpoint)
     cfg.scene.num_envs, cfg.scene.device = num_envs, device
-    evaluation_setting(cfg)
+    tacbpm_tasks.evaluation_setting(cfg)
     env = tacbpm_tasks.make_from_cfg(cfg)
     obs = env.get_observations()
     groups = {"actor": list(payload["obs_groups"]["actor"])}

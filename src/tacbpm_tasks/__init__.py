@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING
 from tacbpm_tasks.assets.hand import HandSpec, default_hand
 from tacbpm_tasks.assets.objects import get_object, list_objects
 from tacbpm_tasks.config import EnvCfg, evaluation_setting, upgrade_env_dict
+from tacbpm_tasks.names import AXIS_COMMANDS, MULTI_OBJECTS, SPHERE_TEACHER_OBJECTS, resolve_objects
 from tacbpm_tasks.registry import get_task, list_tasks, load_env_cfg
 
 if TYPE_CHECKING:
@@ -22,8 +23,12 @@ if TYPE_CHECKING:
 
 __version__ = "0.1.0"
 __all__ = [
+    "AXIS_COMMANDS",
+    "MULTI_OBJECTS",
+    "SPHERE_TEACHER_OBJECTS",
     "EnvCfg",
     "HandSpec",
+    "PlayViewer",
     "__version__",
     "default_hand",
     "evaluation_setting",
@@ -33,6 +38,7 @@ __all__ = [
     "load_env_cfg",
     "make",
     "make_from_cfg",
+    "resolve_objects",
     "upgrade_env_dict",
 ]
 
@@ -65,8 +71,6 @@ def make(
         KeyError: Unknown task or object.
         ValueError: Invalid option values (e.g. ``num_envs < 1``, a bad device).
     """
-    from tacbpm_tasks.envs.in_hand_any_pose import resolve_objects
-
     entry = get_task(task)
     objects = entry.default_objects if object is None else resolve_objects(object)
     for name in objects:
@@ -78,8 +82,28 @@ def make(
 
 
 def make_from_cfg(cfg: EnvCfg) -> TactileHandEnv:
-    """Build the environment described by a full config (``cfg.task`` picks the class)."""
+    """Build the environment described by a full config (``cfg.task`` picks the class).
+
+    Raises:
+        KeyError: Unknown task or object.
+        ValueError: Invalid config values, or an object of a family the task does not take.
+    """
+    entry = get_task(cfg.task)
     for name in cfg.scene.objects:
-        get_object(name)
+        family = get_object(name).family
+        if entry.object_families is not None and family not in entry.object_families:
+            raise ValueError(
+                f"{cfg.task} takes objects of the families {list(entry.object_families)}; "
+                f"'{name}' is a {family} (tacbpm_tasks.list_objects() lists the catalog)"
+            )
     cfg.validate()
-    return get_task(cfg.task).env_class(cfg)
+    return entry.env_class(cfg)
+
+
+def __getattr__(name: str) -> object:
+    """Lazy members: ``PlayViewer`` (imports viser and Newton's viewer only when asked for)."""
+    if name == "PlayViewer":
+        from tacbpm_tasks.viewer import PlayViewer
+
+        return PlayViewer
+    raise AttributeError(f"module 'tacbpm_tasks' has no attribute '{name}'")

@@ -5,7 +5,31 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import torch
+
 from tacbpm_tasks.assets.hand import HandSpec
+
+
+def resolve_device(device: str) -> str:
+    """Validate a device string for both torch and Warp.
+
+    Raises:
+        ValueError: If the string is malformed or names a device this machine does not have.
+    """
+    try:
+        dev = torch.device(device)
+    except RuntimeError as err:
+        raise ValueError(f"bad device '{device}': {err}") from None
+    if dev.type == "cpu":
+        return "cpu"
+    if dev.type != "cuda":
+        raise ValueError(f"bad device '{device}': use 'cpu' or 'cuda:N'")
+    index = dev.index or 0
+    if not torch.cuda.is_available() or index >= torch.cuda.device_count():
+        n = torch.cuda.device_count()
+        have = "use --device cpu" if n == 0 else f"use cpu or cuda:0 … cuda:{n - 1}"
+        raise ValueError(f"device '{device}' requested but CUDA has {n} device(s) here ({have})")
+    return f"cuda:{index}"
 
 
 @dataclass(kw_only=True)
@@ -312,6 +336,7 @@ class EnvCfg:
         for ok, key, why in checks:
             if not ok:
                 raise ValueError(f"invalid env config: {key} {why}")
+        resolve_device(self.scene.device)
 
 
 def evaluation_setting(cfg: EnvCfg) -> EnvCfg:

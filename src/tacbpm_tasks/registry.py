@@ -20,6 +20,8 @@ class TaskEntry:
     default_objects: tuple[str, ...]
     """Objects used when none are given."""
     description: str
+    object_families: tuple[str, ...] | None = None
+    """Object families the task can use (``None``: any); others are refused when the env is made."""
 
 
 _REGISTRY: dict[str, TaskEntry] = {}

@@ -98,7 +98,7 @@ class PlayViewer:
         if ui.button("reset selected world"):
             self.reset_requested = True
         if hasattr(self.env, "command_axis"):
-            from tacbpm_tasks.envs.axis_rotation import AXIS_COMMANDS
+            from tacbpm_tasks.names import AXIS_COMMANDS
 
             ui.separator()
             for k, name in enumerate(AXIS_COMMANDS):

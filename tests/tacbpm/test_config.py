@@ -63,6 +63,15 @@ def test_every_preset_in_cfg_parses(repo_root):
             assert args.task == "AxisRotation" and args.env.randomization.object_mass == (0.8, 1.2)
 
 
+def _check_overrides(obj, tree, path):
+    for key, value in tree.items():
+        if isinstance(value, dict) and not isinstance(obj, dict):
+            _check_overrides(getattr(obj, key), value, f"{path}.{key}")
+        else:
+            got = obj[key] if isinstance(obj, dict) else getattr(obj, key)
+            assert got == value, f"{path}.{key} is {got!r}, the variant says {value!r}"
+
+
 def test_every_teacher_ab_variant_parses(repo_root, tmp_path):
     """tools/ab_teacher.py merges each variant into its base preset: every one must be a valid run config."""
     import yaml
@@ -76,16 +85,7 @@ def test_every_teacher_ab_variant_parses(repo_root, tmp_path):
         merged = tmp_path / f"{name}.yaml"
         merged.write_text(yaml.safe_dump(deep_merge(base, overrides or {})))
         args = parse_args(["--preset", str(merged), "--object", spec["object"]])
-
-        def check(obj, tree, path):
-            for key, value in tree.items():
-                if isinstance(value, dict) and not isinstance(obj, dict):
-                    check(getattr(obj, key), value, f"{path}.{key}")
-                else:
-                    got = obj[key] if isinstance(obj, dict) else getattr(obj, key)
-                    assert got == value, f"{name}: {path}.{key} is {got!r}, the variant says {value!r}"
-
-        check(args, overrides or {}, "")  # every override reached the resolved config
+        _check_overrides(args, overrides or {}, name)  # every override reached the resolved config
     assert "recipe" in spec["variants"] and spec["variants"]["recipe"] in ({}, None)
 
 

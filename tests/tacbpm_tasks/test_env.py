@@ -157,7 +157,7 @@ def test_non_finite_world_is_reset_and_counted_not_propagated(env):
     assert env.nonfinite_resets == before + 1
     for value in obs.values():
         assert torch.isfinite(value).all()
-    assert int(env.episode_length_buf[3]) in (length_3 + 1, 0)  # world 3 carried on (or ended on its own)
+    assert not done[3] and int(env.episode_length_buf[3]) == length_3 + 1  # world 3 carried on untouched
     _, rew, _, extras = env.step(hold(env))
     assert torch.isfinite(rew).all() and not extras["nonfinite"].any()
 

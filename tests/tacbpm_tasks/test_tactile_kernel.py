@@ -73,11 +73,15 @@ def test_pressed_pad_reports_smoothed_normal_force_and_position_in_its_frame():
 
 def test_release_goes_to_zero_below_threshold_and_position_is_held_inside():
     pads = Pads(alpha=0.5, threshold=0.3)
-    pads.update([0, 0, 1.0], [0, 0, 0], [0.1, 0.01, 0.3])
+    _, p = pads.update([0, 0, 1.0], [0, 0, 0], [0.1 + 0.003, 0.01 + 0.002, 0.3 - 0.004])
+    held = [0.002, -0.003, -0.004]  # the contact point in the pad's (yawed) frame: not the cleared value 0
+    assert p[0] == pytest.approx(held, abs=1e-6)
     f, p = pads.update([0, 0, 0], [0, 0, 0], [0, 0, 0])  # released: 0.25 N smoothed < 0.3 N threshold
-    assert f[0] == 0.0 and np.all(p[0] == 0.0)
+    assert f[0] == 0.0 and np.all(p[0] == 0.0)  # nothing reported ...
     assert pads.force_state.numpy()[0] == pytest.approx(0.25)
-    assert pads.pos_state.numpy()[0] == pytest.approx([0, 0, 0], abs=1e-6)  # last contact point, held
+    assert pads.pos_state.numpy()[0] == pytest.approx(held, abs=1e-6)  # ... but the last point is held
+    _, p = pads.update([0, 0, 2.0], [0, 0, 0], [0.1, 0.01, 0.3])  # a new contact starts where it is
+    assert p[0] == pytest.approx([0, 0, 0], abs=1e-6)
 
 
 def test_below_threshold_contact_reports_nothing():

@@ -11,7 +11,9 @@ from __future__ import annotations
 import copy
 import dataclasses
 import datetime
+import os
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -22,16 +24,47 @@ T = TypeVar("T")
 _DACITE = dacite.Config(strict=True, cast=[tuple])
 
 
-def make_run_dir(log_root: str, task: str, name: str) -> Path:
-    """``<log_root>/<task>/<timestamp>_<name>/`` (created)."""
+def plan_run_dir(log_root: str, task: str, name: str) -> Path:
+    """``<log_root>/<task>/<timestamp>_<name>/``, not yet created (a run that never starts leaves no folder).
+
+    Raises:
+        PermissionError: If the log root cannot be written.
+        NotADirectoryError: If a file stands where the log root should be.
+    """
     stamp = datetime.datetime.now().strftime("%Y-%m-%d_%H-%M-%S")
     run_dir = Path(log_root) / task / (f"{stamp}_{name}" if name else stamp)
     k = 1
     while run_dir.exists():  # two runs started within the same second
         run_dir = run_dir.with_name(f"{run_dir.name}-{k}")
         k += 1
+    existing = next(p for p in (run_dir, *run_dir.parents) if p.exists())
+    if not existing.is_dir():
+        raise NotADirectoryError(f"--log-root {log_root}: {existing} is a file, not a folder")
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise PermissionError(f"--log-root {log_root}: {existing} is not writable (choose another --log-root)")
+    return run_dir
+
+
+def make_run_dir(log_root: str, task: str, name: str) -> Path:
+    """``<log_root>/<task>/<timestamp>_<name>/`` (created)."""
+    run_dir = plan_run_dir(log_root, task, name)
     run_dir.mkdir(parents=True)
     return run_dir
+
+
+def config_path(run_dir: Path, *, new: bool) -> Path:
+    """The newest ``config[.<k>].yaml`` of a run folder, or (``new``) the next free one.
+
+    The first start writes ``config.yaml``; every resume adds ``config.<k>.yaml`` (with its own command
+    line) and never rewrites an earlier one.
+    """
+    k, path = 0, run_dir / "config.yaml"
+    while (run_dir / f"config.{k + 1}.yaml").exists():
+        k += 1
+        path = run_dir / f"config.{k}.yaml"
+    if not new:
+        return path
+    return run_dir / ("config.yaml" if not (run_dir / "config.yaml").exists() else f"config.{k + 1}.yaml")
 
 
 def to_plain(obj: Any) -> Any:
@@ -122,29 +155,63 @@ def preset_path(name: str) -> Path:
     raise FileNotFoundError(f"preset '{name}' not found (file path, or one of: {', '.join(known)})")
 
 
-def command_line() -> str:
-    """The command that started this process (stored in the run config)."""
-    return " ".join([Path(sys.argv[0]).name, *sys.argv[1:]])
+def command_line(prog: str | None = None, argv: list[str] | None = None) -> str:
+    """The command of this run (stored in the run config): ``prog argv`` when called in-process, else sys.argv."""
+    if argv is None:
+        return " ".join([Path(sys.argv[0]).name, *sys.argv[1:]])
+    return " ".join([prog or Path(sys.argv[0]).name, *argv])
 
 
-def resolve_resume(path: str) -> tuple[Path, Path]:
-    """(run folder, checkpoint) of ``--resume`` given a run folder (latest checkpoint) or a checkpoint file.
+def resolve_resume(path: str, *, quiet: bool = False) -> tuple[Path, Path]:
+    """(run folder, checkpoint) of ``--resume``: a checkpoint file, or a run folder's newest readable one.
+
+    Newer checkpoints that do not load (a save cut short) are skipped with a note on stderr.
 
     Raises:
         FileNotFoundError: If there is no such folder/file or the folder holds no checkpoint.
+        ValueError: If the checkpoint (or every checkpoint of the folder) is unreadable.
     """
-    from tacbpm.runners.checkpoint import latest_checkpoint
+    from tacbpm.files import read_checkpoint
+    from tacbpm.runners.checkpoint import newest_readable_checkpoint
 
     p = Path(path)
     if p.is_file():
+        read_checkpoint(p)
         return p.parent, p
     if not p.is_dir():
         raise FileNotFoundError(f"--resume: no run folder or checkpoint at {p}")
-    return p, latest_checkpoint(p)
+    checkpoint, skipped = newest_readable_checkpoint(p)
+    if not quiet:
+        for why in skipped:
+            print(f"--resume: skipping {why}; using {checkpoint.name}", file=sys.stderr)
+    return p, checkpoint
 
 
-USER_ERRORS = (ValueError, KeyError, FileNotFoundError)
-"""What bad input raises (unknown names, invalid values, missing files): the CLIs print it and exit 2."""
+USER_ERRORS = (ValueError, KeyError, OSError)
+"""What bad input and a hostile machine raise (unknown names, invalid values, missing or corrupt files,
+permissions, a full disk): the CLIs print it in one line and exit 2."""
+
+
+def run_cli(prog: str, prepare: Callable[[], Callable[[], object]]) -> int:
+    """Run a CLI in two phases behind one error boundary; returns the exit code.
+
+    ``prepare()`` parses, validates and builds everything (any user error: one line, exit 2, nothing
+    written) and returns ``start``, the long part, in which only file-system errors (a full disk,
+    permissions) are reported as one line; anything else there is a bug and keeps its traceback.
+    """
+    from tacbpm.files import CheckpointWriteError
+
+    try:
+        start = prepare()
+    except USER_ERRORS as err:
+        print(f"{prog}: error: {err}", file=sys.stderr)
+        return 2
+    try:
+        start()
+    except (CheckpointWriteError, PermissionError) as err:
+        print(f"{prog}: error: {err}", file=sys.stderr)
+        return 2
+    return 0
 
 
 def apply_shortcuts(env: object, *, num_envs: int | None, device: str | None, seed: int | None) -> None:

@@ -17,29 +17,31 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import torch
 import tyro
 
 from tacbpm.algorithms.distillation import DistillCfg
 from tacbpm.cli._run import (
-    USER_ERRORS,
     apply_distributed,
     apply_overrides,
     apply_shortcuts,
     command_line,
+    config_path,
     dump_yaml,
     env_cfg_from_dict,
     from_plain,
     load_yaml,
-    make_run_dir,
+    plan_run_dir,
     preset_path,
     resolve_resume,
+    run_cli,
     to_plain,
 )
-from tacbpm_tasks.config import EnvCfg
+from tacbpm.files import read_checkpoint
+from tacbpm_tasks import EnvCfg
 
 
 @dataclass(kw_only=True)
@@ -80,7 +82,7 @@ class DistillArgs:
 
 def _teacher_env_default(teachers: list[tuple[str, Path]]) -> tuple[EnvCfg, dict]:
     """The teachers' environment config (objects = teacher objects, in order) and curriculum state."""
-    payload = torch.load(teachers[0][1], weights_only=False, map_location="cpu")
+    payload = read_checkpoint(teachers[0][1])
     env = env_cfg_from_dict(payload["config"]["env"], what=f"{teachers[0][1]} env config")
     env.scene.objects = tuple(name for name, _ in teachers)
     return env, payload.get("env_state", {})
@@ -105,8 +107,8 @@ def _defaults(argv: list[str]) -> tuple[DistillArgs, dict]:
         pre.add_argument(flag)
     known, _ = pre.parse_known_args(argv)
     if known.resume:
-        run_dir, _ = resolve_resume(known.resume)
-        saved = load_yaml(run_dir / "config.yaml")
+        run_dir, _ = resolve_resume(known.resume, quiet=True)
+        saved = load_yaml(config_path(run_dir, new=False))
         args = DistillArgs(
             task=saved["task"],
             teachers=saved["teachers"],
@@ -157,34 +159,43 @@ def parse_args(argv: list[str] | None = None) -> tuple[DistillArgs, dict]:
     return args, env_state
 
 
-def run(args: DistillArgs, env_state: dict) -> Path:
-    """Distill; returns the run folder."""
+def prepare(args: DistillArgs, env_state: dict, *, command: str | None = None) -> Callable[[], Path]:
+    """Build and check everything (teachers, student, a resumed checkpoint) before writing; returns ``start``.
+
+    Args:
+        args: The parsed arguments.
+        env_state: The teachers' environment state (their curriculum).
+        command: The command line to record (default: this process's).
+
+    Raises:
+        ValueError, KeyError, OSError: Bad input (named in the message); nothing is written then.
+    """
     import os
 
     import tacbpm_tasks
+    from tacbpm.files import remove_stale_tmp
     from tacbpm.runners.checkpoint import env_signature, seed_everything
     from tacbpm.runners.distillation_runner import DistillationRunner
     from tacbpm.runners.teachers import FrozenActor, find_teacher_checkpoints
 
     rank = int(os.getenv("RANK", "0")) if args.distributed else 0
+    checkpoint = None
     if args.resume:
         run_dir, checkpoint = resolve_resume(args.resume)
     elif rank > 0:
-        run_dir, checkpoint = None, None  # only rank 0 writes a run folder
+        run_dir = None  # only rank 0 writes a run folder
     else:
         suffix = args.name or ("distill_no_tactile" if args.distill.no_tactile else "distill")
-        run_dir, checkpoint = make_run_dir(args.log_root, args.task, suffix), None
+        run_dir = plan_run_dir(args.log_root, args.task, suffix)
     config = {
         "task": args.task,
         "teachers": args.teachers,
         "seed": args.seed,
         "name": args.name,
-        "command": command_line(),
+        "command": command or command_line(),
         "env": args.env,
         "distill": args.distill,
     }
-    if rank == 0:
-        dump_yaml(run_dir / "config.yaml", config)
     seed_everything(args.seed)
     env = tacbpm_tasks.make_from_cfg(args.env)
     if env_state:
@@ -204,22 +215,32 @@ def run(args: DistillArgs, env_state: dict) -> Path:
     )
     if checkpoint is not None:
         runner.load(str(checkpoint), resume=True)
+    if rank == 0:
+        run_dir.mkdir(parents=True, exist_ok=True)
+        for stale in remove_stale_tmp(run_dir):
+            print(f"removed {stale.name}, left by an interrupted save", file=sys.stderr)
+        dump_yaml(config_path(run_dir, new=True), config)
+    if checkpoint is not None:
         print(f"resuming {run_dir} from {checkpoint.name} (next iteration {runner.current_learning_iteration})")
-    runner.learn(args.distill.max_iterations, args.distill.max_env_steps, args.distill.max_wall_time)
-    if run_dir is not None:
-        print(f"run folder: {run_dir}\nprior bundle: {run_dir / 'prior.pt'}")
-    return run_dir
+
+    def start() -> Path:
+        runner.learn(args.distill.max_iterations, args.distill.max_env_steps, args.distill.max_wall_time)
+        if run_dir is not None:
+            print(f"run folder: {run_dir}\nprior bundle: {run_dir / 'prior.pt'}")
+        return run_dir
+
+    return start
+
+
+def run(args: DistillArgs, env_state: dict) -> Path:
+    """Distill; returns the run folder."""
+    return prepare(args, env_state)()
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of ``tacbpm-distill``."""
-    try:
-        args, env_state = parse_args(argv)
-    except USER_ERRORS as err:
-        print(f"tacbpm-distill: error: {err}", file=sys.stderr)
-        return 2
-    run(args, env_state)
-    return 0
+    """Entry point of ``tacbpm-distill``: one line and exit 2 for bad input, also after parsing."""
+    command = None if argv is None else command_line("tacbpm-distill", argv)
+    return run_cli("tacbpm-distill", lambda: prepare(*parse_args(argv), command=command))
 
 
 if __name__ == "__main__":

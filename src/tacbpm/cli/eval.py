@@ -41,6 +41,8 @@ class EvalArgs:
     """Comma list of rows; 'spheres' = the eight teacher scales, 'multi' = the Multi set pooled."""
     table: Literal["sphere-generalist", "transfer", "axis", "grasp"] | None = None
     """Write one of the paper's layouts from several --runs."""
+    task: str | None = None
+    """Refuse checkpoints of any other task (--table implies its task)."""
     runs: str | None = None
     """Methods for --table: name=checkpoint,... (transfer: name=object:ckpt|object:ckpt,... also works)."""
     episodes: int = 1000
@@ -79,7 +81,7 @@ def evaluate_row(path: str, obj: str, args: EvalArgs, seed: int, command: int = 
     from tacbpm.eval.policy import load_policy
     from tacbpm.eval.protocol import evaluate, evaluate_axis, evaluate_grasp
     from tacbpm.runners.checkpoint import env_signature
-    from tacbpm_tasks.envs.in_hand_any_pose import resolve_objects
+    from tacbpm_tasks import resolve_objects
 
     cfg = _env_cfg(path, resolve_objects(obj), args)
     cfg.scene.seed = seed
@@ -95,9 +97,37 @@ def evaluate_row(path: str, obj: str, args: EvalArgs, seed: int, command: int = 
 
 def evaluate_axis_object(path: str, obj: str, args: EvalArgs, seed: int) -> dict[str, dict]:
     """The six command rows of one object (row seeds seed, seed + 1, ...)."""
-    from tacbpm_tasks.envs.axis_rotation import AXIS_COMMANDS
+    from tacbpm_tasks import AXIS_COMMANDS
 
     return {c: evaluate_row(path, obj, args, seed + k, command=k) for k, c in enumerate(AXIS_COMMANDS)}
+
+
+TABLE_TASKS = {
+    "sphere-generalist": "InHandAnyPose",
+    "transfer": "InHandAnyPose",
+    "axis": "AxisRotation",
+    "grasp": "GraspAnyPose",
+}
+"""The task each table layout evaluates."""
+
+
+def check_tasks(paths: list[str], expected: str | None, *, why: str) -> str:
+    """The one task of ``paths``' checkpoints, checked before any episode runs.
+
+    Raises:
+        ValueError: If a checkpoint is of another task than ``expected``, or the checkpoints mix tasks.
+    """
+    from tacbpm.eval.policy import checkpoint_config
+
+    tasks = {p: checkpoint_config(p).get("task") for p in paths}
+    for path, task in tasks.items():
+        if expected is not None and task != expected:
+            raise ValueError(f"{why} evaluates {expected} policies; {path} is a {task} checkpoint")
+    if len(set(tasks.values())) > 1:
+        raise ValueError(
+            f"the runs mix tasks ({', '.join(f'{p}: {t}' for p, t in tasks.items())}); one table, one task"
+        )
+    return next(iter(tasks.values()))
 
 
 def _parse_runs(spec: str) -> dict[str, dict[str, str] | str]:
@@ -120,9 +150,8 @@ def _rows(spec: str | None, default: tuple[str, ...]) -> list[str]:
 
 def _tables(args: EvalArgs) -> tuple[str, str, str, str]:
     """(markdown, csv, file stem, title) for the requested evaluation."""
-    from tacbpm.eval.policy import checkpoint_config
     from tacbpm.eval.tables import axis_table, generalist_table, grasp_table, object_table, transfer_table
-    from tacbpm_tasks.envs.axis_rotation import AXIS_COMMANDS
+    from tacbpm_tasks import AXIS_COMMANDS
 
     commands = list(AXIS_COMMANDS)
     if args.table is None:
@@ -131,7 +160,7 @@ def _tables(args: EvalArgs) -> tuple[str, str, str, str]:
         rows = _rows(args.objects, ())
         name = args.name or f"{Path(args.checkpoint).parent.name}_{Path(args.checkpoint).stem}"
         title = f"{args.checkpoint} ({args.episodes} attempts per row)"
-        task = checkpoint_config(args.checkpoint).get("task")
+        task = check_tasks([args.checkpoint], args.task, why="--task")
         if task == "AxisRotation":
             per_obj = {
                 o: evaluate_axis_object(args.checkpoint, o, args, args.seed + 10 * k) for k, o in enumerate(rows)
@@ -148,6 +177,8 @@ def _tables(args: EvalArgs) -> tuple[str, str, str, str]:
     if not args.runs:
         raise ValueError("--table needs --runs name=checkpoint,...")
     runs = _parse_runs(args.runs)
+    paths = [p for t in runs.values() for p in (t.values() if isinstance(t, dict) else [t])]
+    check_tasks(paths, args.task or TABLE_TASKS[args.table], why=f"--table {args.table}")
     name = args.name or args.table
     if args.table == "axis":
         objects = _rows(args.objects, ("block_03",))
@@ -191,11 +222,11 @@ def main(argv: list[str] | None = None) -> int:
         if args.episodes < 1 or args.num_envs < 1:
             raise ValueError("--episodes and --num-envs must be >= 1")
         md, csv_text, name, title = _tables(args)
+        command = " ".join(["tacbpm-eval", *argv])
+        md_path, csv_path = write_table(args.out, name, md, csv_text, title=title, note=f"Command: `{command}`")
     except USER_ERRORS as err:
         print(f"tacbpm-eval: error: {err}", file=sys.stderr)
         return 2
-    command = " ".join(["tacbpm-eval", *argv])
-    md_path, csv_path = write_table(args.out, name, md, csv_text, title=title, note=f"Command: `{command}`")
     print(f"wrote {md_path} and {csv_path}")
     return 0
 

@@ -138,10 +138,7 @@ def calibrate_main(argv: list[str] | None = None) -> int:
 
 def _effective_inertia(env: object) -> list[float]:
     """Rotor armature per joint [kg·m²] of the default hand (the dominant inertia of a geared servo)."""
-    import warp as wp
-
-    armature = wp.to_torch(env.scene.model.joint_armature)[: env.scene.layout.dofs_per_world]
-    return armature[env.hand_dofs].tolist()
+    return env.joint_armature.tolist()
 
 
 if __name__ == "__main__":

@@ -64,7 +64,7 @@ class PlayArgs:
 def _env_cfg(args: PlayArgs) -> object:
     import tacbpm_tasks
     from tacbpm.eval.policy import checkpoint_config
-    from tacbpm_tasks.envs.in_hand_any_pose import resolve_objects
+    from tacbpm_tasks import resolve_objects
 
     if args.checkpoint:
         config = checkpoint_config(args.checkpoint)
@@ -101,7 +101,7 @@ def play(args: PlayArgs) -> int:
     from tacbpm.eval.policy import load_policy
     from tacbpm.logging.rollout import RolloutWriter
     from tacbpm.runners.checkpoint import env_signature
-    from tacbpm_tasks.viewer import PlayViewer
+    from tacbpm_tasks import PlayViewer
 
     cfg = _env_cfg(args)
     env = tacbpm_tasks.make_from_cfg(cfg)
@@ -191,10 +191,16 @@ def replay(args: PlayArgs) -> int:
     import numpy as np
 
     import tacbpm_tasks
-    from tacbpm.logging.rollout import read_rollout
-    from tacbpm_tasks.viewer import PlayViewer
+    from tacbpm.logging.rollout import read_rollout, rollout_is_complete
+    from tacbpm_tasks import PlayViewer
 
     config, steps, episodes = read_rollout(args.replay)
+    if not rollout_is_complete(args.replay):
+        print(
+            f"tacbpm-play: warning: {args.replay} ends early (cut off after {len(steps)} frames, e.g. by a crash); "
+            "replaying what it holds",
+            file=sys.stderr,
+        )
     cfg = env_cfg_from_dict(config["env"], what=f"{args.replay} env config")
     cfg.scene.device = args.device
     env = tacbpm_tasks.make_from_cfg(cfg)

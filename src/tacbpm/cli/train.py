@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import sys
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
@@ -28,22 +29,23 @@ from typing import Literal
 import tyro
 
 from tacbpm.cli._run import (
-    USER_ERRORS,
     apply_distributed,
     apply_overrides,
     apply_shortcuts,
     command_line,
+    config_path,
     dump_yaml,
     env_cfg_from_dict,
     from_plain,
     load_yaml,
-    make_run_dir,
+    plan_run_dir,
     preset_path,
     resolve_resume,
+    run_cli,
     to_plain,
 )
 from tacbpm.config import AgentCfg, ppo_train_dict
-from tacbpm_tasks.config import EnvCfg
+from tacbpm_tasks import EnvCfg
 
 
 @dataclass(kw_only=True)
@@ -94,15 +96,15 @@ class TrainArgs:
 def _defaults(argv: list[str]) -> TrainArgs:
     """Defaults before the flags: the saved config of a resumed run, or task defaults plus the preset."""
     import tacbpm_tasks
-    from tacbpm_tasks.envs.in_hand_any_pose import resolve_objects
+    from tacbpm_tasks import resolve_objects
 
     pre = argparse.ArgumentParser(add_help=False)
     for flag in ("--task", "--object", "--teachers", "--resume", "--preset"):
         pre.add_argument(flag)
     known, _ = pre.parse_known_args(argv)
     if known.resume:
-        run_dir, _ = resolve_resume(known.resume)
-        saved = load_yaml(run_dir / "config.yaml")
+        run_dir, _ = resolve_resume(known.resume, quiet=True)
+        saved = load_yaml(config_path(run_dir, new=False))
         return TrainArgs(
             task=saved["task"],
             teachers=saved.get("teachers"),
@@ -135,7 +137,7 @@ def parse_args(argv: list[str] | None = None) -> TrainArgs:
     Raises:
         ValueError: Invalid values (the message names the field).
     """
-    from tacbpm_tasks.envs.in_hand_any_pose import resolve_objects
+    from tacbpm_tasks import resolve_objects
 
     argv = sys.argv[1:] if argv is None else argv
     args = tyro.cli(TrainArgs, default=_defaults(argv), args=argv, description=__doc__)
@@ -168,24 +170,38 @@ def parse_args(argv: list[str] | None = None) -> TrainArgs:
     return args
 
 
-def run(args: TrainArgs) -> Path:
-    """Train; returns the run folder."""
+def prepare(args: TrainArgs, *, command: str | None = None) -> Callable[[], Path]:
+    """Build and check everything a run needs; returns ``start`` (train; returns the run folder).
+
+    Nothing is written before the environment, the runner and (``--resume``) the checkpoint have been
+    built and checked: a run that cannot start leaves no folder, and a failed resume leaves its run
+    untouched. Then the run folder gets the resolved config (``config.yaml``; a resume adds
+    ``config.<k>.yaml`` with its own command line) and stale ``*.tmp`` files of a killed save are removed.
+
+    Args:
+        args: The parsed arguments.
+        command: The command line to record (default: this process's).
+
+    Raises:
+        ValueError, KeyError, OSError: Bad input (named in the message).
+    """
     import os
 
     import tacbpm_tasks
+    from tacbpm.files import remove_stale_tmp
     from tacbpm.runners import PpoRunner
     from tacbpm.runners.checkpoint import seed_everything
     from tacbpm.runners.multi_teacher_runner import MultiTeacherRunner
 
     rank = int(os.getenv("RANK", "0")) if args.distributed else 0
+    checkpoint = None
     if args.resume:
         run_dir, checkpoint = resolve_resume(args.resume)
     elif rank > 0:
-        run_dir, checkpoint = None, None  # only rank 0 writes a run folder
+        run_dir = None  # only rank 0 writes a run folder
     else:
         default_name = "teachers" if args.teachers else (args.variant or "")
-        run_dir = make_run_dir(args.log_root, args.task, args.name or default_name)
-        checkpoint = None
+        run_dir = plan_run_dir(args.log_root, args.task, args.name or default_name)
     config = {
         "task": args.task,
         "teachers": list(args.env.scene.objects) if args.teachers else None,
@@ -194,16 +210,15 @@ def run(args: TrainArgs) -> Path:
         "variant": args.variant,
         "prior": args.prior,
         "pretrained": args.pretrained,
-        "command": command_line(),
+        "command": command or command_line(),
         "env": args.env,
         "agent": args.agent,
     }
-    if rank == 0:
-        dump_yaml(run_dir / "config.yaml", config)  # before the runner: rsl_rl pops keys from its dict
     log_dir = str(run_dir) if rank == 0 else None
     seed_everything(args.seed)
     env = tacbpm_tasks.make_from_cfg(args.env)
     device = env.device
+    run_name = run_dir.name if run_dir else ""
     if args.teachers:
         runner = MultiTeacherRunner(
             env, args.agent, log_dir=log_dir, device=device, run_config=to_plain(config), progress=args.progress
@@ -212,12 +227,7 @@ def run(args: TrainArgs) -> Path:
         from tacbpm.runners.variants import build_downstream
 
         run_env, train_cfg, init_hook = build_downstream(
-            args.variant,
-            env,
-            args.agent,
-            prior=args.prior,
-            pretrained=args.pretrained,
-            run_name=run_dir.name if run_dir else "",
+            args.variant, env, args.agent, prior=args.prior, pretrained=args.pretrained, run_name=run_name
         )
         runner = PpoRunner(
             run_env, train_cfg, log_dir=log_dir, device=device, run_config=to_plain(config), progress=args.progress
@@ -225,27 +235,37 @@ def run(args: TrainArgs) -> Path:
         if checkpoint is None:
             init_hook(runner)
     else:
-        train_cfg = ppo_train_dict(args.agent, env, run_name=run_dir.name if run_dir else "")
+        train_cfg = ppo_train_dict(args.agent, env, run_name=run_name)
         runner = PpoRunner(
             env, train_cfg, log_dir=log_dir, device=device, run_config=to_plain(config), progress=args.progress
         )
     if checkpoint is not None:
         runner.load(str(checkpoint), resume=True)
+    if rank == 0:
+        run_dir.mkdir(parents=True, exist_ok=True)
+        for stale in remove_stale_tmp(run_dir):
+            print(f"removed {stale.name}, left by an interrupted save", file=sys.stderr)
+        dump_yaml(config_path(run_dir, new=True), config)  # after the variant resolved it: what runs
+    if checkpoint is not None:
         print(f"resuming {run_dir} from {checkpoint.name} (next iteration {runner.current_learning_iteration})")
-    runner.learn(args.agent.max_iterations, args.agent.max_env_steps, args.agent.max_wall_time)
-    print(f"run folder: {run_dir}")
-    return run_dir
+
+    def start() -> Path:
+        runner.learn(args.agent.max_iterations, args.agent.max_env_steps, args.agent.max_wall_time)
+        print(f"run folder: {run_dir}")
+        return run_dir
+
+    return start
+
+
+def run(args: TrainArgs) -> Path:
+    """Train; returns the run folder."""
+    return prepare(args)()
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of ``tacbpm-train``."""
-    try:
-        args = parse_args(argv)
-    except USER_ERRORS as err:
-        print(f"tacbpm-train: error: {err}", file=sys.stderr)
-        return 2
-    run(args)
-    return 0
+    """Entry point of ``tacbpm-train``: one line and exit 2 for bad input, also after parsing."""
+    command = None if argv is None else command_line("tacbpm-train", argv)
+    return run_cli("tacbpm-train", lambda: prepare(parse_args(argv), command=command))
 
 
 if __name__ == "__main__":

@@ -25,6 +25,7 @@ from pathlib import Path
 import torch
 import torch.nn as nn
 
+from tacbpm.files import read_checkpoint
 from tacbpm.models.latent_controller import BUNDLE_FORMAT, LatentController
 from tacbpm.models.model_cfg import build_model
 
@@ -95,7 +96,7 @@ def build_exported(
     Raises:
         ValueError: For teachers (they read privileged simulator state) and other non-deployable checkpoints.
     """
-    payload = torch.load(checkpoint, weights_only=False, map_location="cpu")
+    payload = read_checkpoint(checkpoint)
     if payload.get("format") == BUNDLE_FORMAT:
         controller, _ = LatentController.load_bundle(checkpoint)
         return ExportedPolicy(controller.eval(), mode="prior", lower=lower, upper=upper, ema=ema)

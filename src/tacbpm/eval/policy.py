@@ -8,6 +8,7 @@ from pathlib import Path
 import torch
 from tensordict import TensorDict
 
+from tacbpm.files import read_checkpoint
 from tacbpm.models.latent_controller import BUNDLE_FORMAT, LatentController, check_bundle_fits
 from tacbpm.models.model_cfg import build_model
 from tacbpm.runners.checkpoint import check_signature
@@ -17,7 +18,7 @@ LATENT_VARIANTS = ("main", "frozen-decoder", "no-tactile", "single-scale")
 
 def checkpoint_config(path: str | Path) -> dict:
     """The run config stored in a PPO checkpoint or a prior bundle."""
-    payload = torch.load(path, weights_only=False, map_location="cpu")
+    payload = read_checkpoint(path)
     if payload.get("format") == BUNDLE_FORMAT:
         return payload["meta"].get("config", {})
     return payload.get("config", {})
@@ -35,7 +36,7 @@ def load_policy(
     Raises:
         ValueError: For a checkpoint of another kind, task, hand or dimensions.
     """
-    payload = torch.load(path, weights_only=False, map_location=device)
+    payload = read_checkpoint(path, map_location=device)
     name = Path(path).name
     if payload.get("format") == BUNDLE_FORMAT:
         controller, meta = LatentController.load_bundle(path, map_location=device)

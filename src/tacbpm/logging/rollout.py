@@ -102,6 +102,20 @@ class RolloutWriter:
         self._file.close()
 
 
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+"""The bytes a finished MCAP file ends with (a file cut off by a crash does not)."""
+
+
+def rollout_is_complete(path: str | Path) -> bool:
+    """Whether a recording was closed properly (its MCAP footer is there), not cut off mid-way."""
+    with open(path, "rb") as f:
+        f.seek(0, 2)
+        if f.tell() < len(MCAP_MAGIC):
+            return False
+        f.seek(-len(MCAP_MAGIC), 2)
+        return f.read() == MCAP_MAGIC
+
+
 def read_rollout(path: str | Path) -> tuple[dict, list[dict], list[dict]]:
     """(config, steps, episodes) of a rollout file; tolerates a file cut off by a crash.
 

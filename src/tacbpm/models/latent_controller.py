@@ -132,7 +132,7 @@ class LatentController(nn.Module):
         ``meta`` should hold the environment signature (task, joint names, student layout) so
         :meth:`load_bundle` users can reject a bundle that does not fit their environment.
         """
-        from tacbpm.runners.checkpoint import atomic_save
+        from tacbpm.files import atomic_save
 
         payload = {
             "format": BUNDLE_FORMAT,
@@ -151,8 +151,10 @@ class LatentController(nn.Module):
         Raises:
             ValueError: If the file is not a prior bundle.
         """
-        payload = torch.load(path, weights_only=False, map_location=map_location)
-        if not isinstance(payload, dict) or payload.get("format") != BUNDLE_FORMAT:
+        from tacbpm.files import read_checkpoint
+
+        payload = read_checkpoint(path, map_location=map_location)
+        if payload.get("format") != BUNDLE_FORMAT:
             raise ValueError(f"{path} is not a tacbpm prior bundle (expected format {BUNDLE_FORMAT})")
         cfg = LatentCfg(**{k: tuple(v) if isinstance(v, list) else v for k, v in payload["latent_cfg"].items()})
         d = payload["dims"]

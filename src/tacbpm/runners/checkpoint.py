@@ -1,8 +1,10 @@
-"""Checkpoints: atomic writes, RNG state, and compatibility checks against the environment."""
+"""Checkpoints in run folders: the newest readable one, RNG state, and compatibility checks against the environment.
+
+Writing and reading single files (atomic saves, clear errors for corrupt files) is :mod:`tacbpm.files`.
+"""
 
 from __future__ import annotations
 
-import os
 import random
 import re
 from pathlib import Path
@@ -12,15 +14,6 @@ import torch
 from rsl_rl.env import VecEnv
 
 CHECKPOINT_RE = re.compile(r"model_(\d+)\.pt$")
-
-
-def atomic_save(payload: dict, path: str | Path) -> Path:
-    """``torch.save`` to a temporary file, then rename: a crash never leaves a half-written checkpoint."""
-    path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    torch.save(payload, tmp)
-    os.replace(tmp, path)
-    return path
 
 
 def latest_checkpoint(run_dir: str | Path) -> Path:
@@ -34,6 +27,33 @@ def latest_checkpoint(run_dir: str | Path) -> Path:
     if not found:
         raise FileNotFoundError(f"no checkpoint (model_<iteration>.pt) in {run_dir}")
     return max(found)[1]
+
+
+def newest_readable_checkpoint(run_dir: str | Path) -> tuple[Path, list[str]]:
+    """The newest ``model_<it>.pt`` of a run folder that loads, and why each newer one was skipped.
+
+    Raises:
+        FileNotFoundError: If the folder holds no checkpoint.
+        ValueError: If none of them can be read.
+    """
+    from tacbpm.files import read_checkpoint
+
+    run_dir = Path(run_dir)
+    found = sorted(
+        ((int(m.group(1)), p) for p in run_dir.glob("model_*.pt") if (m := CHECKPOINT_RE.search(p.name))),
+        reverse=True,
+    )
+    if not found:
+        raise FileNotFoundError(f"no checkpoint (model_<iteration>.pt) in {run_dir}")
+    skipped = []
+    for _, path in found:
+        try:
+            read_checkpoint(path)
+        except ValueError as err:
+            skipped.append(str(err))
+            continue
+        return path, skipped
+    raise ValueError(f"no readable checkpoint in {run_dir}: " + "; ".join(skipped))
 
 
 def env_signature(env: VecEnv) -> dict:

@@ -17,15 +17,17 @@ from rsl_rl.env import VecEnv
 
 from tacbpm.algorithms.distillation import DistillCfg, LatentDistillation
 from tacbpm.distributed import broadcast_module, init_distributed, report_checksum
+from tacbpm.files import atomic_save, read_checkpoint
 from tacbpm.logging.mcap_log import McapLogWriter
 from tacbpm.models.latent_controller import LatentController
-from tacbpm.runners.checkpoint import atomic_save, check_signature, env_signature, rng_state, set_rng_state
+from tacbpm.runners.checkpoint import check_signature, env_signature, rng_state, set_rng_state
 from tacbpm.runners.progress import (
     EpisodeReturns,
     ProgressBar,
     budget_exhausted,
     env_episode_log,
     perf_scalars,
+    warn_nonfinite_actions,
     write_scalars,
 )
 from tacbpm.runners.teachers import FrozenActor
@@ -81,6 +83,7 @@ class DistillationRunner:
         self.env_steps = 0
         self.current_learning_iteration = 0
         """Next iteration to run."""
+        self._warned_nan = False
 
     def labels(self, obs: object) -> torch.Tensor:
         """Teacher actions for every world (each teacher labels its partition)."""
@@ -166,6 +169,7 @@ class DistillationRunner:
         scalars.update(
             perf_scalars(self.cfg.num_steps_per_env * self.env.num_envs, collect_time, learn_time, self.env_steps)
         )
+        self._warned_nan = warn_nonfinite_actions(scalars, self._warned_nan)
         write_scalars(self.writer, scalars, it)
         return scalars
 
@@ -208,7 +212,7 @@ class DistillationRunner:
         Raises:
             ValueError: If it is not a distillation checkpoint for these teachers and this environment.
         """
-        payload = torch.load(path, weights_only=False, map_location=self.device)
+        payload = read_checkpoint(path, map_location=self.device)
         if payload.get("kind") != "distillation":
             raise ValueError(f"{path} is not a distillation checkpoint")
         if payload["teachers"] != self.names:

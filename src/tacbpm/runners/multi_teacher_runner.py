@@ -19,15 +19,17 @@ from tensordict import TensorDict
 
 from tacbpm.config import AgentCfg, ppo_train_dict
 from tacbpm.distributed import init_distributed, report_checksum
+from tacbpm.files import atomic_save, read_checkpoint
 from tacbpm.logging.mcap_log import McapLogWriter
 from tacbpm.models.model_cfg import serialize_model_cfg
-from tacbpm.runners.checkpoint import atomic_save, check_signature, env_signature, rng_state, set_rng_state
+from tacbpm.runners.checkpoint import check_signature, env_signature, rng_state, set_rng_state
 from tacbpm.runners.progress import (
     EpisodeReturns,
     ProgressBar,
     budget_exhausted,
     env_episode_log,
     perf_scalars,
+    warn_nonfinite_actions,
     write_scalars,
 )
 
@@ -90,6 +92,7 @@ class MultiTeacherRunner:
         self.env_steps = 0
         self.current_learning_iteration = 0
         """Next iteration to run."""
+        self._warned_nan = False
 
     def learn(self, max_iterations: int, max_env_steps: int = 0, max_wall_time: float = 0.0) -> None:
         """Train all teachers until ``max_iterations`` in total (or the env-step budget)."""
@@ -182,6 +185,7 @@ class MultiTeacherRunner:
         scalars.update(
             perf_scalars(self.agent.num_steps_per_env * self.env.num_envs, collect_time, learn_time, self.env_steps)
         )
+        self._warned_nan = warn_nonfinite_actions(scalars, self._warned_nan)
         write_scalars(self.writer, scalars, it)
         return scalars
 
@@ -218,7 +222,7 @@ class MultiTeacherRunner:
         Raises:
             ValueError: If it is not a multi-teacher checkpoint of this task and teacher set.
         """
-        payload = torch.load(path, weights_only=False, map_location=self.device)
+        payload = read_checkpoint(path, map_location=self.device)
         if payload.get("kind") != "multi_teacher":
             raise ValueError(f"{path} is not a multi-teacher checkpoint")
         if list(payload["teachers"]) != self.names:

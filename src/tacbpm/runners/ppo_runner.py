@@ -11,14 +11,16 @@ from rsl_rl.env import VecEnv
 from rsl_rl.runners import OnPolicyRunner
 
 from tacbpm.distributed import init_distributed, report_checksum
+from tacbpm.files import atomic_save, read_checkpoint
 from tacbpm.models.model_cfg import serialize_model_cfg
-from tacbpm.runners.checkpoint import atomic_save, check_signature, env_signature, rng_state, set_rng_state
+from tacbpm.runners.checkpoint import check_signature, env_signature, rng_state, set_rng_state
 from tacbpm.runners.progress import (
     EpisodeReturns,
     ProgressBar,
     budget_exhausted,
     env_episode_log,
     perf_scalars,
+    warn_nonfinite_actions,
     write_scalars,
 )
 
@@ -51,6 +53,7 @@ class PpoRunner(OnPolicyRunner):
         """Environment steps collected so far (over resumes)."""
         self.current_learning_iteration = 0
         """Next iteration to run."""
+        self._warned_nan = False
 
     def _configure_multi_gpu(self) -> None:
         """rsl_rl's setup, extended to CPU: NCCL on ``cuda:{LOCAL_RANK}``, gloo on CPU (torchrun env vars)."""
@@ -138,6 +141,7 @@ class PpoRunner(OnPolicyRunner):
         )
         scalars.update(returns.pop()[0])
         scalars.update(env_episode_log(self.env)[0])
+        self._warned_nan = warn_nonfinite_actions(scalars, self._warned_nan)
         write_scalars(self.logger.writer, scalars, it)
         return scalars
 
@@ -174,7 +178,7 @@ class PpoRunner(OnPolicyRunner):
         Raises:
             ValueError: If the checkpoint belongs to another task or has other dimensions.
         """
-        payload = torch.load(path, weights_only=False, map_location=map_location or self.device)
+        payload = read_checkpoint(path, map_location=map_location or self.device)
         if payload.get("kind", "ppo") != "ppo":
             raise ValueError(f"{path} is a '{payload.get('kind')}' checkpoint, not a PPO policy")
         groups = sorted({g for gs in payload.get("obs_groups", self.cfg["obs_groups"]).values() for g in gs})

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import sys
 import time
+import warnings
 
 import torch
 from tqdm import tqdm
@@ -65,6 +66,20 @@ def env_episode_log(env: object, partitions: int = 1) -> tuple[dict[str, float],
     if pop is None:
         return {}, [{} for _ in range(partitions)]
     return pop(partitions)
+
+
+def warn_nonfinite_actions(scalars: dict[str, float], warned: bool) -> bool:
+    """Warn once per run when the policy emitted non-finite actions (the env sends them as 0 / range ends)."""
+    count = scalars.get("Actions/nonfinite", 0.0)
+    if count > 0 and not warned:
+        warnings.warn(
+            f"the policy emitted {int(count)} non-finite action entries in one iteration; the environment sent "
+            "them as mid-range (NaN) or range-end (±inf) targets ('Actions/nonfinite' in the log counts them)",
+            RuntimeWarning,
+            stacklevel=2,
+        )
+        return True
+    return warned
 
 
 def perf_scalars(steps: int, collect_time: float, learn_time: float, env_steps: int) -> dict[str, float]:

@@ -7,6 +7,7 @@ from pathlib import Path
 import torch
 from tensordict import TensorDict
 
+from tacbpm.files import read_checkpoint
 from tacbpm.models.model_cfg import build_model
 from tacbpm.runners.checkpoint import check_signature, latest_checkpoint
 
@@ -37,7 +38,7 @@ def find_teacher_checkpoints(spec: str) -> list[tuple[str, Path]]:
 
 def teacher_object(path: Path) -> str:
     """The object a teacher checkpoint was trained on."""
-    payload = torch.load(path, weights_only=False, map_location="cpu")
+    payload = read_checkpoint(path)
     if "teacher" in payload:
         return payload["teacher"]
     objects = payload["config"]["env"]["scene"]["objects"]
@@ -56,7 +57,7 @@ class FrozenActor(torch.nn.Module):
             ValueError: If the checkpoint does not fit the environment (task, actions, observation sizes).
         """
         super().__init__()
-        payload = torch.load(path, weights_only=False, map_location=device)
+        payload = read_checkpoint(path, map_location=device)
         if payload.get("kind") != "ppo":
             raise ValueError(f"{path} is not a PPO policy checkpoint")
         groups = {"actor": list(payload["obs_groups"]["actor"])}

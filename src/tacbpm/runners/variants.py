@@ -24,6 +24,7 @@ from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
 from tacbpm.config import AgentCfg, ppo_train_dict
+from tacbpm.files import read_checkpoint
 from tacbpm.models.action_residual_actor import ActionResidualActor
 from tacbpm.models.latent_controller import LatentController, check_bundle_fits
 from tacbpm.models.residual_latent_actor import LatentActionEnv, ResidualLatentActor
@@ -112,7 +113,7 @@ def build_downstream(
     if variant == "pretrained-actor":
         if pretrained is None:
             raise ValueError("--variant pretrained-actor needs --pretrained <teacher checkpoint>")
-        teacher = torch.load(pretrained, weights_only=False, map_location=device)
+        teacher = read_checkpoint(pretrained, map_location=device)
         check_signature(
             teacher["signature"], env_signature(env), groups=teacher["obs_groups"]["actor"], path=str(pretrained)
         )

@@ -17,9 +17,8 @@ import torch
 from tacbpm_tasks.config import EnvCfg, RandomizationCfg, SceneCfg, TerminationCfg
 from tacbpm_tasks.envs.base import TactileHandEnv
 from tacbpm_tasks.mdp.quat import quat_conj, quat_mul
+from tacbpm_tasks.names import AXIS_COMMANDS
 
-AXIS_COMMANDS = ("+x", "-x", "+y", "-y", "+z", "-z")
-"""The six signed commands, in command-index order."""
 AXIS_VECTORS = torch.tensor([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], dtype=torch.float)
 SUCCESS_ANGLE = math.pi
 """Signed rotation [rad] about the commanded axis that counts as a real-robot success (180°)."""

@@ -21,7 +21,7 @@ from tensordict import TensorDict
 
 from tacbpm_tasks.assets.hand import default_hand
 from tacbpm_tasks.assets.objects import get_object
-from tacbpm_tasks.config import EnvCfg
+from tacbpm_tasks.config import EnvCfg, resolve_device
 from tacbpm_tasks.mdp import events
 from tacbpm_tasks.mdp import observations as obs_terms
 from tacbpm_tasks.mdp.actions import JointTargetAction
@@ -29,7 +29,7 @@ from tacbpm_tasks.mdp.episode_stats import EpisodeStats
 from tacbpm_tasks.mdp.grasps import load_grasps
 from tacbpm_tasks.mdp.quat import quat_conj, quat_mul, quat_rotate, quat_rotate_inv
 from tacbpm_tasks.mdp.rewards import REWARD_TERMS
-from tacbpm_tasks.sim.scene import Scene, resolve_device
+from tacbpm_tasks.sim.scene import Scene
 
 MAX_SANE_VELOCITY = 1.0e3
 """Joint speeds [rad/s or m/s] above this count as a physics blow-up, like non-finite values."""
@@ -340,6 +340,11 @@ class TactileHandEnv(VecEnv):
         Both are zero on a pad below the contact threshold: the force says whether the position is valid.
         """
         return self.scene.tactile_force, self.scene.tactile_position
+
+    @property
+    def joint_armature(self) -> torch.Tensor:
+        """Rotor armature [kg·m²] of each actuated joint (the dominant inertia of a geared servo), (J,)."""
+        return events.model_view(self, "joint_armature")[0, self.hand_dofs]
 
     def normalize_joint(self, q: torch.Tensor) -> torch.Tensor:
         """Map joint values [rad] to [-1, 1] over the joint limits."""

@@ -9,11 +9,9 @@ from tacbpm_tasks.envs.base import TactileHandEnv
 from tacbpm_tasks.mdp import observations as obs_terms
 from tacbpm_tasks.mdp.curriculum import GoalCurriculum
 from tacbpm_tasks.mdp.quat import quat_angle, quat_conj, quat_mul, random_rotation_so3
+from tacbpm_tasks.names import MULTI_OBJECTS, SPHERE_TEACHER_OBJECTS, resolve_objects
 
-SPHERE_TEACHER_OBJECTS = tuple(f"sphere_{s / 10:.1f}" for s in range(3, 11))
-"""The eight sphere specialists' objects, scales 0.3 … 1.0."""
-MULTI_OBJECTS = ("block_03", "block_05", "bottle_01", "fruit_02", "trash_can_02")
-"""The paper's Multi setting: one policy on five objects at once."""
+__all__ = ["MULTI_OBJECTS", "SPHERE_TEACHER_OBJECTS", "InHandAnyPoseEnv", "make_in_hand_env_cfg", "resolve_objects"]
 
 GOAL_MARGIN = 0.1
 """Smallest curriculum goal angle beyond the current success tolerance [rad]."""
@@ -31,15 +29,6 @@ IN_HAND_REWARD_WEIGHTS = {
     "object_drop": -50.0,
 }
 """Default reward weights (terms documented in ``tacbpm_tasks.mdp.rewards``)."""
-
-
-def resolve_objects(obj: str) -> tuple[str, ...]:
-    """Expand an object option: a catalog name, a comma list, ``multi`` or ``spheres`` (the teachers)."""
-    if obj == "multi":
-        return MULTI_OBJECTS
-    if obj == "spheres":
-        return SPHERE_TEACHER_OBJECTS
-    return tuple(o.strip() for o in obj.split(",") if o.strip())
 
 
 def make_in_hand_env_cfg(

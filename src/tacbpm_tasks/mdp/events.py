@@ -20,7 +20,7 @@ from tacbpm_tasks.mdp.quat import quat_mul, quat_rotate, random_quat
 if TYPE_CHECKING:
     from tacbpm_tasks.envs.base import TactileHandEnv
 
-_PER_DOF = ("joint_target_ke", "joint_target_kd")
+_PER_DOF = ("joint_target_ke", "joint_target_kd", "joint_armature")
 _PER_BODY = ("body_mass", "body_inv_mass", "body_inertia", "body_inv_inertia", "body_com")
 
 

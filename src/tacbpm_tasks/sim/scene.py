@@ -19,31 +19,11 @@ from newton.sensors import SensorContact
 
 from tacbpm_tasks.assets.hand import HandLayout, HandSpec, add_hand
 from tacbpm_tasks.assets.objects import ObjectSpec, add_object_shapes
-from tacbpm_tasks.config import SimCfg, TableCfg, TactileCfg
+from tacbpm_tasks.config import SimCfg, TableCfg, TactileCfg, resolve_device
 from tacbpm_tasks.sim.tactile import advance_counter_kernel, tactile_update_kernel
 
 OBJECT_LABEL = "object"
 TABLE_LABEL = "table"
-
-
-def resolve_device(device: str) -> str:
-    """Validate a device string for both torch and Warp.
-
-    Raises:
-        ValueError: If the string is malformed or names a device this machine does not have.
-    """
-    try:
-        dev = torch.device(device)
-    except RuntimeError as err:
-        raise ValueError(f"bad device '{device}': {err}") from None
-    if dev.type == "cpu":
-        return "cpu"
-    if dev.type != "cuda":
-        raise ValueError(f"bad device '{device}': use 'cpu' or 'cuda:N'")
-    index = dev.index or 0
-    if not torch.cuda.is_available() or index >= torch.cuda.device_count():
-        raise ValueError(f"device '{device}' requested but CUDA has {torch.cuda.device_count()} device(s) here")
-    return f"cuda:{index}"
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,102 @@
+"""Checkpoint files that survive crashes and full disks, and reads that name the problem.
+
+The bottom layer of the package (no other ``tacbpm`` imports): models, runners and the CLIs all save and
+load through these functions.
+"""
+
+from __future__ import annotations
+
+import errno
+import os
+import pickle
+import shutil
+import zipfile
+from pathlib import Path
+
+import torch
+
+TMP_SUFFIX = ".tmp"
+"""Suffix of a checkpoint being written (renamed into place when complete)."""
+
+
+class CheckpointWriteError(OSError):
+    """A checkpoint could not be written (disk full, permissions, ...); the message names the path and cause."""
+
+
+def _fsync_dir(folder: Path) -> None:
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:  # some file systems do not open folders
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def atomic_save(payload: dict, path: str | Path) -> Path:
+    """``torch.save`` to ``<path>.tmp``, flush and fsync, rename into place, fsync the folder.
+
+    A crash at any point leaves the previous file (if any) intact and at most a ``.tmp`` beside it, which
+    :func:`remove_stale_tmp` deletes at the next start.
+
+    Raises:
+        CheckpointWriteError: If the file cannot be written ("disk full at <folder>" when that is why); the
+            temporary file is removed.
+    """
+    path = Path(path)
+    tmp = path.with_name(path.name + TMP_SUFFIX)
+    try:
+        with open(tmp, "wb") as f:
+            torch.save(payload, f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except (OSError, RuntimeError) as err:  # torch's zip writer reports a short write as a RuntimeError
+        tmp.unlink(missing_ok=True)
+        raise CheckpointWriteError(f"could not write {path}: {_write_failure(err, path.parent)}") from err
+    _fsync_dir(path.parent)
+    return path
+
+
+def _write_failure(err: BaseException, folder: Path) -> str:
+    """Why a write failed, in words: a full disk is named as such (also behind torch's zip-writer error)."""
+    if isinstance(err, OSError) and err.errno == errno.ENOSPC:
+        return f"disk full at {folder}"
+    try:
+        free = shutil.disk_usage(folder).free
+    except OSError:
+        free = None
+    if free is not None and free < 64 * 2**20:
+        return f"disk full at {folder} ({free / 2**20:.1f} MiB free)"
+    return str(err) or type(err).__name__
+
+
+def remove_stale_tmp(folder: str | Path) -> list[Path]:
+    """Delete ``*.tmp`` files a killed save left in ``folder``; returns them."""
+    stale = sorted(Path(folder).glob(f"*{TMP_SUFFIX}"))
+    for p in stale:
+        p.unlink(missing_ok=True)
+    return stale
+
+
+def read_checkpoint(path: str | Path, map_location: str = "cpu") -> dict:
+    """Load a tacbpm checkpoint or bundle, with an error that names the file when it cannot be read.
+
+    Raises:
+        FileNotFoundError: If there is no such file.
+        ValueError: If the file is truncated, corrupt or not a checkpoint (a dict).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"checkpoint not found: {path}")
+    try:
+        payload = torch.load(path, weights_only=False, map_location=map_location)
+    except (RuntimeError, EOFError, pickle.UnpicklingError, zipfile.BadZipFile, ValueError, OSError) as err:
+        reason = str(err).splitlines()[0] if str(err) else type(err).__name__
+        raise ValueError(f"{path} is not a readable checkpoint (truncated or corrupt?): {reason}") from None
+    if not isinstance(payload, dict):
+        raise ValueError(f"{path} is not a tacbpm checkpoint (it holds a {type(payload).__name__})")
+    return payload
