@@ -10,7 +10,9 @@ iterations than one thrashing under random targets):
 - ``sim``: the env's step graph (physics + contact sensor + tactile kernel) on the steps in between,
   timed around the replay;
 - ``env``: ``env.step(random actions)`` — actions, graph, observations, rewards, resets;
-- ``train``: PPO teacher training (rollout + update, the default agent settings), with ``--train-iterations``;
+- ``train``: PPO teacher training (rollout + update, the default agent settings), with ``--train-iterations``,
+  and the seconds per PPO update; with ``--teachers`` the same for the eight sphere teachers in one
+  simulation of as many worlds (one batched network), and their ratios to the single teacher;
 
 in control steps per second summed over worlds (env-steps/s), plus the time to the first step
 (build, kernel compile/load, graph capture), the device memory the environment took, the largest
@@ -113,8 +115,10 @@ def parse_variants(spec: str) -> list[tuple[str, dict]]:
     return out or [("base", {})]
 
 
-def make_env(args: argparse.Namespace, worlds: int, sim: dict) -> object:
-    cfg = tacbpm_tasks.load_env_cfg("InHandAnyPose", objects=(args.object,), num_envs=worlds, device=args.device)
+def make_env(args: argparse.Namespace, worlds: int, sim: dict, objects: tuple[str, ...] | None = None) -> object:
+    objects = objects or (args.object,)
+    cfg = tacbpm_tasks.load_env_cfg("InHandAnyPose", objects=objects, num_envs=worlds, device=args.device)
+    cfg.curriculum.per_object = len(objects) > 1
     for key, value in sim.items():
         if not hasattr(cfg.sim, key):
             raise SystemExit(f"--variants: SimCfg has no field '{key}'")
@@ -161,19 +165,19 @@ def bench_one(
     syncs = count_syncs(env_step) if cuda else None
     if args.profile > 0 and first:
         profile_env(env_step, args, worlds)
-    train_rate = None
+    train_rate = update_s = teachers_rate = teachers_update_s = None
     if args.train_iterations > 0 and first:
         from tacbpm.config import AgentCfg, ppo_train_dict
         from tacbpm.runners import PpoRunner
 
-        agent = AgentCfg()
-        runner = PpoRunner(env, ppo_train_dict(agent, env), log_dir=None, device=env.device, progress=False)
-        runner.learn(1)  # warm-up iteration (allocations, kernels)
-        sync(args.device)
-        t0 = time.perf_counter()
-        runner.learn(1 + args.train_iterations)
-        sync(args.device)
-        train_rate = args.train_iterations * agent.num_steps_per_env * worlds / (time.perf_counter() - t0)
+        runner = PpoRunner(env, ppo_train_dict(AgentCfg(), env), log_dir=None, device=env.device, progress=False)
+        train_rate, update_s = time_training(runner, args)
+        if args.teachers:
+            from tacbpm.runners.multi_teacher_runner import MultiTeacherRunner
+
+            teachers_env = make_env(args, worlds, sim or {}, objects=tacbpm_tasks.SPHERE_TEACHER_OBJECTS)
+            runner = MultiTeacherRunner(teachers_env, AgentCfg(), log_dir=None, device=args.device, progress=False)
+            teachers_rate, teachers_update_s = time_training(runner, args)
     row = {
         "worlds": worlds,
         "variant": variant,
@@ -185,6 +189,11 @@ def bench_one(
         "env_over_physics": t_phys / t_env,
         "train_steps_per_s": train_rate,
         "train_over_env": train_rate * t_env / worlds if train_rate else None,
+        "update_s": update_s,
+        "teachers_train_steps_per_s": teachers_rate,
+        "teachers_over_single": teachers_rate / train_rate if teachers_rate else None,
+        "teachers_update_s": teachers_update_s,
+        "teachers_update_over_single": teachers_update_s / update_s if teachers_update_s else None,
         "first_step_s": first_step_s,
         "device_mem_mib_per_1k_worlds": mem / 2**20 / worlds * 1000 if mem else None,
         "host_syncs_per_env_step": syncs,
@@ -195,6 +204,33 @@ def bench_one(
         "naconmax": int(sc.solver.mjw_data.naconmax),
     }
     return row
+
+
+def time_training(runner: object, args: argparse.Namespace) -> tuple[float, float]:
+    """(training env-steps/s over ``args.train_iterations`` iterations after a warm-up one, seconds per update)."""
+    updates, update = [], runner.update
+
+    def timed_update() -> object:
+        sync(args.device)
+        t0 = time.perf_counter()
+        out = update()
+        sync(args.device)
+        updates.append(time.perf_counter() - t0)
+        return out
+
+    runner.update = timed_update  # shadows the method for this measurement
+    try:
+        runner.learn(1)  # warm-up iteration (allocations, kernels)
+        sync(args.device)
+        updates.clear()
+        t0 = time.perf_counter()
+        runner.learn(1 + args.train_iterations)
+        sync(args.device)
+        elapsed = time.perf_counter() - t0
+    finally:
+        del runner.update
+    steps = args.train_iterations * runner.num_steps * runner.env.num_envs
+    return steps / elapsed, sum(updates) / len(updates)
 
 
 def solver_peaks(env: object, env_step: object, steps: int) -> tuple[int, int]:
@@ -251,6 +287,7 @@ def main() -> int:
     parser.add_argument("--profile", type=int, default=0, help="profile this many env steps per world count (0: skip)")
     parser.add_argument("--out", default=None, help="write the rows as JSON here")
     parser.add_argument("--variants", default="", help="physics settings to compare: name:key=value,...;name2:...")
+    parser.add_argument("--teachers", action="store_true", help="also time the eight sphere teachers (same worlds)")
     args = parser.parse_args()
     card = device_name(args.device)
     rows = []

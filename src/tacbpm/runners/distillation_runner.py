@@ -8,12 +8,11 @@ layout of the environment). Every step the student acts; each teacher labels its
 
 from __future__ import annotations
 
-import os
-import time
 from pathlib import Path
 
 import torch
 from rsl_rl.env import VecEnv
+from tensordict import TensorDict
 
 from tacbpm.algorithms.distillation import DistillCfg, LatentDistillation
 from tacbpm.distributed import broadcast_module, init_distributed, report_checksum
@@ -21,15 +20,7 @@ from tacbpm.files import atomic_save, read_checkpoint
 from tacbpm.logging.mcap_log import McapLogWriter
 from tacbpm.models.latent_controller import LatentController
 from tacbpm.runners.checkpoint import check_signature, env_signature, rng_state, set_rng_state
-from tacbpm.runners.progress import (
-    EpisodeReturns,
-    ProgressBar,
-    budget_exhausted,
-    env_episode_log,
-    perf_scalars,
-    warn_nonfinite_actions,
-    write_scalars,
-)
+from tacbpm.runners.loop import RolloutLoop
 from tacbpm.runners.teachers import FrozenActor
 
 
@@ -39,8 +30,10 @@ def tactile_slices(env: VecEnv) -> list[tuple[int, int]]:
     return [(s.start, s.stop) for key, s in layout.items() if key.startswith("tactile")]
 
 
-class DistillationRunner:
+class DistillationRunner(RolloutLoop):
     """Distill ``teachers`` (one per object of the environment, strided) into a latent controller."""
+
+    partition_prefix = "Distill"
 
     def __init__(
         self,
@@ -62,6 +55,7 @@ class DistillationRunner:
             raise ValueError(f"{env.num_envs} worlds do not split evenly over {len(teachers)} teachers")
         self.env, self.cfg, self.device = env, cfg, device
         self.teachers, self.names = teachers, list(teacher_names)
+        self.partition_names, self.progress_name = tuple(self.names), "distill"
         self.ids = [torch.arange(p, env.num_envs, len(teachers), device=env.device) for p in range(len(teachers))]
         obs = env.get_observations()
         self.signature = env_signature(env)
@@ -79,11 +73,10 @@ class DistillationRunner:
             student, cfg, num_envs=env.num_envs, device=device, distributed=self.multi_gpu is not None
         )
         self.log_dir, self.run_config, self.progress = log_dir, run_config or {}, progress
-        self.writer: McapLogWriter | None = None
+        self._writer: McapLogWriter | None = None
         self.env_steps = 0
         self.current_learning_iteration = 0
         """Next iteration to run."""
-        self._warned_nan = False
 
     def labels(self, obs: object) -> torch.Tensor:
         """Teacher actions for every world (each teacher labels its partition)."""
@@ -92,85 +85,65 @@ class DistillationRunner:
             label[ids] = teacher(obs[ids])
         return label
 
-    def learn(self, max_iterations: int, max_env_steps: int = 0, max_wall_time: float = 0.0) -> None:
-        """Distill until ``max_iterations`` in total (or the env-step budget)."""
-        wall_start = time.time()
-        env, alg, T = self.env, self.alg, self.cfg.num_steps_per_env
-        if self.log_dir is not None:
-            self.writer = McapLogWriter(self.log_dir)
-            self.writer.store_config(env.cfg, self.run_config)
-        obs = env.get_observations().to(self.device)
-        if self.multi_gpu is not None:
-            broadcast_module(alg.student)  # every rank starts from rank 0's networks and statistics
-        bar = ProgressBar(
-            total=max_iterations, initial=self.current_learning_iteration, desc="distill", enabled=self.progress
-        )
-        returns = EpisodeReturns(env.num_envs, self.device)
-        it = self.current_learning_iteration - 1
-        try:
-            for it in range(self.current_learning_iteration, max_iterations):
-                if budget_exhausted(
-                    env_steps=self.env_steps,
-                    max_env_steps=max_env_steps,
-                    wall_start=wall_start,
-                    max_wall_time=max_wall_time,
-                ):
-                    break
-                start = time.time()
-                k = len(self.names)
-                gap = torch.zeros(k, device=self.device)
-                with torch.inference_mode():
-                    for _ in range(T):
-                        action = alg.act(obs["student"], obs["goal"], obs["object_cue"])
-                        label = self.labels(obs)
-                        # world i belongs to teacher i % k (strided): per-teacher sums stay on the device
-                        gap += (action - label).square().sum(-1).view(-1, k).mean(0) / T
-                        state, goal, cue = obs["student"], obs["goal"], obs["object_cue"]
-                        obs, rewards, dones, _ = env.step(action.to(env.device))
-                        obs, rewards, dones = obs.to(self.device), rewards.to(self.device), dones.to(self.device)
-                        returns.step(obs, rewards, dones)
-                        alg.record(state, goal, cue, label, dones)
-                collect_time = time.time() - start
-                start = time.time()
-                losses = alg.update()
-                learn_time = time.time() - start
-                self.env_steps += T * env.num_envs
-                self.current_learning_iteration = it + 1
-                scalars = self._log(it, losses, gap, returns, collect_time, learn_time)
-                bar.update(
-                    fps=scalars["Perf/total_fps"],
-                    reward=None,
-                    success=scalars.get("Attempts/success_rate"),
-                    env_steps=self.env_steps,
-                )
-                if self.log_dir is not None and (it + 1) % self.cfg.save_interval == 0:
-                    self.save(os.path.join(self.log_dir, f"model_{it}.pt"))
-            if self.log_dir is not None and it >= 0:
-                self.save(os.path.join(self.log_dir, f"model_{it}.pt"))
-        finally:
-            bar.close()
-            if self.writer is not None:
-                self.writer.stop()
-        if self.multi_gpu is not None:
-            report_checksum(alg.student)
+    # ------------------------------------------------------------------ the loop's hooks (runners/loop.py)
+    @property
+    def num_steps(self) -> int:
+        """Control steps per world and iteration."""
+        return self.cfg.num_steps_per_env
 
-    def _log(
-        self, it: int, losses: dict, gap: torch.Tensor, returns: EpisodeReturns, collect_time: float, learn_time: float
-    ) -> dict[str, float]:
-        """Losses, the student-teacher action gap and the student's episode statistics per teacher partition."""
+    @property
+    def save_interval(self) -> int:
+        """Iterations between checkpoints."""
+        return self.cfg.save_interval
+
+    @property
+    def writer(self) -> McapLogWriter | None:
+        """The MCAP log (rank 0 with a log folder)."""
+        return self._writer
+
+    def begin(self) -> None:
+        """Open the log; every rank starts from rank 0's student and statistics."""
+        if self.log_dir is not None:
+            self._writer = McapLogWriter(self.log_dir)
+            self._writer.store_config(self.env.cfg, self.run_config)
+        if self.multi_gpu is not None:
+            broadcast_module(self.alg.student)
+        self._gap = torch.zeros(len(self.names), device=self.device)
+
+    def end(self, *, aborted: bool) -> None:
+        """Close the log; under torchrun print the parameter checksum."""
+        if self._writer is not None:
+            self._writer.stop()
+        if self.multi_gpu is not None and not aborted:
+            report_checksum(self.alg.student)
+
+    def act(self, obs: TensorDict) -> torch.Tensor:
+        """The student acts (DAgger); the teachers' labels of the same states are kept for :meth:`record`."""
+        action = self.alg.act(obs["student"], obs["goal"], obs["object_cue"])
+        label = self.labels(obs)
+        k = len(self.names)  # world i belongs to teacher i % k (strided): per-teacher sums stay on the device
+        self._gap += (action - label).square().sum(-1).view(-1, k).mean(0) / self.num_steps
+        self._pending = (obs["student"], obs["goal"], obs["object_cue"], label)
+        return action
+
+    def record(self, obs: TensorDict, rewards: torch.Tensor, dones: torch.Tensor, extras: dict) -> None:
+        """The labelled states of this step (episode ends cut the smoothness term)."""
+        state, goal, cue, label = self._pending
+        self.alg.record(state, goal, cue, label, dones)
+
+    def end_rollout(self, obs: TensorDict) -> None:
+        """Nothing to bootstrap."""
+
+    def update(self) -> dict:
+        """The distillation epochs over the rollout; their losses."""
+        return self.alg.update()
+
+    def loss_scalars(self, losses: dict) -> dict[str, float]:
+        """``Distill/*`` losses and the student-teacher action error per teacher."""
         scalars = {f"Distill/{k}": v for k, v in losses.items()}
-        env_total, env_parts = env_episode_log(self.env, len(self.names))
-        for p, (name, g) in enumerate(zip(self.names, gap.tolist(), strict=True)):
-            scalars[f"Distill/{name}/student_teacher_action_mse"] = g
-            for key, v in env_parts[p].items():
-                scalars[f"Distill/{name}/{key}"] = v
-        scalars.update(returns.pop()[0])
-        scalars.update(env_total)
-        scalars.update(
-            perf_scalars(self.cfg.num_steps_per_env * self.env.num_envs, collect_time, learn_time, self.env_steps)
-        )
-        self._warned_nan = warn_nonfinite_actions(scalars, self._warned_nan)
-        write_scalars(self.writer, scalars, it)
+        for name, gap in zip(self.names, self._gap.tolist(), strict=True):
+            scalars[f"Distill/{name}/student_teacher_action_mse"] = gap
+        self._gap.zero_()
         return scalars
 
     # ------------------------------------------------------------------ checkpoints and the bundle
@@ -203,8 +176,8 @@ class DistillationRunner:
         }
         atomic_save(payload, path)
         self.alg.student.save_bundle(Path(path).parent / "prior.pt", self.bundle_meta())
-        if self.writer is not None:
-            self.writer.save_model(path, payload["iter"])
+        if self._writer is not None:
+            self._writer.save_model(path, payload["iter"])
 
     def load(self, path: str, *, resume: bool = True) -> None:
         """Restore a distillation checkpoint.

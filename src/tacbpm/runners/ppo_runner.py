@@ -2,30 +2,21 @@
 
 from __future__ import annotations
 
-import os
-import time
 from pathlib import Path
 
 import torch
 from rsl_rl.env import VecEnv
 from rsl_rl.runners import OnPolicyRunner
+from tensordict import TensorDict
 
 from tacbpm.distributed import init_distributed, report_checksum
 from tacbpm.files import atomic_save, read_checkpoint
 from tacbpm.models.model_cfg import serialize_model_cfg
 from tacbpm.runners.checkpoint import check_signature, env_signature, rng_state, set_rng_state
-from tacbpm.runners.progress import (
-    EpisodeReturns,
-    ProgressBar,
-    budget_exhausted,
-    env_episode_log,
-    perf_scalars,
-    warn_nonfinite_actions,
-    write_scalars,
-)
+from tacbpm.runners.loop import RolloutLoop
 
 
-class PpoRunner(OnPolicyRunner):
+class PpoRunner(RolloutLoop, OnPolicyRunner):
     """rsl_rl's on-policy runner with the run bookkeeping a long GPU job needs.
 
     Differences from ``OnPolicyRunner.learn``: iterations count from the checkpoint's last completed
@@ -53,7 +44,6 @@ class PpoRunner(OnPolicyRunner):
         """Environment steps collected so far (over resumes)."""
         self.current_learning_iteration = 0
         """Next iteration to run."""
-        self._warned_nan = False
 
     def _configure_multi_gpu(self) -> None:
         """rsl_rl's setup, extended to CPU: NCCL on ``cuda:{LOCAL_RANK}``, gloo on CPU (torchrun env vars)."""
@@ -64,85 +54,69 @@ class PpoRunner(OnPolicyRunner):
         self.gpu_local_rank = multi_gpu["local_rank"] if multi_gpu else 0
         self.gpu_global_rank = multi_gpu["global_rank"] if multi_gpu else 0
 
-    # ------------------------------------------------------------------ training loop
-    def learn(self, max_iterations: int, max_env_steps: int = 0, max_wall_time: float = 0.0) -> None:  # type: ignore[override]
-        """Train until ``max_iterations`` iterations in total (or ``max_env_steps`` collected steps)."""
-        wall_start = time.time()
-        env, alg, cfg = self.env, self.alg, self.cfg
-        steps_per_it = cfg["num_steps_per_env"] * env.num_envs
-        obs = env.get_observations().to(self.device)
-        alg.train_mode()
+    # ------------------------------------------------------------------ the loop's hooks (runners/loop.py)
+    @property
+    def num_steps(self) -> int:
+        """Control steps per world and iteration."""
+        return self.cfg["num_steps_per_env"]
+
+    @property
+    def save_interval(self) -> int:
+        """Iterations between checkpoints."""
+        return self.cfg["save_interval"]
+
+    @property
+    def log_dir(self) -> str | None:
+        """The run folder (``None``: no logs or checkpoints, e.g. ranks > 0)."""
+        return self.logger.log_dir
+
+    @property
+    def writer(self) -> object | None:
+        """rsl_rl's log writer (our MCAP writer)."""
+        return self.logger.writer
+
+    @property
+    def progress_name(self) -> str:
+        """Label of the progress bar."""
+        return self.cfg.get("run_name") or "train"
+
+    def begin(self) -> None:
+        """Training mode, rank 0's networks on every rank, the log opened."""
+        self.alg.train_mode()
         if self.is_distributed:
-            alg.broadcast_parameters()  # every rank starts from rank 0's networks
+            self.alg.broadcast_parameters()
         self.logger.init_logging_writer()
-        writer = self.logger.writer
-        bar = ProgressBar(
-            total=max_iterations,
-            initial=self.current_learning_iteration,
-            desc=cfg.get("run_name") or "train",
-            enabled=self.progress,
-        )
-        returns = EpisodeReturns(env.num_envs, self.device)
-        scale = cfg.get("reward_scale", 1.0)
-        it = self.current_learning_iteration - 1
-        try:
-            for it in range(self.current_learning_iteration, max_iterations):
-                if budget_exhausted(
-                    env_steps=self.env_steps,
-                    max_env_steps=max_env_steps,
-                    wall_start=wall_start,
-                    max_wall_time=max_wall_time,
-                ):
-                    break
-                start = time.time()
-                with torch.inference_mode():
-                    for _ in range(cfg["num_steps_per_env"]):
-                        actions = alg.act(obs)
-                        obs, rewards, dones, extras = env.step(actions.to(env.device))
-                        obs, rewards, dones = obs.to(self.device), rewards.to(self.device), dones.to(self.device)
-                        returns.step(obs, rewards, dones)
-                        alg.process_env_step(obs, rewards * scale, dones, extras)
-                    collect_time = time.time() - start
-                    start = time.time()
-                    alg.compute_returns(obs)
-                loss_dict = alg.update()
-                learn_time = time.time() - start
-                self.env_steps += steps_per_it
-                self.current_learning_iteration = it + 1
-                scalars = self._log(it, collect_time, learn_time, loss_dict, returns)
-                bar.update(
-                    fps=scalars["Perf/total_fps"],
-                    reward=scalars.get("Train/mean_reward"),
-                    success=scalars.get("Attempts/success_rate"),
-                    env_steps=self.env_steps,
-                )
-                if writer is not None and (it + 1) % cfg["save_interval"] == 0:
-                    self.save(os.path.join(self.logger.log_dir, f"model_{it}.pt"))
-            if writer is not None and it >= 0:
-                self.save(os.path.join(self.logger.log_dir, f"model_{it}.pt"))
-        except BaseException:
+
+    def end(self, *, aborted: bool) -> None:
+        """Close (or abort) the log; under torchrun print the parameter checksum."""
+        if aborted:
             self.logger.abort_logging_writer()
-            raise
-        finally:
-            bar.close()
+            return
         self.logger.stop_logging_writer()
         if self.is_distributed:
-            report_checksum(alg.get_policy())
+            report_checksum(self.alg.get_policy())
 
-    def _log(
-        self, it: int, collect_time: float, learn_time: float, loss_dict: dict, returns: EpisodeReturns
-    ) -> dict[str, float]:
-        """Write this iteration's scalars to the MCAP log; returns them (the one host read of the iteration)."""
-        scalars = {f"Loss/{k}": v for k, v in loss_dict.items()}
+    def act(self, obs: TensorDict) -> torch.Tensor:
+        """Sampled actions (rsl_rl records the transition)."""
+        return self.alg.act(obs)
+
+    def record(self, obs: TensorDict, rewards: torch.Tensor, dones: torch.Tensor, extras: dict) -> None:
+        """The step's rewards (scaled for the learner), dones and time-outs."""
+        self.alg.process_env_step(obs, rewards * self.cfg.get("reward_scale", 1.0), dones, extras)
+
+    def end_rollout(self, obs: TensorDict) -> None:
+        """Returns and advantages."""
+        self.alg.compute_returns(obs)
+
+    def update(self) -> dict:
+        """rsl_rl's PPO update; its mean losses."""
+        return self.alg.update()
+
+    def loss_scalars(self, losses: dict) -> dict[str, float]:
+        """``Loss/*``, the learning rate and ``Policy/mean_std``."""
+        scalars = {f"Loss/{k}": v for k, v in losses.items()}
         scalars["Loss/learning_rate"] = self.alg.learning_rate
         scalars["Policy/mean_std"] = self.alg.get_policy().output_std.mean().item()
-        scalars.update(
-            perf_scalars(self.cfg["num_steps_per_env"] * self.env.num_envs, collect_time, learn_time, self.env_steps)
-        )
-        scalars.update(returns.pop()[0])
-        scalars.update(env_episode_log(self.env)[0])
-        self._warned_nan = warn_nonfinite_actions(scalars, self._warned_nan)
-        write_scalars(self.logger.writer, scalars, it)
         return scalars
 
     # ------------------------------------------------------------------ checkpoints

@@ -1,0 +1,443 @@
+"""K PPO teachers as one batched actor-critic: the eight sphere specialists in one set of kernels.
+
+Teacher ``k`` owns the worlds ``k, k + K, k + 2K, ...`` (the strided layout), so a (N, D) batch is a free view
+``(N // K, K, D)``; every network is a stack of K MLPs evaluated with batched matrix products. Each teacher
+keeps its own observation normalizers, action std, adaptive learning rate (from its own KL), gradient-norm
+clip and Adam state (one parameter group per teacher), and is updated only on its own samples; one backward
+and one optimizer step per minibatch serve all K. The update is rsl_rl's ``PPO.update`` (clipped surrogate,
+clipped value loss, entropy bonus, per-minibatch KL-adaptive learning rate, minibatches from one permutation
+per update) applied to each teacher, so K rsl_rl ``PPO`` objects trained on the same samples end with the same
+parameters (``tests/tacbpm/test_batched_ppo.py``).
+
+Per-teacher weights convert to and from rsl_rl's ``MLPModel`` state dicts (:meth:`BatchedActorCritic.teacher_state`),
+so ``teacher_<object>.pt`` files keep loading one by one.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn as nn
+from tensordict import TensorDict
+
+from tacbpm.distributed import average_gradients, world_size
+
+
+def strided(x: torch.Tensor, k: int) -> torch.Tensor:
+    """(N, ...) -> (K, N // K, ...): teacher ``k``'s rows ``k::K`` (a copy only for the transpose)."""
+    return x.view(x.shape[0] // k, k, *x.shape[1:]).transpose(0, 1)
+
+
+def unstrided(x: torch.Tensor) -> torch.Tensor:
+    """(K, N // K, ...) -> (N, ...), the inverse of :func:`strided`."""
+    return x.transpose(0, 1).reshape(-1, *x.shape[2:])
+
+
+class StackedNormalizer(nn.Module):
+    """K of rsl_rl's ``EmpiricalNormalization`` (same update rule and eps), buffers (K, 1, D)."""
+
+    def __init__(self, k: int, dim: int, eps: float = 1e-2) -> None:
+        super().__init__()
+        self.eps = eps
+        self.register_buffer("mean", torch.zeros(k, 1, dim))
+        self.register_buffer("var", torch.ones(k, 1, dim))
+        self.register_buffer("std", torch.ones(k, 1, dim))
+        self.register_buffer("count", torch.zeros(k, 1, 1, dtype=torch.long))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """Normalize (K, B, D)."""
+        return (x - self.mean) / (self.std + self.eps)
+
+    @torch.no_grad()
+    def update(self, x: torch.Tensor) -> None:
+        """Fold in a batch (K, B, D), teacher by teacher (rsl_rl's running mean and variance)."""
+        n = torch.full_like(self.count, x.shape[1])
+        var_x, mean_x = torch.var_mean(x, dim=1, unbiased=False, keepdim=True)
+        if torch.distributed.is_initialized():  # combine the ranks' statistics, as rsl_rl's normalizer does
+            local_mean = mean_x
+            torch.distributed.all_reduce(n)
+            mean_sum = mean_x * x.shape[1]
+            torch.distributed.all_reduce(mean_sum)
+            mean_x = mean_sum / n
+            var_sum = x.shape[1] * (var_x + (local_mean - mean_x).square())
+            torch.distributed.all_reduce(var_sum)
+            var_x = var_sum / n
+        self.count += n
+        rate = n / self.count
+        delta = mean_x - self.mean
+        self.mean += rate * delta
+        self.var += rate * (var_x - self.var + delta * (mean_x - self.mean))
+        self.std = torch.sqrt(self.var)
+
+
+class StackedMLP(nn.Module):
+    """K MLPs of one shape (linear layers with ELU between them): per layer K weight leaves, stacked per call.
+
+    Separate leaves let one Adam parameter group per teacher carry that teacher's learning rate.
+    """
+
+    def __init__(self, k: int, dims: list[int]) -> None:
+        super().__init__()
+        self.k, self.dims = k, dims
+        self.weights = nn.ParameterList(
+            [nn.Parameter(torch.zeros(dims[i + 1], dims[i])) for _ in range(k) for i in range(len(dims) - 1)]
+        )
+        self.biases = nn.ParameterList(
+            [nn.Parameter(torch.zeros(dims[i + 1])) for _ in range(k) for i in range(len(dims) - 1)]
+        )
+
+    @property
+    def num_layers(self) -> int:
+        """Linear layers per MLP."""
+        return len(self.dims) - 1
+
+    def teacher_params(self, t: int) -> list[nn.Parameter]:
+        """Teacher ``t``'s weights and biases, layer by layer (rsl_rl's ``MLP.parameters()`` order)."""
+        L = self.num_layers
+        return [p for i in range(L) for p in (self.weights[t * L + i], self.biases[t * L + i])]
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """(K, B, in) -> (K, B, out)."""
+        L = self.num_layers
+        for i in range(L):
+            w = torch.stack([self.weights[t * L + i] for t in range(self.k)])  # (K, out, in)
+            b = torch.stack([self.biases[t * L + i] for t in range(self.k)])  # (K, out)
+            x = torch.baddbmm(b.unsqueeze(1), x, w.transpose(1, 2))
+            if i < L - 1:
+                x = torch.nn.functional.elu(x)
+        return x
+
+    def load_teacher(self, t: int, state: dict[str, torch.Tensor], prefix: str = "mlp.") -> None:
+        """Copy an rsl_rl ``MLP``'s weights (``mlp.0.weight``, ``mlp.2.weight``, ...) into teacher ``t``."""
+        L = self.num_layers
+        with torch.no_grad():
+            for i in range(L):
+                self.weights[t * L + i].copy_(state[f"{prefix}{2 * i}.weight"])
+                self.biases[t * L + i].copy_(state[f"{prefix}{2 * i}.bias"])
+
+    def teacher_state(self, t: int, prefix: str = "mlp.") -> dict[str, torch.Tensor]:
+        """Teacher ``t``'s weights as an rsl_rl ``MLP`` state dict."""
+        L = self.num_layers
+        out = {}
+        for i in range(L):
+            out[f"{prefix}{2 * i}.weight"] = self.weights[t * L + i].detach().clone()
+            out[f"{prefix}{2 * i}.bias"] = self.biases[t * L + i].detach().clone()
+        return out
+
+
+class BatchedActorCritic(nn.Module):
+    """K target-residual Gaussian actors and K critics (rsl_rl's ``MLPModel`` layout, ELU, log-std)."""
+
+    def __init__(
+        self,
+        k: int,
+        *,
+        actor_groups: list[str],
+        critic_groups: list[str],
+        obs: TensorDict,
+        num_actions: int,
+        hidden_dims: tuple[int, ...],
+        init_std: float,
+        offset: tuple[str, tuple[int, int], list[bool] | None] | None,
+    ) -> None:
+        """K actors and critics (weights set by :meth:`load_teacher` or trained from zero).
+
+        Args:
+            k: Number of teachers.
+            actor_groups: Observation groups of the actor (concatenated in this order).
+            critic_groups: Observation groups of the critic.
+            obs: Example observations (sizes).
+            num_actions: Action size.
+            hidden_dims: Hidden layer sizes of both MLPs.
+            init_std: Initial action standard deviation.
+            offset: Target-residual actor: (group, (start, stop), mask) of the previous target added to the
+                mean; ``None``: a plain MLP mean.
+        """
+        super().__init__()
+        self.k, self.actor_groups, self.critic_groups = k, list(actor_groups), list(critic_groups)
+        actor_dim = sum(obs[g].shape[-1] for g in actor_groups)
+        critic_dim = sum(obs[g].shape[-1] for g in critic_groups)
+        self.actor_norm = StackedNormalizer(k, actor_dim)
+        self.critic_norm = StackedNormalizer(k, critic_dim)
+        self.actor = StackedMLP(k, [actor_dim, *hidden_dims, num_actions])
+        self.critic = StackedMLP(k, [critic_dim, *hidden_dims, 1])
+        self.log_std = nn.ParameterList(
+            [nn.Parameter(torch.full((num_actions,), math.log(init_std))) for _ in range(k)]
+        )
+        self.offset_cols: tuple[int, int] | None = None
+        """Columns of the actor input holding the previous target (target-residual actor), else None."""
+        if offset is not None:
+            group, (start, stop), _ = offset
+            before = sum(obs[g].shape[-1] for g in actor_groups[: actor_groups.index(group)])
+            self.offset_cols = (before + start, before + stop)
+        mask = torch.ones(num_actions) if offset is None or offset[2] is None else torch.tensor(offset[2]).float()
+        self.register_buffer("offset_mask", mask, persistent=False)
+
+    def teacher_params(self, t: int) -> tuple[list[nn.Parameter], list[nn.Parameter]]:
+        """Teacher ``t``'s (actor parameters, critic parameters) in rsl_rl's ``parameters()`` order.
+
+        The actor's log-std comes first, as in rsl_rl's ``MLPModel`` (its distribution is registered before
+        its MLP), so teacher ``t``'s Adam state is an rsl_rl PPO optimizer state as it is.
+        """
+        return [self.log_std[t], *self.actor.teacher_params(t)], self.critic.teacher_params(t)
+
+    def _cat(self, obs: TensorDict, groups: list[str]) -> torch.Tensor:
+        return torch.cat([obs[g] for g in groups], dim=-1)
+
+    def actor_input(self, obs: TensorDict) -> torch.Tensor:
+        """Actor observations of every world, (N, D)."""
+        return self._cat(obs, self.actor_groups)
+
+    def critic_input(self, obs: TensorDict) -> torch.Tensor:
+        """Critic observations of every world, (N, D)."""
+        return self._cat(obs, self.critic_groups)
+
+    def mean(self, actor_x: torch.Tensor) -> torch.Tensor:
+        """Action means of (K, B, D) actor inputs (un-normalized), (K, B, A)."""
+        out = self.actor(self.actor_norm(actor_x))
+        if self.offset_cols is not None:
+            start, stop = self.offset_cols
+            out = out + actor_x[..., start:stop] * self.offset_mask
+        return out
+
+    def std(self) -> torch.Tensor:
+        """Action standard deviation per teacher, (K, 1, A)."""
+        log_std = torch.stack(list(self.log_std)).clamp(math.log(1e-6), math.log(1e6))  # rsl_rl's std range
+        return log_std.exp().unsqueeze(1)
+
+    def value(self, critic_x: torch.Tensor) -> torch.Tensor:
+        """Values of (K, B, D) critic inputs, (K, B, 1)."""
+        return self.critic(self.critic_norm(critic_x))
+
+    def teacher_state(self, t: int) -> tuple[dict, dict]:
+        """Teacher ``t`` as rsl_rl ``MLPModel`` state dicts (actor, critic)."""
+        actor = self.actor.teacher_state(t)
+        actor["distribution.log_std_param"] = self.log_std[t].detach().clone()
+        critic = self.critic.teacher_state(t)
+        for state, norm in ((actor, self.actor_norm), (critic, self.critic_norm)):
+            state["obs_normalizer._mean"] = norm.mean[t].clone()
+            state["obs_normalizer._var"] = norm.var[t].clone()
+            state["obs_normalizer._std"] = norm.std[t].clone()
+            state["obs_normalizer.count"] = norm.count[t, 0, 0].clone()
+        return actor, critic
+
+    def load_teacher(self, t: int, actor: dict, critic: dict) -> None:
+        """Copy teacher ``t`` from rsl_rl ``MLPModel`` state dicts (actor, critic)."""
+        self.actor.load_teacher(t, actor)
+        self.critic.load_teacher(t, critic)
+        with torch.no_grad():
+            self.log_std[t].copy_(actor["distribution.log_std_param"])
+            for state, norm in ((actor, self.actor_norm), (critic, self.critic_norm)):
+                norm.mean[t].copy_(state["obs_normalizer._mean"])
+                norm.var[t].copy_(state["obs_normalizer._var"])
+                norm.std[t].copy_(state["obs_normalizer._std"])
+                norm.count[t] = state["obs_normalizer.count"]
+
+
+class BatchedPPO:
+    """rsl_rl's PPO for K teachers at once on the strided partitions of one environment (see the module docstring).
+
+    Rollout storage holds the concatenated actor and critic inputs of every world; ``update`` returns the
+    per-teacher mean losses as one (K, 3) tensor (value, surrogate, entropy) and reads the device once per
+    minibatch (the K KL values the learning rates adapt to).
+    """
+
+    def __init__(
+        self,
+        model: BatchedActorCritic,
+        *,
+        num_envs: int,
+        num_steps: int,
+        num_actions: int,
+        learning_rate: float,
+        num_learning_epochs: int,
+        num_mini_batches: int,
+        clip_param: float,
+        gamma: float,
+        lam: float,
+        value_loss_coef: float,
+        entropy_coef: float,
+        max_grad_norm: float,
+        use_clipped_value_loss: bool,
+        schedule: str,
+        desired_kl: float,
+        device: str,
+        distributed: bool = False,
+    ) -> None:
+        """The rsl_rl PPO settings of one teacher (shared by all K), the world count and the horizon.
+
+        With ``distributed`` (torchrun), gradients, KL values and normalizer statistics are averaged over the
+        ranks, so every rank keeps identical parameters.
+
+        Raises:
+            ValueError: If the worlds do not split into K strided partitions.
+        """
+        k = model.k
+        if num_envs % k:
+            raise ValueError(f"{num_envs} worlds do not split evenly over {k} teachers")
+        self.model, self.k, self.device = model.to(device), k, device
+        self.learning_rate = [learning_rate] * k
+        """Current learning rate per teacher."""
+        groups = []
+        for t in range(k):
+            actor, critic = model.teacher_params(t)
+            groups.append({"params": [*actor, *critic], "lr": learning_rate})
+        self.optimizer = torch.optim.Adam(groups, lr=learning_rate)
+        self.epochs, self.mini_batches = num_learning_epochs, num_mini_batches
+        self.clip, self.gamma, self.lam = clip_param, gamma, lam
+        self.value_coef, self.entropy_coef, self.max_grad_norm = value_loss_coef, entropy_coef, max_grad_norm
+        self.clipped_value, self.schedule, self.desired_kl = use_clipped_value_loss, schedule, desired_kl
+        self.distributed = distributed
+        T, N, A = num_steps, num_envs, num_actions
+        ax = model.actor_norm.mean.shape[-1]
+        cx = model.critic_norm.mean.shape[-1]
+        z = lambda *shape: torch.zeros(*shape, device=device)  # noqa: E731
+        self.actor_x, self.critic_x = z(T, N, ax), z(T, N, cx)
+        self.actions, self.mean, self.std = z(T, N, A), z(T, N, A), z(T, N, A)
+        self.log_prob, self.values, self.rewards, self.dones = z(T, N), z(T, N), z(T, N), z(T, N)
+        self.returns, self.advantages = z(T, N), z(T, N)
+        self.step = 0
+
+    # ------------------------------------------------------------------ rollout
+    @torch.no_grad()
+    def act(self, obs: TensorDict) -> torch.Tensor:
+        """Sample actions for every world (each from its teacher) and record the transition's inputs, (N, A)."""
+        m, k, t = self.model, self.k, self.step
+        ax, cx = m.actor_input(obs), m.critic_input(obs)
+        mean = unstrided(m.mean(strided(ax, k)))
+        std = unstrided(m.std().expand(k, ax.shape[0] // k, -1))
+        actions = torch.normal(mean, std)
+        self.actor_x[t], self.critic_x[t], self.actions[t], self.mean[t], self.std[t] = ax, cx, actions, mean, std
+        self.log_prob[t] = torch.distributions.Normal(mean, std).log_prob(actions).sum(-1)
+        self.values[t] = unstrided(m.value(strided(cx, k))).squeeze(-1)
+        return actions
+
+    @torch.no_grad()
+    def process_env_step(self, rewards: torch.Tensor, dones: torch.Tensor, time_outs: torch.Tensor) -> None:
+        """Record the step's rewards (time-outs bootstrapped with the value, as rsl_rl does) and dones."""
+        t = self.step
+        self.rewards[t] = rewards + self.gamma * self.values[t] * time_outs.float()
+        self.dones[t] = dones.float()
+        self.step += 1
+
+    @torch.no_grad()
+    def compute_returns(self, obs: TensorDict) -> None:
+        """GAE returns and advantages; advantages normalized per teacher over its whole rollout."""
+        m, k = self.model, self.k
+        last = unstrided(m.value(strided(m.critic_input(obs), k))).squeeze(-1)
+        advantage = torch.zeros_like(last)
+        for t in reversed(range(self.step)):
+            next_values = last if t == self.step - 1 else self.values[t + 1]
+            not_done = 1.0 - self.dones[t]
+            delta = self.rewards[t] + not_done * self.gamma * next_values - self.values[t]
+            advantage = delta + not_done * self.gamma * self.lam * advantage
+            self.returns[t] = advantage + self.values[t]
+        adv = self._per_teacher(self.returns - self.values)  # (K, T * n)
+        adv = (adv - adv.mean(1, keepdim=True)) / (adv.std(1, keepdim=True) + 1e-8)
+        self.advantages = adv
+
+    def _per_teacher(self, x: torch.Tensor) -> torch.Tensor:
+        """(T, N, ...) storage -> (K, T * N // K, ...) in rsl_rl's flatten order of each teacher's own storage."""
+        T, N = x.shape[:2]
+        y = x.view(T, N // self.k, self.k, *x.shape[2:]).movedim(2, 0)
+        return y.reshape(self.k, T * (N // self.k), *x.shape[2:])
+
+    # ------------------------------------------------------------------ update
+    def update(self) -> torch.Tensor:
+        """PPO epochs over the rollout for all teachers; returns mean (value, surrogate, entropy) losses, (K, 3)."""
+        m, k = self.model, self.k
+        data = [self._per_teacher(x) for x in (self.actor_x, self.critic_x, self.actions, self.mean, self.std)]
+        ax, cx, actions, old_mean, old_std = data
+        old_logp, old_values, returns = (self._per_teacher(x) for x in (self.log_prob, self.values, self.returns))
+        advantages = self.advantages
+        size = ax.shape[1]
+        perms = torch.stack([torch.randperm(size, device=self.device) for _ in range(k)])  # one per teacher, as rsl_rl
+        rows = torch.arange(k, device=self.device)[:, None]
+        losses = torch.zeros(k, 3, device=self.device)
+        for _ in range(self.epochs):
+            for i in range(self.mini_batches):
+                idx = perms[:, i * size // self.mini_batches : (i + 1) * size // self.mini_batches]
+
+                def pick(x: torch.Tensor, idx: torch.Tensor = idx) -> torch.Tensor:
+                    return x[rows, idx]  # (K, B, ...)
+
+                mean = m.mean(pick(ax))
+                std = m.std().expand_as(mean)
+                dist = torch.distributions.Normal(mean, std)
+                logp, entropy = dist.log_prob(pick(actions)).sum(-1), dist.entropy().sum(-1)
+                values = m.value(pick(cx)).squeeze(-1)
+                if self.schedule == "adaptive":
+                    self._adapt_learning_rate(pick(old_mean), pick(old_std), mean, std)
+                adv = pick(advantages)
+                ratio = torch.exp(logp - pick(old_logp))
+                clipped = torch.clamp(ratio, 1.0 - self.clip, 1.0 + self.clip)
+                surrogate = torch.max(-adv * ratio, -adv * clipped).mean(1)
+                ret, v_old = pick(returns), pick(old_values)
+                if self.clipped_value:
+                    v_clip = v_old + (values - v_old).clamp(-self.clip, self.clip)
+                    value_loss = torch.max((values - ret).pow(2), (v_clip - ret).pow(2)).mean(1)
+                else:
+                    value_loss = (ret - values).pow(2).mean(1)
+                entropy_mean = entropy.mean(1)
+                loss = surrogate + self.value_coef * value_loss - self.entropy_coef * entropy_mean
+                self.optimizer.zero_grad()
+                loss.sum().backward()  # the teachers share no parameter: each gets its own gradient
+                if self.distributed:
+                    average_gradients(m.parameters())
+                for t in range(k):
+                    actor_params, critic_params = m.teacher_params(t)
+                    nn.utils.clip_grad_norm_(actor_params, self.max_grad_norm)
+                    nn.utils.clip_grad_norm_(critic_params, self.max_grad_norm)
+                self.optimizer.step()
+                losses += torch.stack((value_loss, surrogate, entropy_mean), -1).detach()
+        with torch.no_grad():
+            m.actor_norm.update(ax)
+            m.critic_norm.update(cx)
+        self.step = 0
+        return losses / (self.epochs * self.mini_batches)
+
+    @torch.no_grad()
+    def _adapt_learning_rate(
+        self, old_mean: torch.Tensor, old_std: torch.Tensor, mean: torch.Tensor, std: torch.Tensor
+    ) -> None:
+        """rsl_rl's rule per teacher, from that teacher's KL on this minibatch (one host read for all K)."""
+        old, new = torch.distributions.Normal(old_mean, old_std), torch.distributions.Normal(mean, std)
+        kl = torch.distributions.kl_divergence(old, new).sum(-1).mean(1)
+        if self.distributed:
+            torch.distributed.all_reduce(kl, op=torch.distributed.ReduceOp.SUM)
+            kl /= world_size()
+        kl = kl.tolist()
+        for t, value in enumerate(kl):
+            if value > self.desired_kl * 2.0:
+                self.learning_rate[t] = max(1e-5, self.learning_rate[t] / 1.5)
+            elif self.desired_kl / 2.0 > value > 0.0:
+                self.learning_rate[t] = min(1e-2, self.learning_rate[t] * 1.5)
+            self.optimizer.param_groups[t]["lr"] = self.learning_rate[t]
+
+    # ------------------------------------------------------------------ state
+    def teacher_optimizer_state(self, t: int) -> dict:
+        """Teacher ``t``'s Adam state as the state dict of an rsl_rl ``PPO`` optimizer (one group, rsl_rl order)."""
+        full = self.optimizer.state_dict()
+        group = full["param_groups"][t]
+        ids = group["params"]
+        return {
+            "state": {i: full["state"][pid] for i, pid in enumerate(ids) if pid in full["state"]},
+            "param_groups": [{**group, "params": list(range(len(ids)))}],
+        }
+
+    def state_dict(self) -> dict:
+        """Everything a resume needs: the stacked model, the optimizer and the learning rates."""
+        return {
+            "model": self.model.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+            "learning_rate": list(self.learning_rate),
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        """Restore :meth:`state_dict`."""
+        self.model.load_state_dict(state["model"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.learning_rate = list(state["learning_rate"])
+        for t, lr in enumerate(self.learning_rate):
+            self.optimizer.param_groups[t]["lr"] = lr

@@ -1,0 +1,160 @@
+"""The training iteration every runner shares: rollout, update, budgets, checkpoints, logging.
+
+PPO (one policy), the K batched teachers and the distillation differ only in how they act, what they record
+of a step, how they learn from a rollout and which losses they report; :class:`RolloutLoop` runs the rest.
+One iteration reads the device once (the episode statistics, in :meth:`RolloutLoop.log`), besides what
+the update itself needs.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from abc import ABC, abstractmethod
+
+import torch
+from tensordict import TensorDict
+
+from tacbpm.runners.progress import (
+    EpisodeReturns,
+    ProgressBar,
+    budget_exhausted,
+    env_episode_log,
+    perf_scalars,
+    warn_nonfinite_actions,
+    write_scalars,
+)
+
+
+class RolloutLoop(ABC):
+    """``learn`` on top of a few hooks.
+
+    Subclasses set ``env``, ``device``, ``log_dir``, ``env_steps``, ``current_learning_iteration``,
+    ``progress`` (show the bar) and ``progress_name``, and implement the hooks below. ``partition_names``
+    (with ``partition_prefix``) adds per-partition scalars (``<prefix>/<name>/...``) for the strided
+    teacher partitions.
+    """
+
+    partition_names: tuple[str, ...] = ()
+    """Names of the strided partitions to report separately (none: all worlds together)."""
+    partition_prefix: str = ""
+    """Tag prefix of the per-partition scalars."""
+    _warned_nan: bool = False
+
+    # ------------------------------------------------------------------ hooks
+    @property
+    @abstractmethod
+    def num_steps(self) -> int:
+        """Control steps per world and iteration."""
+
+    @property
+    @abstractmethod
+    def save_interval(self) -> int:
+        """Iterations between checkpoints."""
+
+    @property
+    @abstractmethod
+    def writer(self) -> object | None:
+        """The MCAP log writer (``None`` on ranks > 0 and without a log folder)."""
+
+    @abstractmethod
+    def begin(self) -> None:
+        """Before the first iteration: open the log, put the networks in training mode, sync the ranks."""
+
+    @abstractmethod
+    def end(self, *, aborted: bool) -> None:
+        """After the last iteration (``aborted``: an exception is on its way): close the log."""
+
+    @abstractmethod
+    def act(self, obs: TensorDict) -> torch.Tensor:
+        """Actions for every world, (N, A)."""
+
+    @abstractmethod
+    def record(self, obs: TensorDict, rewards: torch.Tensor, dones: torch.Tensor, extras: dict) -> None:
+        """Store one step's outcome (``obs``: the observations after it)."""
+
+    @abstractmethod
+    def end_rollout(self, obs: TensorDict) -> None:
+        """After the rollout, still in inference mode: bootstrap values, returns."""
+
+    @abstractmethod
+    def update(self) -> object:
+        """Learn from the rollout; returns whatever :meth:`loss_scalars` turns into scalars."""
+
+    @abstractmethod
+    def loss_scalars(self, losses: object) -> dict[str, float]:
+        """The update's scalars (losses, learning rates, std) for the log."""
+
+    @abstractmethod
+    def save(self, path: str) -> None:
+        """Write a checkpoint."""
+
+    # ------------------------------------------------------------------ the loop
+    def learn(self, max_iterations: int, max_env_steps: int = 0, max_wall_time: float = 0.0) -> None:
+        """Train until ``max_iterations`` iterations in total, ``max_env_steps`` steps or ``max_wall_time`` s."""
+        wall_start, env = time.time(), self.env
+        self.begin()
+        obs = env.get_observations().to(self.device)
+        returns = EpisodeReturns(env.num_envs, self.device, partitions=max(len(self.partition_names), 1))
+        it0 = self.current_learning_iteration
+        bar = ProgressBar(total=max_iterations, initial=it0, desc=self.progress_name, enabled=self.progress)
+        it = self.current_learning_iteration - 1
+        try:
+            for it in range(self.current_learning_iteration, max_iterations):
+                if budget_exhausted(
+                    env_steps=self.env_steps,
+                    max_env_steps=max_env_steps,
+                    wall_start=wall_start,
+                    max_wall_time=max_wall_time,
+                ):
+                    break
+                start = time.time()
+                with torch.inference_mode():
+                    for _ in range(self.num_steps):
+                        actions = self.act(obs)
+                        obs, rewards, dones, extras = env.step(actions.to(env.device))
+                        obs, rewards, dones = obs.to(self.device), rewards.to(self.device), dones.to(self.device)
+                        returns.step(obs, rewards, dones)
+                        self.record(obs, rewards, dones, extras)
+                    collect_time = time.time() - start
+                    start = time.time()
+                    self.end_rollout(obs)
+                losses = self.update()
+                learn_time = time.time() - start
+                self.env_steps += self.num_steps * env.num_envs
+                self.current_learning_iteration = it + 1
+                scalars = self.log(it, collect_time, learn_time, losses, returns)
+                bar.update(
+                    fps=scalars["Perf/total_fps"],
+                    reward=scalars.get("Train/mean_reward"),
+                    success=scalars.get("Attempts/success_rate"),
+                    env_steps=self.env_steps,
+                )
+                if self.log_dir is not None and (it + 1) % self.save_interval == 0:
+                    self.save(os.path.join(self.log_dir, f"model_{it}.pt"))
+            if self.log_dir is not None and it >= 0:
+                self.save(os.path.join(self.log_dir, f"model_{it}.pt"))
+        except BaseException:
+            bar.close()
+            self.end(aborted=True)
+            raise
+        bar.close()
+        self.end(aborted=False)
+
+    def log(
+        self, it: int, collect_time: float, learn_time: float, losses: object, returns: EpisodeReturns
+    ) -> dict[str, float]:
+        """Write this iteration's scalars (the update's, returns, episode statistics, timing); returns them."""
+        scalars = self.loss_scalars(losses)
+        k = max(len(self.partition_names), 1)
+        ret_total, ret_parts = returns.pop()
+        env_total, env_parts = env_episode_log(self.env, k)
+        for name, ret, part in zip(self.partition_names, ret_parts, env_parts, strict=False):
+            for key, value in {**ret, **part}.items():
+                scalars[f"{self.partition_prefix}/{name}/{key}"] = value
+        scalars.update(ret_total)
+        scalars.update(env_total)
+        scalars.update(perf_scalars(self.num_steps * self.env.num_envs, collect_time, learn_time, self.env_steps))
+        self._warned_nan = warn_nonfinite_actions(scalars, self._warned_nan)
+        write_scalars(self.writer, scalars, it)
+        return scalars
