@@ -11,8 +11,8 @@ iterations than one thrashing under random targets):
   timed around the replay;
 - ``env``: ``env.step(random actions)`` — actions, graph, observations, rewards, resets;
 - ``train``: PPO teacher training (rollout + update, the default agent settings), with ``--train-iterations``,
-  and the seconds per PPO update; with ``--teachers`` the same for the eight sphere teachers in one
-  simulation of as many worlds (one batched network), and their ratios to the single teacher;
+  and the seconds per PPO update; with ``--teachers 8192`` (world counts) the same for the eight sphere
+  teachers in one simulation of as many worlds (one batched network), and their ratios to the single teacher;
 
 in control steps per second summed over worlds (env-steps/s), plus the time to the first step
 (build, kernel compile/load, graph capture), the device memory the environment took, the largest
@@ -172,7 +172,7 @@ def bench_one(
 
         runner = PpoRunner(env, ppo_train_dict(AgentCfg(), env), log_dir=None, device=env.device, progress=False)
         train_rate, update_s = time_training(runner, args)
-        if args.teachers:
+        if str(worlds) in args.teachers.split(","):
             from tacbpm.runners.multi_teacher_runner import MultiTeacherRunner
 
             teachers_env = make_env(args, worlds, sim or {}, objects=tacbpm_tasks.SPHERE_TEACHER_OBJECTS)
@@ -287,7 +287,7 @@ def main() -> int:
     parser.add_argument("--profile", type=int, default=0, help="profile this many env steps per world count (0: skip)")
     parser.add_argument("--out", default=None, help="write the rows as JSON here")
     parser.add_argument("--variants", default="", help="physics settings to compare: name:key=value,...;name2:...")
-    parser.add_argument("--teachers", action="store_true", help="also time the eight sphere teachers (same worlds)")
+    parser.add_argument("--teachers", default="", help="world counts at which to also time the eight sphere teachers")
     args = parser.parse_args()
     card = device_name(args.device)
     rows = []

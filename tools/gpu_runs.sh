@@ -34,7 +34,7 @@ PHYSICS_VARIANTS=${PHYSICS_VARIANTS:-"base:;noground:ground_plane=false;iters10:
 case "${1:-}" in
   bench)
     python tools/bench_env.py --device cuda:0 --worlds "${2:-1024,8192}" --steps "${3:-100}" --profile 20 \
-      --train-iterations 3 --out "$OUT/bench.json" 2>&1 | tee "$OUT/bench.log"
+      --train-iterations 3 --teachers 8192 --out "$OUT/bench.json" 2>&1 | tee "$OUT/bench.log"
     loads "$OUT/bench.log"
     if [ -d .base/src ]; then  # the same benchmark at an earlier commit, in the same call on the same card
       PYTHONPATH="/tmp/site:$PWD/.base/src" TACBPM_ASSETS="$PWD" python .base/tools/bench_env.py --device cuda:0 \
