@@ -3,6 +3,8 @@
     tacbpm-play --task InHandAnyPose --object block_03 --checkpoint runs/.../model.pt   # http://localhost:8080
     tacbpm-play --object sphere_0.5 --policy zero --record rollout.mcap --steps 200 --headless
     tacbpm-play --replay rollout.mcap
+    tacbpm-play --checkpoint model.pt --video rollout.mp4 --steps 200 --headless --no-realtime   # offscreen video
+    tacbpm-play --replay rollout.mcap --video rollout.gif --video-worlds 0,1
 
 The policy runs deterministically; episode outcomes are printed as they happen. Without a checkpoint
 the policy holds the grasp's servo targets, or gives zero or random actions. ``--record`` writes joint
@@ -59,6 +61,12 @@ class PlayArgs:
     """Control steps to run (0: until interrupted)."""
     realtime: bool = True
     """Pace the loop at the control rate (20 Hz)."""
+    video: str | None = None
+    """Also render the shown worlds offscreen into this .mp4 or .gif (MuJoCo's renderer, EGL; works on CPU)."""
+    video_worlds: str = "0"
+    """Comma list of the worlds side by side in the video."""
+    video_size: tuple[int, int] = (480, 360)
+    """Width and height [px] of each world in the video."""
 
 
 def _env_cfg(args: PlayArgs) -> object:
@@ -92,6 +100,40 @@ def _frame(env: object) -> dict:
     return {k: v.detach().cpu().numpy() for k, v in out.items()}
 
 
+class VideoSink:
+    """Collects offscreen frames of some worlds while the loop runs and writes them at the end (``--video``)."""
+
+    def __init__(self, env: object, args: PlayArgs) -> None:
+        from tacbpm_tasks.video import VideoRenderer
+
+        worlds = tuple(int(w) for w in args.video_worlds.split(",") if w.strip())
+        self.path, self.env, self.fps = args.video, env, 1.0 / env.cfg.sim.control_dt
+        self.renderer = VideoRenderer(env, worlds=worlds, width=args.video_size[0], height=args.video_size[1])
+        self.frames: list = []
+        self.counts = {w: {"success": 0, "time_out": 0, "drop": 0} for w in worlds}
+
+    def outcome(self, world: int, kind: str) -> None:
+        """Count an episode's end (``success``, ``time_out``, ``drop``) of a shown world."""
+        if world in self.counts:
+            self.counts[world][kind] += 1
+
+    def frame(self, *, live: bool = True) -> None:
+        """Render the current state; ``live=False`` (replays) has no status lines and no contact arrows."""
+        from tacbpm_tasks.video import status_lines
+
+        text = [status_lines(self.env, w, self.counts[w]) if live else [] for w in self.renderer.worlds]
+        self.frames.append(self.renderer.render(text, contacts=live))
+
+    def close(self) -> None:
+        """Write the file."""
+        from tacbpm_tasks.video import write_video
+
+        self.renderer.close()
+        if self.frames:
+            write_video(self.path, self.frames, self.fps)
+            print(f"wrote {len(self.frames)} frames to {self.path}")
+
+
 def play(args: PlayArgs) -> int:
     """Simulate and show; returns the number of control steps run."""
     import torch
@@ -114,6 +156,7 @@ def play(args: PlayArgs) -> int:
     viewer = PlayViewer(env, host=args.host, port=args.port, worlds=args.worlds, has_policy=trained is not None)
     if args.policy != "trained" or trained is None:
         viewer.policy_mode = args.policy if args.policy != "trained" else "hold"
+    video = VideoSink(env, args) if args.video else None
     print(f"viewer: {viewer.url}", flush=True)
     if not args.headless:
         webbrowser.open(viewer.url)
@@ -165,6 +208,8 @@ def play(args: PlayArgs) -> int:
                     success, drop = bool(extras["success"][w]), bool(extras["drop"][w])
                     length = int(extras["episode_length"][w])
                     outcomes.append(success)
+                    if video is not None:
+                        video.outcome(w, "success" if success else "drop" if drop else "time_out")
                     print(
                         f"step {step}: world {w} {'success' if success else 'drop' if drop else 'time-out'} "
                         f"after {length} steps",
@@ -172,6 +217,8 @@ def play(args: PlayArgs) -> int:
                     )
                     if recorder is not None:
                         recorder.episode(step, w, success=success, drop=drop, length=length)
+                if video is not None:
+                    video.frame()
             rate = sum(outcomes[-50:]) / len(outcomes[-50:]) if outcomes else None
             viewer.render(sim_time, rate)
             if args.realtime:
@@ -182,6 +229,8 @@ def play(args: PlayArgs) -> int:
         if recorder is not None:
             recorder.close()
             print(f"recorded {step} steps to {args.record}")
+        if video is not None:
+            video.close()
         viewer.close()
     return step
 
@@ -208,6 +257,7 @@ def replay(args: PlayArgs) -> int:
     print(f"viewer: {viewer.url} ({len(steps)} frames, {len(episodes)} episodes)", flush=True)
     if not args.headless:
         webbrowser.open(viewer.url)
+    video = VideoSink(env, args) if args.video else None
     shown = 0
     try:
         for frame in steps:
@@ -216,19 +266,39 @@ def replay(args: PlayArgs) -> int:
             while not viewer.should_step() and viewer.is_running():
                 time.sleep(0.02)
             viewer.show_joint_q(np.asarray(frame["joint_q"], dtype=np.float32), frame["time"])
+            if video is not None:
+                _restore_recorded(env, frame)
+                video.frame(live=False)
             shown += 1
             if args.realtime:
                 time.sleep(config.get("dt", 0.05))
     except KeyboardInterrupt:
         pass
     finally:
+        if video is not None:
+            video.close()
         viewer.close()
     return shown
+
+
+def _restore_recorded(env: object, frame: dict) -> None:
+    """Put a recording's goal and pad forces back into the environment, for the video's ghost and bars."""
+    import torch
+
+    if "goal_orientation" in frame and getattr(env, "goal_quat", None) is not None:
+        env.goal_quat.copy_(torch.as_tensor(frame["goal_orientation"], dtype=torch.float32, device=env.device))
+    force = torch.as_tensor(frame["tactile_force"], dtype=torch.float32, device=env.device)
+    if force.shape == env.scene.tactile_force.shape:
+        env.scene.tactile_force.copy_(force)
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``tacbpm-play``."""
     args = tyro.cli(PlayArgs, args=sys.argv[1:] if argv is None else argv, description=__doc__)
+    if args.video:
+        import os
+
+        os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen OpenGL, read when mujoco is first imported
     try:
         if args.replay:
             replay(args)

@@ -69,6 +69,8 @@ class InHandAnyPoseEnv(TactileHandEnv):
         self.rot_err = torch.zeros(n, device=dev)
         """Orientation error to the goal [rad], (N,)."""
         self.prev_rot_err = torch.zeros(n, device=dev)
+        self.goal_angle = torch.zeros(n, device=dev)
+        """Orientation error [rad] when the current goal was drawn (its rotation angle), (N,)."""
         per_object = self.cfg.curriculum.per_object
         partition = self.world_object if per_object else torch.zeros_like(self.world_object)
         self.curriculum = GoalCurriculum(
@@ -98,6 +100,7 @@ class InHandAnyPoseEnv(TactileHandEnv):
         err = self._orientation_error()
         self.rot_err = torch.where(mask, err, self.rot_err)
         self.prev_rot_err = torch.where(mask, err, self.prev_rot_err)
+        self.goal_angle = torch.where(mask, err, self.goal_angle)
 
     def _reset_task(self, mask: torch.Tensor) -> None:
         if self.goal_quat is None:
