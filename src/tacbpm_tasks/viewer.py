@@ -1,11 +1,14 @@
 """Live 3-D view of an environment in the browser, built on Newton's ``ViewerViser``.
 
 Shows the visible worlds (one, or a grid of a few) with the hand, the object, the goal orientation as a
-translucent ghost above the object, and each fingertip's contact force as an arrow at its contact point
-(length ∝ force). The side panel has Newton's pause/step/reset plus our controls: world selection, the
-policy source (trained / zero / random), the axis command (AxisRotation) and live plots of the success
-rate and the five pad forces. Transforms are updated each control step from the simulation state; shape
-meshes are uploaded once.
+translucent ghost above the object, axis triads (x red, y green, z blue) on the object and on the goal so
+both orientations can be seen (spheres included), and each fingertip's contact force as an arrow at its
+contact point, its length logarithmic in the force (``tacbpm_tasks.video.contact_arrow_length``, stated in
+the panel). The side panel has Newton's pause/step/reset, our controls (world selection, the policy source,
+the axis command) and the selected world's numbers: rotation error, goal angle, step, successes,
+time-outs and drops (the keypoint error for Grasp-to-AnyPose, the command for AxisRotation); live plots of
+the success rate and the five pad forces. Newton's toggles that do not apply here (cloth, springs,
+particles, ...) are hidden. Transforms are updated each control step; shape meshes are uploaded once.
 """
 
 from __future__ import annotations
@@ -16,14 +19,32 @@ import torch
 import warp as wp
 
 from tacbpm_tasks.envs.base import TactileHandEnv
+from tacbpm_tasks.video import (
+    ARROW_PER_LOG_N,
+    CONTACT_RGBA,
+    GHOST_OFFSET,
+    TRIAD_COLORS,
+    contact_arrow_length,
+    status_lines,
+)
 
 POLICY_MODES = ("trained", "hold", "zero", "random")
 """Action sources: the loaded policy, the current servo targets held, zero actions, uniform random actions."""
-GHOST_OFFSET = (0.0, 0.0, 0.13)
-"""Where the goal ghost is drawn relative to the object [m] (beside it, so both stay visible)."""
-FORCE_SCALE = 0.03
-"""Arrow length per newton of pad force [m/N]."""
 PAD_NAMES = ("thumb", "index", "middle", "ring", "little")
+TRIAD_LINE_WIDTH = 0.04
+"""Line width of the triads in Newton's viser units (100 × width = pixels on screen)."""
+CONTACT_LINE_WIDTH = 0.05
+"""Line width of the contact arrows (as ``TRIAD_LINE_WIDTH``)."""
+HIDDEN_TOGGLES = (
+    "wireframe",
+    "show_contact_disks",
+    "show_com",
+    "show_particles",
+    "show_springs",
+    "show_triangles",
+    "show_inertia_boxes",
+)
+"""Newton's visualization toggles that show nothing in these scenes (hidden from the panel)."""
 
 
 class PlayViewer:
@@ -63,7 +84,13 @@ class PlayViewer:
         self.reset_requested = False
         self.command: int | None = None
         self._successes: list[float] = []
+        self.counts = [{"success": 0, "time_out": 0, "drop": 0} for _ in range(env.num_envs)]
+        """Episode outcomes per world (``record_outcome``), shown in the panel."""
         self._show_worlds()
+        for name in HIDDEN_TOGGLES:
+            handle = getattr(self.viewer, "_viewer_option_handles", {}).get(name)
+            if handle is not None:
+                handle.visible = False
         if table.enabled:  # the arm-hand scene: look at the table from the front left
             c = (*table.center, table.height)
             self.viewer.set_camera(wp.vec3(c[0] + 0.9, c[1] - 0.9, c[2] + 0.7), pitch=-30.0, yaw=135.0)
@@ -85,12 +112,18 @@ class PlayViewer:
     def _request_reset(self) -> None:
         self.reset_requested = True
 
+    def record_outcome(self, world: int, kind: str) -> None:
+        """Count an episode's end of ``world``: ``success``, ``time_out`` or ``drop``."""
+        self.counts[world][kind] += 1
+
     def _gui(self, ui: object) -> None:
         changed, world = ui.slider_int("world", self.world, 0, self.env.num_envs - 1)
         if changed:
             self.world = int(world)
             self._show_worlds()
-        ui.text(f"object: {self.env.object_specs[int(self.env.world_object[self.world])].name}")
+        for line in status_lines(self.env, self.world, self.counts[self.world]):
+            ui.text(line)
+        ui.text(f"contact arrows: {100 * ARROW_PER_LOG_N:.0f} cm x ln(1 + F / 1 N)")
         ui.separator()
         for mode in POLICY_MODES:
             if ui.radio_button(f"policy: {mode}", self.policy_mode == mode):
@@ -133,6 +166,7 @@ class PlayViewer:
         worlds = list(range(self.world, min(self.world + self.num_visible, env.num_envs)))
         offsets = v.world_offsets.numpy() if getattr(v, "world_offsets", None) is not None else None
         self._draw_goals(worlds, offsets)
+        self._draw_triads(worlds, offsets)
         self._draw_contacts(worlds, offsets)
         forces = env.scene.tactile_force[self.world].cpu().numpy()
         for name, f in zip(PAD_NAMES, forces, strict=False):
@@ -141,20 +175,57 @@ class PlayViewer:
             v.log_scalar("success rate", float(success_rate))
         v.end_frame()
 
-    def _draw_goals(self, worlds: list[int], offsets: np.ndarray | None) -> None:
+    def _goal_frames(self, worlds: list[int]) -> list[tuple[torch.Tensor, torch.Tensor] | None]:
+        """Per world, where its goal is drawn: (position [m], orientation (x, y, z, w)), world frame."""
         env = self.env
         if getattr(env, "goal_quat", None) is None:
-            return
-        from tacbpm_tasks.mdp.quat import quat_mul, quat_rotate
+            return [None for _ in worlds]
+        from tacbpm_tasks.mdp.quat import quat_mul
 
         goal_pos = getattr(env, "goal_pos", None)  # Grasp-to-AnyPose: a goal pose above the table
+        out = []
         for w in worlds:
             if goal_pos is not None:
-                base = (env.table_origin + goal_pos[w]).cpu()
-                goal = env.goal_quat[w].cpu()
+                out.append(((env.table_origin + goal_pos[w]).cpu(), env.goal_quat[w].cpu()))
             else:  # in-hand: the goal orientation (palm frame), drawn beside the object
                 base = env.scene.body_q[w, env.obj_body, :3].cpu() + torch.tensor(GHOST_OFFSET)
-                goal = quat_mul(env.palm_quat[w].cpu(), env.goal_quat[w].cpu())
+                out.append((base, quat_mul(env.palm_quat[w].cpu(), env.goal_quat[w].cpu())))
+        return out
+
+    def _draw_triads(self, worlds: list[int], offsets: np.ndarray | None) -> None:
+        """x, y, z axes of the object and of its goal, in the colours of ``TRIAD_COLORS``."""
+        from tacbpm_tasks.mdp.quat import quat_rotate
+
+        env = self.env
+        frames = []
+        for w, goal in zip(worlds, self._goal_frames(worlds), strict=True):
+            obj = env.scene.body_q[w, env.obj_body].cpu()
+            length = 0.5 * float(env.object_longest_side[w]) + 0.05  # out of the (opaque) object
+            off = torch.as_tensor(offsets[w], dtype=torch.float32) if offsets is not None else torch.zeros(3)
+            frames.append((obj[:3] + off, obj[3:], length))
+            if goal is not None:
+                frames.append((goal[0] + off, goal[1], length))
+        for axis, color in enumerate(TRIAD_COLORS):
+            unit = torch.zeros(3)
+            unit[axis] = 1.0
+            starts = np.asarray([p.tolist() for p, _, _ in frames], dtype=np.float32)
+            ends = np.asarray([(p + quat_rotate(q, unit) * n).tolist() for p, q, n in frames], dtype=np.float32)
+            self.viewer.log_arrows(
+                f"/triad/{'xyz'[axis]}",
+                wp.array(starts, dtype=wp.vec3),
+                wp.array(ends, dtype=wp.vec3),
+                tuple(color[:3]),
+                width=TRIAD_LINE_WIDTH,
+            )
+
+    def _draw_goals(self, worlds: list[int], offsets: np.ndarray | None) -> None:
+        env = self.env
+        from tacbpm_tasks.mdp.quat import quat_mul, quat_rotate
+
+        for w, frame in zip(worlds, self._goal_frames(worlds), strict=True):
+            if frame is None:
+                continue
+            base, goal = frame
             if offsets is not None:
                 base = base + torch.as_tensor(offsets[w], dtype=torch.float32)
             for i, (geo, scale, local, src) in enumerate(self._ghost_parts[int(env.world_object[w])]):
@@ -176,25 +247,26 @@ class PlayViewer:
         n_pad = self.env.num_pads
         points = sc.sensor.position_matrix.numpy().reshape(self.env.num_envs, n_pad, -1, 3)[:, :, 0]
         force = sc.raw_pad_force.cpu().numpy()
-        shown = sc.tactile_force.cpu().numpy() > 0
+        reported = sc.tactile_force.cpu().numpy()
         starts, ends = [], []
         for w in worlds:
             off = offsets[w] if offsets is not None else np.zeros(3)
             for p in range(n_pad):
-                if shown[w, p]:
+                if reported[w, p] > 0:  # the pad reports contact: its point is valid
                     start = points[w, p] + off
+                    direction = -force[w, p] / max(float(np.linalg.norm(force[w, p])), 1e-9)  # force on the object
                     starts.append(start)
-                    ends.append(start - FORCE_SCALE * force[w, p])  # the force the pad applies to the object
+                    ends.append(start + direction * contact_arrow_length(float(reported[w, p])))
         if starts:
             self.viewer.log_arrows(
                 "/contacts",
                 wp.array(np.asarray(starts, dtype=np.float32), dtype=wp.vec3),
                 wp.array(np.asarray(ends, dtype=np.float32), dtype=wp.vec3),
-                (1.0, 0.3, 0.1),
-                width=0.005,
+                tuple(CONTACT_RGBA[:3]),
+                width=CONTACT_LINE_WIDTH,
             )
         else:
-            self.viewer.log_arrows("/contacts", None, None, (1.0, 0.3, 0.1), hidden=True)
+            self.viewer.log_arrows("/contacts", None, None, tuple(CONTACT_RGBA[:3]), hidden=True)
 
     def show_joint_q(self, joint_q: np.ndarray, sim_time: float) -> None:
         """Replay: set every world's joint coordinates, recompute body poses and draw."""

@@ -72,6 +72,27 @@ def hand_pixels(path, box):
     return int(((b > 140) & (b > r + 50) & (g < 150) & (r < 120)).sum())
 
 
+def triad_axes(path, box):
+    """Separate red (x) and green (y) axis strokes in the canvas: (red strokes, green strokes).
+
+    The orientation gizmo in the canvas' bottom-left corner and the GUI panel are left out.
+    """
+    from PIL import Image
+    from scipy import ndimage
+
+    x, y, w, h = box
+    img = np.asarray(Image.open(path).convert("RGB")).astype(int)
+    region = img[int(y) : int(y + h) - 100, int(x) : int(x + w) - 380]
+    r, g, b = region[..., 0], region[..., 1], region[..., 2]
+
+    def strokes(mask):
+        labels, n = ndimage.label(mask)
+        sizes = ndimage.sum(mask, labels, range(1, n + 1)) if n else []
+        return int((np.asarray(sizes) >= 8).sum())
+
+    return strokes((r > 150) & (g < 80) & (b < 80)), strokes((g > 130) & (r < 110) & (b < 110))
+
+
 @pytest.mark.skipif(CHROMIUM is None, reason="needs Debian's chromium (the README's set-up installs it)")
 def test_browser_renders_the_hand_inside_the_3d_canvas(server, tmp_path):
     from playwright.sync_api import sync_playwright
@@ -103,10 +124,13 @@ def test_browser_renders_the_hand_inside_the_3d_canvas(server, tmp_path):
             time.sleep(5)
             page.screenshot(path=str(shot))
             count = hand_pixels(shot, box)
-            if count > 2000:
+            red, green = triad_axes(shot, box)
+            if count > 2000 and max(red, green) >= 2:
                 break
         browser.close()
     assert count > 2000, f"only {count} hand-coloured pixels in the canvas (screenshot: {shot})"
+    # the object's and the goal's triads: two x (or y) axes in two places (the goal ghost is beside the object)
+    assert max(red, green) >= 2, f"{red} red and {green} green axis strokes: both triads are not drawn ({shot})"
 
 
 def test_record_then_replay_reproduces_the_poses(tmp_path):

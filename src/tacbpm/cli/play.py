@@ -208,8 +208,10 @@ def play(args: PlayArgs) -> int:
                     success, drop = bool(extras["success"][w]), bool(extras["drop"][w])
                     length = int(extras["episode_length"][w])
                     outcomes.append(success)
+                    kind = "success" if success else "drop" if drop else "time_out"
+                    viewer.record_outcome(w, kind)
                     if video is not None:
-                        video.outcome(w, "success" if success else "drop" if drop else "time_out")
+                        video.outcome(w, kind)
                     print(
                         f"step {step}: world {w} {'success' if success else 'drop' if drop else 'time-out'} "
                         f"after {length} steps",
