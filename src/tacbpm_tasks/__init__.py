@@ -29,6 +29,7 @@ __all__ = [
     "EnvCfg",
     "HandSpec",
     "PlayViewer",
+    "VideoRenderer",
     "__version__",
     "default_hand",
     "evaluation_setting",
@@ -39,7 +40,9 @@ __all__ = [
     "make",
     "make_from_cfg",
     "resolve_objects",
+    "status_lines",
     "upgrade_env_dict",
+    "write_video",
 ]
 
 
@@ -100,10 +103,19 @@ def make_from_cfg(cfg: EnvCfg) -> TactileHandEnv:
     return entry.env_class(cfg)
 
 
-def __getattr__(name: str) -> object:
-    """Lazy members: ``PlayViewer`` (imports viser and Newton's viewer only when asked for)."""
-    if name == "PlayViewer":
-        from tacbpm_tasks.viewer import PlayViewer
+_LAZY = {
+    "PlayViewer": "tacbpm_tasks.viewer",
+    "VideoRenderer": "tacbpm_tasks.video",
+    "status_lines": "tacbpm_tasks.video",
+    "write_video": "tacbpm_tasks.video",
+}
+"""Members imported on first use: the viewer (viser, Newton's viewer) and the offscreen video renderer."""
 
-        return PlayViewer
+
+def __getattr__(name: str) -> object:
+    """The lazy members of ``_LAZY``."""
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(_LAZY[name]), name)
     raise AttributeError(f"module 'tacbpm_tasks' has no attribute '{name}'")

@@ -182,3 +182,12 @@ def test_record_then_replay_reproduces_the_poses(tmp_path):
     ]
     run = subprocess.run(replay, capture_output=True, text=True, timeout=600)
     assert run.returncode == 0 and "26 frames" in run.stdout, run.stdout[-2000:] + run.stderr[-2000:]
+    # the same recording as a video of both worlds side by side
+    video = tmp_path / "replay.gif"
+    flags = ["--video", str(video), "--video-worlds", "0,1", "--video-size", "96", "72", "--steps", "6"]
+    run = subprocess.run([*replay, *flags], capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0 and "wrote 6 frames" in run.stdout, run.stdout[-2000:] + run.stderr[-2000:]
+    from PIL import Image
+
+    gif = Image.open(video)
+    assert gif.size == (192, 72) and gif.n_frames == 6

@@ -104,7 +104,7 @@ class VideoSink:
     """Collects offscreen frames of some worlds while the loop runs and writes them at the end (``--video``)."""
 
     def __init__(self, env: object, args: PlayArgs) -> None:
-        from tacbpm_tasks.video import VideoRenderer
+        from tacbpm_tasks import VideoRenderer
 
         worlds = tuple(int(w) for w in args.video_worlds.split(",") if w.strip())
         self.path, self.env, self.fps = args.video, env, 1.0 / env.cfg.sim.control_dt
@@ -119,14 +119,14 @@ class VideoSink:
 
     def frame(self, *, live: bool = True) -> None:
         """Render the current state; ``live=False`` (replays) has no status lines and no contact arrows."""
-        from tacbpm_tasks.video import status_lines
+        from tacbpm_tasks import status_lines
 
         text = [status_lines(self.env, w, self.counts[w]) if live else [] for w in self.renderer.worlds]
         self.frames.append(self.renderer.render(text, contacts=live))
 
     def close(self) -> None:
         """Write the file."""
-        from tacbpm_tasks.video import write_video
+        from tacbpm_tasks import write_video
 
         self.renderer.close()
         if self.frames:
