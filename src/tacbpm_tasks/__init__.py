@@ -13,6 +13,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from tacbpm_tasks.assets.hand import HandSpec, default_hand
+from tacbpm_tasks.assets.mesh_objects import mesh_object
 from tacbpm_tasks.assets.objects import get_object, list_objects
 from tacbpm_tasks.config import EnvCfg, evaluation_setting, upgrade_env_dict
 from tacbpm_tasks.names import AXIS_COMMANDS, MULTI_OBJECTS, SPHERE_TEACHER_OBJECTS, resolve_objects
@@ -39,6 +40,7 @@ __all__ = [
     "load_env_cfg",
     "make",
     "make_from_cfg",
+    "mesh_object",
     "resolve_objects",
     "status_lines",
     "upgrade_env_dict",
@@ -60,8 +62,9 @@ def make(
 
     Args:
         task: Task id (see :func:`list_tasks`).
-        object: A catalog object, a comma-separated list (strided over worlds), ``multi`` (the paper's
-            five-object set) or ``spheres`` (the eight teacher scales). ``None``: the task's default.
+        object: A catalog object, a mesh file (``my_mug.obj``, or :func:`mesh_object` for its scale, mass and
+            friction), a comma-separated list (strided over worlds), ``multi`` (the paper's five-object set)
+            or ``spheres`` (the eight teacher scales). ``None``: the task's default.
         num_envs: Number of parallel worlds.
         device: ``cpu`` or ``cuda:N``.
         seed: Seed of every random draw of the environment.

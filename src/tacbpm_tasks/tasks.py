@@ -34,6 +34,6 @@ register_task(
         cfg_factory=make_grasp_env_cfg,
         default_objects=GRASP_TEACHER_OBJECTS,
         description="Grasp-to-AnyPose: an arm-hand grasps a tool from the table and brings it to goal poses (29-D)",
-        object_families=("tool",),
+        object_families=("tool", "mesh"),
     ),
 )

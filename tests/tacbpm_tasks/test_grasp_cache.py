@@ -12,7 +12,7 @@ HOLD_STEPS = 40  # 2 s at 20 Hz
 def test_every_in_hand_object_has_a_cache_for_the_default_hand():
     hand = tacbpm_tasks.default_hand()
     for name in tacbpm_tasks.list_objects("in_hand"):
-        cache = load_grasps(name, hand.joint_names)
+        cache = load_grasps(name, hand)
         assert cache is not None and len(cache) >= 16, name
         assert cache.joint_q.shape == (len(cache), 22) and cache.object_quat.shape == (len(cache), 4)
 

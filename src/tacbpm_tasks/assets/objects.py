@@ -61,11 +61,16 @@ def list_objects(task: str | None = None) -> list[str]:
 
 
 def get_object(name: str) -> ObjectSpec:
-    """Catalog entry by name.
+    """Catalog entry by name, or a mesh file's object (``my_mug.obj?scale=0.8&mass=0.12``, see ``mesh_objects``).
 
     Raises:
         KeyError: If ``name`` is not in the catalog (the message lists the known names).
+        FileNotFoundError, ValueError: For a mesh file that is missing or unusable.
     """
+    from tacbpm_tasks.assets.mesh_objects import is_mesh_object, load_mesh_object
+
+    if is_mesh_object(name):
+        return load_mesh_object(name)
     catalog = _catalog()
     if name not in catalog:
         raise KeyError(f"unknown object '{name}'; known objects: {', '.join(sorted(catalog))}")

@@ -434,11 +434,12 @@ class TactileHandEnv(VecEnv):
     def _load_grasp_caches(self) -> list:
         caches = []
         for spec in self.object_specs:
-            cache = load_grasps(spec.name, self.hand.joint_names) if self.cfg.use_grasp_cache else None
+            cache = load_grasps(spec.name, self.hand) if self.cfg.use_grasp_cache else None
             if cache is None and self.cfg.use_grasp_cache:
+                robot = "" if self.cfg.scene.robot is None else " --robot <your HandSpec YAML>"
                 warnings.warn(
-                    f"no grasp cache for '{spec.name}' with this hand (tools/make_grasps.py makes one); "
-                    "episodes start by dropping the object onto the palm",
+                    f"no grasp cache for '{spec.name}' with this hand; `tacbpm-grasps --objects '{spec.name}'{robot}` "
+                    "makes one. Until then episodes start by dropping the object onto the palm",
                     stacklevel=3,
                 )
             caches.append(cache)

@@ -1,13 +1,18 @@
-"""Cached stable in-hand grasps (``objects/grasps/<object>.npz``), written by ``tools/make_grasps.py``."""
+"""Cached stable in-hand grasps of an object in a hand, written by ``tacbpm-grasps`` (``grasp_search.py``)."""
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from tacbpm_tasks.assets._paths import asset_root
+
+if TYPE_CHECKING:
+    from tacbpm_tasks.assets.hand import HandSpec
 
 
 @dataclass(frozen=True)
@@ -31,14 +36,31 @@ class GraspCache:
         return len(self.joint_q)
 
 
-def grasp_path(object_name: str) -> Path:
-    """Where the cache of ``object_name`` lives."""
-    return asset_root() / "objects" / "grasps" / f"{object_name}.npz"
+def grasp_path(object_name: str, hand: HandSpec | None = None) -> Path:
+    """Where the grasp cache of an object in a hand lives.
+
+    The default hand's caches of catalog objects are in the catalog (``objects/grasps/<object>.npz``); a
+    mesh-file object's next to its mesh (``<stem>.grasps/``); a user hand's next to its file (``grasps/``).
+    """
+    from tacbpm_tasks.assets.hand import default_hand
+    from tacbpm_tasks.assets.mesh_objects import is_mesh_object
+
+    label = object_name
+    if is_mesh_object(object_name):
+        mesh = Path(object_name.split("?", 1)[0]).expanduser()
+        label = f"{mesh.stem}-{hashlib.sha1(object_name.encode()).hexdigest()[:8]}"
+    user_hand = hand is not None and Path(hand.resolved_path()) != Path(default_hand().resolved_path())
+    if user_hand:
+        return Path(hand.resolved_path()).parent / "grasps" / f"{label}.npz"
+    if is_mesh_object(object_name):
+        return mesh.parent / f"{mesh.stem}.grasps" / f"{label}.npz"
+    return asset_root() / "objects" / "grasps" / f"{label}.npz"
 
 
-def load_grasps(object_name: str, joint_names: tuple[str, ...]) -> GraspCache | None:
-    """The cache of ``object_name`` for a hand with ``joint_names``, or None if there is none for it."""
-    path = grasp_path(object_name)
+def load_grasps(object_name: str, hand: HandSpec) -> GraspCache | None:
+    """The cache of ``object_name`` for ``hand`` (its joint names must match), or None if there is none."""
+    joint_names = tuple(hand.joint_names)
+    path = grasp_path(object_name, hand)
     if not path.is_file():
         return None
     data = np.load(path)
@@ -55,8 +77,8 @@ def load_grasps(object_name: str, joint_names: tuple[str, ...]) -> GraspCache | 
     )
 
 
-def save_grasps(path: Path, cache: GraspCache) -> None:
-    """Write a cache (float32, compressed: a few kB per object)."""
+def save_grasps(path: Path, cache: GraspCache) -> Path:
+    """Write a cache (float32, compressed: a few kB per object); returns the path."""
     path.parent.mkdir(parents=True, exist_ok=True)
     np.savez_compressed(
         path,
@@ -67,3 +89,4 @@ def save_grasps(path: Path, cache: GraspCache) -> None:
         joint_names=np.array(cache.joint_names),
         hold_rate=np.float32(cache.hold_rate),
     )
+    return path

@@ -1,4 +1,4 @@
-"""Find stable in-hand grasps per object and cache them in ``objects/grasps/<object>.npz``.
+"""``tacbpm-grasps``: find stable in-hand grasps of an object in a hand and cache them for the resets.
 
 A small sphere put on a palm-up hand rolls off, so episodes start from grasps that are known to
 hold. For each batch of worlds this tool
@@ -10,9 +10,13 @@ hold. For each batch of worlds this tool
 4. validates the recorded grasp for 2 s under gravity and small random pushes, keeping it only if
    the object neither drops nor moves more than ``--max-shift``.
 
-Usage:
-    python tools/make_grasps.py --objects sphere_0.5,block_03 --grasps 64
-    python tools/make_grasps.py --objects in_hand            # every in-hand object of the catalog
+The cache goes where the environment looks for it (:func:`tacbpm_tasks.mdp.grasps.grasp_path`): the catalog's
+``objects/grasps/`` for the default hand and catalog objects, next to a user's mesh (``<stem>.grasps/``), or next
+to a user's hand file (``grasps/``).
+
+    tacbpm-grasps --objects sphere_0.5,block_03 --grasps 64
+    tacbpm-grasps --objects in_hand                                # every in-hand object of the catalog
+    tacbpm-grasps --robot my_hand.yaml --objects sphere_0.6,my_mug.obj
 """
 
 from __future__ import annotations
@@ -20,12 +24,15 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from pathlib import Path
 
 import newton
 import numpy as np
 import torch
+import yaml
 
 import tacbpm_tasks
+from tacbpm_tasks.assets.hand import HandSpec
 from tacbpm_tasks.mdp.grasps import GraspCache, grasp_path, save_grasps
 from tacbpm_tasks.mdp.quat import quat_conj, quat_mul, quat_rotate, random_quat
 
@@ -35,6 +42,7 @@ HOLD_STEPS = 40
 
 
 def set_gravity(env: object, on: bool) -> None:
+    """Gravity on (-9.81 m/s² along -z) or off in every world."""
     g = np.zeros((env.num_envs, 3), dtype=np.float32)
     if on:
         g[:, 2] = -9.81
@@ -124,8 +132,11 @@ def run_batch(env: object, args: argparse.Namespace, gen: torch.Generator) -> tu
     return record, ok
 
 
-def make_for_object(name: str, args: argparse.Namespace) -> GraspCache:
-    env = tacbpm_tasks.make("InHandAnyPose", object=name, num_envs=args.batch, device=args.device, seed=args.seed)
+def make_for_object(name: str, args: argparse.Namespace, robot: HandSpec | None = None) -> GraspCache:
+    """Grasps of object ``name`` in ``robot`` (the default hand if None) that held for the validation window."""
+    env = tacbpm_tasks.make(
+        "InHandAnyPose", object=name, num_envs=args.batch, device=args.device, seed=args.seed, robot=robot
+    )
     gen = torch.Generator(device=env.device)
     gen.manual_seed(args.seed)
     kept = {k: [] for k in ("joint_q", "joint_target", "object_pos", "object_quat")}
@@ -149,9 +160,37 @@ def make_for_object(name: str, args: argparse.Namespace) -> GraspCache:
     )
 
 
-def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--objects", default="in_hand", help="comma list, or in_hand for every in-hand object")
+def load_robot(path: str | None) -> HandSpec | None:
+    """A ``HandSpec`` from a YAML file of its fields (a relative ``path`` is taken from the YAML's folder).
+
+    Raises:
+        FileNotFoundError: If the YAML file does not exist.
+        ValueError: If it is not a mapping of HandSpec fields.
+    """
+    if path is None:
+        return None
+    file = Path(path)
+    if not file.is_file():
+        raise FileNotFoundError(f"--robot: no file {file}")
+    fields = yaml.safe_load(file.read_text())
+    if not isinstance(fields, dict) or "path" not in fields:
+        raise ValueError(f"--robot {file}: expected a mapping of HandSpec fields with at least 'path'")
+    hand = Path(fields["path"])
+    fields["path"] = str(hand if hand.is_absolute() else (file.parent / hand).resolve())
+    for key, value in fields.items():
+        if isinstance(value, list):
+            fields[key] = tuple(value)
+    try:
+        return HandSpec(**fields)
+    except TypeError as err:
+        raise ValueError(f"--robot {file}: {err}") from None
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``tacbpm-grasps``."""
+    parser = argparse.ArgumentParser(prog="tacbpm-grasps", description=__doc__.splitlines()[0])
+    parser.add_argument("--objects", default="in_hand", help="comma list (catalog names, mesh files), or in_hand")
+    parser.add_argument("--robot", default=None, help="YAML of HandSpec fields (default: the 22-DoF tactile hand)")
     parser.add_argument("--grasps", type=int, default=64, help="grasps to keep per object")
     parser.add_argument("--batch", type=int, default=32, help="candidate worlds per batch")
     parser.add_argument("--max-batches", type=int, default=12)
@@ -164,17 +203,26 @@ def main() -> int:
     parser.add_argument("--push-velocity", type=float, default=0.05, help="[m/s]")
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--seed", type=int, default=0)
-    args = parser.parse_args()
-    names = tacbpm_tasks.list_objects("in_hand") if args.objects == "in_hand" else args.objects.split(",")
+    args = parser.parse_args(argv)
+    try:
+        robot = load_robot(args.robot)
+        names = tacbpm_tasks.list_objects("in_hand") if args.objects == "in_hand" else args.objects.split(",")
+        for name in names:
+            tacbpm_tasks.get_object(name)  # unknown names and bad meshes before any simulation
+    except (ValueError, KeyError, OSError) as err:
+        print(f"tacbpm-grasps: error: {err}", file=sys.stderr)
+        return 2
+    failed = 0
     for name in names:
         t0 = time.time()
-        cache = make_for_object(name, args)
+        cache = make_for_object(name, args, robot)
         if len(cache) == 0:
             print(f"{name}: no stable grasp found ({args.max_batches * args.batch} candidates)", file=sys.stderr)
+            failed += 1
             continue
-        save_grasps(grasp_path(name), cache)
-        print(f"{name}: kept {len(cache)} grasps, hold rate {cache.hold_rate:.2f}, {time.time() - t0:.0f} s")
-    return 0
+        path = save_grasps(grasp_path(name, robot), cache)
+        print(f"{name}: kept {len(cache)} grasps, hold rate {cache.hold_rate:.2f}, {time.time() - t0:.0f} s -> {path}")
+    return 1 if failed else 0
 
 
 if __name__ == "__main__":

@@ -1,0 +1,156 @@
+"""Your own objects: any mesh file (OBJ, STL, PLY, GLB/GLTF, OFF) as an object of every task.
+
+An object is named in configs by its file, with optional properties as a query:
+``my_mug.obj?scale=0.8&mass=0.12&friction=0.9`` (or ``density=`` [kg/m³] instead of the mass);
+:func:`mesh_object` writes that name. The mesh is loaded with trimesh, centred on its bounding box,
+scaled, and split into convex parts with CoACD unless it is convex already; the parts are cached
+next to the mesh (``<stem>.parts/``, keyed by the file's hash, the scale and the threshold), so only the
+first use pays for the decomposition. The object then behaves like a catalog entry: longest-side cue,
+grasp caches (``<stem>.grasps/``), strided multi-object worlds, evaluation rows named after the file.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import json
+import math
+from pathlib import Path
+from urllib.parse import parse_qsl, urlencode
+
+MESH_SUFFIXES = (".obj", ".stl", ".ply", ".glb", ".gltf", ".off")
+"""File types an object name may point to."""
+DEFAULT_DENSITY = 500.0
+"""Density [kg/m³] when neither a mass nor a density is given (a light plastic or wooden object)."""
+DECOMPOSITION_THRESHOLD = 0.05
+"""CoACD's concavity threshold (smaller: more, tighter parts)."""
+_PROPERTIES = {"scale": float, "mass": float, "density": float, "friction": float}
+
+
+def is_mesh_object(name: str) -> bool:
+    """Whether an object name is a mesh file (with or without a ``?key=value`` query)."""
+    return Path(name.split("?", 1)[0]).suffix.lower() in MESH_SUFFIXES
+
+
+def mesh_object(
+    path: str | Path,
+    *,
+    scale: float = 1.0,
+    mass: float | None = None,
+    density: float | None = None,
+    friction: float | None = None,
+) -> str:
+    """The object name of a mesh file with these properties (what ``object=`` and configs take).
+
+    Args:
+        path: Mesh file.
+        scale: Factor on the file's units (the file is read in metres).
+        mass: Mass [kg]; or ``density`` [kg/m³] (the mesh must then be watertight).
+        density: Density [kg/m³], used when ``mass`` is not given.
+        friction: Friction coefficient (default 0.8).
+    """
+    query = {k: v for k, v in (("scale", scale), ("mass", mass), ("density", density), ("friction", friction))}
+    query = {k: v for k, v in query.items() if v is not None and not (k == "scale" and v == 1.0)}
+    return f"{path}?{urlencode(query)}" if query else str(path)
+
+
+def _parse(name: str) -> tuple[Path, dict[str, float]]:
+    path, _, query = name.partition("?")
+    params = {}
+    for key, value in parse_qsl(query, strict_parsing=bool(query)):
+        if key not in _PROPERTIES:
+            raise ValueError(f"object '{name}': unknown property '{key}' (use {', '.join(_PROPERTIES)})")
+        params[key] = _PROPERTIES[key](value)
+    return Path(path).expanduser(), params
+
+
+def _write_obj(path: Path, vertices: object, faces: object) -> None:
+    lines = [f"v {x:.7g} {y:.7g} {z:.7g}" for x, y, z in vertices]
+    lines += [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in faces]
+    path.write_text("\n".join(lines) + "\n")
+
+
+def _convex_parts(mesh: object, source: Path, scale: float) -> list[Path]:
+    """Convex pieces of ``mesh`` (already scaled and centred) as OBJ files, cached next to the source."""
+    import trimesh
+
+    digest = hashlib.sha256(source.read_bytes()).hexdigest()[:16]
+    folder = source.parent / f"{source.stem}.parts"
+    key = {"source": digest, "scale": scale, "threshold": DECOMPOSITION_THRESHOLD}
+    meta = folder / "parts.json"
+    if meta.is_file():
+        saved = json.loads(meta.read_text())
+        if saved.get("key") == key and all((folder / f).is_file() for f in saved["files"]):
+            return [folder / f for f in saved["files"]]
+    if mesh.is_convex:
+        pieces = [(mesh.vertices, mesh.faces)]
+    else:
+        import coacd
+
+        coacd.set_log_level("error")
+        pieces = coacd.run_coacd(coacd.Mesh(mesh.vertices, mesh.faces), threshold=DECOMPOSITION_THRESHOLD)
+    folder.mkdir(exist_ok=True)
+    files = []
+    for i, (v, f) in enumerate(pieces):
+        hull = trimesh.Trimesh(v, f).convex_hull  # exactly convex, outward faces
+        name = f"part_{i:03d}.obj"
+        _write_obj(folder / name, hull.vertices, hull.faces)
+        files.append(name)
+    meta.write_text(json.dumps({"key": key, "files": files}, indent=1))
+    return [folder / f for f in files]
+
+
+@functools.cache
+def load_mesh_object(name: str) -> object:
+    """The :class:`~tacbpm_tasks.assets.objects.ObjectSpec` of a mesh-file object name.
+
+    Raises:
+        FileNotFoundError: If the file does not exist.
+        ValueError: For an empty mesh, one of zero extent or with non-finite vertices, bad properties, or a
+            density-based mass on a mesh that is not watertight (its volume is undefined: give ``mass``).
+    """
+    import numpy as np
+    import trimesh
+
+    from tacbpm_tasks.assets.objects import ObjectSpec
+
+    path, params = _parse(name)
+    if not path.is_file():
+        raise FileNotFoundError(f"object mesh not found: {path}")
+    try:
+        mesh = trimesh.load(path, force="mesh")
+    except Exception as err:  # trimesh raises many types for unreadable files
+        raise ValueError(f"object mesh {path} could not be read: {err}") from None
+    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
+        raise ValueError(f"object mesh {path} holds no triangles")
+    if not np.isfinite(mesh.vertices).all():
+        raise ValueError(f"object mesh {path} has non-finite vertices")
+    scale = params.get("scale", 1.0)
+    if not scale > 0:
+        raise ValueError(f"object '{name}': scale must be > 0")
+    mesh.apply_scale(scale)
+    extent = float(mesh.extents.max())
+    if not extent > 1e-6:
+        raise ValueError(f"object mesh {path} has zero extent (all vertices in one point or line)")
+    mesh.apply_translation(-mesh.bounds.mean(0))
+    mass = params.get("mass")
+    if mass is None:
+        if not mesh.is_watertight:
+            raise ValueError(
+                f"object mesh {path} is not watertight, so its volume (for a mass from the density) is undefined: "
+                f"give its mass ({mesh_object(path, scale=scale, mass=0.1)})"
+            )
+        mass = params.get("density", DEFAULT_DENSITY) * abs(float(mesh.volume))
+    if not (mass > 0 and math.isfinite(mass)):
+        raise ValueError(f"object '{name}': mass must be > 0, got {mass}")
+    parts = _convex_parts(mesh, path, scale)
+    return ObjectSpec(
+        name=name,
+        family="mesh",
+        scale=scale,
+        mass=float(mass),
+        friction=params.get("friction", 0.8),
+        longest_side=extent,
+        parts=tuple({"type": "mesh", "file": str(p.resolve()), "pos": [0.0, 0.0, 0.0]} for p in parts),
+        tasks=("in_hand", "arm_hand"),
+    )

@@ -1,0 +1,101 @@
+"""Your own object: a mesh file builds, steps, trains and evaluates; bad meshes are clear errors."""
+
+import json
+import subprocess
+import sys
+import warnings
+
+import pytest
+import torch
+
+import tacbpm_tasks
+from tacbpm_tasks.assets.mesh_objects import load_mesh_object, mesh_object
+
+
+@pytest.fixture(scope="module")
+def meshes(tmp_path_factory):
+    import trimesh
+
+    root = tmp_path_factory.mktemp("meshes")
+    trimesh.creation.box((0.04, 0.05, 0.06)).export(root / "block.obj")
+    trimesh.creation.annulus(r_min=0.012, r_max=0.03, height=0.03).export(root / "ring.stl")  # not convex
+    return root
+
+
+def test_a_mesh_file_is_an_object_with_its_properties(meshes):
+    block = tacbpm_tasks.get_object(str(meshes / "block.obj"))
+    assert block.family == "mesh" and block.longest_side == pytest.approx(0.06)
+    assert block.mass == pytest.approx(500.0 * 0.04 * 0.05 * 0.06)  # the default density
+    name = mesh_object(meshes / "block.obj", scale=0.5, mass=0.05, friction=1.1)
+    assert name.endswith("block.obj?scale=0.5&mass=0.05&friction=1.1")
+    small = tacbpm_tasks.get_object(name)
+    assert small.longest_side == pytest.approx(0.03) and small.mass == 0.05 and small.friction == 1.1
+    assert len(small.parts) == 1  # convex: one part
+
+
+def test_a_non_convex_mesh_is_decomposed_once_and_cached(meshes, monkeypatch):
+    ring = load_mesh_object(str(meshes / "ring.stl"))
+    assert len(ring.parts) >= 3  # a ring is several convex pieces
+    meta = json.loads((meshes / "ring.parts" / "parts.json").read_text())
+    assert len(meta["files"]) == len(ring.parts)
+    import coacd
+
+    def no_second_run(*a, **k):
+        raise AssertionError("the decomposition ran again")
+
+    monkeypatch.setattr(coacd, "run_coacd", no_second_run)
+    load_mesh_object.cache_clear()
+    assert len(load_mesh_object(str(meshes / "ring.stl")).parts) == len(ring.parts)
+
+
+@pytest.mark.parametrize(
+    ("content", "message"),
+    [
+        ("", "holds no triangles"),
+        ("v 0 0 0\nv 0 0 0\nv 0 0 0\nf 1 2 3\n", "zero extent"),
+        ("v 0 0 0\nv 0.05 0 0\nv 0 0.05 0\nf 1 2 3\n", "not watertight"),
+    ],
+)
+def test_bad_meshes_are_clear_errors(tmp_path, content, message):
+    path = tmp_path / "bad.obj"
+    path.write_text(content)
+    with pytest.raises(ValueError, match=message):
+        tacbpm_tasks.get_object(str(path))
+    with pytest.raises(FileNotFoundError, match="not found"):
+        tacbpm_tasks.get_object(str(tmp_path / "missing.obj"))
+    with pytest.raises(ValueError, match="unknown property 'colour'"):
+        tacbpm_tasks.get_object(f"{path}?colour=red")
+
+
+def test_a_missing_grasp_cache_names_the_command(meshes):
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        env = tacbpm_tasks.make("InHandAnyPose", object=str(meshes / "block.obj"), num_envs=2)
+    assert any("tacbpm-grasps --objects" in str(w.message) for w in caught)
+    for _ in range(5):
+        obs, rew, *_ = env.step(torch.zeros(2, env.num_actions))
+    assert torch.isfinite(rew).all() and obs["object_cue"][0, 0] == pytest.approx(0.06)
+
+
+def test_grasps_train_and_eval_with_a_mesh_object(meshes, tmp_path):
+    name = mesh_object(meshes / "block.obj", scale=0.8)
+    grasps = [sys.executable, "-m", "tacbpm_tasks.grasp_search", "--objects", name, "--grasps", "4"]
+    grasps += ["--batch", "8", "--max-batches", "2"]
+    run = subprocess.run(grasps, capture_output=True, text=True, timeout=900)
+    assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-2000:]
+    assert list((meshes / "block.grasps").glob("block-*.npz"))  # beside the mesh
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the cache is found now: no warning
+        env = tacbpm_tasks.make("InHandAnyPose", object=name, num_envs=2)
+    assert env.grasp_table.count.tolist() == [4]
+    root = tmp_path / "runs"
+    train = [sys.executable, "-m", "tacbpm.cli.train", "--object", name, "--num-envs", "4", "--max-iterations", "1"]
+    train += ["--agent.num-steps-per-env", "4", "--device", "cpu", "--no-progress", "--log-root", str(root)]
+    run = subprocess.run(train, capture_output=True, text=True, timeout=900)
+    assert run.returncode == 0, run.stderr[-3000:]
+    (ckpt,) = root.glob("InHandAnyPose/*/model_0.pt")
+    evaluate = [sys.executable, "-m", "tacbpm.cli.eval", "--checkpoint", str(ckpt), "--objects", name]
+    evaluate += ["--episodes", "4", "--num-envs", "4", "--out", str(tmp_path / "results")]
+    run = subprocess.run(evaluate, capture_output=True, text=True, timeout=900)
+    assert run.returncode == 0, run.stderr[-3000:]
+    assert "block.obj" in run.stdout and "over 4 attempts" in run.stdout
