@@ -1,8 +1,9 @@
 """Learning on CPU (slow: about 30 minutes on 2 cores; run with ``pytest -m slow``).
 
 A sphere_0.5 teacher with the goal curriculum capped at 0.6 rad (goals 0.3-0.6 rad away, 0.2 rad
-tolerance) on 64 worlds must end well above a random policy's success rate, both measured with the
-evaluation protocol (deterministic policy, 128 attempts from a fixed seed).
+tolerance) on 64 worlds, goals continuing past success as in every training run, must end well above a
+random policy's success rate, both measured one goal per attempt as the evaluation protocol does
+(deterministic policy, 128 attempts from a fixed seed, the 100-step cap).
 """
 
 import subprocess
@@ -51,6 +52,9 @@ def test_sphere_teacher_learns_on_cpu(tmp_path):
     ckpt = latest_checkpoint(run_dir)
     cfg = env_cfg_from_dict(checkpoint_config(ckpt)["env"], what="run config")
     cfg.scene.num_envs, cfg.scene.seed = 64, 123
+    # the protocol's one goal per attempt (100-step cap), but with the training's small goals (0.3-0.6 rad)
+    cfg.termination.continue_after_success = False
+    cfg.termination.episode_length = cfg.termination.goal_timeout
 
     env = tacbpm_tasks.make_from_cfg(cfg)
     policy, _ = load_policy(ckpt, env.get_observations(), env_signature(env), env.device)

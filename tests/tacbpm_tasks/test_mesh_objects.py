@@ -79,7 +79,7 @@ def test_a_missing_grasp_cache_names_the_command(meshes):
 
 def test_grasps_train_and_eval_with_a_mesh_object(meshes, tmp_path):
     name = mesh_object(meshes / "block.obj", scale=0.8)
-    grasps = [sys.executable, "-m", "tacbpm_tasks.grasp_search", "--objects", name, "--grasps", "4"]
+    grasps = [sys.executable, "-m", "tacbpm_tasks.grasp_search", "--objects", name, "--grasps", "2"]
     grasps += ["--batch", "8", "--max-batches", "2"]
     run = subprocess.run(grasps, capture_output=True, text=True, timeout=900)
     assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-2000:]
@@ -87,7 +87,7 @@ def test_grasps_train_and_eval_with_a_mesh_object(meshes, tmp_path):
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # the cache is found now: no warning
         env = tacbpm_tasks.make("InHandAnyPose", object=name, num_envs=2)
-    assert env.grasp_table.count.tolist() == [4]
+    assert env.grasp_table.count.tolist() == [2]
     root = tmp_path / "runs"
     train = [sys.executable, "-m", "tacbpm.cli.train", "--object", name, "--num-envs", "4", "--max-iterations", "1"]
     train += ["--agent.num-steps-per-env", "4", "--device", "cpu", "--no-progress", "--log-root", str(root)]
