@@ -7,6 +7,7 @@
 # Every finger's local frame has x along the phalanx and z on the palmar (pad) side, so flexion
 # is a rotation about local -y. Lengths in metres, angles in radians, torques in N·m.
 name: tacbpm_hand
+num_joints: 22
 density: 1100.0            # [kg/m^3] plastic shell + servo, for every link
 palm:
   half_size: [0.046, 0.044, 0.012]   # box, top face at z = 0

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from tacbpm_tasks.assets.hand import HandSpec, default_hand
+from tacbpm_tasks.assets.hand import HandSpec, default_hand, load_hand_spec, propose_palm_frame
 from tacbpm_tasks.assets.mesh_objects import mesh_object
 from tacbpm_tasks.assets.objects import get_object, list_objects
 from tacbpm_tasks.config import EnvCfg, evaluation_setting, upgrade_env_dict
@@ -38,9 +38,11 @@ __all__ = [
     "list_objects",
     "list_tasks",
     "load_env_cfg",
+    "load_hand_spec",
     "make",
     "make_from_cfg",
     "mesh_object",
+    "propose_palm_frame",
     "resolve_objects",
     "status_lines",
     "upgrade_env_dict",

@@ -24,15 +24,13 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from pathlib import Path
 
 import newton
 import numpy as np
 import torch
-import yaml
 
 import tacbpm_tasks
-from tacbpm_tasks.assets.hand import HandSpec
+from tacbpm_tasks.assets.hand import HandSpec, load_hand_spec
 from tacbpm_tasks.mdp.grasps import GraspCache, grasp_path, save_grasps
 from tacbpm_tasks.mdp.quat import quat_conj, quat_mul, quat_rotate, random_quat
 
@@ -160,32 +158,6 @@ def make_for_object(name: str, args: argparse.Namespace, robot: HandSpec | None 
     )
 
 
-def load_robot(path: str | None) -> HandSpec | None:
-    """A ``HandSpec`` from a YAML file of its fields (a relative ``path`` is taken from the YAML's folder).
-
-    Raises:
-        FileNotFoundError: If the YAML file does not exist.
-        ValueError: If it is not a mapping of HandSpec fields.
-    """
-    if path is None:
-        return None
-    file = Path(path)
-    if not file.is_file():
-        raise FileNotFoundError(f"--robot: no file {file}")
-    fields = yaml.safe_load(file.read_text())
-    if not isinstance(fields, dict) or "path" not in fields:
-        raise ValueError(f"--robot {file}: expected a mapping of HandSpec fields with at least 'path'")
-    hand = Path(fields["path"])
-    fields["path"] = str(hand if hand.is_absolute() else (file.parent / hand).resolve())
-    for key, value in fields.items():
-        if isinstance(value, list):
-            fields[key] = tuple(value)
-    try:
-        return HandSpec(**fields)
-    except TypeError as err:
-        raise ValueError(f"--robot {file}: {err}") from None
-
-
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``tacbpm-grasps``."""
     parser = argparse.ArgumentParser(prog="tacbpm-grasps", description=__doc__.splitlines()[0])
@@ -205,7 +177,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
     try:
-        robot = load_robot(args.robot)
+        robot = load_hand_spec(args.robot) if args.robot else None
         names = tacbpm_tasks.list_objects("in_hand") if args.objects == "in_hand" else args.objects.split(",")
         for name in names:
             tacbpm_tasks.get_object(name)  # unknown names and bad meshes before any simulation

@@ -58,6 +58,8 @@ class TrainArgs:
     """Object(s): a catalog name, a comma list (strided over worlds), 'multi' or 'spheres'."""
     teachers: str | None = None
     """Eight-specialist mode: one policy per object of this list ('spheres' = scales 0.3 … 1.0), one simulation."""
+    robot: str | None = None
+    """Your own hand: a YAML of HandSpec fields (tacbpm_tasks.load_hand_spec); default: the task's hand."""
     num_envs: int | None = None
     """Shortcut for --env.scene.num-envs."""
     device: str | None = None
@@ -145,6 +147,10 @@ def parse_args(argv: list[str] | None = None) -> TrainArgs:
     if env.task != args.task:
         env = dataclasses.replace(env, task=args.task)
     apply_shortcuts(env, num_envs=args.num_envs, device=args.device, seed=args.seed)
+    if args.robot is not None:
+        import tacbpm_tasks
+
+        env.scene.robot = tacbpm_tasks.load_hand_spec(args.robot)
     if args.distributed:
         apply_distributed(env)
     if args.max_iterations is not None:

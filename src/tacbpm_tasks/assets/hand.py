@@ -41,8 +41,13 @@ class HandSpec:
     """Servo stiffness [N·m/rad] for joints the file gives no position gain."""
     default_kd: float = 0.1
     """Servo damping [N·m·s/rad] for joints the file gives no position gain."""
+    palm_frame: tuple[float, ...] | None = None
+    """The palm frame the tasks use — origin at the palm surface's centre, z out of the palm, x towards the
+    fingers — in the palm body's frame: (x, y, z [m], qx, qy, qz, qw). When given, the hand is mounted so that
+    this frame faces up at ``mount_height``, whatever the file's root frame (``propose_palm_frame`` suggests
+    one from the fingertips). ``None``: the file's root frame is that palm frame (the generated hands)."""
     mount_height: float = 0.3
-    """Height [m] above the ground of the file's root frame (a bare hand: the palm, facing +z)."""
+    """Height [m] above the ground of the palm frame (of the file's root frame without ``palm_frame``)."""
     avoid_contact_bodies: tuple[str, ...] = ()
     """Bodies whose contact with the table is sensed and penalized (tasks with a table)."""
 
@@ -58,6 +63,12 @@ class HandSpec:
             raise ValueError(f"HandSpec.pad_shapes needs {NUM_FINGERTIPS} names, got {len(self.pad_shapes)}")
         if self.nominal_q is not None and len(self.nominal_q) != len(self.joint_names):
             raise ValueError(f"HandSpec.nominal_q has {len(self.nominal_q)} values for {len(self.joint_names)} joints")
+        if self.palm_frame is not None:
+            if len(self.palm_frame) != 7:
+                raise ValueError("HandSpec.palm_frame needs (x, y, z, qx, qy, qz, qw)")
+            norm = sum(v * v for v in self.palm_frame[3:]) ** 0.5
+            if abs(norm - 1.0) > 1e-3:
+                raise ValueError(f"HandSpec.palm_frame's quaternion has norm {norm:.4f}, not 1")
 
     @property
     def num_joints(self) -> int:
@@ -76,6 +87,30 @@ class HandSpec:
         if not path.is_file():
             raise FileNotFoundError(f"hand description not found: {path}")
         return path
+
+
+def load_hand_spec(path: str | Path) -> HandSpec:
+    """A ``HandSpec`` from a YAML file of its fields; a relative ``path`` in it is taken from the YAML's folder.
+
+    Raises:
+        FileNotFoundError: If the YAML file does not exist.
+        ValueError: If it is not a mapping of HandSpec fields (the message names the problem).
+    """
+    import yaml
+
+    file = Path(path)
+    if not file.is_file():
+        raise FileNotFoundError(f"hand spec not found: {file}")
+    fields = yaml.safe_load(file.read_text())
+    if not isinstance(fields, dict) or "path" not in fields:
+        raise ValueError(f"{file}: expected a mapping of HandSpec fields with at least 'path'")
+    hand = Path(fields["path"])
+    fields["path"] = str(hand if hand.is_absolute() else (file.parent / hand).resolve())
+    fields = {k: tuple(v) if isinstance(v, list) else v for k, v in fields.items()}
+    try:
+        return HandSpec(**fields)
+    except TypeError as err:
+        raise ValueError(f"{file}: {err}") from None
 
 
 def default_hand() -> HandSpec:
@@ -136,6 +171,11 @@ class HandLayout:
     """Shape index giving the pad frame per fingertip, or -1 to use the fingertip body frame."""
     palm_body: int
     """Body index of the palm (template-local)."""
+    palm_frame: tuple[float, ...]
+    """The tasks' palm frame in the palm body's frame (x, y, z, qx, qy, qz, qw)."""
+    pad_offsets: tuple[tuple[float, ...], ...]
+    """Per fingertip, the pad frame in the fingertip body's frame (x, y, z, qx, qy, qz, qw): the pad shape's
+    transform, or, without pad shapes, the distal end of the fingertip's collision geometry."""
     lower: tuple[float, ...]
     """Joint lower limits [rad], action order."""
     upper: tuple[float, ...]
@@ -146,6 +186,114 @@ class HandLayout:
     """Servo torque limits [N·m], action order."""
     avoid_contact_bodies: tuple[int, ...] = ()
     """Body indices (template-local) of ``HandSpec.avoid_contact_bodies``."""
+
+
+def _fingertip_positions(builder: newton.ModelBuilder, spec: HandSpec, start: int = 0) -> object:
+    """Fingertip body origins [m] in the builder's world frame at the file's zero posture, (5, 3)."""
+    import numpy as np
+
+    tips = [_find_unique(builder.body_label, n, "fingertip body", start) for n in spec.fingertip_bodies]
+    return np.array([list(builder.body_q[t])[:3] for t in tips])
+
+
+def _check_palm_frame(builder: newton.ModelBuilder, spec: HandSpec, start: int, height: float) -> None:
+    """The mounted hand's fingers must lie ahead of the palm (+x), not along its normal (z).
+
+    Raises:
+        ValueError: If ``spec.palm_frame`` does not fit the fingertips.
+    """
+    tips = _fingertip_positions(builder, spec, start)[1:]  # the four fingers, the thumb left out
+    ahead = float(tips[:, 0].mean())
+    up = float(tips[:, 2].mean() - height)
+    if ahead < 0.02:
+        raise ValueError(
+            f"HandSpec.palm_frame: its x axis does not point towards the fingers (fingertips {ahead:+.3f} m along it); "
+            f"tacbpm_tasks.propose_palm_frame(spec) suggests {propose_palm_frame(spec)}"
+        )
+    if abs(up) > ahead:
+        raise ValueError(
+            f"HandSpec.palm_frame: its z axis runs along the fingers (fingertips {up:+.3f} m along it, {ahead:+.3f} m "
+            f"ahead); tacbpm_tasks.propose_palm_frame(spec) suggests {propose_palm_frame(spec)}"
+        )
+
+
+def propose_palm_frame(spec: HandSpec) -> tuple[float, ...]:
+    """A palm frame for ``spec`` from its geometry at the file's zero posture (for ``HandSpec.palm_frame``).
+
+    x points from the palm body towards the four fingertips, y from the index towards the little fingertip
+    (across the palm), z = x × y: out of the palm of a right hand. The origin is the palm body's. Look at the
+    hand mounted with it (``tacbpm-play``); for a left hand flip y and z.
+    """
+    import newton
+    import numpy as np
+    import warp as wp
+    from scipy.spatial.transform import Rotation
+
+    scratch = newton.ModelBuilder()
+    _load_file(scratch, spec.resolved_path(), wp.transform_identity())
+    palm = 0 if spec.palm_body is None else _find_unique(scratch.body_label, spec.palm_body, "palm body")
+    pose = wp.transform(*scratch.body_q[palm])
+    inv = wp.transform_inverse(pose)
+    tips = np.array([list(wp.transform_point(inv, wp.vec3(*p))) for p in _fingertip_positions(scratch, spec)])
+    x = tips[1:].mean(0)
+    x /= np.linalg.norm(x)
+    across = tips[4] - tips[1]
+    y = across - (across @ x) * x
+    y /= np.linalg.norm(y)
+    z = np.cross(x, y)
+    qx, qy, qz, qw = Rotation.from_matrix(np.stack((x, y, z), axis=1)).as_quat()
+    return (0.0, 0.0, 0.0, *(round(float(v), 6) for v in (qx, qy, qz, qw)))
+
+
+def _load_file(builder: newton.ModelBuilder, path: Path, xform: object) -> None:
+    """Import an MJCF or URDF hand, fixed base, no self-collisions."""
+    if path.suffix.lower() == ".urdf":
+        builder.add_urdf(str(path), xform=xform, floating=False, enable_self_collisions=False)
+    else:
+        builder.add_mjcf(str(path), xform=xform, floating=False, enable_self_collisions=False)
+
+
+def _distal_end(builder: newton.ModelBuilder, body: int) -> tuple[float, ...]:
+    """A pad frame for a fingertip without a pad shape: its collision geometry's farthest point along the finger.
+
+    The finger's direction is from the body's origin (its joint) towards the centre of its shapes (the body's
+    x axis when they sit on the origin); the frame keeps the body's orientation.
+    """
+    import newton
+    import numpy as np
+    import warp as wp
+
+    shapes = [s for s in range(builder.shape_count) if builder.shape_body[s] == body]
+    if not shapes:
+        raise ValueError(f"fingertip body '{_leaf(builder.body_label[body])}' has no collision shape to sense with")
+    centres = np.array([list(builder.shape_transform[s])[:3] for s in shapes])
+    d = centres.mean(0)
+    d = d / np.linalg.norm(d) if np.linalg.norm(d) > 1e-6 else np.array([1.0, 0.0, 0.0])
+    points = []
+    for s in shapes:
+        tf = wp.transform(*builder.shape_transform[s])
+        scale = np.asarray(builder.shape_scale[s], dtype=float)
+        kind = int(builder.shape_type[s])
+        if kind == int(newton.GeoType.SPHERE):
+            local = [np.zeros(3)]
+            pad = scale[0]
+        elif kind in (int(newton.GeoType.CAPSULE), int(newton.GeoType.CYLINDER)):
+            local = [np.array([0.0, 0.0, scale[1]]), np.array([0.0, 0.0, -scale[1]])]
+            pad = scale[0] if kind == int(newton.GeoType.CAPSULE) else 0.0
+        elif kind == int(newton.GeoType.BOX):
+            local = [np.array([x, y, z]) * scale for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]
+            pad = 0.0
+        elif kind in (int(newton.GeoType.MESH), int(newton.GeoType.CONVEX_MESH)):
+            local = list(np.asarray(builder.shape_source[s].vertices, dtype=float) * scale)
+            pad = 0.0
+        else:
+            continue
+        for v in local:
+            points.append(np.asarray(wp.transform_point(tf, wp.vec3(*v)), dtype=float) + pad * d)
+    if not points:
+        raise ValueError(f"fingertip body '{_leaf(builder.body_label[body])}': no shape type a pad can be found on")
+    tip = max(points, key=lambda p: float(p @ d))
+    return (*(float(v) for v in tip), 0.0, 0.0, 0.0, 1.0)
 
 
 def add_hand(builder: newton.ModelBuilder, spec: HandSpec) -> HandLayout:
@@ -160,11 +308,19 @@ def add_hand(builder: newton.ModelBuilder, spec: HandSpec) -> HandLayout:
 
     path = spec.resolved_path()
     body_start, shape_start, joint_start = builder.body_count, builder.shape_count, builder.joint_count
-    xform = wp.transform((0.0, 0.0, spec.mount_height), wp.quat_identity())
-    if path.suffix.lower() == ".urdf":
-        builder.add_urdf(str(path), xform=xform, floating=False, enable_self_collisions=False)
-    else:
-        builder.add_mjcf(str(path), xform=xform, floating=False, enable_self_collisions=False)
+    palm_frame = tuple(spec.palm_frame) if spec.palm_frame is not None else (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0)
+    up = wp.transform((0.0, 0.0, spec.mount_height), wp.quat_identity())
+    if spec.palm_frame is None:
+        xform = up  # the file's root frame is the palm frame
+    else:  # root such that palm body * palm frame = up: root = up * (root->palm * palm frame)^-1
+        scratch = newton.ModelBuilder()
+        _load_file(scratch, path, wp.transform_identity())
+        palm = 0 if spec.palm_body is None else _find_unique(scratch.body_label, spec.palm_body, "palm body")
+        root_to_frame = wp.transform(*scratch.body_q[palm]) * wp.transform(palm_frame[:3], palm_frame[3:])
+        xform = up * wp.transform_inverse(root_to_frame)
+    _load_file(builder, path, xform)
+    if spec.palm_frame is not None:
+        _check_palm_frame(builder, spec, body_start, spec.mount_height)
 
     dofs, coords, lower, upper, effort = [], [], [], [], []
     revolute = {int(newton.JointType.REVOLUTE), int(newton.JointType.PRISMATIC)}
@@ -230,12 +386,18 @@ def add_hand(builder: newton.ModelBuilder, spec: HandSpec) -> HandLayout:
     for c, q in zip(coords, nominal, strict=True):
         builder.joint_q[c] = q
         builder.joint_target_q[c] = q
+    offsets = tuple(
+        tuple(float(v) for v in builder.shape_transform[pad]) if pad >= 0 else _distal_end(builder, tip)
+        for pad, tip in zip(pads, tips, strict=True)
+    )
     return HandLayout(
         joint_dofs=tuple(d - builder.joint_qd_start[joint_start] for d in dofs),
         joint_coords=tuple(c - builder.joint_q_start[joint_start] for c in coords),
         fingertip_bodies=tuple(t - body_start for t in tips),
         pad_shapes=tuple(p - shape_start if p >= 0 else -1 for p in pads),
         palm_body=palm - body_start,
+        palm_frame=palm_frame,
+        pad_offsets=offsets,
         lower=tuple(lower),
         upper=tuple(upper),
         nominal_q=tuple(float(q) for q in nominal),

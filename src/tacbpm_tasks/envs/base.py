@@ -84,10 +84,9 @@ class TactileHandEnv(VecEnv):
         self.effort_limit = torch.tensor(hl.effort_limit, device=dev)
         self.obj_coord, self.obj_dof, self.obj_body = wl.object_coord, wl.object_dof, wl.object_body
         self.fingertip_body_idx = torch.tensor(hl.fingertip_bodies, device=dev)
-        self.palm_pos = self.scene.body_q[:, hl.palm_body, :3]
-        """Palm position [m], world frame, (N, 3) (a view of the simulation state)."""
-        self.palm_quat = self.scene.body_q[:, hl.palm_body, 3:]
-        """Palm orientation (x, y, z, w), world frame, (N, 4) (a view of the simulation state)."""
+        self._palm_frame = torch.tensor(hl.palm_frame, device=dev)
+        """The palm frame in the palm body's frame (x, y, z, qx, qy, qz, qw)."""
+        self._update_palm()
         joint_names = list(self.hand.joint_names)
         unknown = sorted(set(cfg.action.relative_joints) - set(joint_names))
         if unknown:
@@ -350,8 +349,18 @@ class TactileHandEnv(VecEnv):
         """Map joint values [rad] to [-1, 1] over the joint limits."""
         return 2.0 * (q - self.lower) / (self.upper - self.lower) - 1.0
 
+    def _update_palm(self) -> None:
+        """The palm frame's pose from its body's (it moves on an arm)."""
+        body = self.scene.body_q[:, self.scene.hand_layout.palm_body]
+        n, frame = body.shape[0], self._palm_frame
+        self.palm_pos = body[:, :3] + quat_rotate(body[:, 3:], frame[:3].expand(n, 3))
+        """Palm frame origin [m] (the palm surface's centre), world frame, (N, 3)."""
+        self.palm_quat = quat_mul(body[:, 3:], frame[3:].expand(n, 4))
+        """Palm frame orientation (x, y, z, w): z out of the palm, x towards the fingers; world frame, (N, 4)."""
+
     def _update_kinematics(self) -> None:
         """Cache the quantities observations and rewards read (palm frame)."""
+        self._update_palm()
         sc = self.scene
         self.joint_pos = sc.joint_q[:, self.hand_coords]
         """Joint positions [rad], (N, J)."""

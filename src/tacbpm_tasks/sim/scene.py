@@ -185,14 +185,8 @@ class Scene:
             kinds |= set(self.avoid_sensor.solver_observable_kinds)
         self.observables = self.solver.observables(kinds=kinds, contacts=self.contacts)
 
-        # tactile buffers (world-major: row = world * n_pad + pad)
-        shape_tf = self.model.shape_transform.numpy()
-        offsets = []
-        for w in range(num_envs):
-            for s in self.hand_layout.pad_shapes:
-                offsets.append(
-                    shape_tf[w * self.layout.shapes_per_world + s] if s >= 0 else np.r_[0, 0, 0, 0, 0, 0, 1.0]
-                )
+        # tactile buffers (world-major: row = world * n_pad + pad); pad frames as the hand layout found them
+        offsets = [self.hand_layout.pad_offsets[p] for _ in range(num_envs) for p in range(n_pad)]
         n_rows = num_envs * n_pad
         self.pad_body = wp.array(np.asarray(pad_bodies, dtype=np.int32), dtype=wp.int32, device=self.device)
         self.pad_offset = wp.array(np.asarray(offsets, dtype=np.float32), dtype=wp.transform, device=self.device)
