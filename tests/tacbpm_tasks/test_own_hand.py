@@ -36,8 +36,9 @@ def test_the_palm_frame_is_proposed_from_the_fingertips_and_a_wrong_one_is_refus
     proposed = tacbpm_tasks.propose_palm_frame(spec)
     dot = abs(sum(a * b for a, b in zip(proposed[3:], spec.palm_frame[3:], strict=True)))
     assert 2 * math.degrees(math.acos(min(dot, 1.0))) < 2.0  # within 2 degrees of the committed frame
+    wrong = dataclasses.replace(spec, palm_frame=(0, 0, 0, 0, 0, 0, 1))  # the palm body's own frame
     with pytest.raises(ValueError, match="does not point towards the fingers"):
-        tacbpm_tasks.make("InHandAnyPose", num_envs=1, robot=dataclasses.replace(spec, palm_frame=(0, 0, 0, 0, 0, 0, 1)))
+        tacbpm_tasks.make("InHandAnyPose", num_envs=1, robot=wrong)
 
 
 def test_it_holds_a_sphere_from_its_own_grasp_cache_and_its_pads_feel_it(spec, capsys):
@@ -46,7 +47,7 @@ def test_it_holds_a_sphere_from_its_own_grasp_cache_and_its_pads_feel_it(spec, c
     dropped = torch.zeros(16, dtype=torch.bool)
     touching = torch.zeros(16, 5, dtype=torch.bool)
     for _ in range(HOLD_STEPS):
-        _, _, done, extras = env.step(env.normalize_joint(env.joint_target))
+        *_, extras = env.step(env.normalize_joint(env.joint_target))
         dropped |= extras["drop"] | extras["nonfinite"]
         forces, points = env.tactile
         touching |= forces > 0
