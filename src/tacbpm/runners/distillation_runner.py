@@ -17,7 +17,6 @@ from tensordict import TensorDict
 from tacbpm.algorithms.distillation import DistillCfg, LatentDistillation
 from tacbpm.distributed import broadcast_module, init_distributed, report_checksum
 from tacbpm.files import atomic_save, read_checkpoint
-from tacbpm.logging.mcap_log import McapLogWriter
 from tacbpm.models.latent_controller import LatentController
 from tacbpm.runners.checkpoint import check_signature, env_signature, rng_state, set_rng_state
 from tacbpm.runners.loop import RolloutLoop
@@ -73,7 +72,6 @@ class DistillationRunner(RolloutLoop):
             student, cfg, num_envs=env.num_envs, device=device, distributed=self.multi_gpu is not None
         )
         self.log_dir, self.run_config, self.progress = log_dir, run_config or {}, progress
-        self._writer: McapLogWriter | None = None
         self.env_steps = 0
         self.current_learning_iteration = 0
         """Next iteration to run."""
@@ -96,24 +94,16 @@ class DistillationRunner(RolloutLoop):
         """Iterations between checkpoints."""
         return self.cfg.save_interval
 
-    @property
-    def writer(self) -> McapLogWriter | None:
-        """The MCAP log (rank 0 with a log folder)."""
-        return self._writer
-
     def begin(self) -> None:
         """Open the log; every rank starts from rank 0's student and statistics."""
-        if self.log_dir is not None:
-            self._writer = McapLogWriter(self.log_dir)
-            self._writer.store_config(self.env.cfg, self.run_config)
+        self.open_log()
         if self.multi_gpu is not None:
             broadcast_module(self.alg.student)
         self._gap = torch.zeros(len(self.names), device=self.device)
 
     def end(self, *, aborted: bool) -> None:
         """Close the log; under torchrun print the parameter checksum."""
-        if self._writer is not None:
-            self._writer.stop()
+        self.close_log()
         if self.multi_gpu is not None and not aborted:
             report_checksum(self.alg.student)
 
@@ -176,8 +166,8 @@ class DistillationRunner(RolloutLoop):
         }
         atomic_save(payload, path)
         self.alg.student.save_bundle(Path(path).parent / "prior.pt", self.bundle_meta())
-        if self._writer is not None:
-            self._writer.save_model(path, payload["iter"])
+        if self.writer is not None:
+            self.writer.save_model(path, payload["iter"])
 
     def load(self, path: str, *, resume: bool = True) -> None:
         """Restore a distillation checkpoint.

@@ -15,6 +15,7 @@ from abc import ABC, abstractmethod
 import torch
 from tensordict import TensorDict
 
+from tacbpm.logging.mcap_log import McapLogWriter
 from tacbpm.runners.progress import (
     EpisodeReturns,
     ProgressBar,
@@ -52,10 +53,23 @@ class RolloutLoop(ABC):
     def save_interval(self) -> int:
         """Iterations between checkpoints."""
 
+    _writer: McapLogWriter | None = None
+
     @property
-    @abstractmethod
     def writer(self) -> object | None:
         """The MCAP log writer (``None`` on ranks > 0 and without a log folder)."""
+        return self._writer
+
+    def open_log(self) -> None:
+        """Open the run's MCAP log in ``log_dir`` (if any) and store the run config in it."""
+        if self.log_dir is not None:
+            self._writer = McapLogWriter(self.log_dir)
+            self._writer.store_config(self.env.cfg, self.run_config)
+
+    def close_log(self) -> None:
+        """Finish the MCAP log."""
+        if self._writer is not None:
+            self._writer.stop()
 
     @abstractmethod
     def begin(self) -> None:

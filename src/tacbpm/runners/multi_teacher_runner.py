@@ -20,12 +20,26 @@ from tacbpm.algorithms.batched_ppo import BatchedActorCritic, BatchedPPO
 from tacbpm.config import AgentCfg, ppo_train_dict
 from tacbpm.distributed import broadcast_module, init_distributed, report_checksum
 from tacbpm.files import atomic_save, read_checkpoint
-from tacbpm.logging.mcap_log import McapLogWriter
 from tacbpm.models.model_cfg import serialize_model_cfg
 from tacbpm.runners.checkpoint import check_signature, env_signature, rng_state, set_rng_state
 from tacbpm.runners.loop import RolloutLoop
 
 LOSS_NAMES = ("value", "surrogate", "entropy")
+PPO_SETTINGS = (
+    "learning_rate",
+    "num_learning_epochs",
+    "num_mini_batches",
+    "clip_param",
+    "gamma",
+    "lam",
+    "value_loss_coef",
+    "entropy_coef",
+    "max_grad_norm",
+    "use_clipped_value_loss",
+    "schedule",
+    "desired_kl",
+)
+"""The rsl_rl PPO settings (``ppo_train_dict``'s ``algorithm`` entries) the batched teachers take."""
 
 
 class MultiTeacherRunner(RolloutLoop):
@@ -83,28 +97,15 @@ class MultiTeacherRunner(RolloutLoop):
             actor = actor_class(part, self.obs_groups, "actor", env.num_actions, **actor_kw)
             critic = critic_class(part, self.obs_groups, "critic", 1, **critic_kw)
             model.load_teacher(t, actor.state_dict(), critic.state_dict())
-        alg = cfg["algorithm"]
         self.alg = BatchedPPO(
             model,
             num_envs=env.num_envs,
             num_steps=agent.num_steps_per_env,
             num_actions=env.num_actions,
-            learning_rate=alg["learning_rate"],
-            num_learning_epochs=alg["num_learning_epochs"],
-            num_mini_batches=alg["num_mini_batches"],
-            clip_param=alg["clip_param"],
-            gamma=alg["gamma"],
-            lam=alg["lam"],
-            value_loss_coef=alg["value_loss_coef"],
-            entropy_coef=alg["entropy_coef"],
-            max_grad_norm=alg["max_grad_norm"],
-            use_clipped_value_loss=alg["use_clipped_value_loss"],
-            schedule=alg["schedule"],
-            desired_kl=alg["desired_kl"],
             device=device,
             distributed=self.multi_gpu is not None,
+            **{key: cfg["algorithm"][key] for key in PPO_SETTINGS},  # one teacher's rsl_rl settings
         )
-        self._writer: McapLogWriter | None = None
         self.env_steps = 0
         self.current_learning_iteration = 0
         """Next iteration to run."""
@@ -120,23 +121,15 @@ class MultiTeacherRunner(RolloutLoop):
         """Iterations between checkpoints."""
         return self.agent.save_interval
 
-    @property
-    def writer(self) -> McapLogWriter | None:
-        """The MCAP log (rank 0 with a log folder)."""
-        return self._writer
-
     def begin(self) -> None:
         """Open the log; every rank starts from rank 0's networks."""
-        if self.log_dir is not None:
-            self._writer = McapLogWriter(self.log_dir)
-            self._writer.store_config(self.env.cfg, self.run_config)
+        self.open_log()
         if self.multi_gpu is not None:
             broadcast_module(self.alg.model)
 
     def end(self, *, aborted: bool) -> None:
         """Close the log; under torchrun print the parameter checksum the distributed test compares."""
-        if self._writer is not None:
-            self._writer.stop()
+        self.close_log()
         if self.multi_gpu is not None and not aborted:
             report_checksum(self.alg.model)
 
@@ -199,8 +192,8 @@ class MultiTeacherRunner(RolloutLoop):
         atomic_save(dict(payload, rng=rng_state(self.env)), path)
         for t, name in enumerate(self.names):
             atomic_save(self.teacher_payload(t), Path(path).parent / f"teacher_{name}.pt")
-        if self._writer is not None:
-            self._writer.save_model(path, common["iter"])
+        if self.writer is not None:
+            self.writer.save_model(path, common["iter"])
 
     def load(self, path: str, *, resume: bool = True) -> None:
         """Restore a ``save`` checkpoint (all teachers).
