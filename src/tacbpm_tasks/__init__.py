@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING
 
 from tacbpm_tasks.assets.hand import HandSpec, default_hand, load_hand_spec, propose_palm_frame
 from tacbpm_tasks.assets.mesh_objects import mesh_object
-from tacbpm_tasks.assets.objects import get_object, list_objects
+from tacbpm_tasks.assets.objects import ObjectSpec, get_object, list_objects
 from tacbpm_tasks.config import EnvCfg, evaluation_setting, upgrade_env_dict
 from tacbpm_tasks.names import AXIS_COMMANDS, MULTI_OBJECTS, SPHERE_TEACHER_OBJECTS, resolve_objects
 from tacbpm_tasks.registry import get_task, list_tasks, load_env_cfg
@@ -29,6 +29,7 @@ __all__ = [
     "SPHERE_TEACHER_OBJECTS",
     "EnvCfg",
     "HandSpec",
+    "ObjectSpec",
     "PlayViewer",
     "VideoRenderer",
     "__version__",
@@ -53,7 +54,7 @@ __all__ = [
 def make(
     task: str,
     *,
-    object: str | None = None,
+    object: str | ObjectSpec | None = None,
     num_envs: int = 8,
     device: str = "cpu",
     seed: int = 0,
@@ -65,7 +66,8 @@ def make(
     Args:
         task: Task id (see :func:`list_tasks`).
         object: A catalog object, a mesh file (``my_mug.obj``, or :func:`mesh_object` for its scale, mass and
-            friction), a comma-separated list (strided over worlds), ``multi`` (the paper's five-object set)
+            friction; or ``ObjectSpec.from_mesh(...)``), a comma-separated list (strided over worlds), ``multi``
+            (the paper's five-object set)
             or ``spheres`` (the eight teacher scales). ``None``: the task's default.
         num_envs: Number of parallel worlds.
         device: ``cpu`` or ``cuda:N``.
@@ -80,6 +82,8 @@ def make(
         ValueError: Invalid option values (e.g. ``num_envs < 1``, a bad device).
     """
     entry = get_task(task)
+    if isinstance(object, ObjectSpec):
+        object = object.name
     objects = entry.default_objects if object is None else resolve_objects(object)
     for name in objects:
         get_object(name)  # clear error for unknown names before any simulation work

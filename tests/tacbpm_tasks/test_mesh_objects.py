@@ -31,6 +31,10 @@ def test_a_mesh_file_is_an_object_with_its_properties(meshes):
     small = tacbpm_tasks.get_object(name)
     assert small.longest_side == pytest.approx(0.03) and small.mass == 0.05 and small.friction == 1.1
     assert len(small.parts) == 1  # convex: one part
+    spec = tacbpm_tasks.ObjectSpec.from_mesh(str(meshes / "block.obj"), scale=0.5, mass=0.05, friction=1.1)
+    assert spec == small  # the same object, by spec or by name
+    env = tacbpm_tasks.make("InHandAnyPose", object=spec, num_envs=2)
+    assert env.object_specs[0].mass == 0.05
 
 
 def test_a_non_convex_mesh_is_decomposed_once_and_cached(meshes, monkeypatch):

@@ -35,6 +35,24 @@ class ObjectSpec:
     tasks: tuple[str, ...]
     """Tasks the object is meant for (``in_hand``, ``arm_hand``)."""
 
+    @classmethod
+    def from_mesh(
+        cls,
+        path: str,
+        *,
+        scale: float = 1.0,
+        mass: float | None = None,
+        density: float | None = None,
+        friction: float | None = None,
+    ) -> ObjectSpec:
+        """Your own object from a mesh file (see ``tacbpm_tasks.mesh_object`` for the arguments).
+
+        Its ``name`` is the object name configs and ``make(object=...)`` take.
+        """
+        from tacbpm_tasks.assets.mesh_objects import load_mesh_object, mesh_object
+
+        return load_mesh_object(mesh_object(path, scale=scale, mass=mass, density=density, friction=friction))
+
 
 @functools.cache
 def _catalog() -> dict[str, ObjectSpec]:
