@@ -29,7 +29,7 @@ latest_run() { ls -d "$RUNS"/InHandAnyPose/*/ 2>/dev/null | sort | tail -1; }
 # the checkpoint with the highest iteration number (model_350.pt after model_99.pt)
 latest_ckpt() { ls "$1"/model_*.pt 2>/dev/null | awk -F'model_' '{split($NF, a, "."); print a[1], $0}' | sort -n | tail -1 | cut -d' ' -f2-; }
 loads() { echo "module loads: $(grep -c '(compiled)' "$1") compiled, $(grep -c '(cached)' "$1") cached"; }
-PHYSICS_VARIANTS=${PHYSICS_VARIANTS:-"base:;noground:ground_plane=false;iters10:solver_iterations=10,ls_iterations=10;tol1e-6:tolerance=1e-6;njmax384:njmax=384"}
+PHYSICS_VARIANTS=${PHYSICS_VARIANTS:-"base:;njmax256:njmax=256;noground:ground_plane=false;both:njmax=256,ground_plane=false;tol1e-6:tolerance=1e-6"}
 
 case "${1:-}" in
   bench)

@@ -12,5 +12,9 @@ variants:
   one-goal-episodes:                                        # 2c4b137's episodes: success ends the episode
     env: {termination: {continue_after_success: false, episode_length: 100}}
   no-curriculum: {env: {curriculum: {enabled: false}}}      # SO(3) goals and 0.2 rad from the start
-  iters10:                                                  # cheaper physics (tools/bench_env.py --variants)
+  njmax256:                                                 # +10 % bare physics on an H100 (results/bench_h100_physics.json)
+    env: {sim: {njmax: 256}}
+  noground:                                                 # +7 % bare physics on an H100
+    env: {sim: {ground_plane: false}}
+  iters10:                                                  # no gain on an H100; MuJoCo warns of worlds at the cap
     env: {sim: {solver_iterations: 10, ls_iterations: 10}}
