@@ -14,6 +14,9 @@ finished variant's run (config, log, checkpoints) to ``<out>/<variant>.tar``.
     python tools/ab_teacher.py --only recipe,no-dist-inv ...            # a subset, in this order
     python tools/ab_teacher.py --checkpoint-row 2c4b137=teacher.pt --device cpu --root results/ab --out results/ab
     python tools/ab_teacher.py --render --root results/ab --out results/ab      # the table from rows.jsonl
+
+Every call also writes ``<out>/ab_state.tar``: the rows, the presets and each variant's config, log and newest
+checkpoint, enough for ``--state ab_state.tar`` to go on from there on a fresh machine (a GPU lease that ended).
 """
 
 from __future__ import annotations
@@ -177,13 +180,58 @@ def add_row(root: Path, row: dict) -> None:
 
 
 def pack(run: Path, out: Path, variant: str, keep_every: int) -> None:
-    """The run's config, logs and every ``keep_every``-th checkpoint (plus the last) as ``<out>/<variant>.tar``."""
+    """The run's config, logs and every ``keep_every``-th checkpoint (plus the last) as ``<out>/<variant>.tar``.
+
+    The checkpoints go without their optimizer state (a third of the size: what evaluation and the learning
+    curve need; the newest full checkpoint travels in ``ab_state.tar``).
+    """
+    import io
+
+    import torch
+
     ckpts = sorted(run.glob("model_*.pt"), key=lambda p: int(p.stem.split("_")[1]))
     keep = [p for p in ckpts if (int(p.stem.split("_")[1]) + 1) % keep_every == 0] + ckpts[-1:]
     out.mkdir(parents=True, exist_ok=True)
     with tarfile.open(out / f"{variant}.tar", "w") as tar:
-        for p in [*run.glob("config*.yaml"), *run.glob("log*.mcap"), *dict.fromkeys(keep)]:
+        for p in [*run.glob("config*.yaml"), *run.glob("log*.mcap")]:
             tar.add(p, arcname=f"{variant}/{p.name}")
+        for p in dict.fromkeys(keep):
+            payload = torch.load(p, map_location="cpu", weights_only=False)
+            payload.pop("optimizer_state_dict", None)
+            buf = io.BytesIO()
+            torch.save(payload, buf)
+            info = tarfile.TarInfo(f"{variant}/{p.name}")
+            info.size, info.mtime = buf.tell(), int(p.stat().st_mtime)
+            buf.seek(0)
+            tar.addfile(info, buf)
+
+
+def save_state(root: Path, path: Path) -> None:
+    """The rows, the presets and each variant's config, logs and newest checkpoint, as one tar (written atomically)."""
+    from tacbpm.runners.checkpoint import latest_checkpoint
+
+    files = list(root.glob("rows.jsonl")) + list(root.glob("*/preset.yaml"))
+    for vroot in sorted(p for p in root.iterdir() if p.is_dir()) if root.is_dir() else []:
+        run = latest_run(vroot)
+        if run is not None:
+            files += [*run.glob("config*.yaml"), *run.glob("log*.mcap"), latest_checkpoint(run)]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp")
+    with tarfile.open(tmp, "w") as tar:
+        for f in files:
+            tar.add(f, arcname=str(f.relative_to(root)))
+    tmp.replace(path)
+
+
+def restore_state(path: Path, root: Path) -> int:
+    """Unpack ``save_state``'s tar into ``root``, keeping every file that is already there; returns files added."""
+    added = 0
+    with tarfile.open(path) as tar:
+        for member in tar.getmembers():
+            if member.isfile() and not (root / member.name).exists():
+                tar.extract(member, root, filter="data")
+                added += 1
+    return added
 
 
 def main() -> int:
@@ -201,10 +249,13 @@ def main() -> int:
     parser.add_argument("--checkpoint-row", default=None, help="NAME=CKPT: evaluate an existing checkpoint as a row")
     parser.add_argument("--row-card", default="?", help="the card --checkpoint-row was trained on")
     parser.add_argument("--render", action="store_true", help="only rewrite <out>/teachers.md from <root>/rows.jsonl")
+    parser.add_argument("--state", default=None, help="an ab_state.tar of an earlier call to go on from")
     args = parser.parse_args()
     start = time.time()
     spec = yaml.safe_load(Path(args.variants).read_text())
     root, out = Path(args.root), Path(args.out)
+    if args.state and Path(args.state).is_file():
+        print(f"{args.state}: {restore_state(Path(args.state), root)} files restored into {root}")
     commit = (
         args.commit
         or subprocess.run(
@@ -238,6 +289,7 @@ def main() -> int:
                 print(f"{name}: {left:.0f} s left in this call, not enough to train; run again to continue")
                 break
             train(name, spec, overrides, vroot, args, left)
+            save_state(root, out / "ab_state.tar")
             run = latest_run(vroot)
             steps = run_progress(run)[0]
         if steps < int(spec["env_steps"]):
@@ -263,6 +315,8 @@ def main() -> int:
         pack(run, out, name, args.keep_every)
         write_table(rows, out / "teachers.md", spec)
     write_table(rows, out / "teachers.md", spec)
+    if not args.render:
+        save_state(root, out / "ab_state.tar")
     (out / "rows.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
     return 0
 

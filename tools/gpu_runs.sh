@@ -5,7 +5,9 @@
 #   bash tools/gpu_runs.sh bench 1024,8192 [STEPS]   # tools/bench_env.py -> $OUT/bench.json; with .base/ (an
 #                                                   # earlier commit's src/ and tools/) also $OUT/bench_base.json
 #   bash tools/gpu_runs.sh physics 8192 [STEPS]      # the physics-setting variants of $PHYSICS_VARIANTS
-#   bash tools/gpu_runs.sh ab SECONDS [VARIANTS]     # tools/ab_teacher.py: teacher A/B rows -> $OUT/teachers.md
+#   bash tools/gpu_runs.sh ab SECONDS [VARIANTS]     # tools/ab_teacher.py: teacher A/B rows -> $OUT/teachers.md;
+#                                                   # goes on from .resume/ab_state.tar (carry .resume) when a
+#                                                   # lease ended mid-variant: copy $OUT/ab_state.tar there
 #   bash tools/gpu_runs.sh train SECONDS             # sphere_0.5 teacher, resumes if a run exists
 #   bash tools/gpu_runs.sh eval EPISODES             # tacbpm-eval of the latest teacher checkpoint
 #
@@ -50,7 +52,7 @@ case "${1:-}" in
     ;;
   ab)
     python tools/ab_teacher.py --device cuda:0 --root "$RUNS/ab" --out "$OUT" --max-seconds "${2:-480}" \
-      ${3:+--only "$3"} ${COMMIT:+--commit "$COMMIT"} 2>&1 | tee -a "$OUT/ab.log"
+      ${3:+--only "$3"} ${COMMIT:+--commit "$COMMIT"} --state .resume/ab_state.tar 2>&1 | tee -a "$OUT/ab.log"
     ;;
   train)
     secs=${2:-420}

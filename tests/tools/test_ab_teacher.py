@@ -3,7 +3,9 @@
 import json
 import subprocess
 import sys
+import tarfile
 
+import torch
 import yaml
 
 
@@ -35,7 +37,14 @@ def test_ab_rows_are_resumable_and_carry_their_overrides(repo_root, tmp_path):
     rows = [json.loads(line) for line in (out / "rows.jsonl").read_text().splitlines()]
     assert [r["variant"] for r in rows] == ["a"] and rows[0]["env_steps"] == 256
     assert rows[0]["summary"]["attempts"] == 8 and rows[0]["card"] == "CPU"
-    log = run_ab(repo_root, variants, root, out)  # a is done: only b trains
+    with tarfile.open(out / "ab_state.tar") as tar:
+        names = tar.getnames()
+    assert "rows.jsonl" in names and "a/preset.yaml" in names
+    assert any(n.startswith("a/InHandAnyPose/") and n.endswith(".pt") for n in names)
+    # a fresh machine: nothing under the new root but what the state tar brings; a is done, only b trains
+    root = tmp_path / "root2"
+    log = run_ab(repo_root, variants, root, out, "--state", str(out / "ab_state.tar"))
+    assert "files restored" in log
     assert "tacbpm.cli.train" in log and log.count("--name") == 1
     rows = [json.loads(line) for line in (out / "rows.jsonl").read_text().splitlines()]
     assert [r["variant"] for r in rows] == ["a", "b"]
@@ -44,4 +53,7 @@ def test_ab_rows_are_resumable_and_carry_their_overrides(repo_root, tmp_path):
     (run_b,) = (root / "b").glob("InHandAnyPose/*")
     config = yaml.safe_load((run_b / "config.yaml").read_text())
     assert config["env"]["reward"]["object_rot_dist_inv"] == 0.0 and config["agent"]["reward_scale"] == 1.0
-    assert (out / "b.tar").is_file()
+    with tarfile.open(out / "b.tar") as tar:
+        (ckpt,) = [m for m in tar.getmembers() if m.name.endswith(".pt")]
+        payload = torch.load(tar.extractfile(ckpt), map_location="cpu", weights_only=False)
+    assert "optimizer_state_dict" not in payload and "actor_state_dict" in payload
