@@ -103,7 +103,13 @@ def rng_state(env: VecEnv | None = None) -> dict:
 
 
 def set_rng_state(state: dict, env: VecEnv | None = None) -> None:
-    """Restore :func:`rng_state`."""
+    """Restore :func:`rng_state`.
+
+    Generator states are CPU byte tensors whatever device the checkpoint was loaded onto (``map_location``).
+    """
+    state = {k: v.cpu() if isinstance(v, torch.Tensor) else v for k, v in state.items()}
+    if "cuda" in state:
+        state["cuda"] = [s.cpu() for s in state["cuda"]]
     torch.set_rng_state(state["torch"])
     np.random.set_state(state["numpy"])
     random.setstate(state["python"])
