@@ -31,6 +31,8 @@ from pathlib import Path
 
 import yaml
 
+from tacbpm.cli._run import load_yaml
+
 REPO = Path(__file__).resolve().parents[1]
 COLUMNS = (
     "variant",
@@ -122,7 +124,7 @@ def train(variant: str, spec: dict, overrides: dict, vroot: Path, args: argparse
     if run is not None:
         cmd += ["--resume", str(run)]
     else:
-        from tacbpm.cli._run import deep_merge, load_yaml, preset_path
+        from tacbpm.cli._run import deep_merge, preset_path
 
         preset = deep_merge(load_yaml(preset_path(spec["preset"])), overrides)
         preset_file = vroot / "preset.yaml"
@@ -252,7 +254,7 @@ def main() -> int:
     parser.add_argument("--state", default=None, help="an ab_state.tar of an earlier call to go on from")
     args = parser.parse_args()
     start = time.time()
-    spec = yaml.safe_load(Path(args.variants).read_text())
+    spec = load_yaml(args.variants)
     root, out = Path(args.root), Path(args.out)
     if args.state and Path(args.state).is_file():
         print(f"{args.state}: {restore_state(Path(args.state), root)} files restored into {root}")

@@ -105,13 +105,13 @@ def device_name(device: str) -> str:
 
 def parse_variants(spec: str) -> list[tuple[str, dict]]:
     """``name:key=value,key=value;name2:...`` -> [(name, {SimCfg field: value})] (values parsed as YAML)."""
-    import yaml
+    from tacbpm.cli._run import parse_yaml
 
     out = []
     for item in (v.strip() for v in spec.split(";") if v.strip()):
         name, _, body = item.partition(":")
         pairs = [kv.split("=", 1) for kv in body.split(",") if kv.strip()]
-        out.append((name, {k.strip(): yaml.safe_load(v) for k, v in pairs}))
+        out.append((name, {k.strip(): parse_yaml(v) for k, v in pairs}))
     return out or [("base", {})]
 
 

@@ -12,8 +12,10 @@ variants:
   one-goal-episodes:                                        # 2c4b137's episodes: success ends the episode
     env: {termination: {continue_after_success: false, episode_length: 100}}
   no-curriculum: {env: {curriculum: {enabled: false}}}      # SO(3) goals and 0.2 rad from the start
-  njmax256:                                                 # +10 % bare physics on an H100 (results/bench_h100_physics.json)
-    env: {sim: {njmax: 256}}
+  njmax256:                                                 # +10 % bare physics on an H100; in the preset since
+    env: {sim: {njmax: 256}}                                #   its row matched recipe's (then without it)
+  njmax-newton:                                             # Newton's constraint-row estimate (1320 per world)
+    env: {sim: {njmax: null}}
   noground:                                                 # +7 % bare physics on an H100
     env: {sim: {ground_plane: false}}
   iters10:                                                  # no gain on an H100; MuJoCo warns of worlds at the cap

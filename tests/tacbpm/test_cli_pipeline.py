@@ -6,9 +6,13 @@ from pathlib import Path
 
 import pytest
 import torch
+import yaml
 
+from tacbpm.cli._run import from_plain
+from tacbpm.config import AgentCfg
 from tacbpm.logging import read_scalars
 from tacbpm.models.latent_controller import LatentController
+from tacbpm.runners.variants import resolve_agent
 
 
 def cli(module, *args):
@@ -92,6 +96,11 @@ def test_downstream_variants_train_and_evaluate(pipeline, variant):
     (ckpt,) = (root / f"runs_{variant}" / "InHandAnyPose").glob("*/model_1.pt")
     payload = torch.load(ckpt, weights_only=False)
     assert payload["config"]["variant"] == variant
+    # the run's config.yaml is the config it trained with: the variant's resolved agent, as the checkpoint has it
+    saved = yaml.safe_load((ckpt.parent / "config.yaml").read_text())
+    assert saved["agent"] == payload["config"]["agent"]
+    agent = from_plain(AgentCfg, saved["agent"], what="config.yaml")
+    assert resolve_agent(variant, agent) == agent and agent.actor_obs == ("student", "goal")
     cli(
         "eval",
         "--checkpoint",

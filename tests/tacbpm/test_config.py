@@ -96,3 +96,59 @@ def test_preset_with_unknown_key_is_rejected(tmp_path):
     bad.write_text("agent: {learning_rat: 0.1}\n")
     with pytest.raises(ValueError, match="learning_rat"):
         parse_args(["--preset", str(bad)])
+
+
+def test_yaml_numbers_in_exponent_form_are_floats(tmp_path):
+    """PyYAML reads ``1e-6`` as a string (YAML 1.1); presets and bench variants read it as the number it is."""
+    import tacbpm_tasks
+    from tacbpm.cli._run import apply_overrides, load_yaml, parse_yaml
+
+    assert parse_yaml("a: 1e-6\nb: 1.5\nc: 3\nd: '1e-6'\ne: -2E+3\nf: .inf\ng: 1_000") == {
+        "a": 1e-6,
+        "b": 1.5,
+        "c": 3,
+        "d": "1e-6",
+        "e": -2000.0,
+        "f": float("inf"),
+        "g": 1000,
+    }
+    preset = tmp_path / "p.yaml"
+    preset.write_text("env:\n  sim: {tolerance: 1e-6, ls_tolerance: 1e-3}\n")
+    base = tacbpm_tasks.load_env_cfg("InHandAnyPose", objects=("sphere_0.5",), num_envs=2, device="cpu")
+    sim = apply_overrides(base, load_yaml(preset)["env"], what=str(preset)).sim
+    assert sim.tolerance == 1e-6 and sim.ls_tolerance == 1e-3
+
+
+@pytest.mark.parametrize(
+    "variant",
+    ["main", "frozen-decoder", "no-tactile", "single-scale", "action-residual", "pretrained-actor", "scratch"],
+)
+def test_a_variant_saved_config_builds_the_runner_config_it_trained_with(variant):
+    """config.yaml holds the resolved agent; loaded back (a resume, a reader) it builds the same train dict."""
+    import yaml
+
+    from tacbpm.cli._run import from_plain, to_plain
+    from tacbpm.runners.variants import VARIANTS, resolve_agent
+
+    assert variant in VARIANTS
+    teacher = {
+        "obs_groups": {"actor": ["student", "goal", "privileged"]},
+        "actor_cfg": {"hidden_dims": [64, 32], "offset_slice": [0, 22]},
+        "actor_state_dict": {},
+    }
+    parsed = AgentCfg(learning_rate=3e-4)
+    before = to_plain(parsed)
+    resolved = resolve_agent(variant, parsed, teacher)
+    assert to_plain(parsed) == before  # the parsed config is not modified
+    saved = from_plain(AgentCfg, yaml.safe_load(yaml.safe_dump(to_plain(resolved))), what="config.yaml agent")
+    assert saved == resolved
+    assert resolve_agent(variant, saved, teacher) == saved  # a resume resolves to the same settings
+    assert ppo_train_dict(saved, FAKE_ENV) == ppo_train_dict(resolved, FAKE_ENV)
+    expected_obs = ("student", "goal", "privileged") if variant == "pretrained-actor" else ("student", "goal")
+    assert resolved.actor_obs == expected_obs
+    if variant == "scratch":
+        assert resolved.actor_class == "mlp"
+    if variant == "pretrained-actor":
+        assert resolved.actor_class == "target_residual" and resolved.actor_hidden_dims == (64, 32)
+        with pytest.raises(ValueError, match="not a PPO policy checkpoint"):
+            resolve_agent(variant, parsed, {"kind": "prior"})

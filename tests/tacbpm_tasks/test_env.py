@@ -203,3 +203,27 @@ def test_domain_randomization_applies_per_world_and_stays_finite():
     for _ in range(20):
         obs, rew, _, _ = env.step(env.normalize_joint(env.joint_target))
         assert torch.isfinite(rew).all() and all(torch.isfinite(v).all() for v in obs.values())
+
+
+def test_constraint_rows_past_njmax_are_counted_and_warned(env):
+    """MuJoCo-Warp drops constraint rows past ``sim.njmax`` silently; the env counts the worlds it happened in."""
+    from tacbpm.runners.progress import warn_env_counts
+
+    env.pop_episode_log()
+    for _ in range(3):
+        env.step(hold(env))
+    assert env.pop_episode_log()[0]["Physics/constraint_overflow"] == 0.0
+    assert (env.scene.constraint_peak == 0).all()  # cleared every step
+    cfg = tacbpm_tasks.load_env_cfg("InHandAnyPose", objects=("sphere_0.5",), num_envs=2, device="cpu")
+    cfg.sim.njmax = 4  # a sphere held in the hand needs far more rows than this
+    small = tacbpm_tasks.make_from_cfg(cfg)
+    assert small.scene.njmax == 4
+    small.pop_episode_log()
+    for _ in range(3):
+        small.step(hold(small))
+    scalars = small.pop_episode_log()[0]
+    assert scalars["Physics/constraint_overflow"] == 6.0  # both worlds, every step
+    with pytest.warns(RuntimeWarning, match="env.sim.njmax"):
+        warned = warn_env_counts(scalars, frozenset())
+    assert warned == {"Physics/constraint_overflow"}
+    assert warn_env_counts(scalars, warned) == warned  # once per run

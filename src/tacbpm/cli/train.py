@@ -172,6 +172,12 @@ def parse_args(argv: list[str] | None = None) -> TrainArgs:
     partitions = len(env.scene.objects) if args.teachers else 1
     if args.teachers and env.scene.num_envs % partitions:
         raise ValueError(f"--teachers: num_envs ({env.scene.num_envs}) must be a multiple of the {partitions} teachers")
+    if args.variant:  # the variant's inputs and actor, before anything is saved: config.yaml is what runs
+        from tacbpm.files import read_checkpoint
+        from tacbpm.runners.variants import resolve_agent
+
+        teacher = read_checkpoint(args.pretrained, map_location="cpu") if args.pretrained else None
+        args.agent = resolve_agent(args.variant, args.agent, teacher if args.variant == "pretrained-actor" else None)
     args.agent.validate(env.scene.num_envs // partitions)
     return args
 
@@ -251,7 +257,7 @@ def prepare(args: TrainArgs, *, command: str | None = None) -> Callable[[], Path
         run_dir.mkdir(parents=True, exist_ok=True)
         for stale in remove_stale_tmp(run_dir):
             print(f"removed {stale.name}, left by an interrupted save", file=sys.stderr)
-        dump_yaml(config_path(run_dir, new=True), config)  # after the variant resolved it: what runs
+        dump_yaml(config_path(run_dir, new=True), config)  # parse_args resolved the variant: what runs
     if checkpoint is not None:
         print(f"resuming {run_dir} from {checkpoint.name} (next iteration {runner.current_learning_iteration})")
 

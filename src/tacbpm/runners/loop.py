@@ -22,7 +22,7 @@ from tacbpm.runners.progress import (
     budget_exhausted,
     env_episode_log,
     perf_scalars,
-    warn_nonfinite_actions,
+    warn_env_counts,
     write_scalars,
 )
 
@@ -40,7 +40,8 @@ class RolloutLoop(ABC):
     """Names of the strided partitions to report separately (none: all worlds together)."""
     partition_prefix: str = ""
     """Tag prefix of the per-partition scalars."""
-    _warned_nan: bool = False
+    _warned: frozenset[str] = frozenset()
+    """Environment counters already warned about (:func:`warn_env_counts`)."""
 
     # ------------------------------------------------------------------ hooks
     @property
@@ -169,6 +170,6 @@ class RolloutLoop(ABC):
         scalars.update(ret_total)
         scalars.update(env_total)
         scalars.update(perf_scalars(self.num_steps * self.env.num_envs, collect_time, learn_time, self.env_steps))
-        self._warned_nan = warn_nonfinite_actions(scalars, self._warned_nan)
+        self._warned = warn_env_counts(scalars, self._warned)
         write_scalars(self.writer, scalars, it)
         return scalars

@@ -68,17 +68,23 @@ def env_episode_log(env: object, partitions: int = 1) -> tuple[dict[str, float],
     return pop(partitions)
 
 
-def warn_nonfinite_actions(scalars: dict[str, float], warned: bool) -> bool:
-    """Warn once per run when the policy emitted non-finite actions (the env sends them as 0 / range ends)."""
-    count = scalars.get("Actions/nonfinite", 0.0)
-    if count > 0 and not warned:
-        warnings.warn(
-            f"the policy emitted {int(count)} non-finite action entries in one iteration; the environment sent "
-            "them as mid-range (NaN) or range-end (±inf) targets ('Actions/nonfinite' in the log counts them)",
-            RuntimeWarning,
-            stacklevel=2,
-        )
-        return True
+ENV_WARNINGS = {
+    "Actions/nonfinite": "the policy emitted {n} non-finite action entries in one iteration; the environment sent "
+    "them as mid-range (NaN) or range-end (±inf) targets ('Actions/nonfinite' in the log counts them)",
+    "Physics/constraint_overflow": "{n} world-steps in one iteration needed more constraint rows than the solver "
+    "allocates (env.sim.njmax): MuJoCo-Warp dropped the rest, so those contacts were missing. Raise env.sim.njmax "
+    "or leave it unset ('Physics/constraint_overflow' in the log counts them)",
+}
+"""Environment counters that warn (once per run and counter) when an iteration's count is not zero."""
+
+
+def warn_env_counts(scalars: dict[str, float], warned: frozenset[str]) -> frozenset[str]:
+    """Warn for each of :data:`ENV_WARNINGS` this iteration counts and ``warned`` lacks; returns the warned keys."""
+    for key, message in ENV_WARNINGS.items():
+        count = scalars.get(key, 0.0)
+        if count > 0 and key not in warned:
+            warnings.warn(message.format(n=int(count)), RuntimeWarning, stacklevel=2)
+            warned |= {key}
     return warned
 
 

@@ -17,6 +17,7 @@ All read ``student`` + ``goal`` only and share the reward, curriculum, env count
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 
 import torch
@@ -70,23 +71,61 @@ def load_prior(path: str, env: VecEnv, variant: str, device: str) -> LatentContr
     return controller.to(device)
 
 
+def resolve_agent(variant: str, agent: AgentCfg, teacher: dict | None = None) -> AgentCfg:
+    """The PPO settings ``variant`` trains with: ``agent`` with the variant's inputs and actor (a new object).
+
+    Resolved once, before a run writes its ``config.yaml``, so that the saved config is what ran; resolving a
+    resolved config again changes nothing (a resume rebuilds the same runner).
+
+    Args:
+        variant: One of :data:`VARIANTS`.
+        agent: The parsed settings (not modified).
+        teacher: For ``pretrained-actor``: the teacher checkpoint's payload (its actor inputs and shape).
+
+    Raises:
+        ValueError: For an unknown variant, or ``pretrained-actor`` without a teacher.
+    """
+    if variant not in VARIANTS:
+        raise ValueError(f"unknown variant '{variant}'; choose from {', '.join(VARIANTS)}")
+    if variant == "pretrained-actor":
+        if teacher is None:
+            raise ValueError("--variant pretrained-actor needs --pretrained <teacher checkpoint>")
+        if not {"obs_groups", "actor_cfg", "actor_state_dict"} <= set(teacher):
+            raise ValueError("--pretrained: not a PPO policy checkpoint (no actor); give a teacher's model_<it>.pt")
+        return dataclasses.replace(
+            agent,
+            actor_obs=tuple(teacher["obs_groups"]["actor"]),
+            actor_class="target_residual" if "offset_slice" in teacher["actor_cfg"] else "mlp",
+            actor_hidden_dims=tuple(teacher["actor_cfg"]["hidden_dims"]),
+        )
+    agent = dataclasses.replace(agent, actor_obs=("student", "goal"))
+    return dataclasses.replace(agent, actor_class="mlp") if variant == "scratch" else agent
+
+
 def build_downstream(
     variant: str, env: VecEnv, agent: AgentCfg, *, prior: str | None, pretrained: str | None, run_name: str = ""
 ) -> tuple[VecEnv, dict, Callable[[object], None]]:
     """The environment the runner steps, its rsl_rl train dict, and a hook run after the runner is built.
 
+    ``agent`` is used as :func:`resolve_agent` makes it for the variant (and is not modified).
+
     Raises:
         ValueError: Missing or unfitting ``--prior``/``--pretrained`` for the variant.
     """
     device = env.device
+    teacher = None
+    if variant == "pretrained-actor" and pretrained is not None:
+        teacher = read_checkpoint(pretrained, map_location=device)
+        check_signature(
+            teacher["signature"], env_signature(env), groups=teacher["obs_groups"]["actor"], path=str(pretrained)
+        )
+    agent = resolve_agent(variant, agent, teacher)
     if variant in (*LATENT_VARIANTS, "action-residual"):
         if prior is None:
             raise ValueError(f"--variant {variant} needs --prior <prior.pt>")
         controller = load_prior(prior, env, variant, device)
-    agent.actor_obs = ("student", "goal")
+    cfg = ppo_train_dict(agent, env, run_name=run_name)
     if variant in LATENT_VARIANTS:
-        wrapped = LatentActionEnv(env, controller.latent_dim)
-        cfg = ppo_train_dict(agent, env, run_name=run_name)
         cfg["actor"] = {
             "class_name": ResidualLatentActor,
             "controller": controller,
@@ -96,9 +135,8 @@ def build_downstream(
             "action_std": agent.latent_action_std,
             "frozen_decoder": variant == "frozen-decoder",
         }
-        return wrapped, cfg, lambda runner: None
+        return LatentActionEnv(env, controller.latent_dim), cfg, lambda runner: None
     if variant == "action-residual":
-        cfg = ppo_train_dict(agent, env, run_name=run_name)
         cfg["actor"] = {
             "class_name": ActionResidualActor,
             "controller": controller,
@@ -108,22 +146,9 @@ def build_downstream(
         }
         return env, cfg, lambda runner: None
     if variant == "scratch":
-        agent.actor_class = "mlp"
-        return env, ppo_train_dict(agent, env, run_name=run_name), lambda runner: None
-    if variant == "pretrained-actor":
-        if pretrained is None:
-            raise ValueError("--variant pretrained-actor needs --pretrained <teacher checkpoint>")
-        teacher = read_checkpoint(pretrained, map_location=device)
-        check_signature(
-            teacher["signature"], env_signature(env), groups=teacher["obs_groups"]["actor"], path=str(pretrained)
-        )
-        agent.actor_obs = tuple(teacher["obs_groups"]["actor"])
-        agent.actor_class = "target_residual" if "offset_slice" in teacher["actor_cfg"] else "mlp"
-        agent.actor_hidden_dims = tuple(teacher["actor_cfg"]["hidden_dims"])
-        cfg = ppo_train_dict(agent, env, run_name=run_name)
+        return env, cfg, lambda runner: None
 
-        def load_teacher(runner: object) -> None:
-            runner.alg.get_policy().load_state_dict(teacher["actor_state_dict"])
+    def load_teacher(runner: object) -> None:
+        runner.alg.get_policy().load_state_dict(teacher["actor_state_dict"])
 
-        return ZeroPrivilegedEnv(env), cfg, load_teacher
-    raise ValueError(f"unknown variant '{variant}'; choose from {', '.join(VARIANTS)}")
+    return ZeroPrivilegedEnv(env), cfg, load_teacher

@@ -214,6 +214,8 @@ class TactileHandEnv(VecEnv):
         self.scene.joint_target_q[:, self.hand_coords] = self.joint_target
         events.apply_pushes(self)
         self.scene.step()
+        overflow = self.scene.constraint_peak > self.scene.njmax
+        self.scene.constraint_peak.zero_()
         self.episode_length_buf += 1
         self.goal_steps += 1
 
@@ -249,7 +251,7 @@ class TactileHandEnv(VecEnv):
             **self._task_extras(),
         }
         self._push_frame()
-        self._record_episodes(done, time_out, nonfinite, bad_actions, attempt_end)
+        self._record_episodes(done, time_out, nonfinite, bad_actions, attempt_end, overflow)
         if continuing:
             self._next_goal(new_goal)
             self.goal_steps.masked_fill_(new_goal, 0)
@@ -265,6 +267,7 @@ class TactileHandEnv(VecEnv):
         nonfinite: torch.Tensor,
         bad_actions: torch.Tensor,
         attempt_end: torch.Tensor,
+        overflow: torch.Tensor,
     ) -> None:
         """Add what ended this step to :attr:`stats` (device only) and clear the finished episodes' sums."""
         d = done.float()
@@ -278,6 +281,7 @@ class TactileHandEnv(VecEnv):
             "end/nonfinite": (nonfinite & done).float(),
             "episode/episode_length": self.episode_length_buf * d,
             "count/nonfinite_actions": bad_actions.float(),
+            "count/constraint_overflow": overflow.float(),
         }
         ended = self._episode_sums * d[:, None]
         for j, name in enumerate(self._reward_names):
@@ -299,7 +303,9 @@ class TactileHandEnv(VecEnv):
             ``Episode_Termination/{success,drop,time_out}`` (fractions of finished episodes),
             ``Episode_Termination/nonfinite`` (physics resets), ``Metrics/episode_length`` and the task's
             ``Metrics/*``, ``Attempts/success_rate`` (goals reached / goals attempted), ``Attempts/count``,
-            ``Actions/nonfinite`` (non-finite action entries) and the task's state (e.g. ``Curriculum/*``).
+            ``Actions/nonfinite`` (non-finite action entries), ``Physics/constraint_overflow`` (world-steps whose
+            physics needed more constraint rows than ``sim.njmax``: contacts were dropped) and the task's state
+            (e.g. ``Curriculum/*``).
         """
         sums = self.stats.pop(partitions)
         state = {k: v.view(-1, partitions).mean(0).cpu() for k, v in self._log_state().items()}
@@ -312,6 +318,7 @@ class TactileHandEnv(VecEnv):
             out["Attempts/count"] = attempts
             out["Episode_Termination/nonfinite"] = float(s["end/nonfinite"])
             out["Actions/nonfinite"] = float(s["count/nonfinite_actions"])
+            out["Physics/constraint_overflow"] = float(s["count/constraint_overflow"])
             if attempts > 0:
                 out["Attempts/success_rate"] = float(s["attempt_success"]) / attempts
             if episodes > 0:

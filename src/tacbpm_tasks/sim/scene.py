@@ -26,6 +26,13 @@ OBJECT_LABEL = "object"
 TABLE_LABEL = "table"
 
 
+@wp.kernel(enable_backward=False)
+def constraint_peak_kernel(nefc: wp.array[wp.int32], peak: wp.array[wp.int32]) -> None:
+    """Keep each world's largest constraint-row request (MuJoCo-Warp counts rows past ``njmax`` it drops)."""
+    w = wp.tid()
+    peak[w] = wp.max(peak[w], nefc[w])
+
+
 @dataclass(frozen=True)
 class WorldLayout:
     """Per-world sizes and template-local indices of the replicated scene."""
@@ -197,6 +204,9 @@ class Scene:
         self.tactile_force_out = wp.zeros(n_rows, dtype=float, device=self.device)
         self.tactile_pos_out = wp.zeros(n_rows, dtype=wp.vec3, device=self.device)
 
+        self.njmax = int(self.solver.mjw_data.njmax)
+        """Constraint rows per world the solver allocates (``SimCfg.njmax`` or Newton's estimate)."""
+        self._constraint_peak = wp.zeros(num_envs, dtype=wp.int32, device=self.device)
         self.state_0 = self.model.state()
         self.state_1 = self.model.state()
         self.control = self.model.control()
@@ -219,6 +229,9 @@ class Scene:
         """Body twists (v_com, omega) [m/s, rad/s], world frame, shape (num_envs, bodies_per_world, 6)."""
         self.joint_target_q = wp.to_torch(self.control.joint_target_q).view(N, L.coords_per_world)
         """Servo position targets, coordinate layout, shape (num_envs, coords_per_world)."""
+        self.constraint_peak = wp.to_torch(self._constraint_peak)
+        """Largest constraint-row count any substep asked for since it was last cleared, per world, (num_envs,);
+        above :attr:`njmax` the solver dropped rows (contacts) in that world."""
         self.tactile_force = wp.to_torch(self.tactile_force_out).view(N, n_pad)
         """Reported pad forces [N], shape (num_envs, 5)."""
         self.tactile_position = wp.to_torch(self.tactile_pos_out).view(N, n_pad, 3)
@@ -248,6 +261,13 @@ class Scene:
             self.pipeline.collide(self.state_0, self.contacts)
             self.solver.step(
                 self.state_0, self.state_1, self.control, self.contacts, self.sim_dt, observables=self.observables
+            )
+            wp.launch(
+                constraint_peak_kernel,
+                dim=self.layout.num_envs,
+                inputs=[self.solver.mjw_data.nefc],
+                outputs=[self._constraint_peak],
+                device=self.device,
             )
             self.state_0, self.state_1 = self.state_1, self.state_0
 
