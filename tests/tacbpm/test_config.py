@@ -3,6 +3,7 @@ from types import SimpleNamespace
 import pytest
 
 from tacbpm.config import AgentCfg, ppo_train_dict
+from tacbpm.runners.variants import VARIANTS
 
 # what ppo_train_dict reads from an environment
 FAKE_ENV = SimpleNamespace(num_envs=8, num_actions=22, obs_layout={"student": {"q": slice(0, 66), "u": slice(66, 132)}})
@@ -119,18 +120,14 @@ def test_yaml_numbers_in_exponent_form_are_floats(tmp_path):
     assert sim.tolerance == 1e-6 and sim.ls_tolerance == 1e-3
 
 
-@pytest.mark.parametrize(
-    "variant",
-    ["main", "frozen-decoder", "no-tactile", "single-scale", "action-residual", "pretrained-actor", "scratch"],
-)
+@pytest.mark.parametrize("variant", VARIANTS)
 def test_a_variant_saved_config_builds_the_runner_config_it_trained_with(variant):
     """config.yaml holds the resolved agent; loaded back (a resume, a reader) it builds the same train dict."""
     import yaml
 
     from tacbpm.cli._run import from_plain, to_plain
-    from tacbpm.runners.variants import VARIANTS, resolve_agent
+    from tacbpm.runners.variants import resolve_agent
 
-    assert variant in VARIANTS
     teacher = {
         "obs_groups": {"actor": ["student", "goal", "privileged"]},
         "actor_cfg": {"hidden_dims": [64, 32], "offset_slice": [0, 22]},
@@ -146,7 +143,9 @@ def test_a_variant_saved_config_builds_the_runner_config_it_trained_with(variant
     assert ppo_train_dict(saved, FAKE_ENV) == ppo_train_dict(resolved, FAKE_ENV)
     expected_obs = ("student", "goal", "privileged") if variant == "pretrained-actor" else ("student", "goal")
     assert resolved.actor_obs == expected_obs
-    if variant == "scratch":
+    if variant == "scratch":  # the teachers' action head, without the prior
+        assert resolved.actor_class == "target_residual"
+    if variant == "scratch-plain":
         assert resolved.actor_class == "mlp"
     if variant == "pretrained-actor":
         assert resolved.actor_class == "target_residual" and resolved.actor_hidden_dims == (64, 32)

@@ -106,6 +106,16 @@ def test_no_tactile_prior_sees_zeros_in_exactly_the_tactile_channels(env, tmp_pa
     out_a = actor(obs)
     obs["student"][:, 132:192] = -7.0  # anything in the tactile channels: same action
     assert torch.equal(actor(obs), out_a)
+    # the critic learns without tactile too: its input (student state first) has the same channels zeroed
+    seen = runner.env.get_observations()
+    raw = env.get_observations()
+    assert (seen["critic"][:, 132:192] == 0).all() and raw["critic"][:, 132:147].abs().sum() > 0
+    assert torch.equal(seen["critic"][:, :132], raw["critic"][:, :132])
+    assert torch.equal(seen["critic"][:, 192:], raw["critic"][:, 192:])
+    assert torch.equal(seen["student"], raw["student"])  # the actor masks its own input (checked above)
+    for name in ("main", "scratch"):  # other variants' critics keep tactile
+        other = runner_for(env, name, make_bundle(env, tmp_path / "prior_t.pt"))
+        assert torch.equal(other.env.get_observations()["critic"], raw["critic"])
 
 
 def test_variant_checks(env, tmp_path):
@@ -136,3 +146,10 @@ def test_action_residual_and_scratch_act_in_joint_space(env, tmp_path):
     scratch = runner_for(env, "scratch", prior)
     assert scratch.env.num_actions == 22
     assert scratch.cfg["obs_groups"]["actor"] == ["student", "goal"]
+    # scratch has the teachers' action head: its initial mean holds the previous targets (the grasp)
+    policy = scratch.alg.get_policy()
+    assert type(policy).__name__ == "TargetResidualMLPModel"
+    held = env.normalize_joint(env.joint_target)
+    assert torch.allclose(policy(obs), held, atol=0.05)
+    plain = runner_for(env, "scratch-plain", prior).alg.get_policy()
+    assert type(plain).__name__ == "MLPModel"

@@ -4,12 +4,13 @@
     tacbpm-train --task InHandAnyPose --teachers spheres --num-envs 8192 --device cuda:0
     tacbpm-train --task InHandAnyPose --object block_03 --prior runs/.../prior.pt          # TacBPM (main)
     tacbpm-train --task InHandAnyPose --object multi --prior runs/.../prior.pt --variant frozen-decoder
-    tacbpm-train --task InHandAnyPose --object block_03 --variant scratch                  # raw-action PPO
+    tacbpm-train --task InHandAnyPose --object block_03 --variant scratch                  # PPO without the prior
     tacbpm-train --resume runs/InHandAnyPose/<run>                 # continue where it stopped
     tacbpm-train --preset teacher_sphere --agent.learning-rate 1e-4 --env.scene.num-envs 64
 
 Variants (``--variant``, see ``tacbpm.runners.variants``): main (default with --prior), frozen-decoder,
-no-tactile, single-scale, action-residual, pretrained-actor (--pretrained <teacher.pt>), scratch.
+no-tactile, single-scale, action-residual, pretrained-actor (--pretrained <teacher.pt>), scratch (the teachers'
+action head, no prior), scratch-plain (raw absolute targets).
 
 Precedence: task defaults < ``--preset`` (a YAML in ``cfg/``) < ``--env.*``/``--agent.*`` flags < the
 shortcuts (``--num-envs``, ``--device``, ``--seed``, ``--max-iterations``). ``--resume`` starts from the
@@ -72,7 +73,14 @@ class TrainArgs:
     """Prior bundle (prior.pt from tacbpm-distill) for the downstream variants."""
     variant: (
         Literal[
-            "main", "frozen-decoder", "no-tactile", "single-scale", "action-residual", "pretrained-actor", "scratch"
+            "main",
+            "frozen-decoder",
+            "no-tactile",
+            "single-scale",
+            "action-residual",
+            "pretrained-actor",
+            "scratch",
+            "scratch-plain",
         ]
         | None
     ) = None

@@ -5,11 +5,13 @@ variant                   policy
 ========================  ======================================================================
 ``main``                  residual latent Δz on the tactile prior, decoder finetuned (TacBPM)
 ``frozen-decoder``        the same with the decoder frozen (strict reuse)
-``no-tactile``            residual latent on the no-tactile prior (tactile zeroed before normalization)
+``no-tactile``            residual latent on the no-tactile prior (tactile zeroed before normalization, and
+                          in the critic's input)
 ``single-scale``          residual latent on a prior distilled from one sphere teacher
 ``action-residual``       joint-space residual on the prior's decoded action
 ``pretrained-actor``      a sphere teacher's actor finetuned; its privileged inputs are zeroed
-``scratch``               raw 22-D action PPO
+``scratch``               PPO without the prior, with the teachers' action head (previous target + MLP)
+``scratch-plain``         PPO on raw absolute targets (an MLP whose zero output opens the grasp)
 ========================  ======================================================================
 
 All read ``student`` + ``goal`` only and share the reward, curriculum, env count and PPO settings.
@@ -30,28 +32,68 @@ from tacbpm.models.action_residual_actor import ActionResidualActor
 from tacbpm.models.latent_controller import LatentController, check_bundle_fits
 from tacbpm.models.residual_latent_actor import LatentActionEnv, ResidualLatentActor
 from tacbpm.runners.checkpoint import check_signature, env_signature
+from tacbpm.runners.distillation_runner import tactile_slices
 from tacbpm.wrappers import EnvWrapper
 
-VARIANTS = ("main", "frozen-decoder", "no-tactile", "single-scale", "action-residual", "pretrained-actor", "scratch")
+VARIANTS = (
+    "main",
+    "frozen-decoder",
+    "no-tactile",
+    "single-scale",
+    "action-residual",
+    "pretrained-actor",
+    "scratch",
+    "scratch-plain",
+)
 LATENT_VARIANTS = ("main", "frozen-decoder", "no-tactile", "single-scale")
 
 
-class ZeroPrivilegedEnv(EnvWrapper):
-    """Observations with the ``privileged`` group zeroed (what a pretrained teacher actor gets downstream)."""
+class ZeroChannelsEnv(EnvWrapper):
+    """Observations with some channels zeroed: whole groups, or (start, stop) slices of a group."""
+
+    def __init__(self, env: VecEnv, channels: dict[str, list[tuple[int, int]] | None]) -> None:
+        """Wrap ``env``.
+
+        Args:
+            env: The environment.
+            channels: Group -> slices to zero (``None``: the whole group).
+        """
+        super().__init__(env)
+        self.channels = channels
 
     def _zero(self, obs: TensorDict) -> TensorDict:
         obs = obs.clone(recurse=False)
-        obs["privileged"] = torch.zeros_like(obs["privileged"])
+        for group, slices in self.channels.items():
+            if slices is None:
+                obs[group] = torch.zeros_like(obs[group])
+                continue
+            x = obs[group].clone()
+            for start, stop in slices:
+                x[..., start:stop] = 0.0
+            obs[group] = x
         return obs
 
     def get_observations(self) -> TensorDict:
-        """Observations with zeroed privileged state."""
+        """Observations with the channels zeroed."""
         return self._zero(self.env.get_observations())
 
     def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
-        """Step and zero the privileged state."""
+        """Step and zero the channels."""
         obs, rew, done, extras = self.env.step(actions)
         return self._zero(obs), rew, done, extras
+
+
+def critic_tactile_slices(env: VecEnv) -> list[tuple[int, int]]:
+    """The tactile channels of the critic's input, which begins with the student state (checked here).
+
+    Raises:
+        ValueError: If the critic group does not start with the student state.
+    """
+    obs = env.get_observations()
+    d = obs["student"].shape[-1]
+    if obs["critic"].shape[-1] < d or not torch.equal(obs["critic"][..., :d], obs["student"]):
+        raise ValueError("the no-tactile variant needs a critic group that begins with the student state")
+    return tactile_slices(env)
 
 
 def load_prior(path: str, env: VecEnv, variant: str, device: str) -> LatentController:
@@ -99,7 +141,9 @@ def resolve_agent(variant: str, agent: AgentCfg, teacher: dict | None = None) ->
             actor_hidden_dims=tuple(teacher["actor_cfg"]["hidden_dims"]),
         )
     agent = dataclasses.replace(agent, actor_obs=("student", "goal"))
-    return dataclasses.replace(agent, actor_class="mlp") if variant == "scratch" else agent
+    if variant == "scratch":  # without the prior, with the teachers' action head (previous target + correction)
+        return dataclasses.replace(agent, actor_class="target_residual")
+    return dataclasses.replace(agent, actor_class="mlp") if variant == "scratch-plain" else agent
 
 
 def build_downstream(
@@ -135,6 +179,8 @@ def build_downstream(
             "action_std": agent.latent_action_std,
             "frozen_decoder": variant == "frozen-decoder",
         }
+        if variant == "no-tactile":  # the prior and the Δz head read masked states; the critic must not see it either
+            env = ZeroChannelsEnv(env, {"critic": critic_tactile_slices(env)})
         return LatentActionEnv(env, controller.latent_dim), cfg, lambda runner: None
     if variant == "action-residual":
         cfg["actor"] = {
@@ -145,10 +191,10 @@ def build_downstream(
             "init_std": agent.init_std,
         }
         return env, cfg, lambda runner: None
-    if variant == "scratch":
+    if variant in ("scratch", "scratch-plain"):
         return env, cfg, lambda runner: None
 
     def load_teacher(runner: object) -> None:
         runner.alg.get_policy().load_state_dict(teacher["actor_state_dict"])
 
-    return ZeroPrivilegedEnv(env), cfg, load_teacher
+    return ZeroChannelsEnv(env, {"privileged": None}), cfg, load_teacher
