@@ -289,6 +289,7 @@ class BatchedPPO:
         self.value_coef, self.entropy_coef, self.max_grad_norm = value_loss_coef, entropy_coef, max_grad_norm
         self.clipped_value, self.schedule, self.desired_kl = use_clipped_value_loss, schedule, desired_kl
         self.distributed = distributed
+        self._clip_groups: list[list[nn.Parameter]] | None = None  # built on the first update
         T, N, A = num_steps, num_envs, num_actions
         ax = model.actor_norm.mean.shape[-1]
         cx = model.critic_norm.mean.shape[-1]
@@ -385,10 +386,7 @@ class BatchedPPO:
                 loss.sum().backward()  # the teachers share no parameter: each gets its own gradient
                 if self.distributed:
                     average_gradients(m.parameters())
-                for t in range(k):
-                    actor_params, critic_params = m.teacher_params(t)
-                    nn.utils.clip_grad_norm_(actor_params, self.max_grad_norm)
-                    nn.utils.clip_grad_norm_(critic_params, self.max_grad_norm)
+                self._clip_gradients()
                 self.optimizer.step()
                 losses += torch.stack((value_loss, surrogate, entropy_mean), -1).detach()
         with torch.no_grad():
@@ -396,6 +394,32 @@ class BatchedPPO:
             m.critic_norm.update(cx)
         self.step = 0
         return losses / (self.epochs * self.mini_batches)
+
+    @torch.no_grad()
+    def _clip_gradients(self) -> None:
+        """``clip_grad_norm_`` of each teacher's actor and of its critic, for all 2K groups in a few launches.
+
+        The same arithmetic as ``torch.nn.utils.clip_grad_norm_`` per group (total norm = the norm of the
+        parameters' norms; coefficient max_norm / (norm + 1e-6), at most 1), which rsl_rl's PPO applies to the
+        actor and to the critic: one multi-tensor norm over every gradient instead of 2K separate calls.
+        """
+        if self._clip_groups is None:
+            groups, index = [], []
+            for t in range(self.k):
+                for g, params in enumerate(self.model.teacher_params(t)):
+                    groups.append(list(params))
+                    index += [2 * t + g] * len(params)
+            self._clip_groups = groups
+            self._clip_index = torch.tensor(index, device=self.device)
+        grads = [p.grad for params in self._clip_groups for p in params]
+        norms = torch.stack(torch._foreach_norm(grads))
+        total = torch.zeros(len(self._clip_groups), device=norms.device, dtype=norms.dtype)
+        total = total.index_add(0, self._clip_index, norms.square()).sqrt()
+        coef = (self.max_grad_norm / (total + 1e-6)).clamp(max=1.0)
+        start = 0
+        for g, params in enumerate(self._clip_groups):
+            torch._foreach_mul_(grads[start : start + len(params)], coef[g])
+            start += len(params)
 
     @torch.no_grad()
     def _adapt_learning_rate(
