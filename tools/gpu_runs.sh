@@ -9,6 +9,10 @@
 #                                                   # goes on from .resume/ab_state.tar (carry .resume) when a
 #                                                   # lease ended mid-variant: copy $OUT/ab_state.tar there
 #   bash tools/gpu_runs.sh train SECONDS             # sphere_0.5 teacher, resumes if a run exists
+#   bash tools/gpu_runs.sh teachers SECONDS          # the eight-teacher preset (cfg/teachers_spheres.yaml), resumable
+#                                                   # across machines: the newest checkpoint, config and logs come
+#                                                   # back as $OUT/teachers_state.tar.part-* (15 MiB pieces); copy
+#                                                   # them into .resume/ and carry .resume in a later call
 #   bash tools/gpu_runs.sh eval EPISODES             # tacbpm-eval of the latest teacher checkpoint
 #
 # Environment: OUT (where results go, default ./gpu_out), RUNS (run folders, default /tmp/runs),
@@ -67,6 +71,24 @@ case "${1:-}" in
     cp "$(latest_ckpt "$run")" "$run/log.mcap" "$OUT/" && cp "$run"/config*.yaml "$OUT/" 2>/dev/null
     ls -la "$OUT"
     ;;
+  teachers)
+    secs=${2:-540}
+    if ! ls -d "$RUNS"/InHandAnyPose/*_teachers/ >/dev/null 2>&1 && ls .resume/teachers_state.tar.part-* >/dev/null 2>&1; then
+      cat .resume/teachers_state.tar.part-* | tar -x -C "$RUNS" && echo "restored $(ls -d "$RUNS"/InHandAnyPose/*_teachers/)"
+    fi
+    run=$(ls -d "$RUNS"/InHandAnyPose/*_teachers/ 2>/dev/null | sort | tail -1)
+    if [ -n "$run" ]; then
+      python -m tacbpm.cli.train --resume "$run" --agent.max-wall-time "$secs" --no-progress 2>&1 | tee -a "$OUT/teachers.log"
+    else
+      python -m tacbpm.cli.train --preset teachers_spheres --device cuda:0 --agent.max-wall-time "$secs" \
+        --log-root "$RUNS" --no-progress 2>&1 | tee "$OUT/teachers.log"
+    fi
+    run=$(ls -d "$RUNS"/InHandAnyPose/*_teachers/ | sort | tail -1)
+    rel=${run#"$RUNS"/}
+    (cd "$RUNS" && tar -c "$rel"config*.yaml "$rel"log*.mcap "${rel}$(basename "$(latest_ckpt "$run")")") \
+      | split -b 15M - "$OUT/teachers_state.tar.part-"
+    ls -la "$OUT"
+    ;;
   eval)
     run=$(latest_run)
     ckpt=$(latest_ckpt "$run")
@@ -74,6 +96,6 @@ case "${1:-}" in
       --num-envs 1000 --device cuda:0 --out "$OUT" 2>&1 | tee "$OUT/eval.log"
     ;;
   *)
-    echo "usage: $0 bench WORLDS [STEPS] | physics WORLDS [STEPS] | ab SECONDS [VARIANTS] | train SECONDS | eval EPISODES" >&2
+    echo "usage: $0 bench WORLDS [STEPS] | physics WORLDS [STEPS] | ab SECONDS [VARIANTS] | train SECONDS | teachers SECONDS | eval EPISODES" >&2
     exit 2 ;;
 esac
