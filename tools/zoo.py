@@ -1,0 +1,107 @@
+"""The model zoo: GPU-trained policies, small enough to commit, with where each came from and how it scored.
+
+``add`` writes ``zoo/<name>.pt`` from a PPO checkpoint: the actor only (no critic, no optimizer state), its MLP
+weights in float16 and its normalizer in float32, with the checkpoint's config, signature and environment
+state, so that ``tacbpm-eval``, ``tacbpm-play`` (and, for downstream policies, ``tacbpm-export``) take it as
+they take the original. It
+adds (or replaces) the policy's entry in ``zoo/manifest.yaml``: file, task, object, training command, commit,
+card, training minutes, env steps, and the evaluation figure with the command that produced it.
+
+    python tools/zoo.py add teacher_sphere_0.5 results/ab/recipe/model_350.pt --object sphere_0.5 \
+        --commit d0ef2e2 --card "NVIDIA H100 80GB HBM3" --ab-row results/ab/rows.jsonl:recipe
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import torch
+import yaml
+
+REPO = Path(__file__).resolve().parents[1]
+ZOO = REPO / "zoo"
+KEEP = ("kind", "iter", "env_steps", "config", "signature", "obs_groups", "actor_cfg", "env_state")
+
+
+def slim(payload: dict) -> dict:
+    """The actor of a PPO checkpoint, MLP weights in float16 (normalizer statistics stay float32)."""
+    if payload.get("kind") != "ppo":
+        raise SystemExit(f"not a single-policy PPO checkpoint (kind {payload.get('kind')!r})")
+    actor = {
+        k: v.half() if k.startswith("mlp.") and v.is_floating_point() else v
+        for k, v in payload["actor_state_dict"].items()
+    }
+    return {**{k: payload[k] for k in KEEP if k in payload}, "actor_state_dict": actor, "zoo": True}
+
+
+def ab_row(spec: str) -> dict:
+    """``rows.jsonl:variant`` -> that A/B row."""
+    path, _, variant = spec.rpartition(":")
+    for line in Path(path).read_text().splitlines():
+        row = json.loads(line) if line.strip() else {}
+        if row.get("variant") == variant:
+            return row
+    raise SystemExit(f"{path} has no row '{variant}'")
+
+
+def add(args: argparse.Namespace) -> None:
+    payload = torch.load(args.checkpoint, map_location="cpu", weights_only=False)
+    ZOO.mkdir(exist_ok=True)
+    out = ZOO / f"{args.name}.pt"
+    torch.save(slim(payload), out)
+    config = payload.get("config", {})
+    first = Path(args.checkpoint).parent / "config.yaml"  # the run's first segment: how it was started
+    command = yaml.safe_load(first.read_text()).get("command") if first.is_file() else config.get("command")
+    entry = {
+        "file": out.name,
+        "task": config.get("task"),
+        "object": args.object,
+        "kind": "teacher" if not config.get("variant") else config["variant"],
+        "train_command": command,
+        "commit": args.commit,
+        "card": args.card,
+        "env_steps": int(payload.get("env_steps", 0)),
+    }
+    if args.ab_row:
+        row = ab_row(args.ab_row)
+        s = row["summary"]
+        entry["train_minutes"] = round(row["train_seconds"] / 60, 1)
+        entry["eval"] = {
+            "attempts": s["attempts"],
+            "success": s["success"],
+            "success_ci": s["success_ci"],
+            "wilson_95": [s["success_wilson_low"], s["success_wilson_high"]],
+            "steps": s["steps"],
+            "drop": s["drop"],
+            "on": row["eval_card"],
+            "command": f"tools/ab_teacher.py (cfg/ab/teachers.yaml variant {row['variant']}), seed 0",
+        }
+    manifest_path = ZOO / "manifest.yaml"
+    manifest = yaml.safe_load(manifest_path.read_text()) if manifest_path.is_file() else {}
+    manifest = manifest or {}
+    manifest[args.name] = entry
+    header = "# The zoo's policies (tools/zoo.py add): where each came from and how it scored.\n"
+    manifest_path.write_text(header + yaml.safe_dump(manifest, sort_keys=True))
+    print(f"wrote {out} ({out.stat().st_size / 1e6:.2f} MB) and its entry in {manifest_path}")
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="cmd", required=True)
+    p = sub.add_parser("add", help="add a PPO checkpoint to zoo/")
+    p.add_argument("name")
+    p.add_argument("checkpoint")
+    p.add_argument("--object", required=True, help="the object it was trained and evaluated on")
+    p.add_argument("--commit", required=True, help="the commit that trained it")
+    p.add_argument("--card", required=True, help="the GPU that trained it")
+    p.add_argument("--ab-row", default=None, help="rows.jsonl:variant with its training time and evaluation")
+    args = parser.parse_args()
+    add(args)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
