@@ -14,6 +14,8 @@
 #                                                   # back as $OUT/teachers_state.tar.part-* (15 MiB pieces); copy
 #                                                   # them into .resume/ and carry .resume in a later call
 #   bash tools/gpu_runs.sh eval EPISODES             # tacbpm-eval of the latest teacher checkpoint
+#   bash tools/gpu_runs.sh eval-teachers EPISODES    # each teacher_<object>.pt of the eight-teacher run on its
+#                                                   # object -> $OUT/teachers.md (one row per scale)
 #
 # Environment: OUT (where results go, default ./gpu_out), RUNS (run folders, default /tmp/runs),
 # WARP_CACHE_PATH (kernel cache, default /tmp/wcache), COMMIT (recorded in the A/B rows). Stage the
@@ -89,6 +91,13 @@ case "${1:-}" in
       | split -b 15M - "$OUT/teachers_state.tar.part-"
     ls -la "$OUT"
     ;;
+  eval-teachers)
+    run=$(ls -d "$RUNS"/InHandAnyPose/*_teachers/ | sort | tail -1)
+    spec=""; objs=""
+    for f in "$run"teacher_*.pt; do o=$(basename "$f" .pt); o=${o#teacher_}; spec+="$o:$f|"; objs+="$o,"; done
+    python -m tacbpm.cli.eval --table transfer --runs "teachers=${spec%|}" --objects "${objs%,}" \
+      --episodes "${2:-1000}" --num-envs 1000 --device cuda:0 --name teachers --out "$OUT" 2>&1 | tee "$OUT/eval_teachers.log"
+    ;;
   eval)
     run=$(latest_run)
     ckpt=$(latest_ckpt "$run")
@@ -96,6 +105,6 @@ case "${1:-}" in
       --num-envs 1000 --device cuda:0 --out "$OUT" 2>&1 | tee "$OUT/eval.log"
     ;;
   *)
-    echo "usage: $0 bench WORLDS [STEPS] | physics WORLDS [STEPS] | ab SECONDS [VARIANTS] | train SECONDS | teachers SECONDS | eval EPISODES" >&2
+    echo "usage: $0 bench WORLDS [STEPS] | physics WORLDS [STEPS] | ab SECONDS [VARIANTS] | train SECONDS | teachers SECONDS | eval-teachers EPISODES | eval EPISODES" >&2
     exit 2 ;;
 esac
