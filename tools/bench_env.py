@@ -126,6 +126,29 @@ def make_env(args: argparse.Namespace, worlds: int, sim: dict, objects: tuple[st
     return tacbpm_tasks.make_from_cfg(cfg)
 
 
+HOLD_OBJECTS = ("sphere_0.3", "sphere_0.5", "sphere_1.0")
+
+
+def hold_check(args: argparse.Namespace, worlds: int, sim: dict, steps: int = 40) -> dict:
+    """The grasp-cache hold test under physics settings ``sim``.
+
+    Returns the fraction of cached grasps (three sphere scales, evaluation setting) still in hand after ``steps``
+    control steps (2 s) of held targets, and the world-steps whose constraint rows overflowed ``njmax``.
+    """
+    cfg = tacbpm_tasks.load_env_cfg("InHandAnyPose", objects=HOLD_OBJECTS, num_envs=worlds, device=args.device)
+    for key, value in sim.items():
+        setattr(cfg.sim, key, value)
+    env = tacbpm_tasks.make_from_cfg(tacbpm_tasks.evaluation_setting(cfg))
+    dropped = torch.zeros(env.num_envs, dtype=torch.bool, device=env.device)
+    env.pop_episode_log()
+    for _ in range(steps):
+        _, _, _, extras = env.step(env.normalize_joint(env.joint_target))
+        dropped |= extras["drop"] | extras["nonfinite"]
+    log = env.pop_episode_log()[0]
+    held = {o: float(1.0 - dropped[env.world_object == k].float().mean()) for k, o in enumerate(HOLD_OBJECTS)}
+    return {"hold_fraction": held, "hold_overflow": log.get("Physics/constraint_overflow", 0.0)}
+
+
 def bench_one(
     args: argparse.Namespace, worlds: int, variant: str = "base", sim: dict | None = None, *, first: bool = True
 ) -> dict:
@@ -288,6 +311,7 @@ def main() -> int:
     parser.add_argument("--out", default=None, help="write the rows as JSON here")
     parser.add_argument("--variants", default="", help="physics settings to compare: name:key=value,...;name2:...")
     parser.add_argument("--teachers", default="", help="world counts at which to also time the eight sphere teachers")
+    parser.add_argument("--hold", type=int, default=0, help="also run the grasp-cache hold test per variant, N worlds")
     args = parser.parse_args()
     card = device_name(args.device)
     rows = []
@@ -295,6 +319,8 @@ def main() -> int:
     for w in args.worlds.split(","):
         for k, (name, sim) in enumerate(variants):
             rows.append(bench_one(args, int(w), name, sim, first=k == 0))
+            if args.hold:
+                rows[-1].update(hold_check(args, args.hold, sim))
             print(json.dumps(rows[-1]), flush=True)
             if args.out:  # after every row: a job stopped by its time limit keeps the rows it finished
                 Path(args.out).parent.mkdir(parents=True, exist_ok=True)

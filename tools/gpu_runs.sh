@@ -37,7 +37,7 @@ latest_run() { ls -d "$RUNS"/InHandAnyPose/*/ 2>/dev/null | sort | tail -1; }
 # the checkpoint with the highest iteration number (model_350.pt after model_99.pt)
 latest_ckpt() { ls "$1"/model_*.pt 2>/dev/null | awk -F'model_' '{split($NF, a, "."); print a[1], $0}' | sort -n | tail -1 | cut -d' ' -f2-; }
 loads() { echo "module loads: $(grep -c '(compiled)' "$1") compiled, $(grep -c '(cached)' "$1") cached"; }
-PHYSICS_VARIANTS=${PHYSICS_VARIANTS:-"base:;njmax256:njmax=256;noground:ground_plane=false;both:njmax=256,ground_plane=false;tol1e-6:tolerance=1e-6"}
+PHYSICS_VARIANTS=${PHYSICS_VARIANTS:-"base:;njmax256:njmax=256;both:njmax=256,ground_plane=false;sub8:njmax=256,ground_plane=false,substeps=8;sub6:njmax=256,ground_plane=false,substeps=6;tol1e-6:njmax=256,tolerance=1e-6"}
 
 case "${1:-}" in
   bench)
@@ -52,7 +52,7 @@ case "${1:-}" in
     fi
     ;;
   physics)
-    python tools/bench_env.py --device cuda:0 --worlds "${2:-8192}" --steps "${3:-50}" --variants "$PHYSICS_VARIANTS" \
+    python tools/bench_env.py --device cuda:0 --worlds "${2:-8192}" --steps "${3:-50}" --variants "$PHYSICS_VARIANTS" --hold 1024 \
       --out "$OUT/bench_physics.json" > /tmp/bench_physics.log 2>&1
     grep -v "^Module\|^Warp\|^   " /tmp/bench_physics.log | tail -n 8
     ;;

@@ -18,5 +18,9 @@ variants:
     env: {sim: {njmax: null}}
   noground:                                                 # +7 % bare physics on an H100
     env: {sim: {ground_plane: false}}
+  substeps8:                                                # 8 physics substeps per 50 ms control step (10 now)
+    env: {sim: {substeps: 8}}
+  substeps6:                                                # 6: the CPU hold test still holds every cached grasp
+    env: {sim: {substeps: 6}}                               #   (results/hold_cpu_variants.json)
   iters10:                                                  # no gain on an H100; MuJoCo warns of worlds at the cap
     env: {sim: {solver_iterations: 10, ls_iterations: 10}}

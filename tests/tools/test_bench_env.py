@@ -20,6 +20,8 @@ def test_bench_env_runs_on_cpu_and_writes_json(tmp_path, repo_root):
         "1",
         "--profile",
         "2",
+        "--hold",
+        "3",
         "--out",
         str(out),
     ]
@@ -30,5 +32,8 @@ def test_bench_env_runs_on_cpu_and_writes_json(tmp_path, repo_root):
     for key in ("physics_steps_per_s", "sim_steps_per_s", "env_steps_per_s", "train_steps_per_s", "first_step_s"):
         assert row[key] > 0, key
     assert "CPU" in data["device"] and "env/phys" in run.stdout
+    # one world per sphere scale holding its cached grasp for 2 s: all held, nothing overflowed
+    assert row["hold_fraction"] == {"sphere_0.3": 1.0, "sphere_0.5": 1.0, "sphere_1.0": 1.0}
+    assert row["hold_overflow"] == 0.0
     profile = (tmp_path / "profile_cpu_2.txt").read_text()
     assert "env.step x 2, 2 worlds" in profile and "aten::" in profile
