@@ -8,6 +8,19 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
+VARIANTS = (
+    "main",
+    "frozen-decoder",
+    "no-tactile",
+    "single-scale",
+    "action-residual",
+    "pretrained-actor",
+    "scratch",
+    "scratch-plain",
+)
+"""The downstream methods and baselines (``tacbpm-train --variant``; see ``tacbpm.runners.variants``)."""
+Variant = Literal[VARIANTS]
+
 
 @dataclass(kw_only=True)
 class AgentCfg:

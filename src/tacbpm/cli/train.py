@@ -25,7 +25,6 @@ import sys
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Literal
 
 import tyro
 
@@ -45,7 +44,7 @@ from tacbpm.cli._run import (
     run_cli,
     to_plain,
 )
-from tacbpm.config import AgentCfg, ppo_train_dict
+from tacbpm.config import AgentCfg, Variant, ppo_train_dict
 from tacbpm_tasks import EnvCfg
 
 
@@ -71,19 +70,7 @@ class TrainArgs:
     """Shortcut for --agent.max-iterations."""
     prior: str | None = None
     """Prior bundle (prior.pt from tacbpm-distill) for the downstream variants."""
-    variant: (
-        Literal[
-            "main",
-            "frozen-decoder",
-            "no-tactile",
-            "single-scale",
-            "action-residual",
-            "pretrained-actor",
-            "scratch",
-            "scratch-plain",
-        ]
-        | None
-    ) = None
+    variant: Variant | None = None
     """Downstream method or baseline; default 'main' when --prior is given, else teacher training."""
     pretrained: str | None = None
     """Teacher checkpoint finetuned by --variant pretrained-actor."""

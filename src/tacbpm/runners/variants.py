@@ -26,7 +26,7 @@ import torch
 from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
-from tacbpm.config import AgentCfg, ppo_train_dict
+from tacbpm.config import VARIANTS, AgentCfg, ppo_train_dict
 from tacbpm.files import read_checkpoint
 from tacbpm.models.action_residual_actor import ActionResidualActor
 from tacbpm.models.latent_controller import LatentController, check_bundle_fits
@@ -35,16 +35,6 @@ from tacbpm.runners.checkpoint import check_signature, env_signature
 from tacbpm.runners.distillation_runner import tactile_slices
 from tacbpm.wrappers import EnvWrapper
 
-VARIANTS = (
-    "main",
-    "frozen-decoder",
-    "no-tactile",
-    "single-scale",
-    "action-residual",
-    "pretrained-actor",
-    "scratch",
-    "scratch-plain",
-)
 LATENT_VARIANTS = ("main", "frozen-decoder", "no-tactile", "single-scale")
 
 
