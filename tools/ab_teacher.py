@@ -29,8 +29,6 @@ import tarfile
 import time
 from pathlib import Path
 
-import yaml
-
 from tacbpm.cli._run import load_yaml
 
 REPO = Path(__file__).resolve().parents[1]
@@ -124,12 +122,12 @@ def train(variant: str, spec: dict, overrides: dict, vroot: Path, args: argparse
     if run is not None:
         cmd += ["--resume", str(run)]
     else:
-        from tacbpm.cli._run import deep_merge, preset_path
+        from tacbpm.cli._run import deep_merge, preset_path, to_yaml
 
         preset = deep_merge(load_yaml(preset_path(spec["preset"])), overrides)
         preset_file = vroot / "preset.yaml"
         vroot.mkdir(parents=True, exist_ok=True)
-        preset_file.write_text(yaml.safe_dump(preset, sort_keys=False))
+        preset_file.write_text(to_yaml(preset, sort_keys=False))
         cmd += ["--preset", str(preset_file), "--object", spec["object"], "--device", args.device]
         cmd += ["--log-root", str(vroot), "--name", variant, "--seed", str(args.seed)]
         cmd += ["--agent.max-env-steps", str(int(spec["env_steps"]))]
@@ -209,13 +207,18 @@ def pack(run: Path, out: Path, variant: str, keep_every: int) -> None:
 
 
 def save_state(root: Path, path: Path) -> None:
-    """The rows, the presets and each variant's config, logs and newest checkpoint, as one tar (written atomically)."""
+    """The rows, the presets and each unfinished variant's config, logs and newest checkpoint, as one tar.
+
+    Finished variants travel as their rows (and ``<variant>.tar``), so the tar stays at one full checkpoint
+    (~8 MB for a teacher) per variant in progress. Written atomically.
+    """
     from tacbpm.runners.checkpoint import latest_checkpoint
 
+    finished = {r["variant"] for r in load_rows(root)}
     files = list(root.glob("rows.jsonl")) + list(root.glob("*/preset.yaml"))
     for vroot in sorted(p for p in root.iterdir() if p.is_dir()) if root.is_dir() else []:
         run = latest_run(vroot)
-        if run is not None:
+        if run is not None and vroot.name not in finished:
             files += [*run.glob("config*.yaml"), *run.glob("log*.mcap"), latest_checkpoint(run)]
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".tmp")

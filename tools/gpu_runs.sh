@@ -10,9 +10,11 @@
 #                                                   # lease ended mid-variant: copy $OUT/ab_state.tar there
 #   bash tools/gpu_runs.sh train SECONDS             # sphere_0.5 teacher, resumes if a run exists
 #   bash tools/gpu_runs.sh teachers SECONDS          # the eight-teacher preset (cfg/teachers_spheres.yaml), resumable
-#                                                   # across machines: the newest checkpoint, config and logs come
-#                                                   # back as $OUT/teachers_state.tar.part-* (15 MiB pieces); copy
-#                                                   # them into .resume/ and carry .resume in a later call
+#                                                   # across machines: the newest checkpoint (~57 MB), config and
+#                                                   # logs come back as $OUT/teachers_state.tar.part-* (15 MiB
+#                                                   # pieces); copy them into .resume/teachers/ and carry that
+#                                                   # folder alone in a later call (64 MiB per call). SECONDS is
+#                                                   # training time: leave ~150 s of the call for start and save
 #   bash tools/gpu_runs.sh eval EPISODES             # tacbpm-eval of the latest teacher checkpoint
 #   bash tools/gpu_runs.sh eval-teachers EPISODES    # each teacher_<object>.pt of the eight-teacher run on its
 #                                                   # object -> $OUT/teachers.md (one row per scale)
@@ -33,7 +35,8 @@ if [ -d .cache/cuda-kernels ]; then
 fi
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee -a "$OUT/gpu.txt"
 
-latest_run() { ls -d "$RUNS"/InHandAnyPose/*/ 2>/dev/null | sort | tail -1; }
+latest_run() { ls -d "$RUNS"/InHandAnyPose/*_gpu/ 2>/dev/null | sort | tail -1; }  # the sphere_0.5 teacher's
+teachers_run() { ls -d "$RUNS"/InHandAnyPose/*_teachers/ 2>/dev/null | sort | tail -1; }
 # the checkpoint with the highest iteration number (model_350.pt after model_99.pt)
 latest_ckpt() { ls "$1"/model_*.pt 2>/dev/null | awk -F'model_' '{split($NF, a, "."); print a[1], $0}' | sort -n | tail -1 | cut -d' ' -f2-; }
 loads() { echo "module loads: $(grep -c '(compiled)' "$1") compiled, $(grep -c '(cached)' "$1") cached"; }
@@ -74,27 +77,30 @@ case "${1:-}" in
     ls -la "$OUT"
     ;;
   teachers)
-    secs=${2:-540}
-    if ! ls -d "$RUNS"/InHandAnyPose/*_teachers/ >/dev/null 2>&1 && ls .resume/teachers_state.tar.part-* >/dev/null 2>&1; then
-      cat .resume/teachers_state.tar.part-* | tar -x -C "$RUNS" && echo "restored $(ls -d "$RUNS"/InHandAnyPose/*_teachers/)"
+    secs=${2:-420}
+    if [ -z "$(teachers_run)" ] && ls .resume/teachers/teachers_state.tar.part-* >/dev/null 2>&1; then
+      cat .resume/teachers/teachers_state.tar.part-* | tar -x -C "$RUNS" && echo "restored $(teachers_run)"
     fi
-    run=$(ls -d "$RUNS"/InHandAnyPose/*_teachers/ 2>/dev/null | sort | tail -1)
+    run=$(teachers_run)
     if [ -n "$run" ]; then
       python -m tacbpm.cli.train --resume "$run" --agent.max-wall-time "$secs" --no-progress 2>&1 | tee -a "$OUT/teachers.log"
     else
       python -m tacbpm.cli.train --preset teachers_spheres --device cuda:0 --agent.max-wall-time "$secs" \
         --log-root "$RUNS" --no-progress 2>&1 | tee "$OUT/teachers.log"
     fi
-    run=$(ls -d "$RUNS"/InHandAnyPose/*_teachers/ | sort | tail -1)
+    run=$(teachers_run)
     rel=${run#"$RUNS"/}
     (cd "$RUNS" && tar -c "$rel"config*.yaml "$rel"log*.mcap "${rel}$(basename "$(latest_ckpt "$run")")") \
       | split -b 15M - "$OUT/teachers_state.tar.part-"
     ls -la "$OUT"
     ;;
-  eval-teachers)
-    run=$(ls -d "$RUNS"/InHandAnyPose/*_teachers/ | sort | tail -1)
+  eval-teachers)  # on the machine that trained them: every save writes the teacher_<object>.pt files
+    run=$(teachers_run)
+    shopt -s nullglob
+    files=("$run"teacher_*.pt)
+    [ -n "$run" ] && [ ${#files[@]} -gt 0 ] || { echo "no teacher_<object>.pt here: run the teachers stage first" >&2; exit 2; }
     spec=""; objs=""
-    for f in "$run"teacher_*.pt; do o=$(basename "$f" .pt); o=${o#teacher_}; spec+="$o:$f|"; objs+="$o,"; done
+    for f in "${files[@]}"; do o=$(basename "$f" .pt); o=${o#teacher_}; spec+="$o:$f|"; objs+="$o,"; done
     python -m tacbpm.cli.eval --table transfer --runs "teachers=${spec%|}" --objects "${objs%,}" \
       --episodes "${2:-1000}" --num-envs 1000 --device cuda:0 --name teachers --out "$OUT" 2>&1 | tee "$OUT/eval_teachers.log"
     ;;

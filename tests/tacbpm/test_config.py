@@ -102,7 +102,7 @@ def test_preset_with_unknown_key_is_rejected(tmp_path):
 def test_yaml_numbers_in_exponent_form_are_floats(tmp_path):
     """PyYAML reads ``1e-6`` as a string (YAML 1.1); presets and bench variants read it as the number it is."""
     import tacbpm_tasks
-    from tacbpm.cli._run import apply_overrides, load_yaml, parse_yaml
+    from tacbpm.cli._run import apply_overrides, load_yaml, parse_yaml, to_yaml
 
     assert parse_yaml("a: 1e-6\nb: 1.5\nc: 3\nd: '1e-6'\ne: -2E+3\nf: .inf\ng: 1_000") == {
         "a": 1e-6,
@@ -113,6 +113,10 @@ def test_yaml_numbers_in_exponent_form_are_floats(tmp_path):
         "f": float("inf"),
         "g": 1000,
     }
+    assert parse_yaml("a: -.5\nb: ._\nc: 1.2.3") == {"a": -0.5, "b": "._", "c": "1.2.3"}
+    # what a run writes (config.yaml) reads back the same: strings that look like floats are quoted
+    data = {"name": "1234e56", "other": "8e12345", "x": 1e-6, "y": "-.5", "z": 3, "w": 2.5}
+    assert parse_yaml(to_yaml(data)) == data
     preset = tmp_path / "p.yaml"
     preset.write_text("env:\n  sim: {tolerance: 1e-6, ls_tolerance: 1e-3}\n")
     base = tacbpm_tasks.load_env_cfg("InHandAnyPose", objects=("sphere_0.5",), num_envs=2, device="cpu")
@@ -151,3 +155,25 @@ def test_a_variant_saved_config_builds_the_runner_config_it_trained_with(variant
         assert resolved.actor_class == "target_residual" and resolved.actor_hidden_dims == (64, 32)
         with pytest.raises(ValueError, match="not a PPO policy checkpoint"):
             resolve_agent(variant, parsed, {"kind": "prior"})
+
+
+def test_a_resume_keeps_the_agent_its_run_saved(tmp_path):
+    """A run saved before a variant's defaults changed (scratch on raw targets) resumes with what it saved."""
+    import dataclasses
+
+    import torch
+
+    import tacbpm_tasks
+    from tacbpm.cli import train as train_cli
+    from tacbpm.cli._run import dump_yaml
+
+    env = tacbpm_tasks.load_env_cfg("InHandAnyPose", objects=("block_03",), num_envs=4, device="cpu")
+    agent = dataclasses.replace(AgentCfg(), actor_class="mlp", actor_obs=("student", "goal"))
+    run = tmp_path / "run"
+    run.mkdir()
+    dump_yaml(
+        run / "config.yaml", {"task": "InHandAnyPose", "variant": "scratch", "seed": 0, "env": env, "agent": agent}
+    )
+    torch.save({"kind": "ppo"}, run / "model_0.pt")
+    args = train_cli.parse_args(["--resume", str(run)])
+    assert args.variant == "scratch" and args.agent.actor_class == "mlp"

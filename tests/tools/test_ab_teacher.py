@@ -40,7 +40,7 @@ def test_ab_rows_are_resumable_and_carry_their_overrides(repo_root, tmp_path):
     with tarfile.open(out / "ab_state.tar") as tar:
         names = tar.getnames()
     assert "rows.jsonl" in names and "a/preset.yaml" in names
-    assert any(n.startswith("a/InHandAnyPose/") and n.endswith(".pt") for n in names)
+    assert not any(n.endswith(".pt") for n in names)  # a finished variant travels as its row
     # a fresh machine: nothing under the new root but what the state tar brings; a is done, only b trains
     root = tmp_path / "root2"
     log = run_ab(repo_root, variants, root, out, "--state", str(out / "ab_state.tar"))
@@ -57,3 +57,30 @@ def test_ab_rows_are_resumable_and_carry_their_overrides(repo_root, tmp_path):
         (ckpt,) = [m for m in tar.getmembers() if m.name.endswith(".pt")]
         payload = torch.load(tar.extractfile(ckpt), map_location="cpu", weights_only=False)
     assert "optimizer_state_dict" not in payload and "actor_state_dict" in payload
+
+
+def test_state_tar_carries_each_unfinished_variant_newest_checkpoint(repo_root, tmp_path):
+    sys.path.insert(0, str(repo_root / "tools"))
+    import ab_teacher
+
+    root = tmp_path / "root"
+    (root / "rows.jsonl").parent.mkdir(parents=True)
+    (root / "rows.jsonl").write_text(json.dumps({"variant": "done"}) + "\n")
+    for variant, iterations in (("done", (9,)), ("going", (4, 12))):
+        run = root / variant / "InHandAnyPose" / f"2026_{variant}"
+        run.mkdir(parents=True)
+        (root / variant / "preset.yaml").write_text("task: InHandAnyPose\n")
+        (run / "config.yaml").write_text("task: InHandAnyPose\n")
+        (run / "log.mcap").write_bytes(b"x")
+        for it in iterations:
+            torch.save({"iter": it}, run / f"model_{it}.pt")
+    ab_teacher.save_state(root, tmp_path / "state.tar")
+    with tarfile.open(tmp_path / "state.tar") as tar:
+        names = set(tar.getnames())
+    going = "going/InHandAnyPose/2026_going/"
+    assert {f"{going}model_12.pt", f"{going}config.yaml", f"{going}log.mcap", "going/preset.yaml"} <= names
+    assert f"{going}model_4.pt" not in names and not any(n.startswith("done/InHandAnyPose") for n in names)
+    fresh = tmp_path / "fresh"
+    assert ab_teacher.restore_state(tmp_path / "state.tar", fresh) == len(names)
+    assert torch.load(fresh / going / "model_12.pt")["iter"] == 12
+    assert ab_teacher.restore_state(tmp_path / "state.tar", fresh) == 0  # what is there stays

@@ -403,12 +403,12 @@ class BatchedPPO:
         parameters' norms; coefficient max_norm / (norm + 1e-6), at most 1), which rsl_rl's PPO applies to the
         actor and to the critic: one multi-tensor norm over every gradient instead of 2K separate calls.
         """
-        if self._clip_groups is None:
+        if self._clip_groups is None:  # the parameters that get gradients (clip_grad_norm_ skips the others)
             groups, index = [], []
             for t in range(self.k):
                 for g, params in enumerate(self.model.teacher_params(t)):
-                    groups.append(list(params))
-                    index += [2 * t + g] * len(params)
+                    groups.append([p for p in params if p.grad is not None])
+                    index += [2 * t + g] * len(groups[-1])
             self._clip_groups = groups
             self._clip_index = torch.tensor(index, device=self.device)
         grads = [p.grad for params in self._clip_groups for p in params]
@@ -418,7 +418,8 @@ class BatchedPPO:
         coef = (self.max_grad_norm / (total + 1e-6)).clamp(max=1.0)
         start = 0
         for g, params in enumerate(self._clip_groups):
-            torch._foreach_mul_(grads[start : start + len(params)], coef[g])
+            if params:
+                torch._foreach_mul_(grads[start : start + len(params)], coef[g])
             start += len(params)
 
     @torch.no_grad()

@@ -126,18 +126,25 @@ class _Loader(yaml.SafeLoader):
     """PyYAML's safe loader with YAML 1.2 floats: ``1e-6`` is a number, not the string PyYAML 1.1 makes of it."""
 
 
-_Loader.add_implicit_resolver(
-    "tag:yaml.org,2002:float",
-    re.compile(
-        r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
-        |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
-        |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
-        |[-+]?\.(?:inf|Inf|INF)
-        |\.(?:nan|NaN|NAN))$""",
-        re.X,
-    ),
-    list("-+0123456789."),
+class _Dumper(yaml.SafeDumper):
+    """PyYAML's safe dumper that quotes every string :class:`_Loader` would read as a float (``'1234e56'``)."""
+
+
+_FLOAT = re.compile(
+    r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+    |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
+    |[-+]?\.[0-9][0-9_]*(?:[eE][-+]?[0-9]+)?
+    |[-+]?\.(?:inf|Inf|INF)
+    |\.(?:nan|NaN|NAN))$""",
+    re.X,
 )
+for _cls in (_Loader, _Dumper):
+    _cls.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT, list("-+0123456789."))
+
+
+def to_yaml(data: Any, **kwargs: Any) -> str:
+    """Plain data as YAML text that :func:`parse_yaml` reads back as the same data."""
+    return yaml.dump(data, Dumper=_Dumper, **kwargs)
 
 
 def parse_yaml(text: str) -> Any:
@@ -163,7 +170,7 @@ def load_yaml(path: str | Path) -> dict:
 
 def dump_yaml(path: str | Path, data: dict) -> None:
     """Write plain data as YAML."""
-    Path(path).write_text(yaml.safe_dump(to_plain(data), sort_keys=False))
+    Path(path).write_text(to_yaml(to_plain(data), sort_keys=False))
 
 
 def preset_path(name: str) -> Path:

@@ -167,7 +167,7 @@ def parse_args(argv: list[str] | None = None) -> TrainArgs:
     partitions = len(env.scene.objects) if args.teachers else 1
     if args.teachers and env.scene.num_envs % partitions:
         raise ValueError(f"--teachers: num_envs ({env.scene.num_envs}) must be a multiple of the {partitions} teachers")
-    if args.variant:  # the variant's inputs and actor, before anything is saved: config.yaml is what runs
+    if args.variant and not args.resume:  # resolved before config.yaml is written; a resume keeps what it saved
         from tacbpm.files import read_checkpoint
         from tacbpm.runners.variants import resolve_agent
 
@@ -234,7 +234,13 @@ def prepare(args: TrainArgs, *, command: str | None = None) -> Callable[[], Path
         from tacbpm.runners.variants import build_downstream
 
         run_env, train_cfg, init_hook = build_downstream(
-            args.variant, env, args.agent, prior=args.prior, pretrained=args.pretrained, run_name=run_name
+            args.variant,
+            env,
+            args.agent,
+            prior=args.prior,
+            pretrained=args.pretrained,
+            run_name=run_name,
+            resolved=True,
         )
         runner = PpoRunner(
             run_env, train_cfg, log_dir=log_dir, device=device, run_config=to_plain(config), progress=args.progress

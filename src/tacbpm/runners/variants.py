@@ -137,15 +137,26 @@ def resolve_agent(variant: str, agent: AgentCfg, teacher: dict | None = None) ->
 
 
 def build_downstream(
-    variant: str, env: VecEnv, agent: AgentCfg, *, prior: str | None, pretrained: str | None, run_name: str = ""
+    variant: str,
+    env: VecEnv,
+    agent: AgentCfg,
+    *,
+    prior: str | None,
+    pretrained: str | None,
+    run_name: str = "",
+    resolved: bool = False,
 ) -> tuple[VecEnv, dict, Callable[[object], None]]:
     """The environment the runner steps, its rsl_rl train dict, and a hook run after the runner is built.
 
-    ``agent`` is used as :func:`resolve_agent` makes it for the variant (and is not modified).
+    ``agent`` is used as :func:`resolve_agent` makes it for the variant (and is not modified); with
+    ``resolved`` it is used as given (the CLI resolves before it saves the config, and a resumed run keeps the
+    settings it was saved with).
 
     Raises:
         ValueError: Missing or unfitting ``--prior``/``--pretrained`` for the variant.
     """
+    if variant not in VARIANTS:
+        raise ValueError(f"unknown variant '{variant}'; choose from {', '.join(VARIANTS)}")
     device = env.device
     teacher = None
     if variant == "pretrained-actor" and pretrained is not None:
@@ -153,7 +164,9 @@ def build_downstream(
         check_signature(
             teacher["signature"], env_signature(env), groups=teacher["obs_groups"]["actor"], path=str(pretrained)
         )
-    agent = resolve_agent(variant, agent, teacher)
+    if variant == "pretrained-actor" and teacher is None:
+        raise ValueError("--variant pretrained-actor needs --pretrained <teacher checkpoint>")
+    agent = agent if resolved else resolve_agent(variant, agent, teacher)
     if variant in (*LATENT_VARIANTS, "action-residual"):
         if prior is None:
             raise ValueError(f"--variant {variant} needs --prior <prior.pt>")

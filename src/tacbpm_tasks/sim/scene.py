@@ -305,6 +305,7 @@ class Scene:
     def capture(self) -> None:
         """Record :meth:`simulate` as a graph (after one eager call has compiled every kernel)."""
         self.graph = self.record(self.simulate)
+        self._constraint_peak.zero_()  # what the recording passes asked for is not an env step's
 
     def record(self, fn: object) -> object:
         """Run ``fn`` once eagerly (compiling its kernels), then capture it as a graph and return the graph."""
