@@ -213,7 +213,7 @@ def test_constraint_rows_past_njmax_are_counted_and_warned(env):
     for _ in range(3):
         env.step(hold(env))
     assert env.pop_episode_log()[0]["Physics/constraint_overflow"] == 0.0
-    assert (env.scene.constraint_peak == 0).all()  # cleared every step
+    assert not env.scene.take_constraint_overflow().any()
     cfg = tacbpm_tasks.load_env_cfg("InHandAnyPose", objects=("sphere_0.5",), num_envs=2, device="cpu")
     cfg.sim.njmax = 4  # a sphere held in the hand needs far more rows than this
     small = tacbpm_tasks.make_from_cfg(cfg)

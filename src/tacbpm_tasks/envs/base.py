@@ -214,8 +214,7 @@ class TactileHandEnv(VecEnv):
         self.scene.joint_target_q[:, self.hand_coords] = self.joint_target
         events.apply_pushes(self)
         self.scene.step()
-        overflow = self.scene.constraint_peak > self.scene.njmax
-        self.scene.constraint_peak.zero_()
+        overflow = self.scene.take_constraint_overflow()
         self.episode_length_buf += 1
         self.goal_steps += 1
 

@@ -26,13 +26,6 @@ OBJECT_LABEL = "object"
 TABLE_LABEL = "table"
 
 
-@wp.kernel(enable_backward=False)
-def constraint_peak_kernel(nefc: wp.array[wp.int32], peak: wp.array[wp.int32]) -> None:
-    """Keep each world's largest constraint-row request (MuJoCo-Warp counts rows past ``njmax`` it drops)."""
-    w = wp.tid()
-    peak[w] = wp.max(peak[w], nefc[w])
-
-
 @dataclass(frozen=True)
 class WorldLayout:
     """Per-world sizes and template-local indices of the replicated scene."""
@@ -159,6 +152,7 @@ class Scene:
 
         opt = self.solver.mjw_model.opt
         opt.warn_overflow = int(opt.warn_overflow) & ~int(mujoco_warp.OverflowType.LS_ITERATIONS)
+        self._constraint_bits = int(mujoco_warp.OverflowType.NEFC | mujoco_warp.OverflowType.NJMAX_NNZ)
         if len(objects) > 1:
             bodies = obj_body + self.layout.bodies_per_world * np.arange(num_envs)
             # the solver compiles one MuJoCo model from world 0's layout, so select per world afterwards
@@ -206,7 +200,6 @@ class Scene:
 
         self.njmax = int(self.solver.mjw_data.njmax)
         """Constraint rows per world the solver allocates (``SimCfg.njmax`` or Newton's estimate)."""
-        self._constraint_peak = wp.zeros(num_envs, dtype=wp.int32, device=self.device)
         self.state_0 = self.model.state()
         self.state_1 = self.model.state()
         self.control = self.model.control()
@@ -229,9 +222,8 @@ class Scene:
         """Body twists (v_com, omega) [m/s, rad/s], world frame, shape (num_envs, bodies_per_world, 6)."""
         self.joint_target_q = wp.to_torch(self.control.joint_target_q).view(N, L.coords_per_world)
         """Servo position targets, coordinate layout, shape (num_envs, coords_per_world)."""
-        self.constraint_peak = wp.to_torch(self._constraint_peak)
-        """Largest constraint-row count any substep asked for since it was last cleared, per world, (num_envs,);
-        above :attr:`njmax` the solver dropped rows (contacts) in that world."""
+        self._mj_overflow = wp.to_torch(self.solver.mjw_data.overflow)
+        """MuJoCo-Warp's per-world overflow bitmask (sticky until cleared), (num_envs,)."""
         self.tactile_force = wp.to_torch(self.tactile_force_out).view(N, n_pad)
         """Reported pad forces [N], shape (num_envs, 5)."""
         self.tactile_position = wp.to_torch(self.tactile_pos_out).view(N, n_pad, 3)
@@ -261,13 +253,6 @@ class Scene:
             self.pipeline.collide(self.state_0, self.contacts)
             self.solver.step(
                 self.state_0, self.state_1, self.control, self.contacts, self.sim_dt, observables=self.observables
-            )
-            wp.launch(
-                constraint_peak_kernel,
-                dim=self.layout.num_envs,
-                inputs=[self.solver.mjw_data.nefc],
-                outputs=[self._constraint_peak],
-                device=self.device,
             )
             self.state_0, self.state_1 = self.state_1, self.state_0
 
@@ -305,7 +290,7 @@ class Scene:
     def capture(self) -> None:
         """Record :meth:`simulate` as a graph (after one eager call has compiled every kernel)."""
         self.graph = self.record(self.simulate)
-        self._constraint_peak.zero_()  # what the recording passes asked for is not an env step's
+        self._mj_overflow.zero_()  # what the recording passes met is not an env step's
 
     def record(self, fn: object) -> object:
         """Run ``fn`` once eagerly (compiling its kernels), then capture it as a graph and return the graph."""
@@ -313,6 +298,16 @@ class Scene:
         with wp.ScopedCapture(device=self.device) as capture:
             fn()
         return capture.graph
+
+    def take_constraint_overflow(self) -> torch.Tensor:
+        """Worlds whose constraints overflowed the solver's buffers since the last call, (num_envs,) bool; clears.
+
+        MuJoCo-Warp drops the constraint rows past ``njmax`` (or Jacobian entries past ``njmax_nnz``) and flags
+        the world in its overflow bitmask; those contacts were missing from the physics.
+        """
+        out = (self._mj_overflow & self._constraint_bits) != 0
+        self._mj_overflow.zero_()
+        return out
 
     def step(self) -> None:
         """Advance one control period (graph replay when captured)."""
