@@ -75,11 +75,7 @@ def run_progress(run: Path) -> tuple[int, float]:
     from tacbpm.runners.checkpoint import latest_checkpoint
 
     steps = int(torch.load(latest_checkpoint(run), map_location="cpu", weights_only=False).get("env_steps", 0))
-    scalars = read_run_scalars(run)
-    seconds = sum(scalars.get("Perf/collection_time", {}).values()) + sum(
-        scalars.get("Perf/learning_time", {}).values()
-    )
-    return steps, seconds
+    return steps, train_seconds(read_run_scalars(run))
 
 
 def evaluate(checkpoint: Path, spec: dict, device: str) -> dict:

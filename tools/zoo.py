@@ -21,6 +21,8 @@ from pathlib import Path
 import torch
 import yaml
 
+from tacbpm.cli._run import load_yaml
+
 REPO = Path(__file__).resolve().parents[1]
 ZOO = REPO / "zoo"
 KEEP = ("kind", "iter", "env_steps", "config", "signature", "obs_groups", "actor_cfg", "env_state")
@@ -54,7 +56,7 @@ def add(args: argparse.Namespace) -> None:
     torch.save(slim(payload), out)
     config = payload.get("config", {})
     first = Path(args.checkpoint).parent / "config.yaml"  # the run's first segment: how it was started
-    command = yaml.safe_load(first.read_text()).get("command") if first.is_file() else config.get("command")
+    command = load_yaml(first).get("command") if first.is_file() else config.get("command")
     entry = {
         "file": out.name,
         "task": config.get("task"),
