@@ -14,7 +14,9 @@
 #                                                   # logs come back as $OUT/teachers_state.tar.part-* (15 MiB
 #                                                   # pieces); copy them into .resume/teachers/ and carry that
 #                                                   # folder alone in a later call (64 MiB per call). SECONDS is
-#                                                   # training time: leave ~150 s of the call for start and save
+#                                                   # training time: leave ~150 s of the call for start and save.
+#                                                   # Every 100th iteration's teachers come back as slim files
+#                                                   # ($OUT/curve_it<it>.tar) for tools/teacher_curve.py
 #   bash tools/gpu_runs.sh eval EPISODES             # tacbpm-eval of the latest teacher checkpoint
 #   bash tools/gpu_runs.sh eval-teachers EPISODES    # each teacher_<object>.pt of the eight-teacher run on its
 #                                                   # object -> $OUT/teachers.md (one row per scale)
@@ -92,6 +94,23 @@ case "${1:-}" in
     rel=${run#"$RUNS"/}
     (cd "$RUNS" && tar -c "$rel"config*.yaml "$rel"log*.mcap "${rel}$(basename "$(latest_ckpt "$run")")") \
       | split -b 15M - "$OUT/teachers_state.tar.part-"
+    # the learning curve's points: the teachers of every CURVE_EVERY-th iteration as slim files
+    # ($OUT/curve_it<it>.tar, ~5 MB), as many as the return limits leave room for (8 files, 64 MiB in
+    # all); the others go back with a later call on this machine
+    every=${CURVE_EVERY:-100}
+    mkdir -p "$RUNS/curve"
+    for ck in $(ls "$run"model_*.pt | awk -F'model_' '{split($NF, a, "."); print a[1], $0}' | sort -n | cut -d' ' -f2-); do
+      it=$(basename "$ck" .pt); it=${it#model_}
+      (( (it + 1) % every == 0 )) && [ ! -e "$RUNS/curve/it$it.sent" ] || continue
+      [ -e "$RUNS/curve/curve_it$it.tar" ] || { python tools/zoo.py teachers "$ck" "$RUNS/curve/it$it" \
+        && tar -cf "$RUNS/curve/curve_it$it.tar" -C "$RUNS/curve" "it$it"; } || continue
+      used=$(du -cb "$OUT" | tail -1 | cut -f1); size=$(stat -c %s "$RUNS/curve/curve_it$it.tar")
+      if (( $(ls "$OUT" | wc -l) < 8 && used + size < 63 * 1024 * 1024 )); then
+        cp "$RUNS/curve/curve_it$it.tar" "$OUT/" && touch "$RUNS/curve/it$it.sent"
+      else
+        echo "curve_it$it.tar waits for the next call (return limits)"
+      fi
+    done
     ls -la "$OUT"
     ;;
   eval-teachers)  # on the machine that trained them: every save writes the teacher_<object>.pt files

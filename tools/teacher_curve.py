@@ -85,11 +85,16 @@ def plot(rows: list[dict], points: list[tuple[str, float, float, float]], out: P
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--checkpoints", default="", help="comma list of model_<it>.pt of one run")
+    parser.add_argument(
+        "--checkpoints",
+        default="",
+        help="comma list of model_<it>.pt of one run, or of an eight-teacher run's teacher_<object>.pt files "
+        "(tools/zoo.py teachers), each evaluated on its own object",
+    )
     parser.add_argument("--log", required=True, help="the run folder with its log*.mcap (the minutes come from it)")
-    parser.add_argument("--label", required=True)
+    parser.add_argument("--label", required=True, help="curve label; '{object}' is replaced by the teacher's object")
     parser.add_argument("--point", action="append", default=[], help="reference marker: label=minutes:success:ci")
-    parser.add_argument("--object", default="sphere_0.5")
+    parser.add_argument("--object", default="sphere_0.5", help="object of checkpoints that do not name their teacher")
     parser.add_argument("--episodes", type=int, default=1000)
     parser.add_argument("--num-envs", type=int, default=1000)
     parser.add_argument("--device", default="cpu")
@@ -106,14 +111,15 @@ def main() -> int:
     if not scalars:
         raise SystemExit(f"--log {args.log}: no log*.mcap with scalars there")
     for path in (Path(p) for p in args.checkpoints.split(",") if p):
-        if any(r["label"] == args.label and r["checkpoint"] == path.name for r in rows):
-            continue
         payload = torch.load(path, map_location="cpu", weights_only=False)
-        iteration = int(payload["iter"])
-        summary = evaluate(path, args.object, args.episodes, args.num_envs, args.device)
+        iteration, obj = int(payload["iter"]), payload.get("teacher", args.object)
+        label = args.label.format(object=obj)
+        if any(r["label"] == label and int(r["iteration"]) == iteration for r in rows):
+            continue
+        summary = evaluate(path, obj, args.episodes, args.num_envs, args.device)
         rows.append(
             {
-                "label": args.label,
+                "label": label,
                 "checkpoint": path.name,
                 "iteration": iteration,
                 "env_steps": int(payload.get("env_steps", 0)),
@@ -125,9 +131,10 @@ def main() -> int:
         )
         save_rows(out.with_suffix(".csv"), rows)  # after every checkpoint: a stopped run keeps its rows
         minutes = float(rows[-1]["train_min"])
-        print(f"{path.name}: {100 * summary['success']:.1f} % at {minutes:.2f} min", flush=True)
+        print(f"{label} {path.name}: {100 * summary['success']:.1f} % at {minutes:.2f} min", flush=True)
     points = [parse_point(p) for p in args.point]
-    title = f"{args.object}: {args.episodes} attempts per point, SO(3) goals, 0.2 rad"
+    objects = sorted({r["label"] for r in rows}) if "{object}" in args.label else [args.object]
+    title = f"{', '.join(objects) if len(objects) < 3 else 'per teacher'}: {args.episodes} attempts per point, SO(3) goals, 0.2 rad"
     print(f"wrote {plot(rows, points, out.with_suffix('.png'), title)}")
     return 0
 

@@ -9,6 +9,12 @@ card, training minutes, env steps, and the evaluation figure with the command th
 
     python tools/zoo.py add teacher_sphere_0.5 results/ab/recipe/model_350.pt --object sphere_0.5 \
         --commit d0ef2e2 --card "NVIDIA H100 80GB HBM3" --ab-row results/ab/rows.jsonl:recipe
+
+``teachers`` writes the teachers of an eight-teacher run checkpoint (``model_<it>.pt``, any iteration) as slim
+``<dir>/teacher_<object>.pt`` files (a few hundred kB each), which ``tacbpm-eval --runs teachers=<dir>`` and
+``tools/teacher_curve.py`` take:
+
+    python tools/zoo.py teachers runs/InHandAnyPose/<run>_teachers/model_199.pt runs/curve/it199
 """
 
 from __future__ import annotations
@@ -25,7 +31,7 @@ from tacbpm.cli._run import load_yaml
 
 REPO = Path(__file__).resolve().parents[1]
 ZOO = REPO / "zoo"
-KEEP = ("kind", "iter", "env_steps", "config", "signature", "obs_groups", "actor_cfg", "env_state")
+KEEP = ("kind", "teacher", "iter", "env_steps", "config", "signature", "obs_groups", "actor_cfg", "env_state")
 
 
 def slim(payload: dict) -> dict:
@@ -90,6 +96,21 @@ def add(args: argparse.Namespace) -> None:
     print(f"wrote {out} ({out.stat().st_size / 1e6:.2f} MB) and its entry in {manifest_path}")
 
 
+def teachers(args: argparse.Namespace) -> None:
+    from tacbpm.runners.multi_teacher_runner import split_checkpoint
+
+    payload = torch.load(args.checkpoint, map_location="cpu", weights_only=False)
+    try:
+        split = split_checkpoint(payload, optimizer=False)
+    except ValueError as e:
+        raise SystemExit(f"{args.checkpoint}: {e}") from None
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    for name, teacher in split.items():
+        torch.save(slim(teacher), out / f"teacher_{name}.pt")
+    print(f"wrote {len(split)} teachers of iteration {payload['iter']} to {out}")
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="cmd", required=True)
@@ -100,8 +121,11 @@ def main() -> int:
     p.add_argument("--commit", required=True, help="the commit that trained it")
     p.add_argument("--card", required=True, help="the GPU that trained it")
     p.add_argument("--ab-row", default=None, help="rows.jsonl:variant with its training time and evaluation")
+    p = sub.add_parser("teachers", help="an eight-teacher run checkpoint as slim teacher_<object>.pt files")
+    p.add_argument("checkpoint", help="model_<it>.pt of an eight-teacher run")
+    p.add_argument("out", help="folder for the teacher_<object>.pt files")
     args = parser.parse_args()
-    add(args)
+    {"add": add, "teachers": teachers}[args.cmd](args)
     return 0
 
 

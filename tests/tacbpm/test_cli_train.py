@@ -12,6 +12,7 @@ import torch
 
 from tacbpm.logging import read_run_scalars, read_scalars
 from tacbpm.runners.checkpoint import latest_checkpoint
+from tacbpm.runners.multi_teacher_runner import split_checkpoint
 
 SMALL = ["--task", "InHandAnyPose", "--object", "sphere_0.5", "--device", "cpu", "--no-progress"]
 
@@ -108,6 +109,24 @@ def test_eight_teachers_in_one_simulation(tmp_path):
     a = torch.load(run / "teacher_sphere_0.3.pt", weights_only=False)["actor_state_dict"]
     b = torch.load(run / "teacher_sphere_0.7.pt", weights_only=False)["actor_state_dict"]
     assert not torch.equal(a["mlp.0.weight"], b["mlp.0.weight"])
+    # any saved iteration's teachers, as slim files (tools/zoo.py teachers): the same actors, in float16
+    (ckpt,) = run.glob("model_*.pt")
+    done = subprocess.run(
+        [sys.executable, "tools/zoo.py", "teachers", str(ckpt), str(tmp_path / "slim")],
+        cwd=Path(__file__).resolve().parents[2],
+        capture_output=True,
+        text=True,
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
+    for name in names:
+        slim = torch.load(tmp_path / "slim" / f"teacher_{name}.pt", weights_only=False)
+        full = torch.load(run / f"teacher_{name}.pt", weights_only=False)
+        assert slim["teacher"] == name and "critic_state_dict" not in slim
+        for key, value in full["actor_state_dict"].items():
+            want = value.half() if key.startswith("mlp.") else value
+            assert torch.equal(slim["actor_state_dict"][key], want), key
+    with pytest.raises(ValueError, match="not a batched multi-teacher checkpoint"):
+        split_checkpoint(torch.load(run / "teacher_sphere_0.7.pt", weights_only=False))
 
 
 def test_killed_run_leaves_readable_log_and_resumable_checkpoint(tmp_path):

@@ -9,8 +9,8 @@ clipped value loss, entropy bonus, per-minibatch KL-adaptive learning rate, mini
 per update) applied to each teacher, so K rsl_rl ``PPO`` objects trained on the same samples end with the same
 parameters (``tests/tacbpm/test_batched_ppo.py``).
 
-Per-teacher weights convert to and from rsl_rl's ``MLPModel`` state dicts (:meth:`BatchedActorCritic.teacher_state`),
-so ``teacher_<object>.pt`` files keep loading one by one.
+Per-teacher weights convert to and from rsl_rl's ``MLPModel`` state dicts (:func:`teacher_state`, which reads a saved
+state dict as well as the live model), so ``teacher_<object>.pt`` files keep loading one by one.
 """
 
 from __future__ import annotations
@@ -32,6 +32,40 @@ def strided(x: torch.Tensor, k: int) -> torch.Tensor:
 def unstrided(x: torch.Tensor) -> torch.Tensor:
     """(K, N // K, ...) -> (N, ...), the inverse of :func:`strided`."""
     return x.transpose(0, 1).reshape(-1, *x.shape[2:])
+
+
+def _mlp_state(state: dict[str, torch.Tensor], name: str, t: int, k: int) -> dict[str, torch.Tensor]:
+    """Teacher ``t`` of the :class:`StackedMLP` ``name`` in a state dict, as an rsl_rl ``MLP`` state dict."""
+    num_layers = sum(key.startswith(f"{name}.weights.") for key in state) // k
+    out = {}
+    for i in range(num_layers):
+        out[f"mlp.{2 * i}.weight"] = state[f"{name}.weights.{t * num_layers + i}"].detach().clone()
+        out[f"mlp.{2 * i}.bias"] = state[f"{name}.biases.{t * num_layers + i}"].detach().clone()
+    return out
+
+
+def teacher_state(state: dict[str, torch.Tensor], t: int, k: int) -> tuple[dict, dict]:
+    """Teacher ``t`` of a :class:`BatchedActorCritic` state dict of ``k`` teachers, as rsl_rl ``MLPModel`` state
+    dicts (actor, critic): what a saved run checkpoint's teachers are without building the environment."""
+    actor, critic = _mlp_state(state, "actor", t, k), _mlp_state(state, "critic", t, k)
+    actor["distribution.log_std_param"] = state[f"log_std.{t}"].detach().clone()
+    for out, norm in ((actor, "actor_norm"), (critic, "critic_norm")):
+        out["obs_normalizer._mean"] = state[f"{norm}.mean"][t].clone()
+        out["obs_normalizer._var"] = state[f"{norm}.var"][t].clone()
+        out["obs_normalizer._std"] = state[f"{norm}.std"][t].clone()
+        out["obs_normalizer.count"] = state[f"{norm}.count"][t, 0, 0].clone()
+    return actor, critic
+
+
+def teacher_optimizer_state(full: dict, t: int) -> dict:
+    """Teacher ``t``'s part of a :class:`BatchedPPO` optimizer state dict (one Adam group per teacher) as the
+    state dict of an rsl_rl ``PPO`` optimizer (one group, rsl_rl's parameter order)."""
+    group = full["param_groups"][t]
+    ids = group["params"]
+    return {
+        "state": {i: full["state"][pid] for i, pid in enumerate(ids) if pid in full["state"]},
+        "param_groups": [{**group, "params": list(range(len(ids)))}],
+    }
 
 
 class StackedNormalizer(nn.Module):
@@ -116,14 +150,6 @@ class StackedMLP(nn.Module):
                 self.weights[t * L + i].copy_(state[f"{prefix}{2 * i}.weight"])
                 self.biases[t * L + i].copy_(state[f"{prefix}{2 * i}.bias"])
 
-    def teacher_state(self, t: int, prefix: str = "mlp.") -> dict[str, torch.Tensor]:
-        """Teacher ``t``'s weights as an rsl_rl ``MLP`` state dict."""
-        L = self.num_layers
-        out = {}
-        for i in range(L):
-            out[f"{prefix}{2 * i}.weight"] = self.weights[t * L + i].detach().clone()
-            out[f"{prefix}{2 * i}.bias"] = self.biases[t * L + i].detach().clone()
-        return out
 
 
 class BatchedActorCritic(nn.Module):
@@ -212,15 +238,7 @@ class BatchedActorCritic(nn.Module):
 
     def teacher_state(self, t: int) -> tuple[dict, dict]:
         """Teacher ``t`` as rsl_rl ``MLPModel`` state dicts (actor, critic)."""
-        actor = self.actor.teacher_state(t)
-        actor["distribution.log_std_param"] = self.log_std[t].detach().clone()
-        critic = self.critic.teacher_state(t)
-        for state, norm in ((actor, self.actor_norm), (critic, self.critic_norm)):
-            state["obs_normalizer._mean"] = norm.mean[t].clone()
-            state["obs_normalizer._var"] = norm.var[t].clone()
-            state["obs_normalizer._std"] = norm.std[t].clone()
-            state["obs_normalizer.count"] = norm.count[t, 0, 0].clone()
-        return actor, critic
+        return teacher_state(self.state_dict(), t, self.k)
 
     def load_teacher(self, t: int, actor: dict, critic: dict) -> None:
         """Copy teacher ``t`` from rsl_rl ``MLPModel`` state dicts (actor, critic)."""
@@ -443,13 +461,7 @@ class BatchedPPO:
     # ------------------------------------------------------------------ state
     def teacher_optimizer_state(self, t: int) -> dict:
         """Teacher ``t``'s Adam state as the state dict of an rsl_rl ``PPO`` optimizer (one group, rsl_rl order)."""
-        full = self.optimizer.state_dict()
-        group = full["param_groups"][t]
-        ids = group["params"]
-        return {
-            "state": {i: full["state"][pid] for i, pid in enumerate(ids) if pid in full["state"]},
-            "param_groups": [{**group, "params": list(range(len(ids)))}],
-        }
+        return teacher_optimizer_state(self.optimizer.state_dict(), t)
 
     def state_dict(self) -> dict:
         """Everything a resume needs: the stacked model, the optimizer and the learning rates."""

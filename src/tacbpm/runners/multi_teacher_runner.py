@@ -16,7 +16,7 @@ from rsl_rl.env import VecEnv
 from rsl_rl.utils import resolve_class
 from tensordict import TensorDict
 
-from tacbpm.algorithms.batched_ppo import BatchedActorCritic, BatchedPPO
+from tacbpm.algorithms.batched_ppo import BatchedActorCritic, BatchedPPO, teacher_optimizer_state, teacher_state
 from tacbpm.config import AgentCfg, ppo_train_dict
 from tacbpm.distributed import broadcast_module, init_distributed, report_checksum
 from tacbpm.files import atomic_save, read_checkpoint
@@ -40,6 +40,29 @@ PPO_SETTINGS = (
     "desired_kl",
 )
 """The rsl_rl PPO settings (``ppo_train_dict``'s ``algorithm`` entries) the batched teachers take."""
+
+
+def split_checkpoint(payload: dict, *, optimizer: bool = True) -> dict[str, dict]:
+    """A multi-teacher run checkpoint (``model_<it>.pt``) as one rsl_rl PPO checkpoint per teacher.
+
+    These are the ``teacher_<object>.pt`` files every save writes; from an older ``model_<it>.pt`` they give
+    that iteration's teachers (``tools/zoo.py teachers``). ``optimizer=False`` leaves out the Adam state.
+
+    Raises:
+        ValueError: If ``payload`` is not a batched multi-teacher checkpoint.
+    """
+    if payload.get("kind") != "multi_teacher" or "batched" not in payload:
+        raise ValueError(f"not a batched multi-teacher checkpoint (kind {payload.get('kind')!r})")
+    keep = ("iter", "env_steps", "config", "signature", "obs_groups", "actor_cfg", "env_state")
+    common = {key: payload[key] for key in keep if key in payload}
+    names, batched = list(payload["teachers"]), payload["batched"]
+    out = {}
+    for t, name in enumerate(names):
+        actor, critic = teacher_state(batched["model"], t, len(names))
+        out[name] = dict(common, actor_state_dict=actor, critic_state_dict=critic, kind="ppo", teacher=name)
+        if optimizer:
+            out[name]["optimizer_state_dict"] = teacher_optimizer_state(batched["optimizer"], t)
+    return out
 
 
 class MultiTeacherRunner(RolloutLoop):
@@ -173,27 +196,14 @@ class MultiTeacherRunner(RolloutLoop):
             "env_state": self.env.state_dict() if hasattr(self.env, "state_dict") else {},
         }
 
-    def teacher_payload(self, t: int) -> dict:
-        """Teacher ``t`` as an rsl_rl PPO checkpoint (``actor_state_dict``/``critic_state_dict``) with the run info."""
-        actor, critic = self.alg.model.teacher_state(t)
-        return dict(
-            self._common(),
-            actor_state_dict=actor,
-            critic_state_dict=critic,
-            optimizer_state_dict=self.alg.teacher_optimizer_state(t),
-            kind="ppo",
-            teacher=self.names[t],
-        )
-
     def save(self, path: str) -> None:
         """Write the resumable run checkpoint and, next to it, one PPO checkpoint per teacher."""
-        common = self._common()
-        payload = dict(common, kind="multi_teacher", teachers=self.names, batched=self.alg.state_dict())
+        payload = dict(self._common(), kind="multi_teacher", teachers=self.names, batched=self.alg.state_dict())
         atomic_save(dict(payload, rng=rng_state(self.env)), path)
-        for t, name in enumerate(self.names):
-            atomic_save(self.teacher_payload(t), Path(path).parent / f"teacher_{name}.pt")
+        for name, teacher in split_checkpoint(payload).items():
+            atomic_save(teacher, Path(path).parent / f"teacher_{name}.pt")
         if self.writer is not None:
-            self.writer.save_model(path, common["iter"])
+            self.writer.save_model(path, payload["iter"])
 
     def load(self, path: str, *, resume: bool = True) -> None:
         """Restore a ``save`` checkpoint (all teachers).
