@@ -92,6 +92,10 @@ case "${1:-}" in
     fi
     run=$(teachers_run)
     rel=${run#"$RUNS"/}
+    # the call's other files (logs, a bench stage's results) as one, so that the state's pieces and the
+    # curve fit the 8 files a call brings back (a ninth is left on the machine: a lost piece is a lost state)
+    others=$(cd "$OUT" && ls | grep -v '^teachers_state\|^curve_it\|^logs.tar$')
+    [ -z "$others" ] || (cd "$OUT" && tar -rf logs.tar $others && rm -f $others)
     (cd "$RUNS" && tar -c "$rel"config*.yaml "$rel"log*.mcap "${rel}$(basename "$(latest_ckpt "$run")")") \
       | split -b 15M - "$OUT/teachers_state.tar.part-"
     # the learning curve's points: the teachers of every CURVE_EVERY-th iteration as slim files
