@@ -22,6 +22,7 @@
 #                                                   # object -> $OUT/teachers.md (one row per scale)
 #
 # Environment: OUT (where results go, default ./gpu_out), RUNS (run folders, default /tmp/runs),
+# TEACHERS_ARGS (flags added to a new teachers run, e.g. --env.curriculum.no-enabled; a resume keeps its config),
 # WARP_CACHE_PATH (kernel cache, default /tmp/wcache), COMMIT (recorded in the A/B rows). Stage the
 # packages first with ../shared/device/gpu-bundle's parts (the last one writes /tmp/gpu-env.sh) and
 # carry .cache/cuda-kernels (tools/cuda_kernels.py, ~10 MiB): the scene's kernels precompiled for sm_90,
@@ -88,7 +89,7 @@ case "${1:-}" in
       python -m tacbpm.cli.train --resume "$run" --agent.max-wall-time "$secs" --no-progress 2>&1 | tee -a "$OUT/teachers.log"
     else
       python -m tacbpm.cli.train --preset teachers_spheres --device cuda:0 --agent.max-wall-time "$secs" \
-        --log-root "$RUNS" --no-progress 2>&1 | tee "$OUT/teachers.log"
+        --log-root "$RUNS" --no-progress ${TEACHERS_ARGS:-} 2>&1 | tee "$OUT/teachers.log"
     fi
     run=$(teachers_run)
     rel=${run#"$RUNS"/}
