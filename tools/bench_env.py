@@ -13,6 +13,8 @@ iterations than one thrashing under random targets):
 - ``train``: PPO teacher training (rollout + update, the default agent settings), with ``--train-iterations``,
   and the seconds per PPO update; with ``--teachers 8192`` (world counts) the same for the eight sphere
   teachers in one simulation of as many worlds (one batched network), and their ratios to the single teacher;
+  the eight-sphere scene's own env rate and one PPO over it (``teachers_scene_*``) split the ratio into the
+  scene's physics and the batched learner (``teachers_over_single_same_scene``);
 
 in control steps per second summed over worlds (env-steps/s), plus the time to the first step
 (build, kernel compile/load, graph capture), the device memory the environment took, the largest
@@ -188,7 +190,7 @@ def bench_one(
     syncs = count_syncs(env_step) if cuda else None
     if args.profile > 0 and first:
         profile_env(env_step, args, worlds)
-    train_rate = update_s = teachers_rate = teachers_update_s = None
+    train_rate = update_s = teachers_rate = teachers_update_s = scene_env_rate = scene_rate = scene_update_s = None
     if args.train_iterations > 0 and first:
         from tacbpm.config import AgentCfg, ppo_train_dict
         from tacbpm.runners import PpoRunner
@@ -199,6 +201,19 @@ def bench_one(
             from tacbpm.runners.multi_teacher_runner import MultiTeacherRunner
 
             teachers_env = make_env(args, worlds, sim or {}, objects=tacbpm_tasks.SPHERE_TEACHER_OBJECTS)
+            # the eight-sphere scene's own cost: its env step, and one PPO over all of its worlds, so the
+            # teachers' ratio to the single teacher splits into physics and learner
+            scene_actions = [a.to(teachers_env.device) for a in actions]
+            j = [0]
+
+            def scene_step() -> None:
+                teachers_env.step(scene_actions[j[0] % len(scene_actions)])
+                j[0] += 1
+
+            scene_env_rate = worlds / timed(scene_step, args.steps, args.device)
+            cfg = ppo_train_dict(AgentCfg(), teachers_env)
+            runner = PpoRunner(teachers_env, cfg, log_dir=None, device=teachers_env.device, progress=False)
+            scene_rate, scene_update_s = time_training(runner, args)
             runner = MultiTeacherRunner(teachers_env, AgentCfg(), log_dir=None, device=args.device, progress=False)
             teachers_rate, teachers_update_s = time_training(runner, args)
     row = {
@@ -217,6 +232,11 @@ def bench_one(
         "teachers_over_single": teachers_rate / train_rate if teachers_rate else None,
         "teachers_update_s": teachers_update_s,
         "teachers_update_over_single": teachers_update_s / update_s if teachers_update_s else None,
+        "teachers_scene_env_steps_per_s": scene_env_rate,
+        "teachers_scene_single_ppo_train_steps_per_s": scene_rate,
+        "teachers_scene_single_ppo_update_s": scene_update_s,
+        "teachers_over_single_same_scene": teachers_rate / scene_rate if teachers_rate else None,
+        "teachers_update_over_single_same_scene": teachers_update_s / scene_update_s if teachers_update_s else None,
         "first_step_s": first_step_s,
         "device_mem_mib_per_1k_worlds": mem / 2**20 / worlds * 1000 if mem else None,
         "host_syncs_per_env_step": syncs,

@@ -13,7 +13,7 @@ def test_bench_env_runs_on_cpu_and_writes_json(tmp_path, repo_root):
         "--device",
         "cpu",
         "--worlds",
-        "2",
+        "8",
         "--steps",
         "3",
         "--train-iterations",
@@ -22,6 +22,8 @@ def test_bench_env_runs_on_cpu_and_writes_json(tmp_path, repo_root):
         "2",
         "--hold",
         "3",
+        "--teachers",
+        "8",
         "--out",
         str(out),
     ]
@@ -31,9 +33,12 @@ def test_bench_env_runs_on_cpu_and_writes_json(tmp_path, repo_root):
     (row,) = data["rows"]
     for key in ("physics_steps_per_s", "sim_steps_per_s", "env_steps_per_s", "train_steps_per_s", "first_step_s"):
         assert row[key] > 0, key
+    # the eight teachers, the eight-sphere scene alone and one PPO over that scene (the ratios' parts)
+    for key in ("teachers_train_steps_per_s", "teachers_scene_env_steps_per_s", "teachers_over_single_same_scene"):
+        assert row[key] > 0, key
     assert "CPU" in data["device"] and "env/phys" in run.stdout
     # one world per sphere scale holding its cached grasp for 2 s: all held, nothing overflowed
     assert row["hold_fraction"] == {"sphere_0.3": 1.0, "sphere_0.5": 1.0, "sphere_1.0": 1.0}
     assert row["hold_overflow"] == 0.0
-    profile = (tmp_path / "profile_cpu_2.txt").read_text()
-    assert "env.step x 2, 2 worlds" in profile and "aten::" in profile
+    profile = (tmp_path / "profile_cpu_8.txt").read_text()
+    assert "env.step x 2, 8 worlds" in profile and "aten::" in profile

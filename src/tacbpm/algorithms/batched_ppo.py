@@ -59,12 +59,14 @@ def teacher_state(state: dict[str, torch.Tensor], t: int, k: int) -> tuple[dict,
 
 def teacher_optimizer_state(full: dict, t: int) -> dict:
     """Teacher ``t``'s part of a :class:`BatchedPPO` optimizer state dict (one Adam group per teacher) as the
-    state dict of an rsl_rl ``PPO`` optimizer (one group, rsl_rl's parameter order)."""
+    state dict of an rsl_rl ``PPO`` optimizer (one group, rsl_rl's parameter order; a float learning rate and
+    rsl_rl's own Adam implementation, not the fused one)."""
     group = full["param_groups"][t]
     ids = group["params"]
+    plain = {key: float(v) if key == "lr" else v for key, v in group.items() if key not in ("fused", "params")}
     return {
         "state": {i: full["state"][pid] for i, pid in enumerate(ids) if pid in full["state"]},
-        "param_groups": [{**group, "params": list(range(len(ids)))}],
+        "param_groups": [{**plain, "params": list(range(len(ids)))}],
     }
 
 
@@ -149,7 +151,6 @@ class StackedMLP(nn.Module):
             for i in range(L):
                 self.weights[t * L + i].copy_(state[f"{prefix}{2 * i}.weight"])
                 self.biases[t * L + i].copy_(state[f"{prefix}{2 * i}.bias"])
-
 
 
 class BatchedActorCritic(nn.Module):
@@ -295,13 +296,14 @@ class BatchedPPO:
         if num_envs % k:
             raise ValueError(f"{num_envs} worlds do not split evenly over {k} teachers")
         self.model, self.k, self.device = model.to(device), k, device
-        self.learning_rate = [learning_rate] * k
-        """Current learning rate per teacher."""
+        self.lr = torch.full((k,), float(learning_rate), device=device)
+        """Current learning rate per teacher, on the device: the KL rule updates it there and each Adam group
+        reads its element (fused Adam takes a tensor learning rate), so an update never waits on the host."""
         groups = []
         for t in range(k):
             actor, critic = model.teacher_params(t)
-            groups.append({"params": [*actor, *critic], "lr": learning_rate})
-        self.optimizer = torch.optim.Adam(groups, lr=learning_rate)
+            groups.append({"params": [*actor, *critic], "lr": self.lr[t]})
+        self.optimizer = torch.optim.Adam(groups, lr=self.lr[0], fused=True)
         self.epochs, self.mini_batches = num_learning_epochs, num_mini_batches
         self.clip, self.gamma, self.lam = clip_param, gamma, lam
         self.value_coef, self.entropy_coef, self.max_grad_norm = value_loss_coef, entropy_coef, max_grad_norm
@@ -444,19 +446,25 @@ class BatchedPPO:
     def _adapt_learning_rate(
         self, old_mean: torch.Tensor, old_std: torch.Tensor, mean: torch.Tensor, std: torch.Tensor
     ) -> None:
-        """rsl_rl's rule per teacher, from that teacher's KL on this minibatch (one host read for all K)."""
+        """rsl_rl's rule per teacher, from that teacher's KL on this minibatch, evaluated on the device."""
         old, new = torch.distributions.Normal(old_mean, old_std), torch.distributions.Normal(mean, std)
         kl = torch.distributions.kl_divergence(old, new).sum(-1).mean(1)
         if self.distributed:
             torch.distributed.all_reduce(kl, op=torch.distributed.ReduceOp.SUM)
             kl /= world_size()
-        kl = kl.tolist()
-        for t, value in enumerate(kl):
-            if value > self.desired_kl * 2.0:
-                self.learning_rate[t] = max(1e-5, self.learning_rate[t] / 1.5)
-            elif self.desired_kl / 2.0 > value > 0.0:
-                self.learning_rate[t] = min(1e-2, self.learning_rate[t] * 1.5)
-            self.optimizer.param_groups[t]["lr"] = self.learning_rate[t]
+        lr = self.lr
+        lower = (lr / 1.5).clamp_min(1e-5)
+        higher = (lr * 1.5).clamp_max(1e-2)
+        lr.copy_(
+            torch.where(
+                kl > self.desired_kl * 2.0, lower, torch.where((kl > 0.0) & (kl < self.desired_kl / 2.0), higher, lr)
+            )
+        )
+
+    @property
+    def learning_rate(self) -> list[float]:
+        """Current learning rate per teacher (a host read)."""
+        return self.lr.tolist()
 
     # ------------------------------------------------------------------ state
     def teacher_optimizer_state(self, t: int) -> dict:
@@ -475,6 +483,7 @@ class BatchedPPO:
         """Restore :meth:`state_dict`."""
         self.model.load_state_dict(state["model"])
         self.optimizer.load_state_dict(state["optimizer"])
-        self.learning_rate = list(state["learning_rate"])
-        for t, lr in enumerate(self.learning_rate):
-            self.optimizer.param_groups[t]["lr"] = lr
+        self.lr.copy_(torch.as_tensor(state["learning_rate"], dtype=self.lr.dtype))
+        for t, group in enumerate(self.optimizer.param_groups):
+            group["lr"] = self.lr[t]  # the loaded groups hold copies: read the live rates again
+            group["fused"] = True  # also for a checkpoint of the earlier unfused optimizer
