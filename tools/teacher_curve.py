@@ -134,7 +134,8 @@ def main() -> int:
         print(f"{label} {path.name}: {100 * summary['success']:.1f} % at {minutes:.2f} min", flush=True)
     points = [parse_point(p) for p in args.point]
     objects = sorted({r["label"] for r in rows}) if "{object}" in args.label else [args.object]
-    title = f"{', '.join(objects) if len(objects) < 3 else 'per teacher'}: {args.episodes} attempts per point, SO(3) goals, 0.2 rad"
+    what = ", ".join(objects) if len(objects) < 3 else "per teacher"
+    title = f"{what}: {args.episodes} attempts per point, SO(3) goals, 0.2 rad"
     print(f"wrote {plot(rows, points, out.with_suffix('.png'), title)}")
     return 0
 

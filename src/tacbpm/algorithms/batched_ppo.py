@@ -45,8 +45,11 @@ def _mlp_state(state: dict[str, torch.Tensor], name: str, t: int, k: int) -> dic
 
 
 def teacher_state(state: dict[str, torch.Tensor], t: int, k: int) -> tuple[dict, dict]:
-    """Teacher ``t`` of a :class:`BatchedActorCritic` state dict of ``k`` teachers, as rsl_rl ``MLPModel`` state
-    dicts (actor, critic): what a saved run checkpoint's teachers are without building the environment."""
+    """Teacher ``t`` of a :class:`BatchedActorCritic` state dict of ``k`` teachers as rsl_rl state dicts.
+
+    Returns (actor, critic) in rsl_rl's ``MLPModel`` layout: a saved run checkpoint's teachers, read without
+    building the environment.
+    """
     actor, critic = _mlp_state(state, "actor", t, k), _mlp_state(state, "critic", t, k)
     actor["distribution.log_std_param"] = state[f"log_std.{t}"].detach().clone()
     for out, norm in ((actor, "actor_norm"), (critic, "critic_norm")):
@@ -58,9 +61,11 @@ def teacher_state(state: dict[str, torch.Tensor], t: int, k: int) -> tuple[dict,
 
 
 def teacher_optimizer_state(full: dict, t: int) -> dict:
-    """Teacher ``t``'s part of a :class:`BatchedPPO` optimizer state dict (one Adam group per teacher) as the
-    state dict of an rsl_rl ``PPO`` optimizer (one group, rsl_rl's parameter order; a float learning rate and
-    rsl_rl's own Adam implementation, not the fused one)."""
+    """Teacher ``t``'s part of a :class:`BatchedPPO` optimizer state dict as an rsl_rl ``PPO`` optimizer's.
+
+    One Adam group per teacher becomes one group in rsl_rl's parameter order, with a float learning rate and
+    rsl_rl's own Adam implementation (not the fused one).
+    """
     group = full["param_groups"][t]
     ids = group["params"]
     plain = {key: float(v) if key == "lr" else v for key, v in group.items() if key not in ("fused", "params")}
