@@ -63,3 +63,27 @@ def test_goal_angles_follow_the_so3_density():
     assert kstest(uniform, cdf(0.0, math.pi)).pvalue < 1e-6
     a = _angles(0.3, 0.31, n=100, seed=2)
     assert ((a >= 0.3 - 1e-5) & (a <= 0.31 + 1e-5)).all()
+
+
+def test_quat_mul_is_the_hamilton_product_in_any_shape():
+    """The table form against the component formula (float64), with broadcasting and expanded inputs."""
+    g = torch.Generator().manual_seed(3)
+    a, b = (
+        torch.randn(7, 5, 4, generator=g, dtype=torch.float64),
+        torch.randn(7, 5, 4, generator=g, dtype=torch.float64),
+    )
+    ax, ay, az, aw = a.unbind(-1)
+    bx, by, bz, bw = b.unbind(-1)
+    want = torch.stack(
+        (
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+            aw * bw - ax * bx - ay * by - az * bz,
+        ),
+        dim=-1,
+    )
+    assert torch.allclose(quat_mul(a, b), want, atol=1e-12)
+    assert torch.allclose(quat_mul(a.float(), b.float()), want.float(), atol=1e-5)
+    assert torch.allclose(quat_mul(a[0, 0], b), quat_mul(a[0, 0].expand(7, 5, 4), b), atol=1e-12)
+    assert quat_mul(a[0, 0], b[0, 0]).shape == (4,)

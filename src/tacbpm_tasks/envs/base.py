@@ -79,6 +79,8 @@ class TactileHandEnv(VecEnv):
         self.hand_dofs = torch.tensor(hl.joint_dofs, device=dev)
         self.lower = torch.tensor(hl.lower, device=dev)
         self.upper = torch.tensor(hl.upper, device=dev)
+        self._to_unit = (2.0 / (self.upper - self.lower), -1.0 - 2.0 * self.lower / (self.upper - self.lower))
+        """(scale, offset) of :meth:`normalize_joint`: one fused multiply-add per call."""
         self.nominal_q = torch.tensor(hl.nominal_q, device=dev)
         self.nominal_norm = self.normalize_joint(self.nominal_q).expand(N, -1)
         self.effort_limit = torch.tensor(hl.effort_limit, device=dev)
@@ -353,7 +355,8 @@ class TactileHandEnv(VecEnv):
 
     def normalize_joint(self, q: torch.Tensor) -> torch.Tensor:
         """Map joint values [rad] to [-1, 1] over the joint limits."""
-        return 2.0 * (q - self.lower) / (self.upper - self.lower) - 1.0
+        scale, offset = self._to_unit
+        return torch.addcmul(offset, q, scale)
 
     def _update_palm(self) -> None:
         """The palm frame's pose from its body's (it moves on an arm)."""

@@ -7,24 +7,44 @@ import math
 import torch
 
 
-def quat_mul(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-    """Hamilton product a ⊗ b, shapes (..., 4)."""
-    ax, ay, az, aw = a.unbind(-1)
-    bx, by, bz, bw = b.unbind(-1)
-    return torch.stack(
-        (
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-            aw * bw - ax * bx - ay * by - az * bz,
-        ),
-        dim=-1,
+_HAMILTON = torch.zeros(4, 4, 4, dtype=torch.float64)
+"""C[i, j, k]: the sign of a_j b_k in component i of a ⊗ b, (x, y, z, w) order."""
+for _i, _terms in enumerate(
+    (
+        ((3, 0, 1), (0, 3, 1), (1, 2, 1), (2, 1, -1)),  # x = aw bx + ax bw + ay bz - az by
+        ((3, 1, 1), (0, 2, -1), (1, 3, 1), (2, 0, 1)),  # y = aw by - ax bz + ay bw + az bx
+        ((3, 2, 1), (0, 1, 1), (1, 0, -1), (2, 3, 1)),  # z = aw bz + ax by - ay bx + az bw
+        ((3, 3, 1), (0, 0, -1), (1, 1, -1), (2, 2, -1)),  # w = aw bw - ax bx - ay by - az bz
     )
+):
+    for _j, _k, _sign in _terms:
+        _HAMILTON[_i, _j, _k] = _sign
+_TABLES: dict[tuple[torch.device, torch.dtype], torch.Tensor] = {}
+_CONJ: dict[tuple[torch.device, torch.dtype], torch.Tensor] = {}
+
+
+def quat_mul(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """Hamilton product a ⊗ b, shapes (..., 4) (broadcast).
+
+    Three elementwise kernels (the outer product a_j b_k, its product with the sign table, the sum) instead of
+    the 28 of the component formula: it runs several times per env step in every world. Exact products with
+    ±1 and a four-term sum, so the result equals the component formula to rounding.
+    """
+    key = (a.device, a.dtype)
+    table = _TABLES.get(key)
+    if table is None:
+        table = _TABLES[key] = _HAMILTON.reshape(4, 16).to(device=a.device, dtype=a.dtype)
+    outer = (a.unsqueeze(-1) * b.unsqueeze(-2)).flatten(-2)  # (..., 16): a_j b_k at 4 j + k
+    return (outer.unsqueeze(-2) * table).sum(-1)
 
 
 def quat_conj(q: torch.Tensor) -> torch.Tensor:
     """Conjugate (the inverse of a unit quaternion)."""
-    return torch.cat((-q[..., :3], q[..., 3:]), dim=-1)
+    key = (q.device, q.dtype)
+    signs = _CONJ.get(key)
+    if signs is None:
+        signs = _CONJ[key] = torch.tensor([-1.0, -1.0, -1.0, 1.0], device=q.device, dtype=q.dtype)
+    return q * signs
 
 
 def quat_rotate(q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
