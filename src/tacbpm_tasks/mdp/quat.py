@@ -6,7 +6,6 @@ import math
 
 import torch
 
-
 _HAMILTON = torch.zeros(4, 4, 4, dtype=torch.float64)
 """C[i, j, k]: the sign of a_j b_k in component i of a ⊗ b, (x, y, z, w) order."""
 for _i, _terms in enumerate(
