@@ -2,8 +2,8 @@
 
 A sphere_0.5 teacher (the ``teacher_sphere`` preset's recipe) with the goal curriculum capped at 0.6 rad
 (goals 0.3-0.6 rad away, 0.2 rad tolerance) on 64 worlds, goals continuing past success as in every training
-run, must end well above a random policy's success rate, both measured one goal per attempt as the evaluation protocol does
-(deterministic policy, 128 attempts from a fixed seed, the 100-step cap).
+run, must end well above a random policy's success rate, both measured one goal per attempt as the evaluation
+protocol does (deterministic policy, 128 attempts from a fixed seed, the 100-step cap).
 """
 
 import subprocess
