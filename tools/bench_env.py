@@ -18,8 +18,9 @@ iterations than one thrashing under random targets):
 
 in control steps per second summed over worlds (env-steps/s), plus the time to the first step
 (build, kernel compile/load, graph capture), the device memory the environment took, the largest
-constraint-row and contact counts the solver met (to size ``sim.njmax``/``sim.nconmax``) and the
-worlds reset for non-finite physics during the run.
+constraint-row and contact counts the solver met (to size ``sim.njmax``/``sim.nconmax``), the
+worlds reset for non-finite physics during the run, and the torch ops per ``env.step`` that are not views
+(``torch_ops_per_env_step``: the kernels the torch part of a step launches on a GPU).
 
 ``--variants`` repeats every row with other physics settings (``SimCfg`` fields), named, e.g.
 ``--variants "base:;iters10:solver_iterations=10,ls_iterations=10;noground:ground_plane=false"``: the
@@ -188,6 +189,7 @@ def bench_one(
     peak_rows, peak_contacts = solver_peaks(env, env_step, args.steps)
     # before training: the rollout leaves the env's buffers as inference tensors
     syncs = count_syncs(env_step) if cuda else None
+    torch_ops = count_torch_ops(env_step)
     if args.profile > 0 and first:
         profile_env(env_step, args, worlds)
     train_rate = update_s = teachers_rate = teachers_update_s = scene_env_rate = scene_rate = scene_update_s = None
@@ -240,6 +242,7 @@ def bench_one(
         "first_step_s": first_step_s,
         "device_mem_mib_per_1k_worlds": mem / 2**20 / worlds * 1000 if mem else None,
         "host_syncs_per_env_step": syncs,
+        "torch_ops_per_env_step": torch_ops,
         "nonfinite_resets": env.nonfinite_resets,
         "peak_constraint_rows": peak_rows,
         "njmax": int(sc.solver.mjw_data.njmax),
@@ -300,6 +303,24 @@ def count_syncs(fn: object, steps: int = 10) -> float:
         finally:
             torch.cuda.set_sync_debug_mode("default")
     return sum("synchroniz" in str(w.message) for w in caught) / steps
+
+
+def count_torch_ops(fn: object, steps: int = 5) -> float:
+    """Mean number of torch ops per call of ``fn`` that are not views (on a GPU, each is a kernel launch)."""
+    from torch.utils._python_dispatch import TorchDispatchMode
+
+    class Count(TorchDispatchMode):
+        ops = 0
+
+        def __torch_dispatch__(self, func, types, args=(), kwargs=None):  # noqa: ANN001, ANN204
+            if not func.is_view:
+                Count.ops += 1
+            return func(*args, **(kwargs or {}))
+
+    with Count():
+        for _ in range(steps):
+            fn()
+    return Count.ops / steps
 
 
 def profile_env(fn: object, args: argparse.Namespace, worlds: int) -> Path:

@@ -31,7 +31,14 @@ def test_bench_env_runs_on_cpu_and_writes_json(tmp_path, repo_root):
     assert run.returncode == 0, run.stderr[-3000:]
     data = json.loads(out.read_text())
     (row,) = data["rows"]
-    for key in ("physics_steps_per_s", "sim_steps_per_s", "env_steps_per_s", "train_steps_per_s", "first_step_s"):
+    for key in (
+        "physics_steps_per_s",
+        "sim_steps_per_s",
+        "env_steps_per_s",
+        "train_steps_per_s",
+        "first_step_s",
+        "torch_ops_per_env_step",
+    ):
         assert row[key] > 0, key
     # the eight teachers, the eight-sphere scene alone and one PPO over that scene (the ratios' parts)
     for key in ("teachers_train_steps_per_s", "teachers_scene_env_steps_per_s", "teachers_over_single_same_scene"):
