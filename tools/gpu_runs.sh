@@ -17,6 +17,12 @@
 #                                                   # training time: leave ~150 s of the call for start and save.
 #                                                   # Every 100th iteration's teachers come back as slim files
 #                                                   # ($OUT/curve_it<it>.tar) for tools/teacher_curve.py
+#   bash tools/gpu_runs.sh pipeline SECONDS          # tacbpm-pipeline --preset fast (priors, downstream, tables) on
+#                                                   # the teachers of this machine's teachers run, else of
+#                                                   # TEACHERS_DIR (default zoo/teachers_spheres); its state comes
+#                                                   # back as $OUT/pipeline_state.tar.part-* (tools/run_state.py):
+#                                                   # copy them into .resume/pipeline/ and carry that folder alone
+#                                                   # in a later call. PIPELINE_PRESET, DEVICE: e.g. tiny, cpu
 #   bash tools/gpu_runs.sh eval EPISODES             # tacbpm-eval of the latest teacher checkpoint
 #   bash tools/gpu_runs.sh eval-teachers EPISODES    # each teacher_<object>.pt of the eight-teacher run on its
 #                                                   # object -> $OUT/teachers.md (one row per scale)
@@ -128,6 +134,23 @@ case "${1:-}" in
     python -m tacbpm.cli.eval --table transfer --runs "teachers=${spec%|}" --objects "${objs%,}" \
       --episodes "${2:-1000}" --num-envs 1000 --device cuda:0 --name teachers --out "$OUT" 2>&1 | tee "$OUT/eval_teachers.log"
     ;;
+  pipeline)  # tacbpm-pipeline --preset fast on trained teachers: one slice of SECONDS per stage per call
+    secs=${2:-420}
+    P="$RUNS/pipeline"
+    if [ ! -e "$P/pipeline.yaml" ] && ls .resume/pipeline/pipeline_state.tar.part-* >/dev/null 2>&1; then
+      python tools/run_state.py unpack .resume/pipeline "$RUNS" --name pipeline_state
+    fi
+    given="$RUNS/teachers_given"  # one path on every machine (pipeline.yaml records it)
+    if [ ! -d "$given" ]; then
+      src=${TEACHERS_DIR:-zoo/teachers_spheres}
+      [ -n "$(teachers_run)" ] && src=$(teachers_run)  # on the machine that trained them
+      mkdir -p "$given" && cp "$src"/teacher_*.pt "$given"/ || { echo "no teacher_<object>.pt in $src" >&2; exit 2; }
+    fi
+    python -m tacbpm.cli.pipeline --preset "${PIPELINE_PRESET:-fast}" --device "${DEVICE:-cuda:0}" --out "$P" \
+      --max-stage-seconds "$secs" --teachers "$given" 2>&1 | tee -a "$OUT/pipeline.log"
+    python tools/run_state.py pack "$P" "$OUT" --name pipeline_state
+    ls -la "$OUT"
+    ;;
   eval)
     run=$(latest_run)
     ckpt=$(latest_ckpt "$run")
@@ -135,6 +158,6 @@ case "${1:-}" in
       --num-envs 1000 --device cuda:0 --out "$OUT" 2>&1 | tee "$OUT/eval.log"
     ;;
   *)
-    echo "usage: $0 bench WORLDS [STEPS] | physics WORLDS [STEPS] | ab SECONDS [VARIANTS] | train SECONDS | teachers SECONDS | eval-teachers EPISODES | eval EPISODES" >&2
+    echo "usage: $0 bench WORLDS [STEPS] | physics WORLDS [STEPS] | ab SECONDS [VARIANTS] | train SECONDS | teachers SECONDS | eval-teachers EPISODES | pipeline SECONDS | eval EPISODES" >&2
     exit 2 ;;
 esac

@@ -183,3 +183,11 @@ def test_pipeline_tool_records_stages_and_skips_finished_ones(tmp_path):
     assert second.returncode == 0 and "[teachers] done" in second.stdout
     other = subprocess.run([*cmd[:4], "fast", *cmd[5:]], capture_output=True, text=True)
     assert other.returncode != 0 and "started with preset 'tiny'" in other.stderr
+    # trained teachers instead of the teachers stage; a folder without the eight teachers is refused
+    given = [*cmd[:6], str(tmp_path / "given"), "--stop-after", "teachers", "--teachers", state["runs"]["teachers"]]
+    third = subprocess.run(given, capture_output=True, text=True)
+    assert third.returncode == 0 and "[teachers] given" in third.stdout, third.stderr[-2000:]
+    assert yaml.safe_load((tmp_path / "given" / "pipeline.yaml").read_text())["teachers_given"] is True
+    assert not (tmp_path / "given" / "runs").exists()  # nothing trained
+    wrong = subprocess.run([*given[:-1], str(tmp_path)], capture_output=True, text=True)
+    assert wrong.returncode != 0 and "--teachers" in wrong.stderr

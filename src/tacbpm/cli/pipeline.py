@@ -3,12 +3,14 @@
     tacbpm-pipeline --preset tiny                          # every stage on CPU in minutes (the README's run)
     tacbpm-pipeline --preset fast --device cuda:0          # same protocol, ~1 h of one H100
     tacbpm-pipeline --preset paper --device cuda:0 --max-stage-seconds 540   # one <= 10-min slice per call
+    tacbpm-pipeline --preset fast --device cuda:0 --teachers runs/InHandAnyPose/<teachers-run>  # trained teachers
 
 Stages: eight sphere teachers → the tactile prior and the no-tactile prior → downstream ``main``,
 ``frozen-decoder`` and ``scratch`` on block_03 and Multi → evaluation tables in ``<out>/results``.
 ``<out>/pipeline.yaml`` records each stage's run folder; a rerun skips finished stages and resumes the
 unfinished one from its checkpoint, so a user with a time budget runs it piecewise
-(``--max-stage-seconds`` bounds each stage's training time per call; rerun to continue).
+(``--max-stage-seconds`` bounds each stage's training time per call; rerun to continue). A stage is finished
+when its newest checkpoint reached the run's budget (iterations, or env steps for the teacher preset).
 """
 
 from __future__ import annotations
@@ -23,11 +25,14 @@ from typing import Literal
 import tyro
 import yaml
 
+from tacbpm.runners.checkpoint import latest_checkpoint
+
 PRESETS = {
     #          teacher envs/its, distill envs/its, downstream envs/its, eval attempts/envs
+    # (teacher None: the teachers_spheres preset's own worlds and env-step budget)
     "tiny": {"teacher": (16, 2), "distill": (16, 2), "downstream": (8, 2), "eval": (8, 8), "paper_cfg": False},
     "fast": {
-        "teacher": (8192, 300),
+        "teacher": None,
         "distill": (8192, 150),
         "downstream": (8192, 200),
         "eval": (1000, 1000),
@@ -61,6 +66,9 @@ class PipelineArgs:
     """Training time per stage and call (0: no limit); rerun to continue."""
     stop_after: str | None = None
     """Stop after this stage (e.g. 'prior')."""
+    teachers: str | None = None
+    """Trained teachers to use instead of the teachers stage: an eight-teacher run folder or a folder of
+    ``teacher_<object>.pt`` files (``tools/zoo.py teachers``)."""
 
 
 def _cli(module: str, *args: str) -> None:
@@ -69,8 +77,20 @@ def _cli(module: str, *args: str) -> None:
     subprocess.run(cmd, check=True)
 
 
-def _finished(run_dir: Path, iterations: int) -> bool:
-    return (run_dir / f"model_{iterations - 1}.pt").exists()
+def run_finished(run_dir: Path) -> bool:
+    """Whether the run's newest checkpoint reached its saved budget (iterations or env steps)."""
+    import torch
+
+    from tacbpm.cli._run import load_yaml
+
+    configs = sorted(run_dir.glob("config*.yaml"), key=lambda c: int(c.stem.partition(".")[2] or 0))
+    if not configs or not list(run_dir.glob("model_*.pt")):
+        return False
+    cfg = load_yaml(configs[-1])  # a resume's flags (e.g. a larger budget) are in its own segment's config
+    budget = cfg.get("agent") or cfg.get("distill") or {}
+    ckpt = torch.load(latest_checkpoint(run_dir), map_location="cpu", weights_only=False)
+    steps, limit = int(ckpt.get("env_steps", 0)), int(budget.get("max_env_steps") or 0)
+    return int(ckpt["iter"]) + 1 >= int(budget["max_iterations"]) or (limit > 0 and steps >= limit)
 
 
 class Pipeline:
@@ -94,12 +114,12 @@ class Pipeline:
         out = ["--device", a.device, "--seed", str(a.seed), "--no-progress", "--log-root", str(self.out / "runs")]
         return out
 
-    def stage(self, name: str, module: str, iterations: int, args: list[str], budget_flag: str) -> Path:
+    def stage(self, name: str, module: str, args: list[str], budget_flag: str) -> Path:
         """Run or resume one training stage; returns its run folder."""
         runs = self.state.setdefault("runs", {})
         limit = [budget_flag, str(self.args.max_stage_seconds)] if self.args.max_stage_seconds else []
         start = time.time()
-        if name in runs and _finished(Path(runs[name]), iterations):
+        if name in runs and run_finished(Path(runs[name])):
             print(f"[{name}] done: {runs[name]}")
             return Path(runs[name])
         if name in runs and list(Path(runs[name]).glob("model_*.pt")):
@@ -111,22 +131,42 @@ class Pipeline:
             runs[name] = str(run)
         self.timings[name] = self.timings.get(name, 0.0) + time.time() - start
         self._save()
-        if not _finished(Path(runs[name]), iterations):
+        if not run_finished(Path(runs[name])):
             raise StagePausedError(name)
         return Path(runs[name])
+
+    def given_teachers(self) -> Path:
+        """``--teachers``: trained teachers instead of the teachers stage (recorded, and checked once)."""
+        from tacbpm.runners.teachers import find_teacher_checkpoints
+
+        path = Path(self.args.teachers).resolve()
+        try:
+            found = [obj for obj, _ in find_teacher_checkpoints(str(path))]
+        except FileNotFoundError as err:
+            raise ValueError(f"--teachers {path}: {err}") from None
+        wanted = [f"sphere_{s / 10:.1f}" for s in range(3, 11)]
+        if found != wanted:
+            raise ValueError(f"--teachers {path}: teachers {found}, the pipeline distills {wanted}")
+        given = self.state.setdefault("runs", {}).setdefault("teachers", str(path))
+        if given != str(path):
+            raise ValueError(f"{self.out} distills the teachers in {given}, not {path}")
+        self.state["teachers_given"] = True
+        self._save()
+        print(f"[teachers] given: {path}")
+        return path
 
     def run(self) -> None:
         """Every stage in order; stops at --stop-after or when a stage ran out of its time slice."""
         p, stop = self.p, self.args.stop_after
-        n, it = p["teacher"]
-        teacher_preset = ["--preset", "teachers_spheres"] if p["paper_cfg"] else []
-        teachers = self.stage(
-            "teachers",
-            "train",
-            it,
-            [*teacher_preset, "--teachers", "spheres", "--num-envs", str(n), "--max-iterations", str(it)],
-            "--agent.max-wall-time",
-        )
+        if self.args.teachers:
+            teachers = self.given_teachers()
+        else:
+            teacher_preset = ["--preset", "teachers_spheres"] if p["paper_cfg"] else []
+            sizes = [] if p["teacher"] is None else ["--num-envs", str(p["teacher"][0])]
+            sizes += [] if p["teacher"] is None else ["--max-iterations", str(p["teacher"][1])]
+            teachers = self.stage(
+                "teachers", "train", [*teacher_preset, "--teachers", "spheres", *sizes], "--agent.max-wall-time"
+            )
         if stop == "teachers":
             return
         n, it = p["distill"]
@@ -136,7 +176,6 @@ class Pipeline:
             run = self.stage(
                 name,
                 "distill",
-                it,
                 [
                     *distill_preset,
                     "--teachers",
@@ -161,7 +200,6 @@ class Pipeline:
                 run = self.stage(
                     f"{variant}_{obj}",
                     "train",
-                    it,
                     [
                         *downstream_preset,
                         "--object",
@@ -176,12 +214,15 @@ class Pipeline:
                     ],
                     "--agent.max-wall-time",
                 )
-                policies.setdefault(variant, {})[obj] = str(run / f"model_{it - 1}.pt")
+                policies.setdefault(variant, {})[obj] = str(latest_checkpoint(run))
         if stop == "downstream":
             return
         attempts, envs = p["eval"]
         start = time.time()
         runs = ",".join(f"{v}=" + "|".join(f"{o}:{c}" for o, c in per.items()) for v, per in policies.items())
+        if self.state.get("evaluated") == runs and (self.out / "results" / "transfer.md").is_file():
+            print(f"[eval] done: {self.out / 'results' / 'transfer.md'}")
+            return
         _cli(
             "eval",
             "--table",
@@ -202,6 +243,7 @@ class Pipeline:
             "transfer",
         )
         self.timings["eval"] = time.time() - start
+        self.state["evaluated"] = runs  # these checkpoints: a rerun does not evaluate them again
         self._save()
         print(f"pipeline complete: {self.out / 'results' / 'transfer.md'}")
 

@@ -1,0 +1,106 @@
+"""A folder of runs as a few pieces that fit a time-limited GPU job's return limits, and back.
+
+``pack`` writes ``<out>/<name>.tar.part-aa, -ab, ...`` (``--part-mib`` each) from ``root``: every YAML, Markdown,
+CSV and JSON file under it, and per run folder (one holding a ``config.yaml``) its configs, logs, ``prior.pt`` and
+newest checkpoint. A run that reached its budget travels without its optimizer state (what evaluation and the
+next stage need, about a third of the size); an unfinished one travels whole, so it resumes exactly. ``unpack``
+restores the folder from the pieces.
+
+    python tools/run_state.py pack /tmp/runs/pipeline $OUT --name pipeline_state
+    python tools/run_state.py unpack .resume/pipeline /tmp/runs --name pipeline_state
+"""
+
+from __future__ import annotations
+
+import argparse
+import io
+import sys
+import tarfile
+from pathlib import Path
+
+import torch
+
+from tacbpm.cli.pipeline import run_finished
+from tacbpm.runners.checkpoint import latest_checkpoint
+
+SMALL = ("*.yaml", "*.md", "*.csv", "*.json")
+
+
+def run_files(run: Path) -> list[Path]:
+    """A run folder's configs, logs, prior and newest checkpoint."""
+    files = [*sorted(run.glob("config*.yaml")), *sorted(run.glob("log*.mcap")), *run.glob("prior.pt")]
+    if list(run.glob("model_*.pt")):
+        files.append(latest_checkpoint(run))
+    return files
+
+
+def pack(root: Path, out: Path, name: str, part_mib: int) -> list[Path]:
+    """``root`` as ``<out>/<name>.tar.part-*``; returns the pieces."""
+    buf = io.BytesIO()
+    runs = sorted(c.parent for c in root.rglob("config.yaml"))
+    with tarfile.open(fileobj=buf, mode="w") as tar:
+        for pattern in SMALL:
+            for path in sorted(root.rglob(pattern)):
+                tar.add(path, arcname=str(path.relative_to(root.parent)))
+        for run in runs:
+            finished = run_finished(run)
+            for path in run_files(run):
+                arcname = str(path.relative_to(root.parent))
+                if path.name.startswith("model_") and finished:
+                    payload = torch.load(path, map_location="cpu", weights_only=False)
+                    payload.pop("optimizer_state_dict", None)
+                    data = io.BytesIO()
+                    torch.save(payload, data)
+                    info = tarfile.TarInfo(arcname)
+                    info.size, info.mtime = data.tell(), int(path.stat().st_mtime)
+                    data.seek(0)
+                    tar.addfile(info, data)
+                elif path.suffix != ".yaml":  # configs went in with the small files
+                    tar.add(path, arcname=arcname)
+    data, size = buf.getvalue(), part_mib * 2**20
+    out.mkdir(parents=True, exist_ok=True)
+    pieces = []
+    for k in range(0, max(len(data), 1), size):
+        index = k // size
+        piece = out / f"{name}.tar.part-{chr(97 + index // 26)}{chr(97 + index % 26)}"
+        piece.write_bytes(data[k : k + size])
+        pieces.append(piece)
+    return pieces
+
+
+def unpack(src: Path, dest: Path, name: str) -> None:
+    """Restore what :func:`pack` wrote (the pieces in ``src``) under ``dest``."""
+    pieces = sorted(src.glob(f"{name}.tar.part-*"))
+    if not pieces:
+        raise SystemExit(f"no {name}.tar.part-* in {src}")
+    data = b"".join(p.read_bytes() for p in pieces)
+    dest.mkdir(parents=True, exist_ok=True)
+    with tarfile.open(fileobj=io.BytesIO(data)) as tar:
+        tar.extractall(dest, filter="data")
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="cmd", required=True)
+    p = sub.add_parser("pack", help="a folder of runs as pieces")
+    p.add_argument("root")
+    p.add_argument("out")
+    p.add_argument("--name", default="state")
+    p.add_argument("--part-mib", type=int, default=15)
+    p = sub.add_parser("unpack", help="restore a packed folder")
+    p.add_argument("src", help="folder with the pieces")
+    p.add_argument("dest", help="where the packed folder goes (its parent)")
+    p.add_argument("--name", default="state")
+    args = parser.parse_args()
+    if args.cmd == "pack":
+        pieces = pack(Path(args.root), Path(args.out), args.name, args.part_mib)
+        total = sum(p.stat().st_size for p in pieces)
+        print(f"packed {args.root}: {len(pieces)} pieces, {total / 2**20:.1f} MiB")
+    else:
+        unpack(Path(args.src), Path(args.dest), args.name)
+        print(f"unpacked into {args.dest}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
