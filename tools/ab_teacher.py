@@ -181,9 +181,7 @@ def pack(run: Path, out: Path, variant: str, keep_every: int) -> None:
     The checkpoints go without their optimizer state (a third of the size: what evaluation and the learning
     curve need; the newest full checkpoint travels in ``ab_state.tar``).
     """
-    import io
-
-    import torch
+    from run_state import add_without_optimizer  # tools/, beside this script
 
     ckpts = sorted(run.glob("model_*.pt"), key=lambda p: int(p.stem.split("_")[1]))
     keep = [p for p in ckpts if (int(p.stem.split("_")[1]) + 1) % keep_every == 0] + ckpts[-1:]
@@ -192,14 +190,7 @@ def pack(run: Path, out: Path, variant: str, keep_every: int) -> None:
         for p in [*run.glob("config*.yaml"), *run.glob("log*.mcap")]:
             tar.add(p, arcname=f"{variant}/{p.name}")
         for p in dict.fromkeys(keep):
-            payload = torch.load(p, map_location="cpu", weights_only=False)
-            payload.pop("optimizer_state_dict", None)
-            buf = io.BytesIO()
-            torch.save(payload, buf)
-            info = tarfile.TarInfo(f"{variant}/{p.name}")
-            info.size, info.mtime = buf.tell(), int(p.stat().st_mtime)
-            buf.seek(0)
-            tar.addfile(info, buf)
+            add_without_optimizer(tar, p, f"{variant}/{p.name}")
 
 
 def save_state(root: Path, path: Path) -> None:

@@ -34,6 +34,18 @@ def run_files(run: Path) -> list[Path]:
     return files
 
 
+def add_without_optimizer(tar: tarfile.TarFile, path: Path, arcname: str) -> None:
+    """A checkpoint into ``tar`` without its optimizer state (about a third of the size)."""
+    payload = torch.load(path, map_location="cpu", weights_only=False)
+    payload.pop("optimizer_state_dict", None)
+    data = io.BytesIO()
+    torch.save(payload, data)
+    info = tarfile.TarInfo(arcname)
+    info.size, info.mtime = data.tell(), int(path.stat().st_mtime)
+    data.seek(0)
+    tar.addfile(info, data)
+
+
 def pack(root: Path, out: Path, name: str, part_mib: int) -> list[Path]:
     """``root`` as ``<out>/<name>.tar.part-*``; returns the pieces."""
     buf = io.BytesIO()
@@ -47,14 +59,7 @@ def pack(root: Path, out: Path, name: str, part_mib: int) -> list[Path]:
             for path in run_files(run):
                 arcname = str(path.relative_to(root.parent))
                 if path.name.startswith("model_") and finished:
-                    payload = torch.load(path, map_location="cpu", weights_only=False)
-                    payload.pop("optimizer_state_dict", None)
-                    data = io.BytesIO()
-                    torch.save(payload, data)
-                    info = tarfile.TarInfo(arcname)
-                    info.size, info.mtime = data.tell(), int(path.stat().st_mtime)
-                    data.seek(0)
-                    tar.addfile(info, data)
+                    add_without_optimizer(tar, path, arcname)
                 elif path.suffix != ".yaml":  # configs went in with the small files
                     tar.add(path, arcname=arcname)
     data, size = buf.getvalue(), part_mib * 2**20
