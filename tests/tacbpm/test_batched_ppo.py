@@ -1,5 +1,6 @@
 """K teachers as one batched actor-critic give the parameters of K independent rsl_rl PPO updates."""
 
+import io
 from types import SimpleNamespace
 
 import pytest
@@ -142,3 +143,38 @@ def test_two_updates_equal_k_independent_rsl_rl_ppo_updates(monkeypatch):
         for i, st in theirs["state"].items():
             for key in ("exp_avg", "exp_avg_sq"):
                 assert torch.allclose(ours["state"][i][key], st[key], rtol=1e-3, atol=1e-7), (p, i, key)
+
+
+def rollout(batched, gen):
+    """One rollout of random transitions into ``batched`` (its own sampled actions)."""
+    obs = fake_obs(gen)
+    for _ in range(T):
+        batched.act(obs)
+        dones = (torch.rand(N, generator=gen) < 0.1).long()
+        batched.process_env_step(torch.randn(N, generator=gen), dones, torch.rand(N, generator=gen) < 0.05)
+        obs = fake_obs(gen)
+    batched.compute_returns(obs)
+
+
+def test_a_resumed_update_continues_exactly():
+    """state_dict -> load_state_dict into a fresh BatchedPPO: the next update gives the same parameters and rates."""
+    _, first = build()
+    rollout(first, torch.Generator().manual_seed(7))
+    first.update()
+    buf = io.BytesIO()
+    torch.save(first.state_dict(), buf)  # through a file, as a resume
+    buf.seek(0)
+    saved = torch.load(buf, weights_only=False)
+    _, second = build(seed=1)  # other initial weights: everything must come from the state
+    second.load_state_dict(saved)
+    assert second.learning_rate == first.learning_rate
+    for alg in (first, second):
+        torch.manual_seed(11)
+        rollout(alg, torch.Generator().manual_seed(8))
+        alg.update()
+    for (name, a), b in zip(first.model.state_dict().items(), second.model.state_dict().values(), strict=True):
+        assert torch.equal(a, b), name
+    assert second.learning_rate == first.learning_rate
+    # the optimizer reads the live per-teacher rates (a view of ``lr``), not the copies a load leaves behind
+    second.lr.mul_(0.5)
+    assert [float(g["lr"]) for g in second.optimizer.param_groups] == second.learning_rate
