@@ -48,6 +48,14 @@ latest_run() { ls -d "$RUNS"/InHandAnyPose/*_gpu/ 2>/dev/null | sort | tail -1; 
 teachers_run() { ls -d "$RUNS"/InHandAnyPose/*_teachers/ 2>/dev/null | sort | tail -1; }
 # the checkpoint with the highest iteration number (model_350.pt after model_99.pt)
 latest_ckpt() { ls "$1"/model_*.pt 2>/dev/null | awk -F'model_' '{split($NF, a, "."); print a[1], $0}' | sort -n | tail -1 | cut -d' ' -f2-; }
+# the call's other files (logs, results of earlier stages in the same call) into $OUT/logs.tar, so that the
+# state's pieces and the curve fit the 8 files a call brings back (a ninth is left behind: a lost piece of a
+# state is a lost state); every stage that returns a state calls it, and so does the last stage of a call
+fit_out() {
+  local others
+  others=$(cd "$OUT" && ls | grep -v '_state.tar.part-\|^curve_it\|^logs.tar$')
+  [ -z "$others" ] || (cd "$OUT" && tar -rf logs.tar $others && rm -f $others)
+}
 loads() { echo "module loads: $(grep -c '(compiled)' "$1") compiled, $(grep -c '(cached)' "$1") cached"; }
 PHYSICS_VARIANTS=${PHYSICS_VARIANTS:-"base:;njmax256:njmax=256;both:njmax=256,ground_plane=false;sub8:njmax=256,ground_plane=false,substeps=8;sub6:njmax=256,ground_plane=false,substeps=6;tol1e-6:njmax=256,tolerance=1e-6"}
 
@@ -99,10 +107,7 @@ case "${1:-}" in
     fi
     run=$(teachers_run)
     rel=${run#"$RUNS"/}
-    # the call's other files (logs, a bench stage's results) as one, so that the state's pieces and the
-    # curve fit the 8 files a call brings back (a ninth is left on the machine: a lost piece is a lost state)
-    others=$(cd "$OUT" && ls | grep -v '^teachers_state\|^curve_it\|^logs.tar$')
-    [ -z "$others" ] || (cd "$OUT" && tar -rf logs.tar $others && rm -f $others)
+    fit_out
     (cd "$RUNS" && tar -c "$rel"config*.yaml "$rel"log*.mcap "${rel}$(basename "$(latest_ckpt "$run")")") \
       | split -b 15M - "$OUT/teachers_state.tar.part-"
     # the learning curve's points: the teachers of every CURVE_EVERY-th iteration as slim files
@@ -133,6 +138,8 @@ case "${1:-}" in
     for f in "${files[@]}"; do o=$(basename "$f" .pt); o=${o#teacher_}; spec+="$o:$f|"; objs+="$o,"; done
     python -m tacbpm.cli.eval --table transfer --runs "teachers=${spec%|}" --objects "${objs%,}" \
       --episodes "${2:-1000}" --num-envs 1000 --device cuda:0 --name teachers --out "$OUT" 2>&1 | tee "$OUT/eval_teachers.log"
+    cat "$OUT/teachers.md"
+    fit_out
     ;;
   pipeline)  # tacbpm-pipeline --preset fast on trained teachers: one slice of SECONDS per stage per call
     secs=${2:-420}
@@ -148,6 +155,7 @@ case "${1:-}" in
     fi
     python -m tacbpm.cli.pipeline --preset "${PIPELINE_PRESET:-fast}" --device "${DEVICE:-cuda:0}" --out "$P" \
       --max-stage-seconds "$secs" --teachers "$given" 2>&1 | tee -a "$OUT/pipeline.log"
+    fit_out
     python tools/run_state.py pack "$P" "$OUT" --name pipeline_state
     ls -la "$OUT"
     ;;
