@@ -48,12 +48,12 @@ latest_run() { ls -d "$RUNS"/InHandAnyPose/*_gpu/ 2>/dev/null | sort | tail -1; 
 teachers_run() { ls -d "$RUNS"/InHandAnyPose/*_teachers/ 2>/dev/null | sort | tail -1; }
 # the checkpoint with the highest iteration number (model_350.pt after model_99.pt)
 latest_ckpt() { ls "$1"/model_*.pt 2>/dev/null | awk -F'model_' '{split($NF, a, "."); print a[1], $0}' | sort -n | tail -1 | cut -d' ' -f2-; }
-# the call's other files (logs, results of earlier stages in the same call) into $OUT/logs.tar, so that the
-# state's pieces and the curve fit the 8 files a call brings back (a ninth is left behind: a lost piece of a
-# state is a lost state); every stage that returns a state calls it, and so does the last stage of a call
+# the call's files other than tars (logs, tables, results of earlier stages in the same call) into
+# $OUT/logs.tar, so that the state's pieces, run tars and curve points fit the 8 files a call brings back (a
+# ninth is left behind: a lost piece of a state is a lost state); every stage that returns a state calls it
 fit_out() {
   local others
-  others=$(cd "$OUT" && ls | grep -v '_state.tar.part-\|^curve_it\|^logs.tar$')
+  others=$(cd "$OUT" && ls | grep -v '\.tar$\|\.tar\.part-')  # tars (states, runs, curve points) stay as they are
   [ -z "$others" ] || (cd "$OUT" && tar -rf logs.tar $others && rm -f $others)
 }
 loads() { echo "module loads: $(grep -c '(compiled)' "$1") compiled, $(grep -c '(cached)' "$1") cached"; }
@@ -79,6 +79,7 @@ case "${1:-}" in
   ab)
     python tools/ab_teacher.py --device cuda:0 --root "$RUNS/ab" --out "$OUT" --max-seconds "${2:-480}" \
       ${3:+--only "$3"} ${COMMIT:+--commit "$COMMIT"} --state .resume/ab_state.tar 2>&1 | tee -a "$OUT/ab.log"
+    fit_out
     ;;
   train)
     secs=${2:-420}
