@@ -18,8 +18,9 @@
 #                                                   # Every 100th iteration's teachers come back as slim files
 #                                                   # ($OUT/curve_it<it>.tar) for tools/teacher_curve.py
 #   bash tools/gpu_runs.sh pipeline SECONDS          # tacbpm-pipeline --preset fast (priors, downstream, tables) on
-#                                                   # the teachers of this machine's teachers run, else of
-#                                                   # TEACHERS_DIR (default zoo/teachers_spheres); its state comes
+#                                                   # TEACHERS_DIR's teachers, else this machine's finished teachers
+#                                                   # run's, else zoo/teachers_spheres (they travel with the state;
+#                                                   # SECONDS bounds all of a call's stages); its state comes
 #                                                   # back as $OUT/pipeline_state.tar.part-* (tools/run_state.py):
 #                                                   # copy them into .resume/pipeline/ and carry that folder alone
 #                                                   # in a later call. PIPELINE_PRESET, DEVICE: e.g. tiny, cpu
@@ -52,9 +53,9 @@ latest_ckpt() { ls "$1"/model_*.pt 2>/dev/null | awk -F'model_' '{split($NF, a, 
 # $OUT/logs.tar, so that the state's pieces, run tars and curve points fit the 8 files a call brings back (a
 # ninth is left behind: a lost piece of a state is a lost state); every stage that returns a state calls it
 fit_out() {
-  local others
-  others=$(cd "$OUT" && ls | grep -v '\.tar$\|\.tar\.part-')  # tars (states, runs, curve points) stay as they are
-  [ -z "$others" ] || (cd "$OUT" && tar -rf logs.tar $others && rm -f $others)
+  local others=()
+  mapfile -t others < <(cd "$OUT" && ls | grep -v '\.tar$\|\.tar\.part-')  # tars (states, runs, curve points) stay
+  [ ${#others[@]} -eq 0 ] || (cd "$OUT" && tar -rf logs.tar -- "${others[@]}" && rm -rf -- "${others[@]}")
 }
 loads() { echo "module loads: $(grep -c '(compiled)' "$1") compiled, $(grep -c '(cached)' "$1") cached"; }
 PHYSICS_VARIANTS=${PHYSICS_VARIANTS:-"base:;njmax256:njmax=256;both:njmax=256,ground_plane=false;sub8:njmax=256,ground_plane=false,substeps=8;sub6:njmax=256,ground_plane=false,substeps=6;tol1e-6:njmax=256,tolerance=1e-6"}
@@ -142,20 +143,31 @@ case "${1:-}" in
     cat "$OUT/teachers.md"
     fit_out
     ;;
-  pipeline)  # tacbpm-pipeline --preset fast on trained teachers: one slice of SECONDS per stage per call
+  pipeline)  # tacbpm-pipeline --preset fast on trained teachers: SECONDS of stages per call
     secs=${2:-420}
     P="$RUNS/pipeline"
-    if [ ! -e "$P/pipeline.yaml" ] && ls .resume/pipeline/pipeline_state.tar.part-* >/dev/null 2>&1; then
-      python tools/run_state.py unpack .resume/pipeline "$RUNS" --name pipeline_state
+    resume=${RESUME:-.resume}/pipeline
+    if [ ! -e "$P/pipeline.yaml" ] && ls "$resume"/pipeline_state.tar.part-* >/dev/null 2>&1; then
+      python tools/run_state.py unpack "$resume" "$RUNS" --name pipeline_state
     fi
-    given="$RUNS/teachers_given"  # one path on every machine (pipeline.yaml records it)
-    if [ ! -d "$given" ]; then
-      src=${TEACHERS_DIR:-zoo/teachers_spheres}
-      [ -n "$(teachers_run)" ] && src=$(teachers_run)  # on the machine that trained them
-      mkdir -p "$given" && cp "$src"/teacher_*.pt "$given"/ || { echo "no teacher_<object>.pt in $src" >&2; exit 2; }
+    if [ ! -d "$P/teachers" ]; then  # the teachers travel with the state, so every machine distills the same
+      run=$(teachers_run)
+      rm -rf "$P/teachers.tmp" && mkdir -p "$P/teachers.tmp"
+      if [ -n "${TEACHERS_DIR:-}" ]; then
+        python tools/zoo.py teachers "$TEACHERS_DIR" "$P/teachers.tmp"  # slim: they travel with every state
+      elif [ -n "$run" ] && python -c "import sys; from pathlib import Path; from tacbpm.cli.pipeline import run_finished; sys.exit(not run_finished(Path(sys.argv[1])))" "$run"; then
+        python tools/zoo.py teachers "$(latest_ckpt "$run")" "$P/teachers.tmp"  # this machine's finished run
+      elif [ -n "$run" ]; then
+        echo "the teachers run $run has not finished: finish it or set TEACHERS_DIR" >&2; exit 2
+      else
+        python tools/zoo.py teachers zoo/teachers_spheres "$P/teachers.tmp"
+      fi || { echo "no teacher_<object>.pt for the pipeline" >&2; rm -rf "$P/teachers.tmp"; exit 2; }
+      mv "$P/teachers.tmp" "$P/teachers"
     fi
-    python -m tacbpm.cli.pipeline --preset "${PIPELINE_PRESET:-fast}" --device "${DEVICE:-cuda:0}" --out "$P" \
-      --max-stage-seconds "$secs" --teachers "$given" 2>&1 | tee -a "$OUT/pipeline.log"
+    # one deadline for the call's stages (the backstop keeps the pack below, should a stage overrun it)
+    timeout $((secs + 240)) python -m tacbpm.cli.pipeline --preset "${PIPELINE_PRESET:-fast}" \
+      --device "${DEVICE:-cuda:0}" --out "$P" --max-seconds "$secs" --teachers "$P/teachers" 2>&1 \
+      | tee -a "$OUT/pipeline.log"
     fit_out
     python tools/run_state.py pack "$P" "$OUT" --name pipeline_state
     ls -la "$OUT"

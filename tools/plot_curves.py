@@ -41,6 +41,8 @@ def main() -> int:
     parser.add_argument("--csv", default=None, help="also write the tags' values to this CSV")
     parser.add_argument("--every", type=int, default=1, help="CSV rows at every N-th iteration")
     args = parser.parse_args()
+    if args.every < 1:
+        parser.error("--every must be >= 1")
     runs = dict(item.split("=", 1) if "=" in item else (Path(item).name, item) for item in args.runs.split(","))
     path = plot_learning_curves(runs, args.out, tags=tuple(args.tags.split(",")), smoothing=args.smoothing)
     print(f"wrote {path}")

@@ -1,10 +1,10 @@
 """A folder of runs as a few pieces that fit a time-limited GPU job's return limits, and back.
 
-``pack`` writes ``<out>/<name>.tar.part-aa, -ab, ...`` (``--part-mib`` each) from ``root``: every YAML, Markdown,
-CSV and JSON file under it, and per run folder (one holding a ``config.yaml``) its configs, logs, ``prior.pt`` and
-newest checkpoint. A run that reached its budget travels without its optimizer state (what evaluation and the
-next stage need, about a third of the size); an unfinished one travels whole, so it resumes exactly. ``unpack``
-restores the folder from the pieces.
+``pack`` writes ``<out>/<name>.tar.part-aa, -ab, ...`` (``--part-mib`` each) from ``root``: every YAML,
+Markdown, CSV, JSON and ``teacher_<object>.pt`` file under it, and per run folder (one holding a
+``config.yaml``) its configs, logs, ``prior.pt`` and newest checkpoint. A run that reached its budget travels
+without its optimizer state (what evaluation and the next stage need, about a third of the size); an
+unfinished one travels whole, so it resumes exactly. ``unpack`` restores the folder from the pieces.
 
     python tools/run_state.py pack /tmp/runs/pipeline $OUT --name pipeline_state
     python tools/run_state.py unpack .resume/pipeline /tmp/runs --name pipeline_state
@@ -23,7 +23,8 @@ import torch
 from tacbpm.cli.pipeline import run_finished
 from tacbpm.runners.checkpoint import latest_checkpoint
 
-SMALL = ("*.yaml", "*.md", "*.csv", "*.json")
+SMALL = ("*.yaml", "*.md", "*.csv", "*.json", "teacher_*.pt")
+"""Taken wherever they are under the root (teacher_<object>.pt: the teachers a pipeline distills)."""
 
 
 def run_files(run: Path) -> list[Path]:
@@ -38,6 +39,8 @@ def add_without_optimizer(tar: tarfile.TarFile, path: Path, arcname: str) -> Non
     """A checkpoint into ``tar`` without its optimizer state (about a third of the size)."""
     payload = torch.load(path, map_location="cpu", weights_only=False)
     payload.pop("optimizer_state_dict", None)
+    if isinstance(payload.get("batched"), dict):  # an eight-teacher run's Adam state
+        payload["batched"].pop("optimizer", None)
     data = io.BytesIO()
     torch.save(payload, data)
     info = tarfile.TarInfo(arcname)
@@ -60,7 +63,7 @@ def pack(root: Path, out: Path, name: str, part_mib: int) -> list[Path]:
                 arcname = str(path.relative_to(root.parent))
                 if path.name.startswith("model_") and finished:
                     add_without_optimizer(tar, path, arcname)
-                elif path.suffix != ".yaml":  # configs went in with the small files
+                elif path.suffix != ".yaml":  # configs (and teacher files) went in with the small files
                     tar.add(path, arcname=arcname)
     data, size = buf.getvalue(), part_mib * 2**20
     out.mkdir(parents=True, exist_ok=True)

@@ -113,7 +113,7 @@ def main() -> int:
     for path in (Path(p) for p in args.checkpoints.split(",") if p):
         payload = torch.load(path, map_location="cpu", weights_only=False)
         iteration, obj = int(payload["iter"]), payload.get("teacher", args.object)
-        label = args.label.format(object=obj)
+        label = args.label.replace("{object}", obj)
         if any(r["label"] == label and int(r["iteration"]) == iteration for r in rows):
             continue
         summary = evaluate(path, obj, args.episodes, args.num_envs, args.device)

@@ -10,8 +10,9 @@ card, training minutes, env steps, and the evaluation figure with the command th
     python tools/zoo.py add teacher_sphere_0.5 results/ab/recipe/model_350.pt --object sphere_0.5 \
         --commit d0ef2e2 --card "NVIDIA H100 80GB HBM3" --ab-row results/ab/rows.jsonl:recipe
 
-``teachers`` writes the teachers of an eight-teacher run checkpoint (``model_<it>.pt``, any iteration) as slim
-``<dir>/teacher_<object>.pt`` files (a few hundred kB each), which ``tacbpm-eval --runs teachers=<dir>`` and
+``teachers`` writes the teachers of an eight-teacher run checkpoint (``model_<it>.pt``, any iteration; or a
+folder of ``teacher_<object>.pt`` files) as slim ``<dir>/teacher_<object>.pt`` files (a few hundred kB each),
+which ``tacbpm-eval --runs teachers=<dir>``, ``tacbpm-pipeline --teachers <dir>`` and
 ``tools/teacher_curve.py`` take:
 
     python tools/zoo.py teachers runs/InHandAnyPose/<run>_teachers/model_199.pt runs/curve/it199
@@ -99,11 +100,19 @@ def add(args: argparse.Namespace) -> None:
 def teachers(args: argparse.Namespace) -> None:
     from tacbpm.runners.multi_teacher_runner import split_checkpoint
 
-    payload = torch.load(args.checkpoint, map_location="cpu", weights_only=False)
-    try:
-        split = split_checkpoint(payload, optimizer=False)
-    except ValueError as e:
-        raise SystemExit(f"{args.checkpoint}: {e}") from None
+    source = Path(args.checkpoint)
+    if source.is_dir():  # a folder of teacher_<object>.pt files (a run's, full size)
+        files = sorted(source.glob("teacher_*.pt"))
+        if not files:
+            raise SystemExit(f"{source}: no teacher_<object>.pt files")
+        split = {f.stem.removeprefix("teacher_"): torch.load(f, map_location="cpu", weights_only=False) for f in files}
+        payload = next(iter(split.values()))
+    else:
+        payload = torch.load(source, map_location="cpu", weights_only=False)
+        try:
+            split = split_checkpoint(payload, optimizer=False)
+        except ValueError as e:
+            raise SystemExit(f"{args.checkpoint}: {e}") from None
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     for name, teacher in split.items():
@@ -122,7 +131,7 @@ def main() -> int:
     p.add_argument("--card", required=True, help="the GPU that trained it")
     p.add_argument("--ab-row", default=None, help="rows.jsonl:variant with its training time and evaluation")
     p = sub.add_parser("teachers", help="an eight-teacher run checkpoint as slim teacher_<object>.pt files")
-    p.add_argument("checkpoint", help="model_<it>.pt of an eight-teacher run")
+    p.add_argument("checkpoint", help="model_<it>.pt of an eight-teacher run, or a folder of teacher_<object>.pt")
     p.add_argument("out", help="folder for the teacher_<object>.pt files")
     args = parser.parse_args()
     {"add": add, "teachers": teachers}[args.cmd](args)

@@ -191,3 +191,5 @@ def test_pipeline_tool_records_stages_and_skips_finished_ones(tmp_path):
     assert not (tmp_path / "given" / "runs").exists()  # nothing trained
     wrong = subprocess.run([*given[:-1], str(tmp_path)], capture_output=True, text=True)
     assert wrong.returncode != 0 and "--teachers" in wrong.stderr
+    forgot = subprocess.run(given[:-2], capture_output=True, text=True)  # a rerun must not train teachers
+    assert forgot.returncode != 0 and "pass --teachers" in forgot.stderr

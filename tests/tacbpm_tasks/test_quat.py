@@ -87,3 +87,17 @@ def test_quat_mul_is_the_hamilton_product_in_any_shape():
     assert torch.allclose(quat_mul(a.float(), b.float()), want.float(), atol=1e-5)
     assert torch.allclose(quat_mul(a[0, 0], b), quat_mul(a[0, 0].expand(7, 5, 4), b), atol=1e-12)
     assert quat_mul(a[0, 0], b[0, 0]).shape == (4,)
+
+
+def test_first_use_in_inference_mode_leaves_autograd_working():
+    """The cached sign tables are made outside inference mode, whatever mode the first call ran in."""
+    from tacbpm_tasks.mdp import quat
+
+    quat._TABLES.clear()
+    quat._CONJ.clear()
+    with torch.inference_mode():
+        quat_mul(torch.rand(2, 4), torch.rand(2, 4))
+        quat_conj(torch.rand(2, 4))
+    a = torch.rand(3, 4, requires_grad=True)
+    quat_mul(a, quat_conj(a)).sum().backward()
+    assert a.grad is not None and torch.isfinite(a.grad).all()

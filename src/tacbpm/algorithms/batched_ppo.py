@@ -69,8 +69,12 @@ def teacher_optimizer_state(full: dict, t: int) -> dict:
     group = full["param_groups"][t]
     ids = group["params"]
     plain = {key: float(v) if key == "lr" else v for key, v in group.items() if key not in ("fused", "params")}
+
+    def unfused(state: dict) -> dict:  # rsl_rl's (unfused) Adam keeps its step counts on the CPU
+        return {key: v.cpu() if key == "step" else v for key, v in state.items()}
+
     return {
-        "state": {i: full["state"][pid] for i, pid in enumerate(ids) if pid in full["state"]},
+        "state": {i: unfused(full["state"][pid]) for i, pid in enumerate(ids) if pid in full["state"]},
         "param_groups": [{**plain, "params": list(range(len(ids)))}],
     }
 
@@ -491,4 +495,7 @@ class BatchedPPO:
         self.lr.copy_(torch.as_tensor(state["learning_rate"], dtype=self.lr.dtype))
         for t, group in enumerate(self.optimizer.param_groups):
             group["lr"] = self.lr[t]  # the loaded groups hold copies: read the live rates again
-            group["fused"] = True  # also for a checkpoint of the earlier unfused optimizer
+            group["fused"] = True  # also for a checkpoint of the earlier unfused optimizer, whose Adam steps
+        for param, state_ in self.optimizer.state.items():  # were CPU tensors: fused Adam wants them on the device
+            if "step" in state_:
+                state_["step"] = state_["step"].to(device=param.device, dtype=torch.float32)

@@ -25,7 +25,7 @@ from typing import Literal
 import tyro
 import yaml
 
-from tacbpm.runners.checkpoint import latest_checkpoint
+from tacbpm.runners.checkpoint import latest_checkpoint, newest_readable_checkpoint
 
 PRESETS = {
     #          teacher envs/its, distill envs/its, downstream envs/its, eval attempts/envs
@@ -64,6 +64,9 @@ class PipelineArgs:
     """Seed of every stage."""
     max_stage_seconds: float = 0.0
     """Training time per stage and call (0: no limit); rerun to continue."""
+    max_seconds: float = 0.0
+    """Time for this call over all stages (0: no limit): a stage gets what is left, none starts with less
+    than a minute left, and the evaluation needs two; rerun to continue."""
     stop_after: str | None = None
     """Stop after this stage (e.g. 'prior')."""
     teachers: str | None = None
@@ -88,7 +91,11 @@ def run_finished(run_dir: Path) -> bool:
         return False
     cfg = load_yaml(configs[-1])  # a resume's flags (e.g. a larger budget) are in its own segment's config
     budget = cfg.get("agent") or cfg.get("distill") or {}
-    ckpt = torch.load(latest_checkpoint(run_dir), map_location="cpu", weights_only=False)
+    try:
+        newest, _ = newest_readable_checkpoint(run_dir)  # a save cut short is not the run's state
+    except ValueError:
+        return False
+    ckpt = torch.load(newest, map_location="cpu", weights_only=False)
     steps, limit = int(ckpt.get("env_steps", 0)), int(budget.get("max_env_steps") or 0)
     return int(ckpt["iter"]) + 1 >= int(budget["max_iterations"]) or (limit > 0 and steps >= limit)
 
@@ -105,6 +112,7 @@ class Pipeline:
         if self.state.setdefault("preset", args.preset) != args.preset:
             raise ValueError(f"{self.out} was started with preset '{self.state['preset']}', not '{args.preset}'")
         self.timings: dict[str, float] = self.state.setdefault("seconds", {})
+        self.started = time.time()
 
     def _save(self) -> None:
         self.state_path.write_text(yaml.safe_dump(self.state, sort_keys=False))
@@ -114,14 +122,23 @@ class Pipeline:
         out = ["--device", a.device, "--seed", str(a.seed), "--no-progress", "--log-root", str(self.out / "runs")]
         return out
 
+    def seconds_left(self) -> float:
+        """Of ``--max-seconds`` for this call (infinite without it)."""
+        if not self.args.max_seconds:
+            return float("inf")
+        return self.args.max_seconds - (time.time() - self.started)
+
     def stage(self, name: str, module: str, args: list[str], budget_flag: str) -> Path:
         """Run or resume one training stage; returns its run folder."""
         runs = self.state.setdefault("runs", {})
-        limit = [budget_flag, str(self.args.max_stage_seconds)] if self.args.max_stage_seconds else []
-        start = time.time()
         if name in runs and run_finished(Path(runs[name])):
             print(f"[{name}] done: {runs[name]}")
             return Path(runs[name])
+        seconds = min(self.args.max_stage_seconds or float("inf"), self.seconds_left())
+        if seconds < 60:
+            raise StagePausedError(name)
+        limit = [budget_flag, f"{seconds:.0f}"] if seconds < float("inf") else []
+        start = time.time()
         if name in runs and list(Path(runs[name]).glob("model_*.pt")):
             _cli(module, "--resume", runs[name], *limit, "--no-progress")
         else:
@@ -158,6 +175,8 @@ class Pipeline:
     def run(self) -> None:
         """Every stage in order; stops at --stop-after or when a stage ran out of its time slice."""
         p, stop = self.p, self.args.stop_after
+        if self.state.get("teachers_given") and not self.args.teachers:
+            raise ValueError(f"{self.out} distills given teachers: pass --teachers {self.state['runs']['teachers']}")
         if self.args.teachers:
             teachers = self.given_teachers()
         else:
@@ -223,6 +242,8 @@ class Pipeline:
         if self.state.get("evaluated") == runs and (self.out / "results" / "transfer.md").is_file():
             print(f"[eval] done: {self.out / 'results' / 'transfer.md'}")
             return
+        if self.seconds_left() < 120:
+            raise StagePausedError("eval")
         _cli(
             "eval",
             "--table",

@@ -176,11 +176,12 @@ class MultiTeacherRunner(RolloutLoop):
         """``Teacher/<object>/Loss/*`` and ``Teacher/<object>/Policy/mean_std`` (one host read)."""
         scalars: dict[str, float] = {}
         values, stds = losses.tolist(), self.alg.model.std().mean(-1).flatten().tolist()
+        rates = self.alg.learning_rate  # one host read
         for p, name in enumerate(self.names):
             prefix = f"Teacher/{name}"
             for key, v in zip(LOSS_NAMES, values[p], strict=True):
                 scalars[f"{prefix}/Loss/{key}"] = v
-            scalars[f"{prefix}/Loss/learning_rate"] = self.alg.learning_rate[p]
+            scalars[f"{prefix}/Loss/learning_rate"] = rates[p]
             scalars[f"{prefix}/Policy/mean_std"] = stds[p]
         return scalars
 

@@ -32,7 +32,8 @@ def quat_mul(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     key = (a.device, a.dtype)
     table = _TABLES.get(key)
     if table is None:
-        table = _TABLES[key] = _HAMILTON.reshape(4, 16).to(device=a.device, dtype=a.dtype)
+        with torch.inference_mode(False):  # a normal tensor even when first asked for in a rollout
+            table = _TABLES[key] = _HAMILTON.reshape(4, 16).to(device=a.device, dtype=a.dtype)
     outer = (a.unsqueeze(-1) * b.unsqueeze(-2)).flatten(-2)  # (..., 16): a_j b_k at 4 j + k
     return (outer.unsqueeze(-2) * table).sum(-1)
 
@@ -42,7 +43,8 @@ def quat_conj(q: torch.Tensor) -> torch.Tensor:
     key = (q.device, q.dtype)
     signs = _CONJ.get(key)
     if signs is None:
-        signs = _CONJ[key] = torch.tensor([-1.0, -1.0, -1.0, 1.0], device=q.device, dtype=q.dtype)
+        with torch.inference_mode(False):  # a normal tensor even when first asked for in a rollout
+            signs = _CONJ[key] = torch.tensor([-1.0, -1.0, -1.0, 1.0], device=q.device, dtype=q.dtype)
     return q * signs
 
 
