@@ -14,7 +14,8 @@ iterations than one thrashing under random targets):
   and the seconds per PPO update; with ``--teachers 8192`` (world counts) the same for the eight sphere
   teachers in one simulation of as many worlds (one batched network), and their ratios to the single teacher;
   the eight-sphere scene's own env rate and one PPO over it (``teachers_scene_*``) split the ratio into the
-  scene's physics and the batched learner (``teachers_over_single_same_scene``);
+  scene's physics and the batched learner (``teachers_over_single_same_scene``); ``--compile default`` adds
+  the single teacher trained with rsl_rl's ``torch.compile`` of its networks (``compiled_*``);
 
 in control steps per second summed over worlds (env-steps/s), plus the time to the first step
 (build, kernel compile/load, graph capture), the device memory the environment took, the largest
@@ -193,12 +194,17 @@ def bench_one(
     if args.profile > 0 and first:
         profile_env(env_step, args, worlds)
     train_rate = update_s = teachers_rate = teachers_update_s = scene_env_rate = scene_rate = scene_update_s = None
+    compiled_rate = compiled_update_s = None
     if args.train_iterations > 0 and first:
         from tacbpm.config import AgentCfg, ppo_train_dict
         from tacbpm.runners import PpoRunner
 
         runner = PpoRunner(env, ppo_train_dict(AgentCfg(), env), log_dir=None, device=env.device, progress=False)
         train_rate, update_s = time_training(runner, args)
+        if args.compile:  # the same with rsl_rl's torch.compile of actor and critic (compiled in the warm-up)
+            cfg = ppo_train_dict(AgentCfg(torch_compile_mode=args.compile), env)
+            runner = PpoRunner(env, cfg, log_dir=None, device=env.device, progress=False)
+            compiled_rate, compiled_update_s = time_training(runner, args)
         if str(worlds) in args.teachers.split(","):
             from tacbpm.runners.multi_teacher_runner import MultiTeacherRunner
 
@@ -230,6 +236,8 @@ def bench_one(
         "train_steps_per_s": train_rate,
         "train_over_env": train_rate * t_env / worlds if train_rate else None,
         "update_s": update_s,
+        "compiled_train_steps_per_s": compiled_rate,
+        "compiled_update_s": compiled_update_s,
         "teachers_train_steps_per_s": teachers_rate,
         "teachers_over_single": teachers_rate / train_rate if teachers_rate else None,
         "teachers_update_s": teachers_update_s,
@@ -352,6 +360,9 @@ def main() -> int:
     parser.add_argument("--out", default=None, help="write the rows as JSON here")
     parser.add_argument("--variants", default="", help="physics settings to compare: name:key=value,...;name2:...")
     parser.add_argument("--teachers", default="", help="world counts at which to also time the eight sphere teachers")
+    parser.add_argument(
+        "--compile", default=None, help="also time PPO training with this agent.torch_compile_mode (e.g. default)"
+    )
     parser.add_argument("--hold", type=int, default=0, help="also run the grasp-cache hold test per variant, N worlds")
     args = parser.parse_args()
     card = device_name(args.device)

@@ -79,6 +79,9 @@ class AgentCfg:
     init_std: float = 0.2
     """Initial action standard deviation (actions are normalized joint targets in [-1, 1]; 0.2 is about
     0.2 rad on a finger joint, a jitter the grasp survives)."""
+    torch_compile_mode: Literal["default", "max-autotune-no-cudagraphs"] | None = None
+    """rsl_rl's ``torch.compile`` of the PPO actor and critic (fewer kernel launches per update on a GPU; the
+    first iterations compile); None: eager."""
     actor_class: Literal["target_residual", "mlp"] = "target_residual"
     """Policy mean: previous servo target + MLP (teachers; starts by holding the grasp), or a plain MLP
     (the raw-action baseline)."""
@@ -229,4 +232,5 @@ def ppo_train_dict(agent: AgentCfg, env: object, *, num_envs: int | None = None,
         "check_for_nan": True,
         "reward_scale": agent.reward_scale,
         "run_name": run_name,
+        "torch_compile_mode": agent.torch_compile_mode,
     }

@@ -216,3 +216,12 @@ def test_checkpoint_of_another_hand_is_rejected(smoke_run):
 
 
 os.environ.setdefault("PYTHONUNBUFFERED", "1")
+
+
+@pytest.mark.slow
+def test_compiled_networks_train_and_save_plain_weights(tmp_path):
+    """agent.torch_compile_mode (rsl_rl's torch.compile): trains, and the checkpoint loads without compiling."""
+    train(tmp_path, *SMALL, "--num-envs", "4", "--max-iterations", "2", "--agent.torch-compile-mode", "default")
+    payload = torch.load(latest_checkpoint(only_run(tmp_path)), weights_only=False)
+    assert payload["config"]["agent"]["torch_compile_mode"] == "default"
+    assert not any(k.startswith("_orig_mod") for k in payload["actor_state_dict"])
