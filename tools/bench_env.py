@@ -153,6 +153,17 @@ def hold_check(args: argparse.Namespace, worlds: int, sim: dict, steps: int = 40
     return {"hold_fraction": held, "hold_overflow": log.get("Physics/constraint_overflow", 0.0)}
 
 
+def random_steps(env: object, actions: list[torch.Tensor]) -> object:
+    """A function that steps ``env`` with the next of ``actions`` (cycling) on each call."""
+    k = [0]
+
+    def step() -> None:
+        env.step(actions[k[0] % len(actions)])
+        k[0] += 1
+
+    return step
+
+
 def bench_one(
     args: argparse.Namespace, worlds: int, variant: str = "base", sim: dict | None = None, *, first: bool = True
 ) -> dict:
@@ -179,11 +190,7 @@ def bench_one(
     gen = torch.Generator(device=env.device)
     gen.manual_seed(0)
     actions = [torch.rand(worlds, env.num_actions, generator=gen, device=env.device) * 2 - 1 for _ in range(8)]
-    k = [0]
-
-    def env_step() -> None:
-        env.step(actions[k[0] % len(actions)])
-        k[0] += 1
+    env_step = random_steps(env, actions)
 
     t_phys, t_sim = scene_step_times(env, [physics, sc.step], env_step, args.steps, args.device)
     t_env = timed(env_step, args.steps, args.device)
@@ -211,13 +218,7 @@ def bench_one(
             teachers_env = make_env(args, worlds, sim or {}, objects=tacbpm_tasks.SPHERE_TEACHER_OBJECTS)
             # the eight-sphere scene's own cost: its env step, and one PPO over all of its worlds, so the
             # teachers' ratio to the single teacher splits into physics and learner
-            scene_actions = [a.to(teachers_env.device) for a in actions]
-            j = [0]
-
-            def scene_step() -> None:
-                teachers_env.step(scene_actions[j[0] % len(scene_actions)])
-                j[0] += 1
-
+            scene_step = random_steps(teachers_env, actions)
             scene_env_rate = worlds / timed(scene_step, args.steps, args.device)
             cfg = ppo_train_dict(AgentCfg(), teachers_env)
             runner = PpoRunner(teachers_env, cfg, log_dir=None, device=teachers_env.device, progress=False)

@@ -48,8 +48,9 @@ nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | 
 
 latest_run() { ls -d "$RUNS"/InHandAnyPose/*_gpu/ 2>/dev/null | sort | tail -1; }  # the sphere_0.5 teacher's
 teachers_run() { ls -d "$RUNS"/InHandAnyPose/*_teachers/ 2>/dev/null | sort | tail -1; }
-# the checkpoint with the highest iteration number (model_350.pt after model_99.pt)
-latest_ckpt() { ls "$1"/model_*.pt 2>/dev/null | awk -F'model_' '{split($NF, a, "."); print a[1], $0}' | sort -n | tail -1 | cut -d' ' -f2-; }
+# a run's checkpoints by iteration number (model_99.pt before model_350.pt), and the last of them
+ckpts() { ls "$1"/model_*.pt 2>/dev/null | awk -F'model_' '{split($NF, a, "."); print a[1], $0}' | sort -n | cut -d' ' -f2-; }
+latest_ckpt() { ckpts "$1" | tail -1; }
 # the call's files other than tars (logs, tables, results of earlier stages in the same call) into
 # $OUT/logs.tar, so that the state's pieces, run tars and curve points fit the 8 files a call brings back (a
 # ninth is left behind: a lost piece of a state is a lost state); every stage that returns a state calls it
@@ -118,7 +119,7 @@ case "${1:-}" in
     # all); the others go back with a later call on this machine
     every=${CURVE_EVERY:-100}
     mkdir -p "$RUNS/curve"
-    for ck in $(ls "$run"model_*.pt | awk -F'model_' '{split($NF, a, "."); print a[1], $0}' | sort -n | cut -d' ' -f2-); do
+    for ck in $(ckpts "$run"); do
       it=$(basename "$ck" .pt); it=${it#model_}
       (( (it + 1) % every == 0 )) && [ ! -e "$RUNS/curve/it$it.sent" ] || continue
       [ -e "$RUNS/curve/curve_it$it.tar" ] || { python tools/zoo.py teachers "$ck" "$RUNS/curve/it$it" \

@@ -84,12 +84,12 @@ def run_finished(run_dir: Path) -> bool:
     """Whether the run's newest checkpoint reached its saved budget (iterations or env steps)."""
     import torch
 
-    from tacbpm.cli._run import load_yaml
+    from tacbpm.cli._run import config_path, load_yaml
 
-    configs = sorted(run_dir.glob("config*.yaml"), key=lambda c: int(c.stem.partition(".")[2] or 0))
-    if not configs or not list(run_dir.glob("model_*.pt")):
+    config = config_path(run_dir, new=False)  # the newest segment's: a resume's flags (e.g. a larger budget)
+    if not config.is_file() or not list(run_dir.glob("model_*.pt")):
         return False
-    cfg = load_yaml(configs[-1])  # a resume's flags (e.g. a larger budget) are in its own segment's config
+    cfg = load_yaml(config)
     budget = cfg.get("agent") or cfg.get("distill") or {}
     try:
         newest, _ = newest_readable_checkpoint(run_dir)  # a save cut short is not the run's state

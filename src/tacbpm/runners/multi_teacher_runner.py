@@ -53,8 +53,7 @@ def split_checkpoint(payload: dict, *, optimizer: bool = True) -> dict[str, dict
     """
     if payload.get("kind") != "multi_teacher" or "batched" not in payload:
         raise ValueError(f"not a batched multi-teacher checkpoint (kind {payload.get('kind')!r})")
-    keep = ("iter", "env_steps", "config", "signature", "obs_groups", "actor_cfg", "env_state")
-    common = {key: payload[key] for key in keep if key in payload}
+    common = {key: v for key, v in payload.items() if key not in ("kind", "teachers", "batched", "rng")}
     names, batched = list(payload["teachers"]), payload["batched"]
     out = {}
     for t, name in enumerate(names):
