@@ -4,6 +4,7 @@ import math
 
 import pytest
 import torch
+import warp as wp
 
 import tacbpm_tasks
 from tacbpm_tasks.assets import tacbpm_hand_constants as hc
@@ -212,8 +213,9 @@ def test_constraint_rows_past_njmax_are_counted_and_warned(env):
     env.pop_episode_log()
     for _ in range(3):
         env.step(hold(env))
-    assert env.pop_episode_log()[0]["Physics/constraint_overflow"] == 0.0
-    assert not env.scene.take_constraint_overflow().any()
+    clean = env.pop_episode_log()[0]
+    assert clean["Physics/constraint_overflow"] == 0.0 and clean["Physics/contact_overflow"] == 0.0
+    assert not any(flags.any() for flags in env.scene.take_overflow())
     cfg = tacbpm_tasks.load_env_cfg("InHandAnyPose", objects=("sphere_0.5",), num_envs=2, device="cpu")
     cfg.sim.njmax = 4  # a sphere held in the hand needs far more rows than this
     small = tacbpm_tasks.make_from_cfg(cfg)
@@ -227,3 +229,44 @@ def test_constraint_rows_past_njmax_are_counted_and_warned(env):
         warned = warn_env_counts(scalars, frozenset())
     assert warned == {"Physics/constraint_overflow"}
     assert warn_env_counts(scalars, warned) == warned  # once per run
+
+
+def test_contacts_past_nconmax_are_counted_and_warned():
+    """Contacts past the solver's buffer are dropped; every world of such a step is counted (the buffer is shared)."""
+    from tacbpm.runners.progress import warn_env_counts
+
+    cfg = tacbpm_tasks.load_env_cfg("InHandAnyPose", objects=("sphere_0.5",), num_envs=2, device="cpu")
+    cfg.sim.nconmax = 1  # a held sphere touches the palm and several fingers
+    small = tacbpm_tasks.make_from_cfg(cfg)
+    small.pop_episode_log()
+    for _ in range(3):
+        small.step(hold(small))
+    scalars = small.pop_episode_log()[0]
+    assert scalars["Physics/contact_overflow"] == 6.0  # both worlds, every step
+    with pytest.warns(RuntimeWarning, match="env.sim.nconmax"):
+        assert warn_env_counts(scalars, frozenset()) >= {"Physics/contact_overflow"}
+
+
+def test_overflow_in_any_substep_is_counted():
+    """The solver's overflow bits hold its latest physics step only; one early in a control step still counts."""
+    import mujoco_warp
+
+    cfg = tacbpm_tasks.load_env_cfg("InHandAnyPose", objects=("sphere_0.5",), num_envs=2, device="cpu")
+    cfg.sim.use_graph = False  # so the wrapped solver step below runs at every substep
+    env = tacbpm_tasks.make_from_cfg(cfg)
+    scene, calls = env.scene, []
+    real_step = scene.solver.step
+
+    def step_overflowing_first_substep(*args, **kwargs):
+        real_step(*args, **kwargs)
+        if len(calls) % scene.sim_cfg.substeps == 0:  # world 1 overflows in the first substep only
+            wp.to_torch(scene.observables.overflow)[1] |= int(mujoco_warp.OverflowType.NEFC)
+        calls.append(1)
+
+    scene.solver.step = step_overflowing_first_substep
+    env.pop_episode_log()
+    for _ in range(2):
+        env.step(hold(env))
+    assert len(calls) == 2 * scene.sim_cfg.substeps
+    scalars = env.pop_episode_log()[0]
+    assert scalars["Physics/constraint_overflow"] == 2.0 and scalars["Physics/contact_overflow"] == 0.0

@@ -74,6 +74,9 @@ ENV_WARNINGS = {
     "Physics/constraint_overflow": "{n} world-steps in one iteration needed more constraint rows than the solver "
     "allocates (env.sim.njmax): MuJoCo-Warp dropped the rest, so those contacts were missing. Raise env.sim.njmax "
     "or leave it unset ('Physics/constraint_overflow' in the log counts them)",
+    "Physics/contact_overflow": "{n} world-steps in one iteration had more contacts than the shared contact buffers "
+    "hold (MuJoCo-Warp's env.sim.nconmax per world, or the collision pipeline's estimate): the rest were dropped. "
+    "Raise env.sim.nconmax or leave it unset ('Physics/contact_overflow' in the log counts them)",
 }
 """Environment counters that warn (once per run and counter) when an iteration's count is not zero."""
 

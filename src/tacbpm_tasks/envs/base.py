@@ -216,7 +216,7 @@ class TactileHandEnv(VecEnv):
         self.scene.joint_target_q[:, self.hand_coords] = self.joint_target
         events.apply_pushes(self)
         self.scene.step()
-        overflow = self.scene.take_constraint_overflow()
+        overflow = self.scene.take_overflow()
         self.episode_length_buf += 1
         self.goal_steps += 1
 
@@ -268,7 +268,7 @@ class TactileHandEnv(VecEnv):
         nonfinite: torch.Tensor,
         bad_actions: torch.Tensor,
         attempt_end: torch.Tensor,
-        overflow: torch.Tensor,
+        overflow: tuple[torch.Tensor, torch.Tensor],
     ) -> None:
         """Add what ended this step to :attr:`stats` (device only) and clear the finished episodes' sums."""
         d = done.float()
@@ -282,7 +282,8 @@ class TactileHandEnv(VecEnv):
             "end/nonfinite": (nonfinite & done).float(),
             "episode/episode_length": self.episode_length_buf * d,
             "count/nonfinite_actions": bad_actions.float(),
-            "count/constraint_overflow": overflow.float(),
+            "count/constraint_overflow": overflow[0].float(),
+            "count/contact_overflow": overflow[1].float(),
         }
         ended = self._episode_sums * d[:, None]
         for j, name in enumerate(self._reward_names):
@@ -305,7 +306,9 @@ class TactileHandEnv(VecEnv):
             ``Episode_Termination/nonfinite`` (physics resets), ``Metrics/episode_length`` and the task's
             ``Metrics/*``, ``Attempts/success_rate`` (goals reached / goals attempted), ``Attempts/count``,
             ``Actions/nonfinite`` (non-finite action entries), ``Physics/constraint_overflow`` (world-steps whose
-            physics needed more constraint rows than ``sim.njmax``: contacts were dropped) and the task's state
+            physics needed more constraint rows than ``sim.njmax``: contacts were dropped),
+            ``Physics/contact_overflow`` (world-steps of physics steps whose contacts outgrew the shared contact
+            buffers, ``sim.nconmax`` or the collision pipeline's: contacts were dropped) and the task's state
             (e.g. ``Curriculum/*``).
         """
         sums = self.stats.pop(partitions)
@@ -320,6 +323,7 @@ class TactileHandEnv(VecEnv):
             out["Episode_Termination/nonfinite"] = float(s["end/nonfinite"])
             out["Actions/nonfinite"] = float(s["count/nonfinite_actions"])
             out["Physics/constraint_overflow"] = float(s["count/constraint_overflow"])
+            out["Physics/contact_overflow"] = float(s["count/contact_overflow"])
             if attempts > 0:
                 out["Attempts/success_rate"] = float(s["attempt_success"]) / attempts
             if episodes > 0:

@@ -20,7 +20,7 @@ from newton.sensors import SensorContact
 from tacbpm_tasks.assets.hand import HandLayout, HandSpec, add_hand
 from tacbpm_tasks.assets.objects import ObjectSpec, add_object_shapes
 from tacbpm_tasks.config import SimCfg, TableCfg, TactileCfg, resolve_device
-from tacbpm_tasks.sim.tactile import advance_counter_kernel, tactile_update_kernel
+from tacbpm_tasks.sim.tactile import accumulate_overflow_kernel, advance_counter_kernel, tactile_update_kernel
 
 OBJECT_LABEL = "object"
 TABLE_LABEL = "table"
@@ -152,7 +152,9 @@ class Scene:
 
         opt = self.solver.mjw_model.opt
         opt.warn_overflow = int(opt.warn_overflow) & ~int(mujoco_warp.OverflowType.LS_ITERATIONS)
+        bits = newton.solvers.SolverMuJoCo.OverflowBits
         self._constraint_bits = int(mujoco_warp.OverflowType.NEFC | mujoco_warp.OverflowType.NJMAX_NNZ)
+        self._contact_bits = int(bits.CONTACT_PIPELINE | bits.SOLVER_NCONMAX)
         if len(objects) > 1:
             bodies = obj_body + self.layout.bodies_per_world * np.arange(num_envs)
             # the solver compiles one MuJoCo model from world 0's layout, so select per world afterwards
@@ -184,7 +186,10 @@ class Scene:
                 request_contact_attributes=False,
             )
             kinds |= set(self.avoid_sensor.solver_observable_kinds)
+        kinds.add(newton.solvers.SolverMuJoCo.ObservableKind.OVERFLOW)
         self.observables = self.solver.observables(kinds=kinds, contacts=self.contacts)
+        self.overflow = wp.zeros(num_envs, dtype=wp.int32, device=self.device)
+        """Per-world overflow bits of every physics step since the last :meth:`take_overflow` (OR of the solver's)."""
 
         # tactile buffers (world-major: row = world * n_pad + pad); pad frames as the hand layout found them
         offsets = [self.hand_layout.pad_offsets[p] for _ in range(num_envs) for p in range(n_pad)]
@@ -222,8 +227,7 @@ class Scene:
         """Body twists (v_com, omega) [m/s, rad/s], world frame, shape (num_envs, bodies_per_world, 6)."""
         self.joint_target_q = wp.to_torch(self.control.joint_target_q).view(N, L.coords_per_world)
         """Servo position targets, coordinate layout, shape (num_envs, coords_per_world)."""
-        self._mj_overflow = wp.to_torch(self.solver.mjw_data.overflow)
-        """MuJoCo-Warp's per-world overflow bitmask (sticky until cleared), (num_envs,)."""
+        self._overflow = wp.to_torch(self.overflow)
         self.tactile_force = wp.to_torch(self.tactile_force_out).view(N, n_pad)
         """Reported pad forces [N], shape (num_envs, 5)."""
         self.tactile_position = wp.to_torch(self.tactile_pos_out).view(N, n_pad, 3)
@@ -253,6 +257,14 @@ class Scene:
             self.pipeline.collide(self.state_0, self.contacts)
             self.solver.step(
                 self.state_0, self.state_1, self.control, self.contacts, self.sim_dt, observables=self.observables
+            )
+            # the solver's bitmask holds its latest step only: keep every substep's
+            wp.launch(
+                accumulate_overflow_kernel,
+                dim=self.overflow.shape[0],
+                inputs=[self.observables.overflow],
+                outputs=[self.overflow],
+                device=self.device,
             )
             self.state_0, self.state_1 = self.state_1, self.state_0
 
@@ -290,7 +302,7 @@ class Scene:
     def capture(self) -> None:
         """Record :meth:`simulate` as a graph (after one eager call has compiled every kernel)."""
         self.graph = self.record(self.simulate)
-        self._mj_overflow.zero_()  # what the recording passes met is not an env step's
+        self._overflow.zero_()  # what the recording passes met is not an env step's
 
     def record(self, fn: object) -> object:
         """Run ``fn`` once eagerly (compiling its kernels), then capture it as a graph and return the graph."""
@@ -299,15 +311,20 @@ class Scene:
             fn()
         return capture.graph
 
-    def take_constraint_overflow(self) -> torch.Tensor:
-        """Worlds whose constraints overflowed the solver's buffers since the last call, (num_envs,) bool; clears.
+    def take_overflow(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """Worlds whose physics overflowed a buffer in some substep since the last call; clears.
 
-        MuJoCo-Warp drops the constraint rows past ``njmax`` (or Jacobian entries past ``njmax_nnz``) and flags
-        the world in its overflow bitmask; those contacts were missing from the physics.
+        Returns:
+            (constraints, contacts), each (num_envs,) bool. Constraints: MuJoCo-Warp dropped the rows past
+            ``njmax`` (or Jacobian entries past ``njmax_nnz``) of that world. Contacts: the scene's contacts
+            outgrew Newton's collision buffer (``rigid_contact_max``) or MuJoCo-Warp's (``nconmax`` per world);
+            both buffers are shared by all worlds, so every world of such a step is flagged (which world lost
+            contacts is not known). Either way contacts were missing from the physics.
         """
-        out = (self._mj_overflow & self._constraint_bits) != 0
-        self._mj_overflow.zero_()
-        return out
+        constraints = (self._overflow & self._constraint_bits) != 0
+        contacts = (self._overflow & self._contact_bits) != 0
+        self._overflow.zero_()
+        return constraints, contacts
 
     def step(self) -> None:
         """Advance one control period (graph replay when captured)."""

@@ -97,3 +97,10 @@ def tactile_update_kernel(
 def advance_counter_kernel(counter: wp.array[wp.int32]):
     """Increment a one-element step counter (inside the captured graph)."""
     counter[0] = counter[0] + 1
+
+
+@wp.kernel(enable_backward=False)
+def accumulate_overflow_kernel(step_bits: wp.array[wp.int32], bits: wp.array[wp.int32]):
+    """OR one physics step's per-world overflow bitmask into the control step's (inside the captured graph)."""
+    w = wp.tid()
+    bits[w] = bits[w] | step_bits[w]
