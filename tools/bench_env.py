@@ -196,7 +196,7 @@ def bench_one(
     t_env = timed(env_step, args.steps, args.device)
     peak_rows, peak_contacts = solver_peaks(env, env_step, args.steps)
     # before training: the rollout leaves the env's buffers as inference tensors
-    syncs = count_syncs(env_step) if cuda else None
+    syncs, sync_sites = count_syncs(env_step) if cuda else (None, [])
     torch_ops = count_torch_ops(env_step)
     if args.profile > 0 and first:
         profile_env(env_step, args, worlds)
@@ -251,6 +251,7 @@ def bench_one(
         "first_step_s": first_step_s,
         "device_mem_mib_per_1k_worlds": mem / 2**20 / worlds * 1000 if mem else None,
         "host_syncs_per_env_step": syncs,
+        "host_sync_sites": sync_sites,
         "torch_ops_per_env_step": torch_ops,
         "nonfinite_resets": env.nonfinite_resets,
         "peak_constraint_rows": peak_rows,
@@ -301,8 +302,8 @@ def solver_peaks(env: object, env_step: object, steps: int) -> tuple[int, int]:
     return int(rows), int(contacts)
 
 
-def count_syncs(fn: object, steps: int = 10) -> float:
-    """Mean number of synchronizing torch calls per call of ``fn`` (CUDA only)."""
+def count_syncs(fn: object, steps: int = 10) -> tuple[float, list[str]]:
+    """Mean number of synchronizing torch calls per call of ``fn`` (CUDA only), and where each was made."""
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         torch.cuda.set_sync_debug_mode("warn")
@@ -311,7 +312,8 @@ def count_syncs(fn: object, steps: int = 10) -> float:
                 fn()
         finally:
             torch.cuda.set_sync_debug_mode("default")
-    return sum("synchroniz" in str(w.message) for w in caught) / steps
+    found = [w for w in caught if "synchroniz" in str(w.message)]
+    return len(found) / steps, [f"{w.filename}:{w.lineno}: {str(w.message)[:160]}" for w in found]
 
 
 def count_torch_ops(fn: object, steps: int = 5) -> float:
