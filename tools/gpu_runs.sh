@@ -30,7 +30,8 @@
 #
 # Environment: OUT (where results go, default ./gpu_out), RUNS (run folders, default /tmp/runs),
 # TEACHERS_ARGS (flags added to a new teachers run, e.g. --env.curriculum.no-enabled; a resume keeps its config),
-# BENCH_ARGS (flags added to bench_env.py, e.g. --compile default),
+# BENCH_ARGS (flags added to bench_env.py, e.g. --compile default), BENCH_PROFILE (profiled steps, default 20; 0
+# skips), BENCH_TEACHERS (world counts of the eight-teacher row, default 8192; empty skips it: a short bench),
 # WARP_CACHE_PATH (kernel cache, default /tmp/wcache), COMMIT (recorded in the A/B rows). Stage the
 # packages first with ../shared/device/gpu-bundle's parts (the last one writes /tmp/gpu-env.sh) and
 # carry .cache/cuda-kernels (tools/cuda_kernels.py, ~10 MiB): the scene's kernels precompiled for sm_90,
@@ -64,8 +65,8 @@ PHYSICS_VARIANTS=${PHYSICS_VARIANTS:-"base:;njmax256:njmax=256;both:njmax=256,gr
 
 case "${1:-}" in
   bench)
-    python tools/bench_env.py --device cuda:0 --worlds "${2:-1024,8192}" --steps "${3:-100}" --profile 20 \
-      --train-iterations 3 --teachers 8192 ${BENCH_ARGS:-} --out "$OUT/bench.json" 2>&1 | tee "$OUT/bench.log"
+    python tools/bench_env.py --device cuda:0 --worlds "${2:-1024,8192}" --steps "${3:-100}" --profile "${BENCH_PROFILE-20}" \
+      --train-iterations 3 --teachers "${BENCH_TEACHERS-8192}" ${BENCH_ARGS:-} --out "$OUT/bench.json" 2>&1 | tee "$OUT/bench.log"
     loads "$OUT/bench.log"
     if [ -d .base/src ]; then  # the same benchmark at an earlier commit, in the same call on the same card
       PYTHONPATH="/tmp/site:$PWD/.base/src" TACBPM_ASSETS="$PWD" python .base/tools/bench_env.py --device cuda:0 \
