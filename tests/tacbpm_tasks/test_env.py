@@ -206,6 +206,18 @@ def test_domain_randomization_applies_per_world_and_stays_finite():
         assert torch.isfinite(rew).all() and all(torch.isfinite(v).all() for v in obs.values())
 
 
+def held_sphere_log(steps: int = 3, **sim: object) -> dict[str, float]:
+    """The episode log of ``steps`` held steps of two sphere_0.5 worlds with the given ``sim`` settings."""
+    cfg = tacbpm_tasks.load_env_cfg("InHandAnyPose", objects=("sphere_0.5",), num_envs=2, device="cpu")
+    for key, value in sim.items():
+        setattr(cfg.sim, key, value)
+    small = tacbpm_tasks.make_from_cfg(cfg)
+    small.pop_episode_log()
+    for _ in range(steps):
+        small.step(hold(small))
+    return small.pop_episode_log()[0]
+
+
 def test_constraint_rows_past_njmax_are_counted_and_warned(env):
     """MuJoCo-Warp drops constraint rows past ``sim.njmax`` silently; the env counts the worlds it happened in."""
     from tacbpm.runners.progress import warn_env_counts
@@ -216,14 +228,7 @@ def test_constraint_rows_past_njmax_are_counted_and_warned(env):
     clean = env.pop_episode_log()[0]
     assert clean["Physics/constraint_overflow"] == 0.0 and clean["Physics/contact_overflow"] == 0.0
     assert not any(flags.any() for flags in env.scene.take_overflow())
-    cfg = tacbpm_tasks.load_env_cfg("InHandAnyPose", objects=("sphere_0.5",), num_envs=2, device="cpu")
-    cfg.sim.njmax = 4  # a sphere held in the hand needs far more rows than this
-    small = tacbpm_tasks.make_from_cfg(cfg)
-    assert small.scene.njmax == 4
-    small.pop_episode_log()
-    for _ in range(3):
-        small.step(hold(small))
-    scalars = small.pop_episode_log()[0]
+    scalars = held_sphere_log(njmax=4)  # a sphere held in the hand needs far more rows than this
     assert scalars["Physics/constraint_overflow"] == 6.0  # both worlds, every step
     with pytest.warns(RuntimeWarning, match="env.sim.njmax"):
         warned = warn_env_counts(scalars, frozenset())
@@ -235,13 +240,7 @@ def test_contacts_past_nconmax_are_counted_and_warned():
     """Contacts past the solver's buffer are dropped; every world of such a step is counted (the buffer is shared)."""
     from tacbpm.runners.progress import warn_env_counts
 
-    cfg = tacbpm_tasks.load_env_cfg("InHandAnyPose", objects=("sphere_0.5",), num_envs=2, device="cpu")
-    cfg.sim.nconmax = 1  # a held sphere touches the palm and several fingers
-    small = tacbpm_tasks.make_from_cfg(cfg)
-    small.pop_episode_log()
-    for _ in range(3):
-        small.step(hold(small))
-    scalars = small.pop_episode_log()[0]
+    scalars = held_sphere_log(nconmax=1)  # a held sphere touches the palm and several fingers
     assert scalars["Physics/contact_overflow"] == 6.0  # both worlds, every step
     with pytest.warns(RuntimeWarning, match="env.sim.nconmax"):
         assert warn_env_counts(scalars, frozenset()) >= {"Physics/contact_overflow"}
