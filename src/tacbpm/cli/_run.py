@@ -211,7 +211,7 @@ def resolve_resume(path: str, *, quiet: bool = False) -> tuple[Path, Path]:
         return p.parent, p
     if not p.is_dir():
         raise FileNotFoundError(f"--resume: no run folder or checkpoint at {p}")
-    checkpoint, skipped = newest_readable_checkpoint(p)
+    checkpoint, _, skipped = newest_readable_checkpoint(p)
     if not quiet:
         for why in skipped:
             print(f"--resume: skipping {why}; using {checkpoint.name}", file=sys.stderr)

@@ -82,20 +82,17 @@ def _cli(module: str, *args: str) -> None:
 
 def run_finished(run_dir: Path) -> bool:
     """Whether the run's newest checkpoint reached its saved budget (iterations or env steps)."""
-    import torch
-
     from tacbpm.cli._run import config_path, load_yaml
 
     config = config_path(run_dir, new=False)  # the newest segment's: a resume's flags (e.g. a larger budget)
-    if not config.is_file() or not list(run_dir.glob("model_*.pt")):
+    if not config.is_file():
         return False
     cfg = load_yaml(config)
     budget = cfg.get("agent") or cfg.get("distill") or {}
     try:
-        newest, _ = newest_readable_checkpoint(run_dir)  # a save cut short is not the run's state
-    except ValueError:
+        _, ckpt, _ = newest_readable_checkpoint(run_dir)  # a save cut short is not the run's state
+    except (FileNotFoundError, ValueError):  # no checkpoint yet, or none readable
         return False
-    ckpt = torch.load(newest, map_location="cpu", weights_only=False)
     steps, limit = int(ckpt.get("env_steps", 0)), int(budget.get("max_env_steps") or 0)
     return int(ckpt["iter"]) + 1 >= int(budget["max_iterations"]) or (limit > 0 and steps >= limit)
 
@@ -181,8 +178,8 @@ class Pipeline:
             teachers = self.given_teachers()
         else:
             teacher_preset = ["--preset", "teachers_spheres"] if p["paper_cfg"] else []
-            sizes = [] if p["teacher"] is None else ["--num-envs", str(p["teacher"][0])]
-            sizes += [] if p["teacher"] is None else ["--max-iterations", str(p["teacher"][1])]
+            n, it = p["teacher"] or (None, None)
+            sizes = [] if n is None else ["--num-envs", str(n), "--max-iterations", str(it)]
             teachers = self.stage(
                 "teachers", "train", [*teacher_preset, "--teachers", "spheres", *sizes], "--agent.max-wall-time"
             )

@@ -29,8 +29,8 @@ def latest_checkpoint(run_dir: str | Path) -> Path:
     return max(found)[1]
 
 
-def newest_readable_checkpoint(run_dir: str | Path) -> tuple[Path, list[str]]:
-    """The newest ``model_<it>.pt`` of a run folder that loads, and why each newer one was skipped.
+def newest_readable_checkpoint(run_dir: str | Path) -> tuple[Path, dict, list[str]]:
+    """The newest ``model_<it>.pt`` of a run folder that loads, its payload, and why each newer one was skipped.
 
     Raises:
         FileNotFoundError: If the folder holds no checkpoint.
@@ -48,11 +48,11 @@ def newest_readable_checkpoint(run_dir: str | Path) -> tuple[Path, list[str]]:
     skipped = []
     for _, path in found:
         try:
-            read_checkpoint(path)
+            payload = read_checkpoint(path)
         except ValueError as err:
             skipped.append(str(err))
             continue
-        return path, skipped
+        return path, payload, skipped
     raise ValueError(f"no readable checkpoint in {run_dir}: " + "; ".join(skipped))
 
 
