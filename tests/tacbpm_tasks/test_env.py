@@ -206,8 +206,8 @@ def test_domain_randomization_applies_per_world_and_stays_finite():
         assert torch.isfinite(rew).all() and all(torch.isfinite(v).all() for v in obs.values())
 
 
-def held_sphere_log(steps: int = 3, **sim: object) -> dict[str, float]:
-    """The episode log of ``steps`` held steps of two sphere_0.5 worlds with the given ``sim`` settings."""
+def held_sphere_log(steps: int = 3, **sim: object) -> tuple[object, dict[str, float]]:
+    """Two sphere_0.5 worlds with the given ``sim`` settings, and the episode log of ``steps`` held steps."""
     cfg = tacbpm_tasks.load_env_cfg("InHandAnyPose", objects=("sphere_0.5",), num_envs=2, device="cpu")
     for key, value in sim.items():
         setattr(cfg.sim, key, value)
@@ -215,7 +215,7 @@ def held_sphere_log(steps: int = 3, **sim: object) -> dict[str, float]:
     small.pop_episode_log()
     for _ in range(steps):
         small.step(hold(small))
-    return small.pop_episode_log()[0]
+    return small, small.pop_episode_log()[0]
 
 
 def test_constraint_rows_past_njmax_are_counted_and_warned(env):
@@ -228,7 +228,8 @@ def test_constraint_rows_past_njmax_are_counted_and_warned(env):
     clean = env.pop_episode_log()[0]
     assert clean["Physics/constraint_overflow"] == 0.0 and clean["Physics/contact_overflow"] == 0.0
     assert not any(flags.any() for flags in env.scene.take_overflow())
-    scalars = held_sphere_log(njmax=4)  # a sphere held in the hand needs far more rows than this
+    small, scalars = held_sphere_log(njmax=4)  # a sphere held in the hand needs far more rows than this
+    assert small.scene.njmax == 4
     assert scalars["Physics/constraint_overflow"] == 6.0  # both worlds, every step
     with pytest.warns(RuntimeWarning, match="env.sim.njmax"):
         warned = warn_env_counts(scalars, frozenset())
@@ -240,7 +241,7 @@ def test_contacts_past_nconmax_are_counted_and_warned():
     """Contacts past the solver's buffer are dropped; every world of such a step is counted (the buffer is shared)."""
     from tacbpm.runners.progress import warn_env_counts
 
-    scalars = held_sphere_log(nconmax=1)  # a held sphere touches the palm and several fingers
+    _, scalars = held_sphere_log(nconmax=1)  # a held sphere touches the palm and several fingers
     assert scalars["Physics/contact_overflow"] == 6.0  # both worlds, every step
     with pytest.warns(RuntimeWarning, match="env.sim.nconmax"):
         assert warn_env_counts(scalars, frozenset()) >= {"Physics/contact_overflow"}
