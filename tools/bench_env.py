@@ -15,7 +15,11 @@ iterations than one thrashing under random targets):
   teachers in one simulation of as many worlds (one batched network), and their ratios to the single teacher;
   the eight-sphere scene's own env rate and one PPO over it (``teachers_scene_*``) split the ratio into the
   scene's physics and the batched learner (``teachers_over_single_same_scene``); ``--compile default`` adds
-  the single teacher trained with rsl_rl's ``torch.compile`` of its networks (``compiled_*``);
+  the single teacher trained with rsl_rl's ``torch.compile`` of its networks (``compiled_*``); the single
+  teacher also trained by our batched PPO with one teacher (``batched_single_*``: the same update as rsl_rl's,
+  tested, without its per-minibatch host reads), and on CUDA the host synchronizations one training iteration
+  of each makes (``*_host_syncs_per_iteration``), so the train/env gap splits into the learner's arithmetic and
+  its waits on the device;
 
 in control steps per second summed over worlds (env-steps/s), plus the time to the first step
 (build, kernel compile/load, graph capture), the device memory the environment took, the largest
@@ -201,20 +205,23 @@ def bench_one(
     if args.profile > 0 and first:
         profile_env(env_step, args, worlds)
     train_rate = update_s = teachers_rate = teachers_update_s = scene_env_rate = scene_rate = scene_update_s = None
-    compiled_rate = compiled_update_s = None
+    compiled_rate = compiled_update_s = batched_rate = batched_update_s = train_syncs = batched_syncs = None
     if args.train_iterations > 0 and first:
         from tacbpm.config import AgentCfg, ppo_train_dict
         from tacbpm.runners import PpoRunner
+        from tacbpm.runners.multi_teacher_runner import MultiTeacherRunner
 
         runner = PpoRunner(env, ppo_train_dict(AgentCfg(), env), log_dir=None, device=env.device, progress=False)
         train_rate, update_s = time_training(runner, args)
+        train_syncs = count_training_syncs(runner) if cuda else None
+        runner = MultiTeacherRunner(env, AgentCfg(), log_dir=None, device=args.device, progress=False)
+        batched_rate, batched_update_s = time_training(runner, args)
+        batched_syncs = count_training_syncs(runner) if cuda else None
         if args.compile:  # the same with rsl_rl's torch.compile of actor and critic (compiled in the warm-up)
             cfg = ppo_train_dict(AgentCfg(torch_compile_mode=args.compile), env)
             runner = PpoRunner(env, cfg, log_dir=None, device=env.device, progress=False)
             compiled_rate, compiled_update_s = time_training(runner, args)
         if str(worlds) in args.teachers.split(","):
-            from tacbpm.runners.multi_teacher_runner import MultiTeacherRunner
-
             teachers_env = make_env(args, worlds, sim or {}, objects=tacbpm_tasks.SPHERE_TEACHER_OBJECTS)
             # the eight-sphere scene's own cost: its env step, and one PPO over all of its worlds, so the
             # teachers' ratio to the single teacher splits into physics and learner
@@ -239,6 +246,11 @@ def bench_one(
         "update_s": update_s,
         "compiled_train_steps_per_s": compiled_rate,
         "compiled_update_s": compiled_update_s,
+        "train_host_syncs_per_iteration": train_syncs,
+        "batched_single_train_steps_per_s": batched_rate,
+        "batched_single_train_over_env": batched_rate * t_env / worlds if batched_rate else None,
+        "batched_single_update_s": batched_update_s,
+        "batched_single_host_syncs_per_iteration": batched_syncs,
         "teachers_train_steps_per_s": teachers_rate,
         "teachers_over_single": teachers_rate / train_rate if teachers_rate else None,
         "teachers_update_s": teachers_update_s,
@@ -316,6 +328,12 @@ def count_syncs(fn: object, steps: int = 10) -> tuple[float, list[str]]:
     return len(found) / steps, [f"{w.filename}:{w.lineno}: {str(w.message)[:160]}" for w in found]
 
 
+def count_training_syncs(runner: object) -> float:
+    """Host synchronizations one training iteration (rollout and update) of ``runner`` makes (CUDA only)."""
+    syncs, _ = count_syncs(lambda: runner.learn(runner.current_learning_iteration + 1), steps=1)
+    return syncs
+
+
 def count_torch_ops(fn: object, steps: int = 5) -> float:
     """Mean number of torch ops per call of ``fn`` that are not views (on a GPU, each is a kernel launch)."""
     from torch.utils._python_dispatch import TorchDispatchMode
@@ -391,6 +409,7 @@ def main() -> int:
         "env/phys",
         "train/s",
         "train/env",
+        "batched/env",
         "1st step s",
         "MiB/1k",
         "syncs/step",
@@ -405,6 +424,7 @@ def main() -> int:
             r["env_over_physics"],
             r["train_steps_per_s"],
             r["train_over_env"],
+            r["batched_single_train_over_env"],
             r["first_step_s"],
             r["device_mem_mib_per_1k_worlds"],
             r["host_syncs_per_env_step"],

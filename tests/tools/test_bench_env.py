@@ -36,6 +36,7 @@ def test_bench_env_runs_on_cpu_and_writes_json(tmp_path, repo_root):
         "sim_steps_per_s",
         "env_steps_per_s",
         "train_steps_per_s",
+        "batched_single_train_steps_per_s",
         "first_step_s",
         "torch_ops_per_env_step",
     ):
@@ -43,7 +44,8 @@ def test_bench_env_runs_on_cpu_and_writes_json(tmp_path, repo_root):
     # the eight teachers, the eight-sphere scene alone and one PPO over that scene (the ratios' parts)
     for key in ("teachers_train_steps_per_s", "teachers_scene_env_steps_per_s", "teachers_over_single_same_scene"):
         assert row[key] > 0, key
-    assert "CPU" in data["device"] and "env/phys" in run.stdout
+    assert row["train_host_syncs_per_iteration"] is None  # counted on CUDA only
+    assert "CPU" in data["device"] and "env/phys" in run.stdout and "batched/env" in run.stdout
     # one world per sphere scale holding its cached grasp for 2 s: all held, nothing overflowed
     assert row["hold_fraction"] == {"sphere_0.3": 1.0, "sphere_0.5": 1.0, "sphere_1.0": 1.0}
     assert row["hold_overflow"] == 0.0
