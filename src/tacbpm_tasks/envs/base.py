@@ -27,12 +27,9 @@ from tacbpm_tasks.mdp import observations as obs_terms
 from tacbpm_tasks.mdp.actions import JointTargetAction
 from tacbpm_tasks.mdp.episode_stats import EpisodeStats
 from tacbpm_tasks.mdp.grasps import load_grasps
-from tacbpm_tasks.mdp.quat import quat_conj, quat_mul, quat_rotate, quat_rotate_inv
 from tacbpm_tasks.mdp.rewards import REWARD_TERMS
+from tacbpm_tasks.sim.kinematics import PalmFrame
 from tacbpm_tasks.sim.scene import Scene
-
-MAX_SANE_VELOCITY = 1.0e3
-"""Joint speeds [rad/s or m/s] above this count as a physics blow-up, like non-finite values."""
 
 
 class TactileHandEnv(VecEnv):
@@ -86,9 +83,16 @@ class TactileHandEnv(VecEnv):
         self.effort_limit = torch.tensor(hl.effort_limit, device=dev)
         self.obj_coord, self.obj_dof, self.obj_body = wl.object_coord, wl.object_dof, wl.object_body
         self.fingertip_body_idx = torch.tensor(hl.fingertip_bodies, device=dev)
-        self._palm_frame = torch.tensor(hl.palm_frame, device=dev)
-        """The palm frame in the palm body's frame (x, y, z, qx, qy, qz, qw)."""
-        self._update_palm()
+        self.kinematics = PalmFrame(
+            self.scene,
+            palm_frame=torch.tensor(hl.palm_frame),
+            fingertip_bodies=self.fingertip_body_idx,
+            joint_coords=self.hand_coords,
+            joint_dofs=self.hand_dofs,
+            unit=self._to_unit,
+            effort_limit=self.effort_limit,
+        )
+        """The palm-frame state of hand and object after each step (one Warp kernel, :meth:`_update_kinematics`)."""
         joint_names = list(self.hand.joint_names)
         unknown = sorted(set(cfg.action.relative_joints) - set(joint_names))
         if unknown:
@@ -114,6 +118,7 @@ class TactileHandEnv(VecEnv):
         self.prev_actions = torch.zeros(N, J, device=dev)
         self.joint_target = self.nominal_q.repeat(N, 1)
         """Smoothed servo targets u [rad] sent during the last step, shape (N, J)."""
+        self._update_kinematics()
         self._hist: dict[str, torch.Tensor] = {}
         """History buffers of the student state, one per frame term, (N, history, dim); made at the first reset."""
         self.obs_layout: dict[str, dict[str, slice]] = {"student": {}}
@@ -220,8 +225,8 @@ class TactileHandEnv(VecEnv):
         self.episode_length_buf += 1
         self.goal_steps += 1
 
-        nonfinite = self._detect_blowups()
-        self._update_kinematics()
+        nonfinite = self._update_kinematics(detect_blowups=True)
+        self._nonfinite_count += nonfinite.sum()
         self._update_task()
         self.success &= ~nonfinite
         self.dropped = self._detect_drops() & ~nonfinite & ~self.success
@@ -362,54 +367,22 @@ class TactileHandEnv(VecEnv):
         scale, offset = self._to_unit
         return torch.addcmul(offset, q, scale)
 
-    def _update_palm(self) -> None:
-        """The palm frame's pose from its body's (it moves on an arm)."""
-        body = self.scene.body_q[:, self.scene.hand_layout.palm_body]
-        n, frame = body.shape[0], self._palm_frame
-        self.palm_pos = body[:, :3] + quat_rotate(body[:, 3:], frame[:3].expand(n, 3))
-        """Palm frame origin [m] (the palm surface's centre), world frame, (N, 3)."""
-        self.palm_quat = quat_mul(body[:, 3:], frame[3:].expand(n, 4))
-        """Palm frame orientation (x, y, z, w): z out of the palm, x towards the fingers; world frame, (N, 4)."""
+    def _update_kinematics(self, *, detect_blowups: bool = False) -> torch.Tensor | None:
+        """Cache the palm-frame state that observations and rewards read (see :class:`PalmFrameState`).
 
-    def _update_kinematics(self) -> None:
-        """Cache the quantities observations and rewards read (palm frame)."""
-        self._update_palm()
-        sc = self.scene
-        self.joint_pos = sc.joint_q[:, self.hand_coords]
-        """Joint positions [rad], (N, J)."""
-        self.joint_pos_norm = self.normalize_joint(self.joint_pos)
-        """Joint positions normalized to [-1, 1] (no observation noise), (N, J)."""
-        self.joint_vel = sc.joint_qd[:, self.hand_dofs]
-        """Joint velocities [rad/s], (N, J)."""
-        torque = self._joint_ke * (self.joint_target - self.joint_pos) - self._joint_kd * self.joint_vel
-        self.joint_torque = torch.maximum(torch.minimum(torque, self.effort_limit), -self.effort_limit)
-        """Servo torques [N·m] of the PD law with its torque limit, (N, J)."""
-        obj = sc.body_q[:, self.obj_body]
-        qinv = quat_conj(self.palm_quat)
-        self.object_pos = quat_rotate(qinv, obj[:, :3] - self.palm_pos)
-        """Object position [m], palm frame, (N, 3)."""
-        self.object_quat = quat_mul(qinv, obj[:, 3:])
-        """Object orientation (x, y, z, w), palm frame, (N, 4)."""
-        twist = sc.body_qd[:, self.obj_body]
-        self.object_linvel = quat_rotate_inv(self.palm_quat, twist[:, :3])
-        self.object_angvel = quat_rotate_inv(self.palm_quat, twist[:, 3:])
-        tips = sc.body_q[:, self.fingertip_body_idx]
-        q5 = qinv.unsqueeze(1).expand(-1, self.num_pads, -1)
-        self.fingertip_pos = quat_rotate(q5, tips[..., :3] - self.palm_pos.unsqueeze(1))
-        self.fingertip_quat = quat_mul(q5, tips[..., 3:])
-
-    def _detect_blowups(self) -> torch.Tensor:
-        sc = self.scene
-        finite = torch.isfinite(sc.joint_q).all(-1) & torch.isfinite(sc.joint_qd).all(-1)
-        finite &= torch.isfinite(sc.body_q).flatten(1).all(-1) & torch.isfinite(sc.tactile_force).all(-1)
-        sane = sc.joint_qd.abs().amax(-1) < MAX_SANE_VELOCITY
-        bad = ~(finite & sane)
-        # Keep NaNs out of every reduction until the reset rewrites these worlds. Done for all worlds
-        # without asking whether any is bad: finite values pass unchanged, and the host never waits here.
-        for t in (sc.joint_q, sc.joint_qd, sc.body_q, sc.body_qd, sc.tactile_force, sc.tactile_position):
-            torch.nan_to_num_(t, nan=0.0, posinf=0.0, neginf=0.0)
-        sc.joint_qd.masked_fill_(bad[:, None], 0.0)
-        self._nonfinite_count += bad.sum()
+        With ``detect_blowups`` (right after the physics) first find the worlds whose physics produced
+        non-finite values or joint speeds above ``sim.kinematics.MAX_SANE_VELOCITY`` and return them, (N,) bool;
+        every non-finite value is zeroed and those worlds' joint velocities with it, so no NaN reaches a
+        reduction before the reset rewrites them. Done for all worlds in the same kernel, without asking
+        whether any is bad: the host never waits here.
+        """
+        k, bad = self.kinematics(self.joint_target, detect=detect_blowups)
+        self.palm_pos, self.palm_quat = k.palm_pos, k.palm_quat
+        self.object_pos, self.object_quat = k.object_pos, k.object_quat
+        self.object_linvel, self.object_angvel = k.object_linvel, k.object_angvel
+        self.fingertip_pos, self.fingertip_quat = k.fingertip_pos, k.fingertip_quat
+        self.joint_pos, self.joint_pos_norm = k.joint_pos, k.joint_pos_norm
+        self.joint_vel, self.joint_torque = k.joint_vel, k.joint_torque
         return bad
 
     @property
@@ -491,10 +464,12 @@ class TactileHandEnv(VecEnv):
     # ------------------------------------------------------------------ randomization
     @property
     def _joint_ke(self) -> torch.Tensor:
+        """Servo stiffness of each actuated joint per world (randomized), (N, J)."""
         return events.model_view(self, "joint_target_ke")[:, self.hand_dofs]
 
     @property
     def _joint_kd(self) -> torch.Tensor:
+        """Servo damping of each actuated joint per world (randomized), (N, J)."""
         return events.model_view(self, "joint_target_kd")[:, self.hand_dofs]
 
     def _model_view(self, name: str) -> torch.Tensor:
