@@ -17,9 +17,10 @@ iterations than one thrashing under random targets):
   scene's physics and the batched learner (``teachers_over_single_same_scene``); ``--compile default`` adds
   the single teacher trained with rsl_rl's ``torch.compile`` of its networks (``compiled_*``); the single
   teacher also trained by our batched PPO with one teacher (``batched_single_*``: the same update as rsl_rl's,
-  tested, without its per-minibatch host reads), and on CUDA the host synchronizations one training iteration
-  of each makes (``*_host_syncs_per_iteration``), so the train/env gap splits into the learner's arithmetic and
-  its waits on the device;
+  tested, without its per-minibatch host reads), the same with TF32 tensor-core matmuls
+  (``batched_single_tf32_*``, ``torch.set_float32_matmul_precision("high")``), and on CUDA the host
+  synchronizations one training iteration of each makes (``*_host_syncs_per_iteration``), so the train/env gap
+  splits into the learner's arithmetic and its waits on the device;
 
 in control steps per second summed over worlds (env-steps/s), plus the time to the first step
 (build, kernel compile/load, graph capture), the device memory the environment took, the largest
@@ -206,6 +207,7 @@ def bench_one(
         profile_env(env_step, args, worlds)
     train_rate = update_s = teachers_rate = teachers_update_s = scene_env_rate = scene_rate = scene_update_s = None
     compiled_rate = compiled_update_s = batched_rate = batched_update_s = train_syncs = batched_syncs = None
+    tf32_rate = tf32_update_s = None
     if args.train_iterations > 0 and first:
         from tacbpm.config import AgentCfg, ppo_train_dict
         from tacbpm.runners import PpoRunner
@@ -217,6 +219,12 @@ def bench_one(
         runner = MultiTeacherRunner(env, AgentCfg(), log_dir=None, device=args.device, progress=False)
         batched_rate, batched_update_s = time_training(runner, args)
         batched_syncs = count_training_syncs(runner) if cuda else None
+        torch.set_float32_matmul_precision("high")  # TF32 tensor cores for float32 matmuls (CUDA)
+        try:
+            runner = MultiTeacherRunner(env, AgentCfg(), log_dir=None, device=args.device, progress=False)
+            tf32_rate, tf32_update_s = time_training(runner, args)
+        finally:
+            torch.set_float32_matmul_precision("highest")
         if args.compile:  # the same with rsl_rl's torch.compile of actor and critic (compiled in the warm-up)
             cfg = ppo_train_dict(AgentCfg(torch_compile_mode=args.compile), env)
             runner = PpoRunner(env, cfg, log_dir=None, device=env.device, progress=False)
@@ -251,6 +259,8 @@ def bench_one(
         "batched_single_train_over_env": batched_rate * t_env / worlds if batched_rate else None,
         "batched_single_update_s": batched_update_s,
         "batched_single_host_syncs_per_iteration": batched_syncs,
+        "batched_single_tf32_train_steps_per_s": tf32_rate,
+        "batched_single_tf32_update_s": tf32_update_s,
         "teachers_train_steps_per_s": teachers_rate,
         "teachers_over_single": teachers_rate / train_rate if teachers_rate else None,
         "teachers_update_s": teachers_update_s,

@@ -37,6 +37,7 @@ def test_bench_env_runs_on_cpu_and_writes_json(tmp_path, repo_root):
         "env_steps_per_s",
         "train_steps_per_s",
         "batched_single_train_steps_per_s",
+        "batched_single_tf32_train_steps_per_s",
         "first_step_s",
         "torch_ops_per_env_step",
     ):
