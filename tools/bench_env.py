@@ -219,12 +219,13 @@ def bench_one(
         runner = MultiTeacherRunner(env, AgentCfg(), log_dir=None, device=args.device, progress=False)
         batched_rate, batched_update_s = time_training(runner, args)
         batched_syncs = count_training_syncs(runner) if cuda else None
+        precision = torch.get_float32_matmul_precision()
         torch.set_float32_matmul_precision("high")  # TF32 tensor cores for float32 matmuls (CUDA)
         try:
             runner = MultiTeacherRunner(env, AgentCfg(), log_dir=None, device=args.device, progress=False)
             tf32_rate, tf32_update_s = time_training(runner, args)
         finally:
-            torch.set_float32_matmul_precision("highest")
+            torch.set_float32_matmul_precision(precision)
         if args.compile:  # the same with rsl_rl's torch.compile of actor and critic (compiled in the warm-up)
             cfg = ppo_train_dict(AgentCfg(torch_compile_mode=args.compile), env)
             runner = PpoRunner(env, cfg, log_dir=None, device=env.device, progress=False)

@@ -2,8 +2,8 @@
 
 What observations and rewards read — the palm frame, the object's pose and twist and the fingertip poses in it,
 the actuated joints' positions, velocities and servo torques — used to be some fifty small torch operations,
-twice per step (after the physics and after the resets). On a GPU each is a kernel of a few microseconds that
-runs behind the physics, so at a thousand worlds they were a tenth of a step. :func:`palm_frame_kernel` computes
+twice per step (after the physics and after the resets); on a GPU each is a kernel of its own, queued behind the
+physics. :func:`palm_frame_kernel` computes
 all of it with one thread per world, and, after the physics, also finds the worlds whose physics blew up
 (non-finite values or runaway joint speeds) and cleans their buffers before anything reads them.
 """
@@ -16,7 +16,17 @@ import torch
 import warp as wp
 
 MAX_SANE_VELOCITY = 1.0e3
-"""Joint speeds [rad/s or m/s] above this count as a physics blow-up, like non-finite values."""
+"""Joint speeds [rad/s or m/s] at or above this count as a physics blow-up, like non-finite values."""
+
+# columns of the kernel's packed output, per world: palm pose, object pose and twist (palm frame), then the
+# fingertip positions (3 per pad), their orientations (4 per pad) and four blocks of J joint values
+PALM_POS = wp.constant(0)
+PALM_QUAT = wp.constant(3)
+OBJECT_POS = wp.constant(7)
+OBJECT_QUAT = wp.constant(10)
+OBJECT_LINVEL = wp.constant(14)
+OBJECT_ANGVEL = wp.constant(17)
+FINGERTIPS = wp.constant(20)
 
 
 @wp.func
@@ -76,9 +86,9 @@ def palm_frame_kernel(
         body_qd: Body twists (v_com, ω), world frame, (N, bodies, 6).
         tactile_force: Reported pad forces, (N, pads).
         tactile_position: Reported contact positions, (N, pads, 3).
-        bad: 1 where the physics produced non-finite values or a joint speed above ``max_speed`` (with
+        bad: 1 where the physics produced non-finite values or a joint speed at or above ``max_speed`` (with
             ``detect``; left alone otherwise), (N,).
-        out: The state, (N, 19 + 7 pads + 4 J), laid out as :class:`PalmFrameState` reads it.
+        out: The state, (N, 20 + 7 pads + 4 J), in the columns named at the top of this module.
     """
     i = wp.tid()
     if detect != 0:
@@ -130,15 +140,15 @@ def palm_frame_kernel(
     linvel = wp.quat_rotate(inv, wp.vec3(body_qd[i, ob, 0], body_qd[i, ob, 1], body_qd[i, ob, 2]))
     angvel = wp.quat_rotate(inv, wp.vec3(body_qd[i, ob, 3], body_qd[i, ob, 4], body_qd[i, ob, 5]))
     for k in range(3):
-        out[i, k] = palm_pos[k]
-        out[i, 7 + k] = obj_pos[k]
-        out[i, 14 + k] = linvel[k]
-        out[i, 17 + k] = angvel[k]
+        out[i, PALM_POS + k] = palm_pos[k]
+        out[i, OBJECT_POS + k] = obj_pos[k]
+        out[i, OBJECT_LINVEL + k] = linvel[k]
+        out[i, OBJECT_ANGVEL + k] = angvel[k]
     for k in range(4):
-        out[i, 3 + k] = palm_quat[k]
-        out[i, 10 + k] = obj_quat[k]
+        out[i, PALM_QUAT + k] = palm_quat[k]
+        out[i, OBJECT_QUAT + k] = obj_quat[k]
     n_pad = fingertip_body.shape[0]
-    col = 20
+    col = FINGERTIPS
     for p in range(n_pad):
         tb = fingertip_body[p]
         tip_pos = wp.quat_rotate(inv, wp.vec3(body_q[i, tb, 0], body_q[i, tb, 1], body_q[i, tb, 2]) - palm_pos)
@@ -147,7 +157,7 @@ def palm_frame_kernel(
             out[i, col + 3 * p + k] = tip_pos[k]
         for k in range(4):
             out[i, col + 3 * n_pad + 4 * p + k] = tip_quat[k]
-    col = 20 + 7 * n_pad
+    col = FINGERTIPS + 7 * n_pad
     n_joint = joint_coord.shape[0]
     for j in range(n_joint):
         q = joint_q[i, joint_coord[j]]
@@ -214,7 +224,7 @@ class PalmFrame:
         unit: tuple[torch.Tensor, torch.Tensor],
         effort_limit: torch.Tensor,
     ) -> None:
-        self.scene, self.device = scene, scene.device
+        self.device = scene.device
         n, layout = scene.layout.num_envs, scene.layout
         self.num_envs, self.num_pads, self.num_joints = n, len(fingertip_bodies), len(joint_coords)
         self.palm_body, self.object_body = scene.hand_layout.palm_body, layout.object_body
@@ -229,8 +239,8 @@ class PalmFrame:
         """The per-pad and per-joint constants, kept alive for the Warp arrays over them."""
         self._consts = [wp.from_torch(t) for t in self._const_tensors]
         dofs = layout.dofs_per_world
-        self._ke = wp.from_torch(wp.to_torch(scene.model.joint_target_ke).view(n, dofs))
-        self._kd = wp.from_torch(wp.to_torch(scene.model.joint_target_kd).view(n, dofs))
+        self._ke = scene.model.joint_target_ke.reshape((n, dofs))
+        self._kd = scene.model.joint_target_kd.reshape((n, dofs))
         # the kernel cleans these in place: Warp arrays over the very memory of the scene's torch views
         self._buffers = [
             wp.from_torch(scene.joint_q),
@@ -240,7 +250,7 @@ class PalmFrame:
             wp.from_torch(scene.tactile_force),
             wp.from_torch(scene.tactile_position),
         ]
-        self.width = 20 + 7 * self.num_pads + 4 * self.num_joints
+        self.width = FINGERTIPS + 7 * self.num_pads + 4 * self.num_joints
         self._bad = torch.zeros(n, dtype=torch.int32, device=self.device)
         self._bad_wp = wp.from_torch(self._bad)
 
@@ -271,16 +281,15 @@ class PalmFrame:
             outputs=[*self._buffers, self._bad_wp, wp.from_torch(out)],
             device=self.device,
         )
-        tips = 20 + 3 * pads
-        joint = 20 + 7 * pads
+        tips, joint = FINGERTIPS + 3 * pads, FINGERTIPS + 7 * pads
         state = PalmFrameState(
-            palm_pos=out[:, 0:3],
-            palm_quat=out[:, 3:7],
-            object_pos=out[:, 7:10],
-            object_quat=out[:, 10:14],
-            object_linvel=out[:, 14:17],
-            object_angvel=out[:, 17:20],
-            fingertip_pos=out[:, 20:tips].view(n, pads, 3),
+            palm_pos=out[:, PALM_POS : PALM_POS + 3],
+            palm_quat=out[:, PALM_QUAT : PALM_QUAT + 4],
+            object_pos=out[:, OBJECT_POS : OBJECT_POS + 3],
+            object_quat=out[:, OBJECT_QUAT : OBJECT_QUAT + 4],
+            object_linvel=out[:, OBJECT_LINVEL : OBJECT_LINVEL + 3],
+            object_angvel=out[:, OBJECT_ANGVEL : OBJECT_ANGVEL + 3],
+            fingertip_pos=out[:, FINGERTIPS:tips].view(n, pads, 3),
             fingertip_quat=out[:, tips:joint].view(n, pads, 4),
             joint_pos=out[:, joint : joint + joints],
             joint_pos_norm=out[:, joint + joints : joint + 2 * joints],
