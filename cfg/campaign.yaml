@@ -1,0 +1,47 @@
+# The GPU campaign: the paper's results as a queue of small units, each run and landed within one GPU call.
+#   python tools/campaign.py next                          # the first unit not yet landed (read from the repo)
+#   python tools/campaign.py run UNIT --out $OUT --commit C --minutes-left M   # on the GPU machine
+#   python tools/campaign.py land UNIT <files_at>          # what came back -> zoo/, results/, the ledger
+# A unit writes only to its output folder (at most 8 files), ends inside `call_seconds`, and refuses to start
+# when the caller's GPU minutes left are fewer than its `minutes` (staging excluded). What it lands is final
+# (slim policies, rows, curve points); a unit lost mid-way is run again from the start.
+# Ledger: results/campaign.md (tools/campaign.py ledger). Unit kinds: ab, bench, teachers, pipeline.
+call_seconds: 570            # a device call's 600 s less the margin for starting Python and packing $OUT
+units:
+  - name: substeps6
+    kind: ab
+    minutes: 7.5
+    what: the sphere_0.5 recipe at 6 physics substeps (10 now) at the recipe's 45.9 M env steps, 1000 attempts
+    variant: substeps6       # cfg/ab/teachers.yaml
+    curve: [99, 199]         # checkpoints also evaluated (1000 attempts each): the learning curve's points
+  - name: bench
+    kind: bench
+    minutes: 4.0
+    what: env/physics, train/env (rsl_rl PPO and the batched single teacher) and host syncs at 1024 and 8192 worlds
+    worlds: [1024, 8192]
+    steps: 30
+  # Two sphere teachers per unit in one batched run (2 x 4096 worlds: physics saturates near 8192 worlds), each
+  # to the recipe's measured budget (26.2 M env steps: 93.6 % at 10 substeps, results/ab/curve.csv).
+  # `substeps` follows the substeps6 unit: 6 if its success is within 2 points of the recipe's, else 10.
+  - &teachers
+    name: teachers-03-07
+    kind: teachers
+    minutes: 8.5
+    what: sphere teachers 0.3 and 0.7 (2 x 4096 worlds, 26.2 M env steps each), 1000 attempts each
+    objects: [sphere_0.3, sphere_0.7]
+    worlds: 8192
+    env_steps_per_teacher: 26214400
+    substeps: {from: substeps6, base: recipe, within_points: 2.0, then: 6, otherwise: 10}
+    curve_every: 100         # iterations between the learning curve's points (evaluated while time is left)
+  - <<: *teachers
+    name: teachers-04-08
+    what: sphere teachers 0.4 and 0.8 (2 x 4096 worlds, 26.2 M env steps each), 1000 attempts each
+    objects: [sphere_0.4, sphere_0.8]
+  - <<: *teachers
+    name: teachers-05-09
+    what: sphere teachers 0.5 and 0.9 (2 x 4096 worlds, 26.2 M env steps each), 1000 attempts each
+    objects: [sphere_0.5, sphere_0.9]
+  - <<: *teachers
+    name: teachers-06-10
+    what: sphere teachers 0.6 and 1.0 (2 x 4096 worlds, 26.2 M env steps each), 1000 attempts each
+    objects: [sphere_0.6, sphere_1.0]

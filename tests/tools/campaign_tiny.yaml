@@ -1,0 +1,20 @@
+# A CPU-sized queue for tests/tools/test_campaign.py: the real kinds at a few worlds and iterations.
+call_seconds: 900
+units:
+  - name: ab-tiny
+    kind: ab
+    minutes: 1.0
+    what: the tiny A/B variant
+    variant: substeps6
+    variants_file: tests/tools/ab_tiny.yaml
+    curve: [0]
+  - name: teachers-tiny
+    kind: teachers
+    minutes: 1.0
+    what: two tiny sphere teachers
+    objects: [sphere_0.3, sphere_0.7]
+    worlds: 8
+    env_steps_per_teacher: 128
+    eval_attempts: 4
+    substeps: {from: substeps6, base: recipe, within_points: 2.0, then: 6, otherwise: 10}
+    curve_every: 1

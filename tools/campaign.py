@@ -1,0 +1,601 @@
+r"""The GPU campaign: the paper's results as a queue of units, each run and landed within one GPU call.
+
+The queue is ``cfg/campaign.yaml``: ordered units, each with a name, a kind (what it runs), its GPU-minute
+estimate (staging excluded) and what it lands. A unit is landed when its record ``results/campaign/<unit>.json``
+is committed; ``next`` reads the repository (``git ls-files``), not a state file, so a lost call leaves the
+unit first in the queue and it is simply run again.
+
+    python tools/campaign.py list                            # every unit and whether it has landed
+    python tools/campaign.py next                            # the first unit not landed (exit 1: none left)
+    python tools/campaign.py run UNIT --out $OUT --commit C --minutes-left M     # on the GPU machine
+    python tools/campaign.py land UNIT /work/.device/<call>  # what came back -> zoo/, results/, the ledger
+    python tools/campaign.py land UNIT ../shared/campaign/UNIT             # a unit someone else ran
+    python tools/campaign.py lost UNIT --card "NVIDIA H100 80GB HBM3" --commit C --minutes 4.2 --why "..."
+    python tools/campaign.py ledger                          # rewrite results/campaign.md (and README's table)
+
+``run`` writes only to ``--out`` (at most 8 files: ``unit.json``, the log, and the kind's artifacts), stops its
+training at ``call_seconds`` less what its evaluation needs, and refuses to start when ``--minutes-left`` (the
+GPU time the caller has left) is below the unit's estimate. ``unit.json`` holds the card, the commit, the GPU
+minutes the unit took, its headline number and the commands it ran; ``land`` checks the card (a CUDA device)
+and the commit (one of this repository's) before it copies anything, then appends the attempt to
+``results/campaign/attempts.jsonl``, from which ``results/campaign.md`` is generated.
+
+Kinds:
+
+- ``ab``: one variant of ``cfg/ab/teachers.yaml`` through ``tools/ab_teacher.py`` (train to the variants' env-step
+  budget, evaluate 1000 attempts) plus the checkpoints of ``curve`` iterations evaluated the same way;
+  lands a row of ``results/ab/teachers.md``, the run's config and MCAP log, and its curve points.
+- ``bench``: ``tools/bench_env.py`` at ``worlds``; lands ``results/bench_<card>_<commit>.json``.
+- ``teachers``: sphere teachers of ``objects`` in one batched run (``tacbpm-train --preset teachers_spheres``),
+  each to ``env_steps_per_teacher``, evaluated on its object (1000 attempts, the protocol), with the curve
+  points of every ``curve_every``-th iteration as time allows; lands slim teachers in ``zoo/teachers_spheres/``
+  with manifest entries, and rows of ``results/teachers.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tarfile
+import time
+from datetime import datetime, timezone
+from pathlib import Path
+
+import yaml
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "tools"))  # ab_teacher, zoo: siblings of this script
+QUEUE = REPO / "cfg" / "campaign.yaml"
+RECORDS = REPO / "results" / "campaign"
+LEDGER = REPO / "results" / "campaign.md"
+TEACHERS_TABLE = REPO / "results" / "teachers.md"
+AB_ROWS = REPO / "results" / "ab" / "rows.jsonl"
+MAX_FILES = 8
+"""Files a device call brings back from its output folder."""
+CURVE_FIELDS = ("unit", "object", "iteration", "env_steps", "train_min", "attempts", "success", "success_ci")
+
+
+class CampaignError(Exception):
+    """A unit that cannot run or land as asked; main() prints it as one line and exits 2."""
+
+
+# ----------------------------------------------------------------------------------------------- the queue
+
+
+def load_queue(path: Path | None = None) -> dict:
+    """The queue (``cfg/campaign.yaml``, or ``$TACBPM_CAMPAIGN``) with every unit checked: name, kind, minutes."""
+    path = Path(path or os.environ.get("TACBPM_CAMPAIGN") or QUEUE)
+    spec = yaml.safe_load(path.read_text())
+    names = [u.get("name") for u in spec["units"]]
+    dupes = sorted({n for n in names if names.count(n) > 1})
+    if dupes:
+        raise CampaignError(f"{path}: unit names {dupes} appear twice")
+    for unit in spec["units"]:
+        if unit.get("kind") not in KINDS:
+            raise CampaignError(
+                f"{path}: unit {unit.get('name')!r} has kind {unit.get('kind')!r}; known: {list(KINDS)}"
+            )
+        if not isinstance(unit.get("minutes"), int | float) or unit["minutes"] <= 0:
+            raise CampaignError(f"{path}: unit {unit['name']!r} needs minutes > 0 (its GPU estimate)")
+    return spec
+
+
+def get_unit(spec: dict, name: str) -> dict:
+    for unit in spec["units"]:
+        if unit["name"] == name:
+            return unit
+    raise CampaignError(f"no unit {name!r} in {QUEUE.name}; the queue: {[u['name'] for u in spec['units']]}")
+
+
+def tracked(path: Path) -> bool:
+    """Whether ``path`` is committed (in git's index) in this repository."""
+    rel = path.resolve().relative_to(REPO)
+    result = subprocess.run(["git", "ls-files", "--error-unmatch", str(rel)], cwd=REPO, capture_output=True)
+    return result.returncode == 0
+
+
+def landed(unit: dict) -> bool:
+    return tracked(RECORDS / f"{unit['name']}.json")
+
+
+def next_unit(spec: dict) -> dict | None:
+    return next((u for u in spec["units"] if not landed(u)), None)
+
+
+# ------------------------------------------------------------------------------------------- on the GPU
+
+
+class Deadline:
+    """Seconds left of the call, from when the unit started."""
+
+    def __init__(self, seconds: float) -> None:
+        self.end = time.time() + seconds
+
+    def left(self) -> float:
+        """Seconds until the deadline (negative past it)."""
+        return self.end - time.time()
+
+
+def sh(cmd: list[str], log: Path, *, timeout: float | None = None) -> None:
+    """Run ``cmd`` with its output appended to ``log`` (and echoed); a non-zero exit is a CampaignError."""
+    print("+", " ".join(cmd), flush=True)
+    with open(log, "a") as f:
+        f.write("+ " + " ".join(cmd) + "\n")
+        f.flush()
+        proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        assert proc.stdout is not None
+        try:
+            for line in proc.stdout:
+                sys.stdout.write(line)
+                f.write(line)
+            proc.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            raise CampaignError(f"{cmd[2] if len(cmd) > 2 else cmd[0]} ran past {timeout:.0f} s") from None
+    if proc.returncode:
+        raise CampaignError(f"{' '.join(cmd[:4])} ... exited {proc.returncode} (see {log.name})")
+
+
+def device_card() -> str:
+    import torch
+
+    if not torch.cuda.is_available():
+        return "CPU"
+    return torch.cuda.get_device_name(0)
+
+
+def eval_protocol(checkpoint: Path, obj: str, device: str, attempts: int = 1000) -> dict:
+    """``tacbpm-eval``'s summary of one checkpoint on one object (1000 attempts, SO(3), 0.2 rad, seed 0)."""
+    from tacbpm.cli.eval import EvalArgs, evaluate_row
+
+    args = EvalArgs(episodes=attempts, num_envs=min(attempts, 1000), device=device)
+    return evaluate_row(str(checkpoint), obj, args, seed=0)
+
+
+def run_ab(unit: dict, out: Path, ctx: dict) -> dict:
+    from ab_teacher import latest_run, train_seconds
+
+    from tacbpm.logging.mcap_log import read_run_scalars
+
+    work = ctx["work"] / "ab"
+    variants = str(REPO / unit.get("variants_file", "cfg/ab/teachers.yaml"))
+    obj, attempts = ab_spec(variants)
+    reserve = 45.0 * (1 + len(unit.get("curve", [])))  # evaluation time kept out of the training
+    sh(
+        [sys.executable, "tools/ab_teacher.py", "--variants", variants, "--only", unit["variant"],
+         "--device", ctx["device"], "--root", str(work), "--out", str(work / "out"), "--commit", ctx["commit"],
+         "--max-seconds", str(int(ctx["deadline"].left() - reserve + 90)), "--eval-reserve", "90"],
+        ctx["log"], timeout=ctx["deadline"].left(),
+    )  # fmt: skip
+    rows = [json.loads(x) for x in (work / "rows.jsonl").read_text().splitlines() if x.strip()]
+    row = next((r for r in rows if r["variant"] == unit["variant"]), None)
+    if row is None:
+        raise CampaignError(f"{unit['variant']} did not reach its env-step budget in this call")
+    (out / "row.json").write_text(json.dumps(row, indent=1))
+    run = latest_run(work / unit["variant"])
+    scalars = read_run_scalars(run)
+    points = []
+    for it in unit.get("curve", []):
+        ckpt = run / f"model_{it}.pt"
+        if not ckpt.is_file() or ctx["deadline"].left() < 40:
+            print(f"curve point {it}: {'no checkpoint' if not ckpt.is_file() else 'no time left'}")
+            continue
+        s = eval_protocol(ckpt, obj, ctx["device"], attempts)
+        points.append(curve_point(unit["name"], obj, it, ckpt, scalars, s))
+    write_curve(out / "curve.csv", points)
+    with tarfile.open(out / "run.tar", "w") as tar:
+        for p in [*run.glob("config*.yaml"), *run.glob("log*.mcap")]:
+            tar.add(p, arcname=p.name)
+    s = row["summary"]
+    return {
+        "headline": f"{100 * s['success']:.1f} % ({s['attempts']} attempts) after {row['env_steps'] / 1e6:.1f} M "
+        f"env steps, {train_seconds(scalars) / 60:.1f} train min",
+        "result": {"success": s["success"], "env_steps": row["env_steps"]},
+    }
+
+
+def ab_spec(variants: str) -> tuple[str, int]:
+    """The A/B file's object and evaluation attempts."""
+    from tacbpm.cli._run import load_yaml
+
+    spec = load_yaml(variants)
+    return spec["object"], int(spec["eval_episodes"])
+
+
+def curve_point(unit: str, obj: str, it: int, ckpt: Path, scalars: dict, s: dict) -> dict:
+    import torch
+    from teacher_curve import minutes_at
+
+    steps = int(torch.load(ckpt, map_location="cpu", weights_only=False).get("env_steps", 0))
+    return {
+        "unit": unit, "object": obj, "iteration": it, "env_steps": steps,
+        "train_min": round(minutes_at(scalars, it), 3), "attempts": s["attempts"],
+        "success": s["success"], "success_ci": s["success_ci"],
+    }  # fmt: skip
+
+
+def write_curve(path: Path, points: list[dict]) -> None:
+    with open(path, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=CURVE_FIELDS)
+        writer.writeheader()
+        writer.writerows(points)
+
+
+def run_bench(unit: dict, out: Path, ctx: dict) -> dict:
+    worlds = ",".join(str(w) for w in unit["worlds"])
+    sh(
+        [sys.executable, "tools/bench_env.py", "--device", ctx["device"], "--worlds", worlds,
+         "--steps", str(unit.get("steps", 30)), "--profile", "0", "--train-iterations", "3", "--teachers", "",
+         "--out", str(out / "bench.json")],
+        ctx["log"], timeout=ctx["deadline"].left(),
+    )  # fmt: skip
+    rows = json.loads((out / "bench.json").read_text())
+    return {"headline": bench_headline(rows), "result": {}}
+
+
+def bench_headline(rows: dict | list) -> str:
+    rows = rows.get("rows", rows) if isinstance(rows, dict) else rows
+    parts = []
+    for r in rows:
+        ratios = [f"{k} {r[k]:.2f}" for k in ("env_over_physics", "train_over_env") if isinstance(r.get(k), float)]
+        parts.append(f"{r.get('worlds')} worlds: " + ", ".join(ratios))
+    return "; ".join(parts)
+
+
+def teacher_substeps(unit: dict, ctx: dict) -> int:
+    """The substeps the unit's rule picks: from the A/B rows landed in the repo or made on this machine."""
+    rule = unit.get("substeps")
+    if not isinstance(rule, dict):
+        return int(rule or 10)
+    rows = {}
+    for path in (AB_ROWS, ctx["root"] / rule["from"] / "ab" / "rows.jsonl"):
+        if path.is_file():
+            rows |= {r["variant"]: r for r in map(json.loads, filter(str.strip, path.read_text().splitlines()))}
+    if rule["from"] not in rows or rule["base"] not in rows:
+        print(f"substeps: no {rule['from']} row yet, so {rule['otherwise']}")
+        return int(rule["otherwise"])
+    gap = 100 * (rows[rule["base"]]["summary"]["success"] - rows[rule["from"]]["summary"]["success"])
+    pick = rule["then"] if gap <= rule["within_points"] else rule["otherwise"]
+    print(f"substeps: {rule['from']} is {gap:+.1f} points below {rule['base']}, so {pick}")
+    return int(pick)
+
+
+def run_teachers(unit: dict, out: Path, ctx: dict) -> dict:
+    from teacher_curve import minutes_at
+
+    from tacbpm.logging.mcap_log import read_run_scalars
+    from tacbpm.runners.checkpoint import latest_checkpoint
+
+    objects, attempts = unit["objects"], int(unit.get("eval_attempts", 1000))
+    substeps = teacher_substeps(unit, ctx)
+    runs = ctx["work"] / "teachers"
+    evals = 40.0 * len(objects)  # each teacher's final evaluation (1000 attempts) and the split
+    budget = int(unit["env_steps_per_teacher"]) * len(objects)
+    wall = int(ctx["deadline"].left() - evals - 60)  # the run's own start and final save inside the 60 s
+    cmd = [sys.executable, "-m", "tacbpm.cli.train", "--preset", "teachers_spheres", "--teachers", ",".join(objects),
+           "--env.scene.num-envs", str(unit["worlds"]), "--env.sim.substeps", str(substeps),
+           "--agent.max-env-steps", str(budget), "--agent.max-wall-time", str(wall), "--device", ctx["device"],
+           "--log-root", str(runs), "--name", unit["name"], "--seed", "0", "--no-progress"]  # fmt: skip
+    sh(cmd, ctx["log"], timeout=ctx["deadline"].left())
+    run = sorted(runs.glob(f"*/*_{unit['name']}"))[-1]
+    ckpt = latest_checkpoint(run)
+    scalars = read_run_scalars(run)
+    final = split_teachers(ckpt, out, ctx)
+    rows, points = [], []
+    for obj in objects:
+        s = eval_protocol(out / f"teacher_{obj}.pt", obj, ctx["device"], attempts)
+        steps = final["env_steps"] // len(objects)
+        minutes = round(minutes_at(scalars, final["iter"]), 3)
+        rows.append({"object": obj, "env_steps": steps, "iteration": final["iter"], "train_min": minutes,
+                     "summary": s, "substeps": substeps})  # fmt: skip
+        points.append(curve_point(unit["name"], obj, final["iter"], ckpt, scalars, s) | {"env_steps": steps})
+    every = int(unit.get("curve_every", 0))
+    for it in range(every - 1, final["iter"], every) if every else []:
+        path = run / f"model_{it}.pt"
+        if not path.is_file() or ctx["deadline"].left() < 30 * len(objects):
+            continue
+        tmp = ctx["work"] / f"curve_{it}"
+        info = split_teachers(path, tmp, ctx)
+        for obj in objects:
+            s = eval_protocol(tmp / f"teacher_{obj}.pt", obj, ctx["device"], attempts)
+            steps = info["env_steps"] // len(objects)
+            points.append(curve_point(unit["name"], obj, it, path, scalars, s) | {"env_steps": steps})
+    write_curve(out / "curve.csv", sorted(points, key=lambda p: (p["object"], p["iteration"])))
+    (out / "rows.json").write_text(json.dumps(rows, indent=1))
+    with tarfile.open(out / "run.tar", "w") as tar:
+        for p in [*run.glob("config*.yaml"), *run.glob("log*.mcap")]:
+            tar.add(p, arcname=p.name)
+    short = ", ".join(f"{r['object']} {100 * r['summary']['success']:.1f} %" for r in rows)
+    each = final["env_steps"] / len(objects) / 1e6
+    return {
+        "headline": f"{short} ({attempts} attempts each) after {each:.1f} M env steps each, {substeps} substeps",
+        "result": {r["object"]: r["summary"]["success"] for r in rows},
+    }
+
+
+def split_teachers(ckpt: Path, out: Path, ctx: dict) -> dict:
+    """``tools/zoo.py teachers``: the run checkpoint's teachers as slim ``teacher_<object>.pt`` files in ``out``."""
+    import torch
+
+    sh([sys.executable, "tools/zoo.py", "teachers", str(ckpt), str(out)], ctx["log"])
+    payload = torch.load(ckpt, map_location="cpu", weights_only=False)
+    return {"iter": int(payload["iter"]), "env_steps": int(payload.get("env_steps", 0))}
+
+
+KINDS = {"ab": run_ab, "bench": run_bench, "teachers": run_teachers}
+
+
+def run(args: argparse.Namespace) -> int:
+    spec = load_queue()
+    unit = get_unit(spec, args.unit)
+    if args.minutes_left is not None and args.minutes_left < unit["minutes"]:
+        raise CampaignError(
+            f"{unit['name']} needs about {unit['minutes']} GPU minutes; the caller has {args.minutes_left}: not started"
+        )
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    if any(out.iterdir()):
+        raise CampaignError(f"--out {out} is not empty: a unit's output folder holds only what it lands")
+    if args.device.startswith("cuda") and device_card() == "CPU":
+        raise CampaignError(f"--device {args.device}: no CUDA device here")
+    work = Path(args.work)
+    work.mkdir(parents=True, exist_ok=True)
+    seconds = min(float(spec["call_seconds"]), args.seconds or float(spec["call_seconds"]))
+    ctx = {"device": args.device, "commit": args.commit, "work": work / unit["name"], "log": out / "log.txt",
+           "deadline": Deadline(seconds), "root": work}  # fmt: skip
+    ctx["work"].mkdir(parents=True, exist_ok=True)
+    start = time.time()
+    record = {"unit": unit["name"], "kind": unit["kind"], "commit": args.commit, "card": device_card(),
+              "device": args.device, "started": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+              "command": f"python tools/campaign.py run {unit['name']} --commit {args.commit}"}  # fmt: skip
+    try:
+        record |= KINDS[unit["kind"]](unit, out, ctx)
+        record["status"] = "landed"
+    except CampaignError as e:
+        record |= {"status": "failed", "headline": str(e)}
+    record["gpu_minutes"] = round((time.time() - start) / 60, 2)
+    (out / "unit.json").write_text(json.dumps(record, indent=1))
+    files = [p for p in out.rglob("*") if p.is_file()]
+    if len(files) > MAX_FILES:
+        raise CampaignError(f"{unit['name']} wrote {len(files)} files to --out; a call brings back {MAX_FILES}")
+    print(f"{unit['name']}: {record['status']}: {record['headline']} ({record['gpu_minutes']} GPU min)")
+    return 0 if record["status"] == "landed" else 1
+
+
+# -------------------------------------------------------------------------------------------------- landing
+
+
+def check_record(unit: dict, record: dict) -> None:
+    if record.get("unit") != unit["name"]:
+        raise CampaignError(f"unit.json is of unit {record.get('unit')!r}, not {unit['name']!r}")
+    if not str(record.get("card", "")).startswith("NVIDIA"):
+        raise CampaignError(f"unit.json names card {record.get('card')!r}; campaign results come from a GPU")
+    commit = str(record.get("commit", ""))
+    ok = subprocess.run(["git", "cat-file", "-e", f"{commit}^{{commit}}"], cwd=REPO, capture_output=True)
+    if not commit or ok.returncode:
+        raise CampaignError(f"unit.json names commit {commit!r}, which is not in this repository")
+
+
+def land_ab(unit: dict, src: Path, record: dict) -> list[Path]:
+    from ab_teacher import load_rows, write_table
+
+    from tacbpm.cli._run import load_yaml
+
+    row = json.loads((src / "row.json").read_text())
+    rows = [r for r in load_rows(AB_ROWS.parent) if r["variant"] != row["variant"]] + [row]
+    AB_ROWS.write_text("".join(json.dumps(r) + "\n" for r in rows))
+    table = AB_ROWS.parent / "teachers.md"
+    write_table(rows, table, load_yaml(REPO / "cfg" / "ab" / "teachers.yaml"))
+    dest = AB_ROWS.parent / row["variant"]
+    dest.mkdir(parents=True, exist_ok=True)
+    with tarfile.open(src / "run.tar") as tar:
+        tar.extractall(dest, filter="data")
+    shutil.copy(src / "curve.csv", dest / "curve.csv")
+    return [AB_ROWS, table, dest]
+
+
+def land_bench(unit: dict, src: Path, record: dict) -> list[Path]:
+    slug = "h200" if "H200" in record["card"] else "h100" if "H100" in record["card"] else "gpu"
+    dest = REPO / "results" / f"bench_{slug}_{record['commit']}.json"
+    shutil.copy(src / "bench.json", dest)
+    return [dest]
+
+
+def land_teachers(unit: dict, src: Path, record: dict) -> list[Path]:
+    zoo = REPO / "zoo" / "teachers_spheres"
+    zoo.mkdir(parents=True, exist_ok=True)
+    rows = json.loads((src / "rows.json").read_text())
+    manifest_path = REPO / "zoo" / "manifest.yaml"
+    manifest = yaml.safe_load(manifest_path.read_text()) or {}
+    landed_files = [manifest_path]
+    for r in rows:
+        name = f"teacher_{r['object']}"
+        shutil.copy(src / f"{name}.pt", zoo / f"{name}.pt")
+        s = r["summary"]
+        manifest[f"teachers_spheres/{name}"] = {
+            "file": f"teachers_spheres/{name}.pt", "task": "InHandAnyPose", "object": r["object"], "kind": "teacher",
+            "train_command": f"python tools/campaign.py run {unit['name']} (cfg/campaign.yaml)",
+            "commit": record["commit"], "card": record["card"], "env_steps": r["env_steps"],
+            "train_minutes": round(r["train_min"], 1), "substeps": r["substeps"],
+            "eval": {"attempts": s["attempts"], "success": s["success"], "success_ci": s["success_ci"],
+                     "wilson_95": [s["success_wilson_low"], s["success_wilson_high"]], "steps": s["steps"],
+                     "drop": s["drop"], "on": record["card"],
+                     "command": f"tacbpm-eval --checkpoint zoo/teachers_spheres/{name}.pt --objects {r['object']} "
+                     "--episodes 1000 --num-envs 1000 --device cuda:0"},
+        }  # fmt: skip
+        landed_files.append(zoo / f"{name}.pt")
+    header = "# The zoo's policies (tools/zoo.py add): where each came from and how it scored.\n"
+    manifest_path.write_text(header + yaml.safe_dump(manifest, sort_keys=True))
+    dest = REPO / "results" / "teachers" / unit["name"]
+    dest.mkdir(parents=True, exist_ok=True)
+    shutil.copy(src / "rows.json", dest / "rows.json")
+    shutil.copy(src / "curve.csv", dest / "curve.csv")
+    with tarfile.open(src / "run.tar") as tar:
+        tar.extractall(dest, filter="data")
+    write_teachers_table()
+    return [*landed_files, dest, TEACHERS_TABLE]
+
+
+def write_teachers_table() -> None:
+    """``results/teachers.md`` from every landed teachers unit's rows (one row per sphere scale)."""
+    rows = []
+    for path in sorted((REPO / "results" / "teachers").glob("*/rows.json")):
+        record = json.loads((RECORDS / f"{path.parent.name}.json").read_text())
+        rows += [(path.parent.name, record, r) for r in json.loads(path.read_text())]
+    rows.sort(key=lambda x: float(x[2]["object"].split("_")[1]))
+    lines = [
+        "# Sphere teachers (PPO specialists), one per scale",
+        "",
+        "Each row: a teacher of a `tools/campaign.py` teachers unit (two scales per batched run, 2 x 4096 worlds), "
+        "evaluated with the protocol",
+        "(1000 attempts, goals uniform on SO(3), success within 0.2 rad, 100-step cap, seed 0) on the card that "
+        "trained it. Learning-curve",
+        "points: `results/teachers/<unit>/curve.csv`. Generated by `python tools/campaign.py ledger`.",
+        "",
+        "| object | success [%] | Wilson 95 % | Steps† | drop [%] | env steps | train min | substeps | card | commit "
+        "| unit |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for unit, record, r in rows:
+        s = r["summary"]
+        lines.append(
+            f"| {r['object']} | {100 * s['success']:.1f} ± {100 * s['success_ci']:.1f} | "
+            f"{100 * s['success_wilson_low']:.1f}–{100 * s['success_wilson_high']:.1f} | {s['steps']:.1f} | "
+            f"{100 * s['drop']:.1f} | {r['env_steps'] / 1e6:.1f} M | {r['train_min']:.1f} | {r['substeps']} | "
+            f"{record['card']} | {record['commit']} | {unit} |"
+        )
+    if rows:
+        mean = sum(r["summary"]["success"] for *_, r in rows) / len(rows)
+        lines += ["", f"Mean over {len(rows)} scales: {100 * mean:.1f} %."]
+    TEACHERS_TABLE.write_text("\n".join(lines) + "\n")
+
+
+LANDERS = {"ab": land_ab, "bench": land_bench, "teachers": land_teachers}
+
+
+def land(args: argparse.Namespace) -> int:
+    unit = get_unit(load_queue(), args.unit)
+    src = Path(args.source)
+    nested = src / unit["name"]  # ../shared/campaign/ holds one folder per unit
+    if not (src / "unit.json").is_file() and (nested / "unit.json").is_file():
+        src = nested
+    if not (src / "unit.json").is_file():
+        raise CampaignError(f"{src}: no unit.json (give the folder a unit's run wrote)")
+    record = json.loads((src / "unit.json").read_text())
+    check_record(unit, record)
+    if record.get("status") == "landed":
+        paths = LANDERS[unit["kind"]](unit, src, record)
+        RECORDS.mkdir(parents=True, exist_ok=True)
+        (RECORDS / f"{unit['name']}.json").write_text(json.dumps(record, indent=1) + "\n")
+        paths.append(RECORDS / f"{unit['name']}.json")
+    else:
+        paths = []
+        print(f"{unit['name']} {record.get('status')}: {record.get('headline')}; its attempt goes into the ledger only")
+    log = src / "log.txt"
+    if log.is_file():  # the call's log beside the record, compressed (kept for the record, not for next)
+        logs = RECORDS / "logs"
+        logs.mkdir(parents=True, exist_ok=True)
+        shutil.copy(log, logs / f"{unit['name']}_{record['commit']}.txt")
+    append_attempt(record)
+    write_ledger()
+    print(f"landed {unit['name']}: {record.get('headline')}; commit these:")
+    for p in [*paths, LEDGER]:
+        print("  ", p.relative_to(REPO))
+    return 0
+
+
+def append_attempt(record: dict) -> None:
+    RECORDS.mkdir(parents=True, exist_ok=True)
+    keep = ("unit", "status", "card", "commit", "gpu_minutes", "headline", "command", "started")
+    with open(RECORDS / "attempts.jsonl", "a") as f:
+        f.write(json.dumps({k: record.get(k) for k in keep}) + "\n")
+
+
+def lost(args: argparse.Namespace) -> int:
+    unit = get_unit(load_queue(), args.unit)
+    append_attempt({
+        "unit": unit["name"], "status": "lost", "card": args.card, "commit": args.commit, "gpu_minutes": args.minutes,
+        "headline": args.why, "command": f"python tools/campaign.py run {unit['name']} --commit {args.commit}",
+        "started": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+    })  # fmt: skip
+    write_ledger()
+    return 0
+
+
+def write_ledger() -> None:
+    """``results/campaign.md``: one row per attempt, then the units still queued."""
+    spec = load_queue()
+    path = RECORDS / "attempts.jsonl"
+    attempts = [json.loads(x) for x in path.read_text().splitlines() if x.strip()] if path.is_file() else []
+    lines = [
+        "# The GPU campaign's ledger",
+        "",
+        "One row per unit attempted (`cfg/campaign.yaml`, `tools/campaign.py`); GPU minutes are the unit's own, "
+        "staging excluded.",
+        "Generated by `python tools/campaign.py ledger` from `results/campaign/attempts.jsonl`.",
+        "",
+        "| unit | status | card | commit | GPU min | headline | command |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for a in attempts:
+        lines.append(
+            f"| {a['unit']} | {a['status']} | {a['card']} | {a['commit']} | {a['gpu_minutes']} | {a['headline']} | "
+            f"`{a['command']}` |"
+        )
+    queued = [u for u in spec["units"] if not (RECORDS / f"{u['name']}.json").is_file()]
+    lines += ["", "Queued: " + (", ".join(f"{u['name']} (~{u['minutes']} min)" for u in queued) or "nothing") + "."]
+    LEDGER.write_text("\n".join(lines) + "\n")
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="cmd", required=True)
+    sub.add_parser("list", help="every unit and whether it has landed")
+    sub.add_parser("next", help="the first unit not yet landed")
+    p = sub.add_parser("run", help="run a unit (on the GPU machine)")
+    p.add_argument("unit")
+    p.add_argument("--out", default=os.environ.get("OUT", "campaign_out"), help="the call's output folder ($OUT)")
+    p.add_argument("--commit", required=True, help="the commit whose tree this is (git is not on the GPU)")
+    p.add_argument("--minutes-left", type=float, default=None, help="GPU minutes the caller has left")
+    p.add_argument("--seconds", type=float, default=0.0, help="the call's time (default: call_seconds)")
+    p.add_argument("--device", default="cuda:0")
+    p.add_argument("--work", default="/tmp/campaign", help="run folders (not brought back)")
+    p = sub.add_parser("land", help="what a unit's call brought back -> zoo/, results/, the ledger")
+    p.add_argument("unit")
+    p.add_argument("source", help="the folder with unit.json (files_at, or ../shared/campaign[/UNIT])")
+    p = sub.add_parser("lost", help="record an attempt that brought nothing back")
+    p.add_argument("unit")
+    p.add_argument("--card", required=True)
+    p.add_argument("--commit", required=True)
+    p.add_argument("--minutes", type=float, required=True)
+    p.add_argument("--why", required=True)
+    sub.add_parser("ledger", help="rewrite results/campaign.md and results/teachers.md")
+    args = parser.parse_args()
+    try:
+        if args.cmd == "list":
+            for u in load_queue()["units"]:
+                print(f"{'landed' if landed(u) else 'queued':7s} {u['name']:16s} ~{u['minutes']:4.1f} min  {u['what']}")
+        elif args.cmd == "next":
+            unit = next_unit(load_queue())
+            if unit is None:
+                print("every unit has landed")
+                return 1
+            print(unit["name"])
+        elif args.cmd == "ledger":
+            write_ledger()
+            write_teachers_table()
+        else:
+            return {"run": run, "land": land, "lost": lost}[args.cmd](args)
+    except CampaignError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
