@@ -11,7 +11,10 @@ import os
 import pickle
 import shutil
 import zipfile
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
+from typing import BinaryIO
 
 import torch
 
@@ -19,8 +22,12 @@ TMP_SUFFIX = ".tmp"
 """Suffix of a checkpoint being written (renamed into place when complete)."""
 
 
-class CheckpointWriteError(OSError):
-    """A checkpoint could not be written (disk full, permissions, ...); the message names the path and cause."""
+class WriteError(OSError):
+    """A file of a run could not be written (disk full, permissions, ...); the message names the path and cause."""
+
+
+class CheckpointWriteError(WriteError):
+    """A checkpoint could not be written; the message names the path and cause."""
 
 
 def _fsync_dir(folder: Path) -> None:
@@ -36,6 +43,28 @@ def _fsync_dir(folder: Path) -> None:
         os.close(fd)
 
 
+def _atomic(path: Path, write: Callable[[BinaryIO], None], error: type[WriteError]) -> Path:
+    """``write`` into ``<path>.tmp``, flush and fsync, rename into place, fsync the folder.
+
+    The temporary file is removed whatever stops the write, a signal's exception included.
+    """
+    tmp = path.with_name(path.name + TMP_SUFFIX)
+    try:
+        with open(tmp, "wb") as f:
+            write(f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except (OSError, RuntimeError) as err:  # torch's zip writer reports a short write as a RuntimeError
+        tmp.unlink(missing_ok=True)
+        raise error(f"could not write {path}: {_write_failure(err, path.parent)}") from err
+    except BaseException:  # a second Ctrl-C or SIGTERM in the middle of the write
+        tmp.unlink(missing_ok=True)
+        raise
+    _fsync_dir(path.parent)
+    return path
+
+
 def atomic_save(payload: dict, path: str | Path) -> Path:
     """``torch.save`` to ``<path>.tmp``, flush and fsync, rename into place, fsync the folder.
 
@@ -46,19 +75,34 @@ def atomic_save(payload: dict, path: str | Path) -> Path:
         CheckpointWriteError: If the file cannot be written ("disk full at <folder>" when that is why); the
             temporary file is removed.
     """
-    path = Path(path)
-    tmp = path.with_name(path.name + TMP_SUFFIX)
+    return _atomic(Path(path), lambda f: torch.save(payload, f), CheckpointWriteError)
+
+
+def atomic_write(path: str | Path, data: str | bytes) -> Path:
+    """Write a whole file (config segment, table, calibration) the way :func:`atomic_save` writes checkpoints.
+
+    Readers see the old file or the new one, never a part: a full disk leaves no empty ``config.1.yaml``.
+
+    Raises:
+        WriteError: If the file cannot be written ("disk full at <folder>" when that is why).
+    """
+    blob = data.encode() if isinstance(data, str) else data
+    return _atomic(Path(path), lambda f: f.write(blob), WriteError)
+
+
+@contextmanager
+def named_write_errors(path: str | Path, what: str) -> Iterator[None]:
+    """OS errors inside the block -> :class:`WriteError` naming ``what`` at ``path`` and why (a full disk).
+
+    For files written as a stream (the MCAP log, a rollout recording, a video), which cannot be swapped in
+    whole: a crash keeps what was flushed, and a full disk is named like a checkpoint's.
+    """
     try:
-        with open(tmp, "wb") as f:
-            torch.save(payload, f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except (OSError, RuntimeError) as err:  # torch's zip writer reports a short write as a RuntimeError
-        tmp.unlink(missing_ok=True)
-        raise CheckpointWriteError(f"could not write {path}: {_write_failure(err, path.parent)}") from err
-    _fsync_dir(path.parent)
-    return path
+        yield
+    except WriteError:
+        raise
+    except OSError as err:
+        raise WriteError(f"could not write {what} {path}: {_write_failure(err, Path(path).parent)}") from err
 
 
 def _write_failure(err: BaseException, folder: Path) -> str:
@@ -71,6 +115,19 @@ def _write_failure(err: BaseException, folder: Path) -> str:
         free = None
     if free is not None and free < 64 * 2**20:
         return f"disk full at {folder} ({free / 2**20:.1f} MiB free)"
+    return str(err) or type(err).__name__
+
+
+def describe_os_error(err: OSError) -> str:
+    """One line for an OS error: the file, and a full disk named as such (``could not write x: disk full at d``)."""
+    if isinstance(err, WriteError):
+        return str(err)
+    name = err.filename
+    if err.errno == errno.ENOSPC:
+        where = f"disk full at {Path(name).parent}" if name else "disk full"
+        return f"could not write {name}: {where}; free space and --resume" if name else f"{where}; free space"
+    if name and err.strerror:
+        return f"{err.strerror}: {name}" + (f" -> {err.filename2}" if err.filename2 else "")
     return str(err) or type(err).__name__
 
 

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING
 from tacbpm_tasks.assets.hand import HandSpec, default_hand, load_hand_spec, propose_palm_frame
 from tacbpm_tasks.assets.mesh_objects import mesh_object
 from tacbpm_tasks.assets.objects import ObjectSpec, get_object, list_objects
-from tacbpm_tasks.config import EnvCfg, evaluation_setting, upgrade_env_dict
+from tacbpm_tasks.config import EnvCfg, evaluation_setting, resolve_device, upgrade_env_dict
 from tacbpm_tasks.names import AXIS_COMMANDS, MULTI_OBJECTS, SPHERE_TEACHER_OBJECTS, resolve_objects
 from tacbpm_tasks.registry import get_task, list_tasks, load_env_cfg
 
@@ -36,6 +36,7 @@ __all__ = [
     "default_hand",
     "evaluation_setting",
     "get_object",
+    "get_task",
     "list_objects",
     "list_tasks",
     "load_env_cfg",
@@ -44,6 +45,7 @@ __all__ = [
     "make_from_cfg",
     "mesh_object",
     "propose_palm_frame",
+    "resolve_device",
     "resolve_objects",
     "status_lines",
     "upgrade_env_dict",
@@ -109,7 +111,28 @@ def make_from_cfg(cfg: EnvCfg) -> TactileHandEnv:
                 f"'{name}' is a {family} (tacbpm_tasks.list_objects() lists the catalog)"
             )
     cfg.validate()
+    _check_kernel_cache()
     return entry.env_class(cfg)
+
+
+def _check_kernel_cache() -> None:
+    """A ``WARP_CACHE_PATH`` that cannot be written is named before Warp fails to compile into it.
+
+    Raises:
+        PermissionError: If the folder (or the nearest existing one above it) is not writable.
+    """
+    import os
+    from pathlib import Path
+
+    cache = os.environ.get("WARP_CACHE_PATH")
+    if not cache:
+        return
+    existing = next(p for p in (Path(cache), *Path(cache).parents) if p.exists())
+    if not (existing.is_dir() and os.access(existing, os.W_OK | os.X_OK)):
+        raise PermissionError(
+            f"WARP_CACHE_PATH={cache}: {existing} is not a writable folder (Warp keeps its compiled kernels "
+            "there): point WARP_CACHE_PATH at a writable folder, or unset it"
+        )
 
 
 _LAZY = {

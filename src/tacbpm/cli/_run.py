@@ -13,6 +13,8 @@ import dataclasses
 import datetime
 import os
 import re
+import shutil
+import signal
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -25,47 +27,84 @@ T = TypeVar("T")
 _DACITE = dacite.Config(strict=True, cast=[tuple])
 
 
-def plan_run_dir(log_root: str, task: str, name: str) -> Path:
-    """``<log_root>/<task>/<timestamp>_<name>/``, not yet created (a run that never starts leaves no folder).
+def claim_run_dir(log_root: str, task: str, name: str) -> tuple[Path, Path]:
+    """Create ``<log_root>/<task>/<timestamp>_<name>/`` exclusively; returns it and the topmost folder made.
+
+    Two runs started in the same second with the same ``--name`` (a sweep) get two folders: the second
+    finds the first's taken (``mkdir`` fails atomically) and takes ``<stamp>_<name>-1``. A run that fails
+    before its first checkpoint removes its folder again (:func:`discard_unstarted`).
 
     Raises:
         PermissionError: If the log root cannot be written.
         NotADirectoryError: If a file stands where the log root should be.
     """
     stamp = datetime.datetime.now().strftime("%Y-%m-%d_%H-%M-%S")
-    run_dir = Path(log_root) / task / (f"{stamp}_{name}" if name else stamp)
-    k = 1
-    while run_dir.exists():  # two runs started within the same second
-        run_dir = run_dir.with_name(f"{run_dir.name}-{k}")
-        k += 1
-    existing = next(p for p in (run_dir, *run_dir.parents) if p.exists())
+    base = f"{stamp}_{name}" if name else stamp
+    parent = check_writable_dir(Path(log_root) / task, "--log-root")
+    top = next(q for q in (parent, *parent.parents) if q.parent.exists())  # what this call creates first
+    top = None if top.exists() else top
+    parent.mkdir(parents=True, exist_ok=True)
+    for k in range(10_000):
+        run_dir = parent / (base if k == 0 else f"{base}-{k}")
+        try:
+            run_dir.mkdir()
+        except FileExistsError:
+            continue
+        return run_dir, top or run_dir
+    raise FileExistsError(f"{parent}: 10000 runs named {base} already")
+
+
+def check_writable_dir(path: str | Path, flag: str) -> Path:
+    """Check, before any work, that files can be written in folder ``path`` (created later, when needed).
+
+    Raises:
+        NotADirectoryError: If a file stands where the folder (or one above it) should be.
+        PermissionError: If the folder, or the nearest existing folder above it, is not writable.
+    """
+    p = Path(path)
+    existing = next(q for q in (p, *p.parents) if q.exists() or q == Path(q.anchor))
     if not existing.is_dir():
-        raise NotADirectoryError(f"--log-root {log_root}: {existing} is a file, not a folder")
+        raise NotADirectoryError(f"{flag} {path}: {existing} is a file, not a folder")
     if not os.access(existing, os.W_OK | os.X_OK):
-        raise PermissionError(f"--log-root {log_root}: {existing} is not writable (choose another --log-root)")
-    return run_dir
+        raise PermissionError(f"{flag} {path}: {existing} is not writable (choose another {flag})")
+    return p
 
 
-def make_run_dir(log_root: str, task: str, name: str) -> Path:
-    """``<log_root>/<task>/<timestamp>_<name>/`` (created)."""
-    run_dir = plan_run_dir(log_root, task, name)
-    run_dir.mkdir(parents=True)
-    return run_dir
+def discard_unstarted(run_dir: Path, top: Path) -> bool:
+    """Remove a run folder this process created if the run never wrote a checkpoint; returns whether it did.
+
+    The folders above it that :func:`claim_run_dir` made (``top`` down to it) go too while they are empty.
+    """
+    if not run_dir.is_dir() or any(run_dir.glob("model_*.pt")):
+        return False
+    shutil.rmtree(run_dir, ignore_errors=True)
+    folder = run_dir.parent
+    while folder != top.parent and folder.is_dir() and not any(folder.iterdir()):
+        folder.rmdir()
+        folder = folder.parent
+    return True
 
 
 def config_path(run_dir: Path, *, new: bool) -> Path:
     """The newest ``config[.<k>].yaml`` of a run folder, or (``new``) the next free one.
 
     The first start writes ``config.yaml``; every resume adds ``config.<k>.yaml`` (with its own command
-    line) and never rewrites an earlier one.
+    line) and never rewrites an earlier one. An empty or unreadable newest segment (written by a version
+    without atomic writes when the disk filled up) is passed over for the one before it, with a note.
     """
-    k, path = 0, run_dir / "config.yaml"
-    while (run_dir / f"config.{k + 1}.yaml").exists():
-        k += 1
-        path = run_dir / f"config.{k}.yaml"
-    if not new:
-        return path
-    return run_dir / ("config.yaml" if not (run_dir / "config.yaml").exists() else f"config.{k + 1}.yaml")
+    segments = [run_dir / "config.yaml"]
+    while (run_dir / f"config.{len(segments)}.yaml").exists():
+        segments.append(run_dir / f"config.{len(segments)}.yaml")
+    if new:
+        return run_dir / ("config.yaml" if not segments[0].exists() else f"config.{len(segments)}.yaml")
+    for path in reversed(segments[1:]):
+        try:
+            if isinstance(parse_yaml(path.read_text()), dict):
+                return path
+        except (OSError, yaml.YAMLError):
+            pass
+        print(f"{path} is empty or unreadable (a write cut short); using the segment before it", file=sys.stderr)
+    return segments[0]
 
 
 def to_plain(obj: Any) -> Any:
@@ -162,15 +201,27 @@ def load_yaml(path: str | Path) -> dict:
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"config file not found: {path}")
-    data = parse_yaml(path.read_text()) or {}
+    try:
+        data = parse_yaml(path.read_text()) or {}
+    except yaml.YAMLError as err:
+        raise ValueError(f"{path}: not valid YAML ({yaml_problem(err)}); fix the file or start from a preset") from None
     if not isinstance(data, dict):
         raise ValueError(f"{path}: expected a mapping at the top level")
     return data
 
 
+def yaml_problem(err: yaml.YAMLError) -> str:
+    """Where and what, in one line: ``line 3, column 7: mapping values are not allowed here``."""
+    mark = getattr(err, "problem_mark", None)
+    problem = getattr(err, "problem", None) or str(err).splitlines()[0]
+    return f"line {mark.line + 1}, column {mark.column + 1}: {problem}" if mark is not None else problem
+
+
 def dump_yaml(path: str | Path, data: dict) -> None:
-    """Write plain data as YAML."""
-    Path(path).write_text(to_yaml(to_plain(data), sort_keys=False))
+    """Write plain data as YAML, whole or not at all (:func:`tacbpm.files.atomic_write`)."""
+    from tacbpm.files import atomic_write
+
+    atomic_write(path, to_yaml(to_plain(data), sort_keys=False))
 
 
 def preset_path(name: str) -> Path:
@@ -218,9 +269,46 @@ def resolve_resume(path: str, *, quiet: bool = False) -> tuple[Path, Path]:
     return p, checkpoint
 
 
+def refuse_resume_changes(run_dir: Path, given: dict[str, object], saved: dict[str, object]) -> None:
+    """``--resume`` with a flag it cannot apply (another object set, task, preset): one error, never ignored.
+
+    ``given`` maps each such flag to its value on the command line (``None``: not given), ``saved`` to what
+    the run was started with; a flag that repeats the run's own value is fine.
+
+    Raises:
+        ValueError: If a given flag differs from the run's.
+    """
+    if given.get("--preset") is not None:
+        raise ValueError(
+            f"--resume {run_dir} continues the run with its saved config; --preset applies to new runs only "
+            "(override single values with --env.*/--agent.* flags, or start a new run)"
+        )
+    for flag, value in given.items():
+        if flag != "--preset" and value is not None and value != saved.get(flag):
+            shown, old = (",".join(v) if isinstance(v, list) else v for v in (value, saved.get(flag)))
+            was = f"with {flag} {old}" if old is not None else f"without {flag}"
+            raise ValueError(
+                f"--resume {run_dir}: the run was started {was}; {flag} {shown} cannot change a resumed run "
+                "(start a new run for it)"
+            )
+
+
 USER_ERRORS = (ValueError, KeyError, OSError)
 """What bad input and a hostile machine raise (unknown names, invalid values, missing or corrupt files,
 permissions, a full disk): the CLIs print it in one line and exit 2."""
+
+
+def error_line(err: BaseException) -> str:
+    """A user error as the one line the CLIs print (an OS error names its file, a full disk as such)."""
+    from tacbpm.files import describe_os_error
+
+    if isinstance(err, OSError):
+        return describe_os_error(err)
+    if isinstance(err, KeyError) and len(err.args) == 1 and isinstance(err.args[0], str) and " " in err.args[0]:
+        return err.args[0]  # a message (unknown object, task), not repr-quoted
+    if isinstance(err, KeyError):
+        return f"missing key {err}"  # a config without a key it needs
+    return str(err)
 
 
 def run_cli(prog: str, prepare: Callable[[], Callable[[], object]]) -> int:
@@ -229,20 +317,115 @@ def run_cli(prog: str, prepare: Callable[[], Callable[[], object]]) -> int:
     ``prepare()`` parses, validates and builds everything (any user error: one line, exit 2, nothing
     written) and returns ``start``, the long part, in which only file-system errors (a full disk,
     permissions) are reported as one line; anything else there is a bug and keeps its traceback.
+    SIGINT and SIGTERM end either phase with one line and 128 + the signal (130, 143); during training the
+    first one lets the iteration in flight finish and saves it (:mod:`tacbpm.runners.stop`).
     """
-    from tacbpm.files import CheckpointWriteError
+    from tacbpm.runners.stop import RunInterrupted, interrupting_signals
 
-    try:
-        start = prepare()
-    except USER_ERRORS as err:
-        print(f"{prog}: error: {err}", file=sys.stderr)
-        return 2
-    try:
-        start()
-    except (CheckpointWriteError, PermissionError) as err:
-        print(f"{prog}: error: {err}", file=sys.stderr)
-        return 2
+    with interrupting_signals():
+        try:
+            start = prepare()
+        except USER_ERRORS as err:
+            print(f"{prog}: error: {error_line(err)}", file=sys.stderr)
+            return 2
+        except (RunInterrupted, KeyboardInterrupt) as err:
+            signum = err.signum if isinstance(err, RunInterrupted) else signal.SIGINT
+            print(f"{prog}: {signal.Signals(signum).name} before the run started; nothing was saved", file=sys.stderr)
+            return 128 + signum
+        try:
+            start()
+        except (RunInterrupted, KeyboardInterrupt) as err:
+            err = err if isinstance(err, RunInterrupted) else RunInterrupted(signal.SIGINT)
+            print(f"{prog}: {interrupted_line(prog, err)}", file=sys.stderr)
+            return err.exit_code
+        except OSError as err:  # a full disk, permissions: checkpoints, logs, the git snapshot, tables
+            print(f"{prog}: error: {error_line(err)}", file=sys.stderr)
+            return 2
     return 0
+
+
+def interrupted_line(prog: str, err: object) -> str:
+    """``stopped by SIGTERM; saved <run>/model_12.pt; continue with: <prog> --resume <run>``."""
+    from tacbpm.runners.checkpoint import latest_checkpoint
+
+    if err.checkpoint is not None:
+        return f"{err}; saved {err.checkpoint}; continue with: {prog} --resume {err.checkpoint.parent}"
+    run_dir = getattr(err, "run_dir", None)
+    try:
+        newest = latest_checkpoint(run_dir) if run_dir is not None else None
+    except FileNotFoundError:
+        newest = None
+    if newest is None:
+        return f"{err} at once, before a checkpoint of this run was saved"
+    return f"{err} at once; the newest checkpoint is {newest}; continue with: {prog} --resume {run_dir}"
+
+
+def start_run(
+    *,
+    resume: str | None,
+    log_root: str,
+    task: str,
+    name: str,
+    distributed: bool,
+    seed: int,
+    config: dict,
+    build: Callable[[Path | None, Path | None], Any],
+    budget: tuple[int, int, float],
+) -> Callable[[], Path | None]:
+    """The lifecycle every training CLI shares, up to the training itself; returns ``start`` (trains).
+
+    Rank 0 claims a new run folder (:func:`claim_run_dir`) or takes the resumed one, ``build(run_dir,
+    checkpoint)`` makes the environment and the runner, a resumed checkpoint is loaded, stale ``*.tmp`` files
+    of a killed save are removed, and only then is the config segment written (``config.yaml``; a resume adds
+    ``config.<k>.yaml``). A new run that fails or is interrupted before its first checkpoint removes its
+    folder; a failed resume leaves its run untouched.
+
+    Raises:
+        ValueError, KeyError, OSError: Bad input (named in the message).
+    """
+    from tacbpm.files import remove_stale_tmp
+    from tacbpm.runners.checkpoint import seed_everything
+    from tacbpm.runners.stop import RunInterrupted
+
+    rank = int(os.getenv("RANK", "0")) if distributed else 0
+    checkpoint, claimed = None, None
+    if resume:
+        run_dir, checkpoint = resolve_resume(resume)
+    elif rank > 0:
+        run_dir = None  # only rank 0 writes a run folder
+    else:
+        run_dir, top = claim_run_dir(log_root, task, name)
+        claimed = run_dir
+    try:
+        seed_everything(seed)
+        runner = build(run_dir if rank == 0 else None, checkpoint)
+        if checkpoint is not None:
+            runner.load(str(checkpoint), resume=True)
+        if rank == 0:
+            for stale in remove_stale_tmp(run_dir):
+                print(f"removed {stale.name}, left by an interrupted save", file=sys.stderr)
+            dump_yaml(config_path(run_dir, new=True), config)
+    except BaseException:
+        if claimed is not None:
+            discard_unstarted(claimed, top)
+        raise
+    if checkpoint is not None:
+        print(f"resuming {run_dir} from {checkpoint.name} (next iteration {runner.current_learning_iteration})")
+
+    def start() -> Path | None:
+        try:
+            runner.learn(*budget)
+        except BaseException as err:
+            if isinstance(err, RunInterrupted):
+                err.run_dir = run_dir  # for the line that says where to continue
+            if claimed is not None:
+                discard_unstarted(claimed, top)  # only while it holds no checkpoint
+            raise
+        if run_dir is not None:
+            print(f"run folder: {run_dir}")
+        return run_dir
+
+    return start
 
 
 def apply_shortcuts(env: object, *, num_envs: int | None, device: str | None, seed: int | None) -> None:

@@ -30,14 +30,14 @@ from tacbpm.cli._run import (
     apply_shortcuts,
     command_line,
     config_path,
-    dump_yaml,
     env_cfg_from_dict,
     from_plain,
     load_yaml,
-    plan_run_dir,
     preset_path,
+    refuse_resume_changes,
     resolve_resume,
     run_cli,
+    start_run,
     to_plain,
 )
 from tacbpm.files import read_checkpoint
@@ -103,12 +103,20 @@ def _defaults(argv: list[str]) -> tuple[DistillArgs, dict]:
     from tacbpm.runners.teachers import find_teacher_checkpoints
 
     pre = argparse.ArgumentParser(add_help=False)
-    for flag in ("--teachers", "--only", "--resume", "--preset"):
+    for flag in ("--teachers", "--only", "--resume", "--preset", "--task"):
         pre.add_argument(flag)
+    pre.add_argument("--no-tactile", action="store_const", const=True, default=None)
     known, _ = pre.parse_known_args(argv)
     if known.resume:
         run_dir, _ = resolve_resume(known.resume, quiet=True)
         saved = load_yaml(config_path(run_dir, new=False))
+        refuse_resume_changes(
+            run_dir,
+            {"--preset": known.preset, "--teachers": known.teachers, "--only": known.only, "--task": known.task,
+             "--no-tactile": known.no_tactile},
+            {"--teachers": saved["teachers"], "--only": None, "--task": saved["task"],
+             "--no-tactile": True if saved["distill"].get("no_tactile") else None},
+        )  # fmt: skip
         args = DistillArgs(
             task=saved["task"],
             teachers=saved["teachers"],
@@ -170,23 +178,11 @@ def prepare(args: DistillArgs, env_state: dict, *, command: str | None = None) -
     Raises:
         ValueError, KeyError, OSError: Bad input (named in the message); nothing is written then.
     """
-    import os
-
     import tacbpm_tasks
-    from tacbpm.files import remove_stale_tmp
-    from tacbpm.runners.checkpoint import env_signature, seed_everything
+    from tacbpm.runners.checkpoint import env_signature
     from tacbpm.runners.distillation_runner import DistillationRunner
     from tacbpm.runners.teachers import FrozenActor, find_teacher_checkpoints
 
-    rank = int(os.getenv("RANK", "0")) if args.distributed else 0
-    checkpoint = None
-    if args.resume:
-        run_dir, checkpoint = resolve_resume(args.resume)
-    elif rank > 0:
-        run_dir = None  # only rank 0 writes a run folder
-    else:
-        suffix = args.name or ("distill_no_tactile" if args.distill.no_tactile else "distill")
-        run_dir = plan_run_dir(args.log_root, args.task, suffix)
     config = {
         "task": args.task,
         "teachers": args.teachers,
@@ -196,40 +192,33 @@ def prepare(args: DistillArgs, env_state: dict, *, command: str | None = None) -
         "env": args.env,
         "distill": args.distill,
     }
-    seed_everything(args.seed)
-    env = tacbpm_tasks.make_from_cfg(args.env)
-    if env_state:
-        env.load_state_dict(env_state)  # the teachers' goal curriculum
-    teachers = find_teacher_checkpoints(args.teachers)
-    obs, signature = env.get_observations(), env_signature(env)
-    actors = [FrozenActor(path, obs, signature, env.device) for _, path in teachers]
-    runner = DistillationRunner(
-        env,
-        args.distill,
-        actors,
-        [n for n, _ in teachers],
-        log_dir=str(run_dir) if rank == 0 else None,
-        device=env.device,
-        run_config=to_plain(config),
-        progress=args.progress,
-    )
-    if checkpoint is not None:
-        runner.load(str(checkpoint), resume=True)
-    if rank == 0:
-        run_dir.mkdir(parents=True, exist_ok=True)
-        for stale in remove_stale_tmp(run_dir):
-            print(f"removed {stale.name}, left by an interrupted save", file=sys.stderr)
-        dump_yaml(config_path(run_dir, new=True), config)
-    if checkpoint is not None:
-        print(f"resuming {run_dir} from {checkpoint.name} (next iteration {runner.current_learning_iteration})")
 
-    def start() -> Path:
-        runner.learn(args.distill.max_iterations, args.distill.max_env_steps, args.distill.max_wall_time)
+    def build(run_dir: Path | None, _checkpoint: Path | None) -> DistillationRunner:
+        env = tacbpm_tasks.make_from_cfg(args.env)
+        if env_state:
+            env.load_state_dict(env_state)  # the teachers' goal curriculum
+        teachers = find_teacher_checkpoints(args.teachers)
+        obs, signature = env.get_observations(), env_signature(env)
+        actors = [FrozenActor(path, obs, signature, env.device) for _, path in teachers]
+        return DistillationRunner(
+            env, args.distill, actors, [n for n, _ in teachers], log_dir=str(run_dir) if run_dir else None,
+            device=env.device, run_config=to_plain(config), progress=args.progress,
+        )  # fmt: skip
+
+    start = start_run(
+        resume=args.resume, log_root=args.log_root, task=args.task,
+        name=args.name or ("distill_no_tactile" if args.distill.no_tactile else "distill"),
+        distributed=args.distributed, seed=args.seed, config=config, build=build,
+        budget=(args.distill.max_iterations, args.distill.max_env_steps, args.distill.max_wall_time),
+    )  # fmt: skip
+
+    def distill() -> Path | None:
+        run_dir = start()
         if run_dir is not None:
-            print(f"run folder: {run_dir}\nprior bundle: {run_dir / 'prior.pt'}")
+            print(f"prior bundle: {run_dir / 'prior.pt'}")
         return run_dir
 
-    return start
+    return distill
 
 
 def run(args: DistillArgs, env_state: dict) -> Path:

@@ -23,7 +23,7 @@ from typing import Literal
 
 import tyro
 
-from tacbpm.cli._run import USER_ERRORS, env_cfg_from_dict
+from tacbpm.cli._run import USER_ERRORS, env_cfg_from_dict, error_line
 
 SEEN_SPHERES = tuple(f"sphere_{s / 10:.1f}" for s in range(3, 11))
 UNSEEN = ("sphere_1.1", "sphere_1.2", "block_01", "trash_can_01", "switch_01", "box_01", "bottle_03", "strawberry")
@@ -212,6 +212,31 @@ def _tables(args: EvalArgs) -> tuple[str, str, str, str]:
     return (*transfer_table(results, objects), name, title)
 
 
+def check_inputs(args: EvalArgs) -> None:
+    """Check everything the evaluation needs before its first episode.
+
+    Sizes, every object name, every checkpoint (there and readable) and that ``--out`` can be written.
+
+    Raises:
+        ValueError, OSError: Naming the first problem found.
+    """
+    import tacbpm_tasks
+    from tacbpm.cli._run import check_writable_dir
+    from tacbpm.eval.policy import checkpoint_config
+
+    if args.episodes < 1 or args.num_envs < 1:
+        raise ValueError("--episodes and --num-envs must be >= 1")
+    for row in _rows(args.objects, ()):
+        for name in tacbpm_tasks.resolve_objects(row):
+            tacbpm_tasks.get_object(name)  # an unknown name lists the catalog
+    runs = _parse_runs(args.runs) if args.runs else {}
+    paths = [args.checkpoint] if args.checkpoint else []
+    paths += [p for t in runs.values() for p in (t.values() if isinstance(t, dict) else [t])]
+    for path in paths:
+        checkpoint_config(path)  # missing or unreadable: named
+    check_writable_dir(args.out, "--out")
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``tacbpm-eval``."""
     from tacbpm.eval.tables import write_table
@@ -219,13 +244,12 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     args = tyro.cli(EvalArgs, args=argv, description=__doc__)
     try:
-        if args.episodes < 1 or args.num_envs < 1:
-            raise ValueError("--episodes and --num-envs must be >= 1")
+        check_inputs(args)
         md, csv_text, name, title = _tables(args)
         command = " ".join(["tacbpm-eval", *argv])
         md_path, csv_path = write_table(args.out, name, md, csv_text, title=title, note=f"Command: `{command}`")
     except USER_ERRORS as err:
-        print(f"tacbpm-eval: error: {err}", file=sys.stderr)
+        print(f"tacbpm-eval: error: {error_line(err)}", file=sys.stderr)
         return 2
     print(f"wrote {md_path} and {csv_path}")
     return 0

@@ -25,6 +25,8 @@ from typing import Literal
 import tyro
 import yaml
 
+from tacbpm.cli._run import load_yaml
+from tacbpm.files import atomic_write
 from tacbpm.runners.checkpoint import latest_checkpoint, newest_readable_checkpoint
 
 PRESETS = {
@@ -67,8 +69,8 @@ class PipelineArgs:
     max_seconds: float = 0.0
     """Time for this call over all stages (0: no limit): a stage gets what is left, none starts with less
     than a minute left, and the evaluation needs two; rerun to continue."""
-    stop_after: str | None = None
-    """Stop after this stage (e.g. 'prior')."""
+    stop_after: Literal["teachers", "prior", "downstream"] | None = None
+    """Stop after this stage."""
     teachers: str | None = None
     """Trained teachers to use instead of the teachers stage: an eight-teacher run folder or a folder of
     ``teacher_<object>.pt`` files (``tools/zoo.py teachers``)."""
@@ -105,14 +107,14 @@ class Pipeline:
         self.out = Path(args.out)
         self.out.mkdir(parents=True, exist_ok=True)
         self.state_path = self.out / "pipeline.yaml"
-        self.state = yaml.safe_load(self.state_path.read_text()) if self.state_path.exists() else {}
+        self.state = load_yaml(self.state_path) if self.state_path.exists() else {}
         if self.state.setdefault("preset", args.preset) != args.preset:
             raise ValueError(f"{self.out} was started with preset '{self.state['preset']}', not '{args.preset}'")
         self.timings: dict[str, float] = self.state.setdefault("seconds", {})
         self.started = time.time()
 
     def _save(self) -> None:
-        self.state_path.write_text(yaml.safe_dump(self.state, sort_keys=False))
+        atomic_write(self.state_path, yaml.safe_dump(self.state, sort_keys=False))
 
     def _common(self) -> list[str]:
         a = self.args
@@ -272,14 +274,26 @@ class StagePausedError(Exception):
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``tacbpm-pipeline``."""
+    import tacbpm_tasks
+    from tacbpm.cli._run import USER_ERRORS, check_writable_dir, error_line
+
     args = tyro.cli(PipelineArgs, args=sys.argv[1:] if argv is None else argv, description=__doc__)
     try:
+        tacbpm_tasks.resolve_device(args.device)  # checked before any folder or stage
+        check_writable_dir(args.out, "--out")
         Pipeline(args).run()
     except StagePausedError as stage:
         print(f"stage '{stage}' paused at its time limit; rerun the same command to continue")
-    except (ValueError, subprocess.CalledProcessError) as err:
-        print(f"tacbpm-pipeline: error: {err}", file=sys.stderr)
+    except subprocess.CalledProcessError as err:
+        stage = " ".join(err.cmd[2:4]) if isinstance(err.cmd, list) else err.cmd
+        print(f"tacbpm-pipeline: error: {stage} stopped with exit {err.returncode} (see above)", file=sys.stderr)
         return 2
+    except USER_ERRORS as err:
+        print(f"tacbpm-pipeline: error: {error_line(err)}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("tacbpm-pipeline: interrupted; rerun the same command to continue", file=sys.stderr)
+        return 130
     return 0
 
 

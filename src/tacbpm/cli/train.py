@@ -34,14 +34,14 @@ from tacbpm.cli._run import (
     apply_shortcuts,
     command_line,
     config_path,
-    dump_yaml,
     env_cfg_from_dict,
     from_plain,
     load_yaml,
-    plan_run_dir,
     preset_path,
+    refuse_resume_changes,
     resolve_resume,
     run_cli,
+    start_run,
     to_plain,
 )
 from tacbpm.config import AgentCfg, Variant, ppo_train_dict
@@ -96,12 +96,29 @@ def _defaults(argv: list[str]) -> TrainArgs:
     from tacbpm_tasks import resolve_objects
 
     pre = argparse.ArgumentParser(add_help=False)
-    for flag in ("--task", "--object", "--teachers", "--resume", "--preset"):
+    for flag in ("--task", "--object", "--teachers", "--resume", "--preset", "--robot", "--variant", "--prior"):
         pre.add_argument(flag)
+    pre.add_argument("--pretrained")
     known, _ = pre.parse_known_args(argv)
     if known.resume:
         run_dir, _ = resolve_resume(known.resume, quiet=True)
         saved = load_yaml(config_path(run_dir, new=False))
+        objects = list(saved["env"]["scene"]["objects"])
+        refuse_resume_changes(
+            run_dir,
+            {
+                "--preset": known.preset, "--task": known.task, "--variant": known.variant,
+                "--object": list(resolve_objects(known.object)) if known.object else None,
+                "--teachers": list(resolve_objects(known.teachers)) if known.teachers else None,
+                "--robot": known.robot and str(Path(known.robot).resolve()),
+                "--prior": known.prior and str(known.prior), "--pretrained": known.pretrained and str(known.pretrained),
+            },
+            {
+                "--task": saved["task"], "--variant": saved.get("variant"), "--object": objects,
+                "--teachers": objects if saved.get("teachers") else None, "--robot": "the run's hand",
+                "--prior": saved.get("prior"), "--pretrained": saved.get("pretrained"),
+            },
+        )  # fmt: skip
         return TrainArgs(
             task=saved["task"],
             teachers=saved.get("teachers"),
@@ -180,10 +197,8 @@ def parse_args(argv: list[str] | None = None) -> TrainArgs:
 def prepare(args: TrainArgs, *, command: str | None = None) -> Callable[[], Path]:
     """Build and check everything a run needs; returns ``start`` (train; returns the run folder).
 
-    Nothing is written before the environment, the runner and (``--resume``) the checkpoint have been
-    built and checked: a run that cannot start leaves no folder, and a failed resume leaves its run
-    untouched. Then the run folder gets the resolved config (``config.yaml``; a resume adds
-    ``config.<k>.yaml`` with its own command line) and stale ``*.tmp`` files of a killed save are removed.
+    The run lifecycle is :func:`tacbpm.cli._run.start_run`'s: a run that cannot start leaves no folder, a
+    failed resume leaves its run untouched, and the resolved config is written once the run is built.
 
     Args:
         args: The parsed arguments.
@@ -192,23 +207,10 @@ def prepare(args: TrainArgs, *, command: str | None = None) -> Callable[[], Path
     Raises:
         ValueError, KeyError, OSError: Bad input (named in the message).
     """
-    import os
-
     import tacbpm_tasks
-    from tacbpm.files import remove_stale_tmp
     from tacbpm.runners import PpoRunner
-    from tacbpm.runners.checkpoint import seed_everything
     from tacbpm.runners.multi_teacher_runner import MultiTeacherRunner
 
-    rank = int(os.getenv("RANK", "0")) if args.distributed else 0
-    checkpoint = None
-    if args.resume:
-        run_dir, checkpoint = resolve_resume(args.resume)
-    elif rank > 0:
-        run_dir = None  # only rank 0 writes a run folder
-    else:
-        default_name = "teachers" if args.teachers else (args.variant or "")
-        run_dir = plan_run_dir(args.log_root, args.task, args.name or default_name)
     config = {
         "task": args.task,
         "teachers": list(args.env.scene.objects) if args.teachers else None,
@@ -221,53 +223,32 @@ def prepare(args: TrainArgs, *, command: str | None = None) -> Callable[[], Path
         "env": args.env,
         "agent": args.agent,
     }
-    log_dir = str(run_dir) if rank == 0 else None
-    seed_everything(args.seed)
-    env = tacbpm_tasks.make_from_cfg(args.env)
-    device = env.device
-    run_name = run_dir.name if run_dir else ""
-    if args.teachers:
-        runner = MultiTeacherRunner(
-            env, args.agent, log_dir=log_dir, device=device, run_config=to_plain(config), progress=args.progress
-        )
-    elif args.variant:
+
+    def build(run_dir: Path | None, checkpoint: Path | None) -> object:
+        env = tacbpm_tasks.make_from_cfg(args.env)
+        log_dir, run_name = (str(run_dir), run_dir.name) if run_dir is not None else (None, "")
+        common = {"log_dir": log_dir, "device": env.device, "run_config": to_plain(config), "progress": args.progress}
+        if args.teachers:
+            return MultiTeacherRunner(env, args.agent, **common)
+        if not args.variant:
+            return PpoRunner(env, ppo_train_dict(args.agent, env, run_name=run_name), **common)
         from tacbpm.runners.variants import build_downstream
 
         run_env, train_cfg, init_hook = build_downstream(
-            args.variant,
-            env,
-            args.agent,
-            prior=args.prior,
-            pretrained=args.pretrained,
-            run_name=run_name,
+            args.variant, env, args.agent, prior=args.prior, pretrained=args.pretrained, run_name=run_name,
             resolved=True,
-        )
-        runner = PpoRunner(
-            run_env, train_cfg, log_dir=log_dir, device=device, run_config=to_plain(config), progress=args.progress
-        )
+        )  # fmt: skip
+        runner = PpoRunner(run_env, train_cfg, **common)
         if checkpoint is None:
             init_hook(runner)
-    else:
-        train_cfg = ppo_train_dict(args.agent, env, run_name=run_name)
-        runner = PpoRunner(
-            env, train_cfg, log_dir=log_dir, device=device, run_config=to_plain(config), progress=args.progress
-        )
-    if checkpoint is not None:
-        runner.load(str(checkpoint), resume=True)
-    if rank == 0:
-        run_dir.mkdir(parents=True, exist_ok=True)
-        for stale in remove_stale_tmp(run_dir):
-            print(f"removed {stale.name}, left by an interrupted save", file=sys.stderr)
-        dump_yaml(config_path(run_dir, new=True), config)  # parse_args resolved the variant: what runs
-    if checkpoint is not None:
-        print(f"resuming {run_dir} from {checkpoint.name} (next iteration {runner.current_learning_iteration})")
+        return runner
 
-    def start() -> Path:
-        runner.learn(args.agent.max_iterations, args.agent.max_env_steps, args.agent.max_wall_time)
-        print(f"run folder: {run_dir}")
-        return run_dir
-
-    return start
+    default_name = "teachers" if args.teachers else (args.variant or "")
+    budget = (args.agent.max_iterations, args.agent.max_env_steps, args.agent.max_wall_time)
+    return start_run(
+        resume=args.resume, log_root=args.log_root, task=args.task, name=args.name or default_name,
+        distributed=args.distributed, seed=args.seed, config=config, build=build, budget=budget,
+    )  # fmt: skip
 
 
 def run(args: TrainArgs) -> Path:

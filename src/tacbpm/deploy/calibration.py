@@ -119,11 +119,14 @@ class Calibration:
         return force, point
 
     def save(self, path: str | Path) -> Path:
-        """Write the YAML file."""
-        Path(path).write_text(
+        """Write the YAML file (whole or not at all)."""
+        from tacbpm.files import atomic_write
+
+        atomic_write(
+            path,
             yaml.safe_dump(
                 {"servo": self.servo, "tactile": {int(k): v for k, v in self.tactile_maps.items()}}, sort_keys=True
-            )
+            ),
         )
         return Path(path)
 

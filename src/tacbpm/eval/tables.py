@@ -255,10 +255,12 @@ def grasp_table(results: dict[str, dict[str, dict]], objects: list[str]) -> tupl
 def write_table(
     out_dir: str | Path, name: str, markdown: str, csv_text: str, *, title: str = "", note: str = ""
 ) -> tuple[Path, Path]:
-    """Write ``<out_dir>/<name>.md`` and ``.csv``."""
+    """Write ``<out_dir>/<name>.md`` and ``.csv`` (each whole or not at all: :func:`tacbpm.files.atomic_write`)."""
+    from tacbpm.files import atomic_write
+
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     md = (f"# {title}\n\n" if title else "") + markdown + (f"\n{note}\n" if note else "")
-    (out / f"{name}.md").write_text(md)
-    (out / f"{name}.csv").write_text(csv_text)
+    atomic_write(out / f"{name}.md", md)
+    atomic_write(out / f"{name}.csv", csv_text)
     return out / f"{name}.md", out / f"{name}.csv"

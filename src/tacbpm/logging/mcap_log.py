@@ -23,6 +23,8 @@ from mcap.reader import NonSeekingReader
 from mcap.writer import Writer
 from rsl_rl.utils.log_writer import LogWriter
 
+from tacbpm.files import named_write_errors
+
 SCALAR_SCHEMA = {
     "type": "object",
     "properties": {"iteration": {"type": "integer"}, "value": {"type": "number"}},
@@ -52,9 +54,10 @@ class McapLogWriter(LogWriter):
 
     def __init__(self, log_dir: str, **_: object) -> None:
         self.path = next_segment(Path(log_dir))
-        self._file = open(self.path, "wb")  # noqa: SIM115 (kept open for the whole run)
-        self._writer = Writer(self._file, chunk_size=64 * 1024)
-        self._writer.start(profile="", library="tacbpm")
+        with named_write_errors(self.path, "the MCAP log"):
+            self._file = open(self.path, "wb")  # noqa: SIM115 (kept open for the whole run)
+            self._writer = Writer(self._file, chunk_size=64 * 1024)
+            self._writer.start(profile="", library="tacbpm")
         self._scalar_schema = self._writer.register_schema(
             "tacbpm.Scalar", "jsonschema", json.dumps(SCALAR_SCHEMA).encode()
         )
@@ -70,7 +73,8 @@ class McapLogWriter(LogWriter):
     def _write(self, topic: str, schema: int, payload: dict) -> None:
         now = time.time_ns()
         data = json.dumps(payload, default=_jsonable).encode()
-        self._writer.add_message(self._channel(topic, schema), log_time=now, data=data, publish_time=now)
+        with named_write_errors(self.path, "the MCAP log"):  # a full chunk goes to disk here
+            self._writer.add_message(self._channel(topic, schema), log_time=now, data=data, publish_time=now)
 
     def add_scalar(self, tag: str, scalar_value: float, global_step: int) -> None:
         """Record one scalar of iteration ``global_step``."""
@@ -95,15 +99,19 @@ class McapLogWriter(LogWriter):
     def flush(self) -> None:
         """Write everything so far to disk (called once per iteration)."""
         if not self._closed:
-            self._writer.flush()
-            self._file.flush()
+            with named_write_errors(self.path, "the MCAP log"):
+                self._writer.flush()
+                self._file.flush()
 
     def stop(self) -> None:
         """Write the footer and close the file."""
         if not self._closed:
-            self._writer.finish()
-            self._file.close()
             self._closed = True
+            try:
+                with named_write_errors(self.path, "the MCAP log"):
+                    self._writer.finish()
+            finally:
+                self._file.close()
 
 
 def read_messages(path: str | Path) -> list[tuple[str, dict]]:

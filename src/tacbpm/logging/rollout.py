@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 from mcap.writer import Writer
 
+from tacbpm.files import named_write_errors
 from tacbpm.logging.mcap_log import read_messages
 
 _NUM = {"type": "number"}
@@ -65,10 +66,11 @@ class RolloutWriter:
 
     def __init__(self, path: str | Path, config: dict) -> None:
         self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._file = open(self.path, "wb")  # noqa: SIM115 (open for the whole rollout)
-        self._w = Writer(self._file, chunk_size=256 * 1024)
-        self._w.start(profile="", library="tacbpm")
+        with named_write_errors(self.path, "the rollout recording"):
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._file = open(self.path, "wb")  # noqa: SIM115 (open for the whole rollout)
+            self._w = Writer(self._file, chunk_size=256 * 1024)
+            self._w.start(profile="", library="tacbpm")
         self._channels = {}
         for topic, schema, name in (
             ("/rollout/config", CONFIG_SCHEMA, "tacbpm.RolloutConfig"),
@@ -82,12 +84,14 @@ class RolloutWriter:
     def _write(self, topic: str, payload: dict) -> None:
         now = time.time_ns()
         data = json.dumps(payload, default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o)).encode()
-        self._w.add_message(self._channels[topic], log_time=now, publish_time=now, data=data)
+        with named_write_errors(self.path, "the rollout recording"):
+            self._w.add_message(self._channels[topic], log_time=now, publish_time=now, data=data)
 
     def step(self, step: int, sim_time: float, **arrays: np.ndarray) -> None:
         """Record one control step (arrays as in the module docstring)."""
         self._write("/rollout/step", {"step": step, "time": sim_time, **{k: np.asarray(v) for k, v in arrays.items()}})
-        self._w.flush()
+        with named_write_errors(self.path, "the rollout recording"):
+            self._w.flush()
 
     def episode(self, step: int, world: int, *, success: bool, drop: bool, length: int) -> None:
         """Record a finished episode."""
@@ -98,8 +102,11 @@ class RolloutWriter:
 
     def close(self) -> None:
         """Write the footer."""
-        self._w.finish()
-        self._file.close()
+        try:
+            with named_write_errors(self.path, "the rollout recording"):
+                self._w.finish()
+        finally:
+            self._file.close()
 
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"

@@ -8,9 +8,9 @@ the update itself needs.
 
 from __future__ import annotations
 
-import os
 import time
 from abc import ABC, abstractmethod
+from pathlib import Path
 
 import torch
 from tensordict import TensorDict
@@ -25,6 +25,7 @@ from tacbpm.runners.progress import (
     warn_env_counts,
     write_scalars,
 )
+from tacbpm.runners.stop import RunInterrupted, StopRequest
 
 
 class RolloutLoop(ABC):
@@ -106,55 +107,79 @@ class RolloutLoop(ABC):
 
     # ------------------------------------------------------------------ the loop
     def learn(self, max_iterations: int, max_env_steps: int = 0, max_wall_time: float = 0.0) -> None:
-        """Train until ``max_iterations`` iterations in total, ``max_env_steps`` steps or ``max_wall_time`` s."""
+        """Train until ``max_iterations`` iterations in total, ``max_env_steps`` steps or ``max_wall_time`` s.
+
+        Raises:
+            RunInterrupted: On SIGINT/SIGTERM, after the iteration in flight finished and was saved.
+        """
         wall_start, env = time.time(), self.env
         self.begin()
         obs = env.get_observations().to(self.device)
         returns = EpisodeReturns(env.num_envs, self.device, partitions=max(len(self.partition_names), 1))
         it0 = self.current_learning_iteration
         bar = ProgressBar(total=max_iterations, initial=it0, desc=self.progress_name, enabled=self.progress)
-        it = self.current_learning_iteration - 1
+        last, saved = None, None  # the last iteration this call ran, and the last one saved
         try:
-            for it in range(self.current_learning_iteration, max_iterations):
-                if budget_exhausted(
-                    env_steps=self.env_steps,
-                    max_env_steps=max_env_steps,
-                    wall_start=wall_start,
-                    max_wall_time=max_wall_time,
-                ):
-                    break
-                start = time.time()
-                with torch.inference_mode():
-                    for _ in range(self.num_steps):
-                        actions = self.act(obs)
-                        obs, rewards, dones, extras = env.step(actions.to(env.device))
-                        obs, rewards, dones = obs.to(self.device), rewards.to(self.device), dones.to(self.device)
-                        returns.step(obs, rewards, dones)
-                        self.record(obs, rewards, dones, extras)
-                    collect_time = time.time() - start
-                    start = time.time()
-                    self.end_rollout(obs)
-                losses = self.update()
-                learn_time = time.time() - start
-                self.env_steps += self.num_steps * env.num_envs
-                self.current_learning_iteration = it + 1
-                scalars = self.log(it, collect_time, learn_time, losses, returns)
-                bar.update(
-                    fps=scalars["Perf/total_fps"],
-                    reward=scalars.get("Train/mean_reward"),
-                    success=scalars.get("Attempts/success_rate"),
-                    env_steps=self.env_steps,
-                )
-                if self.log_dir is not None and (it + 1) % self.save_interval == 0:
-                    self.save(os.path.join(self.log_dir, f"model_{it}.pt"))
-            if self.log_dir is not None and it >= 0:
-                self.save(os.path.join(self.log_dir, f"model_{it}.pt"))
+            with StopRequest() as stop:
+                for it in range(self.current_learning_iteration, max_iterations):
+                    if budget_exhausted(
+                        env_steps=self.env_steps,
+                        max_env_steps=max_env_steps,
+                        wall_start=wall_start,
+                        max_wall_time=max_wall_time,
+                    ):
+                        break
+                    scalars = self.iteration(it, returns, obs)
+                    last = it
+                    obs = scalars.pop("_obs")
+                    bar.update(
+                        fps=scalars["Perf/total_fps"],
+                        reward=scalars.get("Train/mean_reward"),
+                        success=scalars.get("Attempts/success_rate"),
+                        env_steps=self.env_steps,
+                    )
+                    if self.log_dir is not None and (it + 1) % self.save_interval == 0:
+                        saved = self._save_iteration(it)
+                    signum = stop.agreed()
+                    if signum is not None:
+                        if self.log_dir is not None and saved != it:
+                            saved = self._save_iteration(it)
+                        raise RunInterrupted(signum, self._checkpoint_path(it) if self.log_dir else None)
+            if self.log_dir is not None and last is not None and saved != last:  # unless just saved
+                self._save_iteration(last)
         except BaseException:
             bar.close()
             self.end(aborted=True)
             raise
         bar.close()
         self.end(aborted=False)
+
+    def iteration(self, it: int, returns: EpisodeReturns, obs: TensorDict) -> dict:
+        """One rollout and update from ``obs``; returns the logged scalars, and the last observations as ``_obs``."""
+        env = self.env
+        start = time.time()
+        with torch.inference_mode():
+            for _ in range(self.num_steps):
+                actions = self.act(obs)
+                obs, rewards, dones, extras = env.step(actions.to(env.device))
+                obs, rewards, dones = obs.to(self.device), rewards.to(self.device), dones.to(self.device)
+                returns.step(obs, rewards, dones)
+                self.record(obs, rewards, dones, extras)
+            collect_time = time.time() - start
+            start = time.time()
+            self.end_rollout(obs)
+        losses = self.update()
+        learn_time = time.time() - start
+        self.env_steps += self.num_steps * env.num_envs
+        self.current_learning_iteration = it + 1
+        return {**self.log(it, collect_time, learn_time, losses, returns), "_obs": obs}
+
+    def _checkpoint_path(self, it: int) -> Path:
+        return Path(self.log_dir) / f"model_{it}.pt"
+
+    def _save_iteration(self, it: int) -> int:
+        self.save(str(self._checkpoint_path(it)))
+        return it
 
     def log(
         self, it: int, collect_time: float, learn_time: float, losses: object, returns: EpisodeReturns

@@ -61,7 +61,7 @@ class FrozenActor(torch.nn.Module):
         if payload.get("kind") != "ppo":
             raise ValueError(f"{path} is not a PPO policy checkpoint")
         groups = {"actor": list(payload["obs_groups"]["actor"])}
-        check_signature(payload["signature"], signature, groups=groups["actor"], path=Path(path).name)
+        check_signature(payload["signature"], signature, groups=groups["actor"], path=str(path))
         self.actor = build_model(payload["actor_cfg"], obs, groups, "actor", signature["num_actions"], device)
         self.actor.load_state_dict(payload["actor_state_dict"])
         self.actor.eval()

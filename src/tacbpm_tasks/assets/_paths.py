@@ -28,3 +28,20 @@ def asset_root() -> Path:
     raise FileNotFoundError(
         "tacbpm assets not found: looked for robots/ and objects/ in " + ", ".join(str(c) for c in candidates)
     )
+
+
+def read_yaml(path: Path) -> object:
+    """A YAML file's data (safe loading); malformed YAML is a ValueError naming the file, line and problem.
+
+    Raises:
+        ValueError: If the file is not valid YAML.
+    """
+    import yaml
+
+    try:
+        return yaml.safe_load(Path(path).read_text())
+    except yaml.YAMLError as err:
+        mark = getattr(err, "problem_mark", None)
+        where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
+        problem = getattr(err, "problem", None) or str(err).splitlines()[0]
+        raise ValueError(f"{path}: not valid YAML ({where}{problem}); fix the file") from None

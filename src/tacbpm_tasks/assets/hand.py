@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from tacbpm_tasks.assets import tacbpm_hand_constants as hand_consts
-from tacbpm_tasks.assets._paths import asset_root
+from tacbpm_tasks.assets._paths import asset_root, read_yaml
 
 if TYPE_CHECKING:
     import newton
@@ -25,7 +25,9 @@ class HandSpec:
     """
 
     path: str
-    """MJCF (``.xml``) or URDF (``.urdf``) file; relative paths are resolved against the asset root."""
+    """MJCF (``.xml``) or URDF (``.urdf``) file. A relative path is taken from the working directory, like every
+    other path (stored absolute); one that is not there is looked up under the asset root (the built-in hands,
+    ``robots/...``)."""
     joint_names: tuple[str, ...]
     """Actuated joints, in action order."""
     fingertip_bodies: tuple[str, ...]
@@ -52,6 +54,8 @@ class HandSpec:
     """Bodies whose contact with the table is sensed and penalized (tasks with a table)."""
 
     def __post_init__(self) -> None:
+        if not Path(self.path).is_absolute() and Path(self.path).is_file():  # the user's file, from here
+            object.__setattr__(self, "path", str(Path(self.path).resolve()))
         if len(self.fingertip_bodies) != NUM_FINGERTIPS:
             raise ValueError(
                 f"HandSpec.fingertip_bodies needs {NUM_FINGERTIPS} bodies (thumb first), "
@@ -85,7 +89,8 @@ class HandSpec:
         if not path.is_absolute():
             path = asset_root() / path
         if not path.is_file():
-            raise FileNotFoundError(f"hand description not found: {path}")
+            where = str(path) if Path(self.path).is_absolute() else f"{Path(self.path).resolve()} nor {path}"
+            raise FileNotFoundError(f"hand description not found: {where}")
         return path
 
 
@@ -96,12 +101,10 @@ def load_hand_spec(path: str | Path) -> HandSpec:
         FileNotFoundError: If the YAML file does not exist.
         ValueError: If it is not a mapping of HandSpec fields (the message names the problem).
     """
-    import yaml
-
     file = Path(path)
     if not file.is_file():
         raise FileNotFoundError(f"hand spec not found: {file}")
-    fields = yaml.safe_load(file.read_text())
+    fields = read_yaml(file)
     if not isinstance(fields, dict) or "path" not in fields:
         raise ValueError(f"{file}: expected a mapping of HandSpec fields with at least 'path'")
     hand = Path(fields["path"])
@@ -246,11 +249,24 @@ def propose_palm_frame(spec: HandSpec) -> tuple[float, ...]:
 
 
 def _load_file(builder: newton.ModelBuilder, path: Path, xform: object) -> None:
-    """Import an MJCF or URDF hand, fixed base, no self-collisions."""
-    if path.suffix.lower() == ".urdf":
-        builder.add_urdf(str(path), xform=xform, floating=False, enable_self_collisions=False)
-    else:
-        builder.add_mjcf(str(path), xform=xform, floating=False, enable_self_collisions=False)
+    """Import an MJCF or URDF hand, fixed base, no self-collisions.
+
+    Raises:
+        ValueError: If the file is not well-formed XML (a truncated or hand-edited file), naming it and where.
+    """
+    from xml.etree.ElementTree import ParseError
+
+    try:
+        if path.suffix.lower() == ".urdf":
+            builder.add_urdf(str(path), xform=xform, floating=False, enable_self_collisions=False)
+        else:
+            builder.add_mjcf(str(path), xform=xform, floating=False, enable_self_collisions=False)
+    except ParseError as err:
+        line, column = err.position
+        raise ValueError(
+            f"{path}: not well-formed XML at line {line}, column {column + 1} ({str(err).split(':')[0]}); "
+            "fix or regenerate the file"
+        ) from None
 
 
 def _distal_end(builder: newton.ModelBuilder, body: int) -> tuple[float, ...]:

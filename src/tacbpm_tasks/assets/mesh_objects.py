@@ -24,7 +24,8 @@ DEFAULT_DENSITY = 500.0
 """Density [kg/m³] when neither a mass nor a density is given (a light plastic or wooden object)."""
 DECOMPOSITION_THRESHOLD = 0.05
 """CoACD's concavity threshold (smaller: more, tighter parts)."""
-_PROPERTIES = {"scale": float, "mass": float, "density": float, "friction": float}
+_PROPERTIES = {"scale": "> 0", "mass": "> 0", "density": "> 0", "friction": ">= 0"}
+"""The properties a mesh object's name may set, and the range each must be in (finite)."""
 
 
 def is_mesh_object(name: str) -> bool:
@@ -55,12 +56,30 @@ def mesh_object(
 
 
 def _parse(name: str) -> tuple[Path, dict[str, float]]:
+    """(mesh file, properties) of a mesh object's name, every property checked: known, once, a number in range.
+
+    Raises:
+        ValueError: Naming the object and the key: unknown, given twice, not a number, or out of range.
+    """
     path, _, query = name.partition("?")
-    params = {}
-    for key, value in parse_qsl(query, strict_parsing=bool(query)):
+    params: dict[str, float] = {}
+    try:
+        pairs = parse_qsl(query, strict_parsing=bool(query))
+    except ValueError:
+        raise ValueError(f"object '{name}': properties are key=value pairs joined by '&'") from None
+    for key, text in pairs:
         if key not in _PROPERTIES:
             raise ValueError(f"object '{name}': unknown property '{key}' (use {', '.join(_PROPERTIES)})")
-        params[key] = _PROPERTIES[key](value)
+        if key in params:
+            raise ValueError(f"object '{name}': property '{key}' is given twice")
+        try:
+            value = float(text)
+        except ValueError:
+            raise ValueError(f"object '{name}': property '{key}' must be a number, got '{text}'") from None
+        bound = _PROPERTIES[key]
+        if not (math.isfinite(value) and (value >= 0 if bound == ">= 0" else value > 0)):
+            raise ValueError(f"object '{name}': property '{key}' must be {bound}, got {text}")
+        params[key] = value
     return Path(path).expanduser(), params
 
 

@@ -49,10 +49,9 @@ def apply_calibration(env: TactileHandEnv) -> None:
     """
     if not env.cfg.calibration:
         return
-    import yaml
+    from tacbpm_tasks.assets._paths import read_yaml
 
-    with open(env.cfg.calibration) as f:
-        servo = (yaml.safe_load(f.read()) or {}).get("servo", {})
+    servo = (read_yaml(env.cfg.calibration) or {}).get("servo", {})
     unknown = sorted(set(servo) - set(env.hand.joint_names))
     if unknown:
         raise ValueError(f"calibration {env.cfg.calibration}: joints {unknown} are not in the hand")
