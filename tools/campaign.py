@@ -49,12 +49,15 @@ from pathlib import Path
 import yaml
 
 REPO = Path(__file__).resolve().parents[1]
+"""The code: the tools and the package a unit runs."""
 sys.path.insert(0, str(REPO / "tools"))  # ab_teacher, zoo: siblings of this script
+ROOT = Path(os.environ.get("TACBPM_CAMPAIGN_ROOT") or REPO)
+"""The repository units land in (another one for tests): its zoo/, results/ and git history."""
 QUEUE = REPO / "cfg" / "campaign.yaml"
-RECORDS = REPO / "results" / "campaign"
-LEDGER = REPO / "results" / "campaign.md"
-TEACHERS_TABLE = REPO / "results" / "teachers.md"
-AB_ROWS = REPO / "results" / "ab" / "rows.jsonl"
+RECORDS = ROOT / "results" / "campaign"
+LEDGER = ROOT / "results" / "campaign.md"
+TEACHERS_TABLE = ROOT / "results" / "teachers.md"
+AB_ROWS = ROOT / "results" / "ab" / "rows.jsonl"
 MAX_FILES = 8
 """Files a device call brings back from its output folder."""
 CURVE_FIELDS = ("unit", "object", "iteration", "env_steps", "train_min", "attempts", "success", "success_ci")
@@ -94,8 +97,8 @@ def get_unit(spec: dict, name: str) -> dict:
 
 def tracked(path: Path) -> bool:
     """Whether ``path`` is committed (in git's index) in this repository."""
-    rel = path.resolve().relative_to(REPO)
-    result = subprocess.run(["git", "ls-files", "--error-unmatch", str(rel)], cwd=REPO, capture_output=True)
+    rel = path.resolve().relative_to(ROOT.resolve())
+    result = subprocess.run(["git", "ls-files", "--error-unmatch", str(rel)], cwd=ROOT, capture_output=True)
     return result.returncode == 0
 
 
@@ -376,7 +379,7 @@ def check_record(unit: dict, record: dict) -> None:
     if not str(record.get("card", "")).startswith("NVIDIA"):
         raise CampaignError(f"unit.json names card {record.get('card')!r}; campaign results come from a GPU")
     commit = str(record.get("commit", ""))
-    ok = subprocess.run(["git", "cat-file", "-e", f"{commit}^{{commit}}"], cwd=REPO, capture_output=True)
+    ok = subprocess.run(["git", "cat-file", "-e", f"{commit}^{{commit}}"], cwd=ROOT, capture_output=True)
     if not commit or ok.returncode:
         raise CampaignError(f"unit.json names commit {commit!r}, which is not in this repository")
 
@@ -390,7 +393,7 @@ def land_ab(unit: dict, src: Path, record: dict) -> list[Path]:
     rows = [r for r in load_rows(AB_ROWS.parent) if r["variant"] != row["variant"]] + [row]
     AB_ROWS.write_text("".join(json.dumps(r) + "\n" for r in rows))
     table = AB_ROWS.parent / "teachers.md"
-    write_table(rows, table, load_yaml(REPO / "cfg" / "ab" / "teachers.yaml"))
+    write_table(rows, table, load_yaml(REPO / unit.get("variants_file", "cfg/ab/teachers.yaml")))
     dest = AB_ROWS.parent / row["variant"]
     dest.mkdir(parents=True, exist_ok=True)
     with tarfile.open(src / "run.tar") as tar:
@@ -401,16 +404,16 @@ def land_ab(unit: dict, src: Path, record: dict) -> list[Path]:
 
 def land_bench(unit: dict, src: Path, record: dict) -> list[Path]:
     slug = "h200" if "H200" in record["card"] else "h100" if "H100" in record["card"] else "gpu"
-    dest = REPO / "results" / f"bench_{slug}_{record['commit']}.json"
+    dest = ROOT / "results" / f"bench_{slug}_{record['commit']}.json"
     shutil.copy(src / "bench.json", dest)
     return [dest]
 
 
 def land_teachers(unit: dict, src: Path, record: dict) -> list[Path]:
-    zoo = REPO / "zoo" / "teachers_spheres"
+    zoo = ROOT / "zoo" / "teachers_spheres"
     zoo.mkdir(parents=True, exist_ok=True)
     rows = json.loads((src / "rows.json").read_text())
-    manifest_path = REPO / "zoo" / "manifest.yaml"
+    manifest_path = ROOT / "zoo" / "manifest.yaml"
     manifest = yaml.safe_load(manifest_path.read_text()) or {}
     landed_files = [manifest_path]
     for r in rows:
@@ -426,12 +429,12 @@ def land_teachers(unit: dict, src: Path, record: dict) -> list[Path]:
                      "wilson_95": [s["success_wilson_low"], s["success_wilson_high"]], "steps": s["steps"],
                      "drop": s["drop"], "on": record["card"],
                      "command": f"tacbpm-eval --checkpoint zoo/teachers_spheres/{name}.pt --objects {r['object']} "
-                     "--episodes 1000 --num-envs 1000 --device cuda:0"},
+                     f"--episodes {s['attempts']} --num-envs {min(s['attempts'], 1000)} --device cuda:0"},
         }  # fmt: skip
         landed_files.append(zoo / f"{name}.pt")
     header = "# The zoo's policies (tools/zoo.py add): where each came from and how it scored.\n"
     manifest_path.write_text(header + yaml.safe_dump(manifest, sort_keys=True))
-    dest = REPO / "results" / "teachers" / unit["name"]
+    dest = ROOT / "results" / "teachers" / unit["name"]
     dest.mkdir(parents=True, exist_ok=True)
     shutil.copy(src / "rows.json", dest / "rows.json")
     shutil.copy(src / "curve.csv", dest / "curve.csv")
@@ -444,7 +447,7 @@ def land_teachers(unit: dict, src: Path, record: dict) -> list[Path]:
 def write_teachers_table() -> None:
     """``results/teachers.md`` from every landed teachers unit's rows (one row per sphere scale)."""
     rows = []
-    for path in sorted((REPO / "results" / "teachers").glob("*/rows.json")):
+    for path in sorted((ROOT / "results" / "teachers").glob("*/rows.json")):
         record = json.loads((RECORDS / f"{path.parent.name}.json").read_text())
         rows += [(path.parent.name, record, r) for r in json.loads(path.read_text())]
     rows.sort(key=lambda x: float(x[2]["object"].split("_")[1]))
@@ -489,10 +492,9 @@ def land(args: argparse.Namespace) -> int:
     record = json.loads((src / "unit.json").read_text())
     check_record(unit, record)
     if record.get("status") == "landed":
-        paths = LANDERS[unit["kind"]](unit, src, record)
-        RECORDS.mkdir(parents=True, exist_ok=True)
+        RECORDS.mkdir(parents=True, exist_ok=True)  # first: the tables read the unit's card and commit from it
         (RECORDS / f"{unit['name']}.json").write_text(json.dumps(record, indent=1) + "\n")
-        paths.append(RECORDS / f"{unit['name']}.json")
+        paths = [*LANDERS[unit["kind"]](unit, src, record), RECORDS / f"{unit['name']}.json"]
     else:
         paths = []
         print(f"{unit['name']} {record.get('status')}: {record.get('headline')}; its attempt goes into the ledger only")
@@ -505,7 +507,7 @@ def land(args: argparse.Namespace) -> int:
     write_ledger()
     print(f"landed {unit['name']}: {record.get('headline')}; commit these:")
     for p in [*paths, LEDGER]:
-        print("  ", p.relative_to(REPO))
+        print("  ", p.relative_to(ROOT))
     return 0
 
 

@@ -1,0 +1,145 @@
+"""The GPU campaign's queue on CPU: a unit runs into its output folder, lands into a repository, and ``next``
+moves on only once the landing is committed."""
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+import yaml
+
+TINY = "tests/tools/campaign_tiny.yaml"
+
+
+def campaign(repo_root, root, *args, ok=True):
+    env = {**os.environ, "TACBPM_CAMPAIGN": str(repo_root / TINY), "TACBPM_CAMPAIGN_ROOT": str(root)}
+    done = subprocess.run(
+        [sys.executable, "tools/campaign.py", *args], cwd=repo_root, env=env, capture_output=True, text=True
+    )
+    if ok:
+        assert done.returncode == 0, done.stderr[-3000:] + done.stdout[-3000:]
+    return done
+
+
+def git(root, *args):
+    return subprocess.run(["git", *args], cwd=root, check=True, capture_output=True, text=True).stdout.strip()
+
+
+@pytest.fixture
+def landing_repo(tmp_path):
+    """An empty repository to land into, with one commit (the one the units name)."""
+    root = tmp_path / "repo"
+    (root / "zoo").mkdir(parents=True)
+    (root / "zoo" / "manifest.yaml").write_text("{}\n")
+    git(root, "init", "-q")
+    git(root, "-c", "user.name=t", "-c", "user.email=t@t", "add", ".")
+    git(root, "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "start")
+    return root, git(root, "rev-parse", "--short", "HEAD")
+
+
+def as_gpu_record(out, commit):
+    """The CPU run's record as a GPU call's (land refuses CPU cards: campaign results come from a GPU)."""
+    record = json.loads((out / "unit.json").read_text())
+    record |= {"card": "NVIDIA test card", "commit": commit}
+    (out / "unit.json").write_text(json.dumps(record))
+    return record
+
+
+def test_teachers_unit_runs_lands_and_next_moves_on(repo_root, landing_repo, tmp_path):
+    root, commit = landing_repo
+    assert campaign(repo_root, root, "next").stdout.strip() == "ab-tiny"
+    out = tmp_path / "out"
+    campaign(repo_root, root, "run", "teachers-tiny", "--out", str(out), "--commit", commit, "--device", "cpu",
+             "--work", str(tmp_path / "work"))  # fmt: skip
+    files = sorted(p.name for p in out.iterdir())
+    assert files == sorted(["unit.json", "log.txt", "rows.json", "curve.csv", "run.tar",
+                            "teacher_sphere_0.3.pt", "teacher_sphere_0.7.pt"])  # fmt: skip
+    record = json.loads((out / "unit.json").read_text())
+    assert record["status"] == "landed" and record["card"] == "CPU" and record["commit"] == commit
+    rows = json.loads((out / "rows.json").read_text())
+    assert [r["object"] for r in rows] == ["sphere_0.3", "sphere_0.7"]
+    assert all(r["env_steps"] == 128 and r["summary"]["attempts"] == 4 and r["substeps"] == 10 for r in rows)
+
+    refused = campaign(repo_root, root, "land", "teachers-tiny", str(out), ok=False)
+    assert refused.returncode == 2 and "campaign results come from a GPU" in refused.stderr
+    as_gpu_record(out, "0123456")
+    refused = campaign(repo_root, root, "land", "teachers-tiny", str(out), ok=False)
+    assert refused.returncode == 2 and "not in this repository" in refused.stderr
+
+    as_gpu_record(out, commit)
+    campaign(repo_root, root, "land", "teachers-tiny", str(out))
+    manifest = yaml.safe_load((root / "zoo" / "manifest.yaml").read_text())
+    entry = manifest["teachers_spheres/teacher_sphere_0.3"]
+    assert entry["card"] == "NVIDIA test card" and entry["commit"] == commit and entry["env_steps"] == 128
+    assert (
+        entry["eval"]["attempts"] == 4 and "tacbpm-eval --checkpoint zoo/teachers_spheres/" in entry["eval"]["command"]
+    )
+    assert (root / "zoo" / "teachers_spheres" / "teacher_sphere_0.7.pt").is_file()
+    table = (root / "results" / "teachers.md").read_text()
+    assert "| sphere_0.3 |" in table and "| sphere_0.7 |" in table and "NVIDIA test card" in table
+    ledger = (root / "results" / "campaign.md").read_text()
+    assert "| teachers-tiny | landed | NVIDIA test card |" in ledger and "Queued: ab-tiny" in ledger
+    # landed only once committed: the queue reads git, not the files
+    assert "queued  teachers-tiny" in campaign(repo_root, root, "list").stdout
+    git(root, "add", ".")
+    git(root, "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "land teachers-tiny")
+    listing = campaign(repo_root, root, "list").stdout
+    assert "landed  teachers-tiny" in listing and "queued  ab-tiny" in listing
+    assert campaign(repo_root, root, "next").stdout.strip() == "ab-tiny"
+
+
+def test_units_refuse_what_they_cannot_finish(repo_root, landing_repo, tmp_path):
+    root, commit = landing_repo
+    out = tmp_path / "out"
+    short = campaign(repo_root, root, "run", "teachers-tiny", "--out", str(out), "--commit", commit,
+                     "--minutes-left", "0.5", "--device", "cpu", ok=False)  # fmt: skip
+    assert short.returncode == 2 and "not started" in short.stderr and not out.exists()
+    out.mkdir()
+    (out / "stale.txt").write_text("x")
+    busy = campaign(repo_root, root, "run", "teachers-tiny", "--out", str(out), "--commit", commit, "--device", "cpu",
+                    ok=False)  # fmt: skip
+    assert busy.returncode == 2 and "not empty" in busy.stderr
+    unknown = campaign(repo_root, root, "run", "banana", "--out", str(tmp_path / "o2"), "--commit", commit, ok=False)
+    assert unknown.returncode == 2 and "no unit 'banana'" in unknown.stderr and "teachers-tiny" in unknown.stderr
+
+
+def test_substeps_follow_the_landed_ab_rows(repo_root, landing_repo, tmp_path):
+    sys.path.insert(0, str(repo_root / "tools"))
+    import campaign as c
+
+    unit = {"substeps": {"from": "substeps6", "base": "recipe", "within_points": 2.0, "then": 6, "otherwise": 10}}
+    rows = tmp_path / "rows.jsonl"
+    ctx = {"root": tmp_path / "work"}
+
+    def with_rows(recipe, sub6):
+        rows.write_text("".join(json.dumps({"variant": v, "summary": {"success": s}}) + "\n"
+                                for v, s in (("recipe", recipe), ("substeps6", sub6)) if s is not None))  # fmt: skip
+        return c.teacher_substeps(unit, ctx)
+
+    old = c.AB_ROWS
+    c.AB_ROWS = rows
+    try:
+        assert with_rows(0.953, 0.940) == 6  # 1.3 points below: within 2
+        assert with_rows(0.953, 0.920) == 10  # 3.3 points below
+        assert with_rows(0.953, None) == 10  # not run yet
+    finally:
+        c.AB_ROWS = old
+
+
+def test_the_real_queue_is_well_formed(repo_root, tmp_path):
+    sys.path.insert(0, str(repo_root / "tools"))
+    import campaign as c
+
+    spec = c.load_queue(repo_root / "cfg" / "campaign.yaml")
+    names = [u["name"] for u in spec["units"]]
+    assert names[:2] == ["substeps6", "bench"] and "teachers-06-10" in names
+    teachers = [o for u in spec["units"] if u["kind"] == "teachers" for o in u["objects"]]
+    assert sorted(teachers) == sorted(f"sphere_{s / 10:.1f}" for s in range(3, 11))  # each scale once
+    assert all(u["minutes"] <= 9 for u in spec["units"])  # each fits one call after staging
+    bad = yaml.safe_load((repo_root / "cfg" / "campaign.yaml").read_text())
+    bad["units"].append(dict(bad["units"][0]))
+    path = tmp_path / "campaign_dupe.yaml"
+    path.write_text(yaml.safe_dump(bad))
+    with pytest.raises(c.CampaignError, match="appear twice"):
+        c.load_queue(path)
