@@ -16,12 +16,18 @@ which ``tacbpm-eval --runs teachers=<dir>``, ``tacbpm-pipeline --teachers <dir>`
 ``tools/teacher_curve.py`` take:
 
     python tools/zoo.py teachers runs/InHandAnyPose/<run>_teachers/model_199.pt runs/curve/it199
+
+``eval`` evaluates every policy the manifest holds on its object, in one ``tacbpm-eval`` table (``--out``/zoo.md;
+a CPU check that the zoo still works, next to each entry's GPU figure in the manifest):
+
+    python tools/zoo.py eval --episodes 32 --num-envs 32 --out runs/zoo
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -120,6 +126,20 @@ def teachers(args: argparse.Namespace) -> None:
     print(f"wrote {len(split)} teachers of iteration {payload['iter']} to {out}")
 
 
+def evaluate_zoo(args: argparse.Namespace) -> int:
+    from tacbpm.cli import eval as eval_cli
+
+    manifest = yaml.safe_load((ZOO / "manifest.yaml").read_text()) or {}
+    in_hand = {n: e for n, e in sorted(manifest.items()) if e.get("task") == "InHandAnyPose"}
+    if not in_hand:
+        raise SystemExit("zoo/manifest.yaml holds no InHandAnyPose policy")
+    runs = ",".join(f"{n}={e['object']}:{os.path.relpath(ZOO / e['file'])}" for n, e in in_hand.items())
+    objects = ",".join(dict.fromkeys(e["object"] for e in in_hand.values()))
+    argv = ["--table", "transfer", "--runs", runs, "--objects", objects, "--episodes", str(args.episodes),
+            "--num-envs", str(args.num_envs), "--device", args.device, "--out", args.out, "--name", "zoo"]  # fmt: skip
+    return eval_cli.main(argv)
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="cmd", required=True)
@@ -133,7 +153,14 @@ def main() -> int:
     p = sub.add_parser("teachers", help="an eight-teacher run checkpoint as slim teacher_<object>.pt files")
     p.add_argument("checkpoint", help="model_<it>.pt of an eight-teacher run, or a folder of teacher_<object>.pt")
     p.add_argument("out", help="folder for the teacher_<object>.pt files")
+    p = sub.add_parser("eval", help="evaluate every in-hand policy of the zoo on its object (one table)")
+    p.add_argument("--episodes", type=int, default=32)
+    p.add_argument("--num-envs", type=int, default=32)
+    p.add_argument("--device", default="cpu")
+    p.add_argument("--out", default="runs/zoo")
     args = parser.parse_args()
+    if args.cmd == "eval":
+        return evaluate_zoo(args)
     {"add": add, "teachers": teachers}[args.cmd](args)
     return 0
 

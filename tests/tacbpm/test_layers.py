@@ -10,8 +10,15 @@ import pytest
 
 SRC = Path(__file__).resolve().parents[2] / "src"
 SIMULATOR = ("newton", "warp", "mujoco", "mujoco_warp")
-LAYERS = ["models", "algorithms", "runners", "cli"]
-"""tacbpm's layers, bottom to top: a module may import its own layer and those below."""
+LAYERS = ["files", "distributed", "wrappers", "logging", "models", "config", "algorithms", "runners", "eval", "deploy"]
+LAYERS += ["cli"]
+"""tacbpm's layers (folders and top-level modules), bottom to top: a module may import its own and those below."""
+
+
+def layer(path: Path) -> str:
+    """The layer of a module of tacbpm: its folder, or its own name for a top-level module."""
+    parts = path.relative_to(SRC / "tacbpm").parts
+    return parts[0] if len(parts) > 1 else parts[0].removesuffix(".py")
 
 
 def imports(path: Path) -> list[tuple[int, str]]:
@@ -28,28 +35,75 @@ def method_modules():
     return sorted((SRC / "tacbpm").rglob("*.py"))
 
 
-def test_the_method_never_imports_the_simulator_or_tacbpm_tasks_internals():
+def past_the_face(source: str, face: set[str]) -> list[str]:
+    """What a module of tacbpm reaches of the simulation other than ``tacbpm_tasks``' face (its ``__all__``)."""
     bad = []
-    for path in method_modules():
-        for line, name in imports(path):
+    for node in ast.walk(ast.parse(source)):
+        names = [a.name for a in node.names] if isinstance(node, ast.Import) else []
+        if isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            names = [node.module]
+            if node.module == "tacbpm_tasks":  # `from tacbpm_tasks import envs` reaches a submodule
+                bad += [f"{node.lineno}: tacbpm_tasks.{a.name}" for a in node.names if a.name not in face]
+        for name in names:
             top = name.split(".")[0]
             if top in SIMULATOR or (top == "tacbpm_tasks" and name != "tacbpm_tasks"):
-                bad.append(f"{path.relative_to(SRC)}:{line}: {name}")
-    assert bad == [], "tacbpm must import only `tacbpm_tasks` (its face):\n" + "\n".join(bad)
+                bad.append(f"{node.lineno}: {name}")
+    return bad
+
+
+def private_env_reads(source: str) -> list[str]:
+    """``env._x`` (or ``self.env._x``) in a module of tacbpm: reads past the environment's public contract."""
+    bad = []
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Attribute) and node.attr.startswith("_") and not node.attr.startswith("__"):
+            base = node.value
+            name = base.id if isinstance(base, ast.Name) else base.attr if isinstance(base, ast.Attribute) else ""
+            if name in ("env", "run_env"):
+                bad.append(f"{node.lineno}: {name}.{node.attr}")
+    return bad
+
+
+def test_the_checks_catch_what_they_are_for():
+    import tacbpm_tasks
+
+    face = set(tacbpm_tasks.__all__)
+    assert past_the_face("from tacbpm_tasks import envs", face) == ["1: tacbpm_tasks.envs"]
+    assert past_the_face("import tacbpm_tasks.envs.base", face) == ["1: tacbpm_tasks.envs.base"]
+    assert past_the_face("def f():\n    import warp as wp", face) == ["2: warp"]
+    assert past_the_face("from tacbpm_tasks import make, EnvCfg", face) == []
+    assert private_env_reads("env._reset_envs(mask)") == ["1: env._reset_envs"]
+    assert private_env_reads("x = self.env._obs") == ["1: env._obs"]
+    assert private_env_reads("env.reset(mask); env.__class__; other._x") == []
+
+
+def test_the_method_never_imports_the_simulator_or_tacbpm_tasks_internals():
+    import tacbpm_tasks
+
+    face = set(tacbpm_tasks.__all__)
+    bad = [f"{p.relative_to(SRC)}:{b}" for p in method_modules() for b in past_the_face(p.read_text(), face)]
+    assert bad == [], "tacbpm must import only `tacbpm_tasks` (its face, __all__):\n" + "\n".join(bad)
+
+
+def test_the_method_reads_no_private_env_attribute():
+    bad = [f"{p.relative_to(SRC)}:{b}" for p in method_modules() for b in private_env_reads(p.read_text())]
+    assert bad == [], "tacbpm reads environments through their public contract (TaskEnv):\n" + "\n".join(bad)
+
+
+def test_every_module_of_the_method_is_in_a_layer():
+    assert sorted({layer(p) for p in method_modules()} - {"__init__"}) == sorted(LAYERS)
 
 
 def test_imports_go_down_the_layers():
     bad = []
     for path in method_modules():
-        parts = path.relative_to(SRC / "tacbpm").parts
-        if parts[0] not in LAYERS:
+        if layer(path) == "__init__":
             continue
-        level = LAYERS.index(parts[0])
+        level = LAYERS.index(layer(path))
         for line, name in imports(path):
             sub = name.split(".")
-            if sub[0] == "tacbpm" and len(sub) > 1 and sub[1] in LAYERS and LAYERS.index(sub[1]) > level:
+            if sub[0] == "tacbpm" and len(sub) > 1 and LAYERS.index(sub[1]) > level:
                 bad.append(f"{path.relative_to(SRC)}:{line}: {name}")
-    assert bad == [], "imports up the layers (models -> algorithms -> runners -> cli):\n" + "\n".join(bad)
+    assert bad == [], f"imports up the layers ({' -> '.join(LAYERS)}):\n" + "\n".join(bad)
 
 
 def test_the_tasks_never_import_the_method():

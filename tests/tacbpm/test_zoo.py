@@ -30,9 +30,13 @@ def test_zoo_entry_is_small_complete_and_loads(name):
     assert policy(env.get_observations()).shape == (2, env.num_actions)
 
 
-def test_zoo_teacher_scores_what_its_manifest_says():
+TEACHERS = sorted(n for n, e in MANIFEST.items() if e.get("kind") == "teacher")
+
+
+@pytest.mark.parametrize("name", TEACHERS)
+def test_zoo_teacher_scores_what_its_manifest_says(name):
     """16 attempts of the protocol on CPU: a policy that lost its skill (or a loader that broke it) fails here."""
-    entry = MANIFEST["teacher_sphere_0.5"]
+    entry = MANIFEST[name]
     cfg = tacbpm_tasks.evaluation_setting(
         tacbpm_tasks.load_env_cfg(entry["task"], objects=(entry["object"],), num_envs=16, device="cpu")
     )
@@ -43,3 +47,6 @@ def test_zoo_teacher_scores_what_its_manifest_says():
     # two-sided binomial test of the 16 attempts against the recorded 1000-attempt rate
     p = binomtest(wins, result["attempts"], entry["eval"]["success"]).pvalue
     assert p > 1e-3, f"{wins}/16 successes against the manifest's {entry['eval']['success']:.3f} (p = {p:.2g})"
+    if entry["eval"]["success"] >= 0.6:  # and far above chance (a random policy: ~0 % within 0.2 rad)
+        above = binomtest(wins, result["attempts"], 0.05, alternative="greater").pvalue
+        assert above < 1e-3, f"{wins}/16 successes is not clearly above a 5 % chance rate (p = {above:.2g})"

@@ -5,11 +5,14 @@ import json
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 import yaml
 
 TINY = "tests/tools/campaign_tiny.yaml"
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tools"))
+import campaign as c  # noqa: E402
 
 
 def campaign(repo_root, root, *args, ok=True):
@@ -32,6 +35,7 @@ def landing_repo(tmp_path):
     root = tmp_path / "repo"
     (root / "zoo").mkdir(parents=True)
     (root / "zoo" / "manifest.yaml").write_text("{}\n")
+    (root / "README.md").write_text("# x\n\n## Results\n\n" + "\n".join(c.README_MARKERS) + "\n\n## Next\n")
     git(root, "init", "-q")
     git(root, "-c", "user.name=t", "-c", "user.email=t@t", "add", ".")
     git(root, "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "start")
@@ -80,6 +84,8 @@ def test_teachers_unit_runs_lands_and_next_moves_on(repo_root, landing_repo, tmp
     assert "| sphere_0.3 |" in table and "| sphere_0.7 |" in table and "NVIDIA test card" in table
     ledger = (root / "results" / "campaign.md").read_text()
     assert "| teachers-tiny | landed | NVIDIA test card |" in ledger and "Queued: ab-tiny" in ledger
+    readme = (root / "README.md").read_text()
+    assert "| teachers-tiny | sphere_0.3 0.0 %" in readme and readme.endswith("## Next\n")
     # landed only once committed: the queue reads git, not the files
     assert "queued  teachers-tiny" in campaign(repo_root, root, "list").stdout
     git(root, "add", ".")
@@ -105,9 +111,6 @@ def test_units_refuse_what_they_cannot_finish(repo_root, landing_repo, tmp_path)
 
 
 def test_substeps_follow_the_landed_ab_rows(repo_root, landing_repo, tmp_path):
-    sys.path.insert(0, str(repo_root / "tools"))
-    import campaign as c
-
     unit = {"substeps": {"from": "substeps6", "base": "recipe", "within_points": 2.0, "then": 6, "otherwise": 10}}
     rows = tmp_path / "rows.jsonl"
     ctx = {"root": tmp_path / "work"}
@@ -128,9 +131,6 @@ def test_substeps_follow_the_landed_ab_rows(repo_root, landing_repo, tmp_path):
 
 
 def test_the_real_queue_is_well_formed(repo_root, tmp_path):
-    sys.path.insert(0, str(repo_root / "tools"))
-    import campaign as c
-
     spec = c.load_queue(repo_root / "cfg" / "campaign.yaml")
     names = [u["name"] for u in spec["units"]]
     assert names[:2] == ["substeps6", "bench"] and "teachers-06-10" in names

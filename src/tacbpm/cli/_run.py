@@ -269,6 +269,26 @@ def resolve_resume(path: str, *, quiet: bool = False) -> tuple[Path, Path]:
     return p, checkpoint
 
 
+def saved_run(resume: str) -> tuple[Path, dict]:
+    """(run folder, its newest config segment) of ``--resume``."""
+    run_dir, _ = resolve_resume(resume, quiet=True)
+    return run_dir, load_yaml(config_path(run_dir, new=False))
+
+
+def load_preset(name: str | None, keys: set[str]) -> dict:
+    """The preset ``--preset name`` (``{}`` without one), its top-level keys checked against ``keys``.
+
+    Raises:
+        FileNotFoundError: If there is no such preset.
+        ValueError: If it has other top-level keys, or is not valid YAML.
+    """
+    preset = load_yaml(preset_path(name)) if name else {}
+    unknown = set(preset) - keys
+    if unknown:
+        raise ValueError(f"preset {name}: unknown top-level key(s) {sorted(unknown)}")
+    return preset
+
+
 def refuse_resume_changes(run_dir: Path, given: dict[str, object], saved: dict[str, object]) -> None:
     """``--resume`` with a flag it cannot apply (another object set, task, preset): one error, never ignored.
 
@@ -428,14 +448,62 @@ def start_run(
     return start
 
 
-def apply_shortcuts(env: object, *, num_envs: int | None, device: str | None, seed: int | None) -> None:
-    """Apply the top-level ``--num-envs``/``--device``/``--seed`` flags to an environment config."""
-    if num_envs is not None:
-        env.scene.num_envs = num_envs
-    if device is not None:
-        env.scene.device = device
-    if seed is not None:
-        env.scene.seed = seed
+@dataclasses.dataclass(kw_only=True)
+class RunArgs:
+    """The flags every training CLI shares: the task, where the run goes, resuming, devices, budget shortcuts."""
+
+    task: str = "InHandAnyPose"
+    """Registered task id."""
+    num_envs: int | None = None
+    """Shortcut for --env.scene.num-envs."""
+    device: str | None = None
+    """Shortcut for --env.scene.device (also the training device): cpu or cuda:N."""
+    seed: int | None = None
+    """Seed of the run (networks, environment, noise); same seed on CPU gives the same first iteration."""
+    max_iterations: int | None = None
+    """Shortcut for the budget's max-iterations (--agent.max-iterations, --distill.max-iterations)."""
+    resume: str | None = None
+    """Run folder (or checkpoint file) to continue from."""
+    preset: str | None = None
+    """YAML preset in cfg/ (name or path) applied before the flags."""
+    name: str = ""
+    """Suffix of the run folder name."""
+    log_root: str = "runs"
+    """Parent folder of runs/<task>/<timestamp>_<name>/."""
+    progress: bool = True
+    """Show the progress bar."""
+    distributed: bool = False
+    """One simulation per process under torchrun (NCCL on GPU, gloo on CPU); rank 0 logs and checkpoints."""
+
+    def apply_shortcuts(self, env: Any, budget: Any) -> None:
+        """Apply the shortcut flags to an ``EnvCfg`` and a budget (an ``AgentCfg`` or ``DistillCfg``).
+
+        ``--num-envs``/``--device``/``--seed`` go to the env, torchrun's per-rank settings too, and
+        ``--max-iterations`` to the budget; ``seed`` becomes the env's.
+        """
+        if self.num_envs is not None:
+            env.scene.num_envs = self.num_envs
+        if self.device is not None:
+            env.scene.device = self.device
+        if self.seed is not None:
+            env.scene.seed = self.seed
+        if self.distributed:
+            apply_distributed(env)
+        if self.max_iterations is not None:
+            budget.max_iterations = self.max_iterations
+        self.seed = env.scene.seed
+
+    def run_config(self, command: str | None, **fields: Any) -> dict:
+        """The config a run records: task, seed, name and command line (default: this process's), then ``fields``."""
+        return {"task": self.task, "seed": self.seed, "name": self.name, "command": command or command_line(), **fields}
+
+    def start(self, *, name: str, config: dict, build: Callable[..., Any], budget: Any) -> Callable[[], Path | None]:
+        """:func:`start_run` with this run's folder, resume, seed and ranks, and ``budget``'s limits."""
+        return start_run(
+            resume=self.resume, log_root=self.log_root, task=self.task, name=self.name or name,
+            distributed=self.distributed, seed=self.seed, config=config, build=build,
+            budget=(budget.max_iterations, budget.max_env_steps, budget.max_wall_time),
+        )  # fmt: skip
 
 
 def apply_distributed(env: Any) -> int:

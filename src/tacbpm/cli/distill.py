@@ -24,58 +24,22 @@ from pathlib import Path
 import tyro
 
 from tacbpm.algorithms.distillation import DistillCfg
-from tacbpm.cli._run import (
-    apply_distributed,
-    apply_overrides,
-    apply_shortcuts,
-    command_line,
-    config_path,
-    env_cfg_from_dict,
-    from_plain,
-    load_yaml,
-    preset_path,
-    refuse_resume_changes,
-    resolve_resume,
-    run_cli,
-    start_run,
-    to_plain,
-)
+from tacbpm.cli import _run
+from tacbpm.cli._run import RunArgs, run_cli
 from tacbpm.files import read_checkpoint
 from tacbpm_tasks import EnvCfg
 
 
 @dataclass(kw_only=True)
-class DistillArgs:
+class DistillArgs(RunArgs):
     """Distill PPO teachers into a latent controller (prior bundle)."""
 
-    task: str = "InHandAnyPose"
-    """Registered task id (must be the teachers')."""
     teachers: str | None = None
     """Teacher run folders or checkpoint files, comma-separated."""
     only: str | None = None
     """Distill only these teacher objects (comma list), e.g. sphere_1.0 for the single-scale prior."""
     no_tactile: bool = False
     """Shortcut for --distill.no-tactile (tactile channels zeroed before normalization)."""
-    num_envs: int | None = None
-    """Shortcut for --env.scene.num-envs (a multiple of the number of teachers)."""
-    device: str | None = None
-    """Shortcut for --env.scene.device (also the training device)."""
-    seed: int | None = None
-    """Seed of the run."""
-    max_iterations: int | None = None
-    """Shortcut for --distill.max-iterations."""
-    resume: str | None = None
-    """Distillation run folder (or checkpoint) to continue."""
-    preset: str | None = None
-    """YAML preset in cfg/ applied before the flags."""
-    name: str = ""
-    """Suffix of the run folder name."""
-    log_root: str = "runs"
-    """Parent folder of runs/<task>/<timestamp>_<name>/."""
-    progress: bool = True
-    """Show the progress bar."""
-    distributed: bool = False
-    """One simulation per process under torchrun (NCCL on GPU, gloo on CPU); rank 0 logs and checkpoints."""
     env: EnvCfg = field(default_factory=lambda: EnvCfg(task="InHandAnyPose"))
     distill: DistillCfg = field(default_factory=DistillCfg)
 
@@ -83,7 +47,7 @@ class DistillArgs:
 def _teacher_env_default(teachers: list[tuple[str, Path]]) -> tuple[EnvCfg, dict]:
     """The teachers' environment config (objects = teacher objects, in order) and curriculum state."""
     payload = read_checkpoint(teachers[0][1])
-    env = env_cfg_from_dict(payload["config"]["env"], what=f"{teachers[0][1]} env config")
+    env = _run.env_cfg_from_dict(payload["config"]["env"], what=f"{teachers[0][1]} env config")
     env.scene.objects = tuple(name for name, _ in teachers)
     return env, payload.get("env_state", {})
 
@@ -108,9 +72,8 @@ def _defaults(argv: list[str]) -> tuple[DistillArgs, dict]:
     pre.add_argument("--no-tactile", action="store_const", const=True, default=None)
     known, _ = pre.parse_known_args(argv)
     if known.resume:
-        run_dir, _ = resolve_resume(known.resume, quiet=True)
-        saved = load_yaml(config_path(run_dir, new=False))
-        refuse_resume_changes(
+        run_dir, saved = _run.saved_run(known.resume)
+        _run.refuse_resume_changes(
             run_dir,
             {"--preset": known.preset, "--teachers": known.teachers, "--only": known.only, "--task": known.task,
              "--no-tactile": known.no_tactile},
@@ -122,20 +85,17 @@ def _defaults(argv: list[str]) -> tuple[DistillArgs, dict]:
             teachers=saved["teachers"],
             seed=saved.get("seed"),
             name=saved.get("name", ""),
-            env=env_cfg_from_dict(saved["env"], what=f"{run_dir}/config.yaml env"),
-            distill=from_plain(DistillCfg, saved["distill"], what=f"{run_dir}/config.yaml distill"),
+            env=_run.env_cfg_from_dict(saved["env"], what=f"{run_dir}/config.yaml env"),
+            distill=_run.from_plain(DistillCfg, saved["distill"], what=f"{run_dir}/config.yaml distill"),
         )
         return args, {}
     if not known.teachers:
         raise ValueError("--teachers is required (run folders or checkpoint files of the PPO teachers)")
     teachers = _select(find_teacher_checkpoints(known.teachers), known.only)
     env, env_state = _teacher_env_default(teachers)
-    preset = load_yaml(preset_path(known.preset)) if known.preset else {}
-    unknown = set(preset) - {"task", "env", "distill"}
-    if unknown:
-        raise ValueError(f"preset {known.preset}: unknown top-level key(s) {sorted(unknown)}")
-    env = apply_overrides(env, preset.get("env", {}), what=f"preset {known.preset} env")
-    distill = apply_overrides(DistillCfg(), preset.get("distill", {}), what=f"preset {known.preset} distill")
+    preset = _run.load_preset(known.preset, {"task", "env", "distill"})
+    env = _run.apply_overrides(env, preset.get("env", {}), what=f"preset {known.preset} env")
+    distill = _run.apply_overrides(DistillCfg(), preset.get("distill", {}), what=f"preset {known.preset} distill")
     teacher_spec = ",".join(str(p) for _, p in teachers)
     return DistillArgs(task=env.task, teachers=teacher_spec, env=env, distill=distill), env_state
 
@@ -151,14 +111,9 @@ def parse_args(argv: list[str] | None = None) -> tuple[DistillArgs, dict]:
     args = tyro.cli(DistillArgs, default=default, args=argv, description=__doc__)
     if args.only and not args.resume:
         args.teachers = default.teachers  # already narrowed to --only
-    apply_shortcuts(args.env, num_envs=args.num_envs, device=args.device, seed=args.seed)
-    if args.distributed:
-        apply_distributed(args.env)
-    if args.max_iterations is not None:
-        args.distill.max_iterations = args.max_iterations
+    args.apply_shortcuts(args.env, args.distill)
     if args.no_tactile:
         args.distill.no_tactile = True
-    args.seed = args.env.scene.seed
     args.env.validate()
     k = len(dict.fromkeys(args.env.scene.objects))
     if args.env.scene.num_envs % k:
@@ -183,15 +138,7 @@ def prepare(args: DistillArgs, env_state: dict, *, command: str | None = None) -
     from tacbpm.runners.distillation_runner import DistillationRunner
     from tacbpm.runners.teachers import FrozenActor, find_teacher_checkpoints
 
-    config = {
-        "task": args.task,
-        "teachers": args.teachers,
-        "seed": args.seed,
-        "name": args.name,
-        "command": command or command_line(),
-        "env": args.env,
-        "distill": args.distill,
-    }
+    config = args.run_config(command, teachers=args.teachers, env=args.env, distill=args.distill)
 
     def build(run_dir: Path | None, _checkpoint: Path | None) -> DistillationRunner:
         env = tacbpm_tasks.make_from_cfg(args.env)
@@ -202,15 +149,11 @@ def prepare(args: DistillArgs, env_state: dict, *, command: str | None = None) -
         actors = [FrozenActor(path, obs, signature, env.device) for _, path in teachers]
         return DistillationRunner(
             env, args.distill, actors, [n for n, _ in teachers], log_dir=str(run_dir) if run_dir else None,
-            device=env.device, run_config=to_plain(config), progress=args.progress,
+            device=env.device, run_config=_run.to_plain(config), progress=args.progress,
         )  # fmt: skip
 
-    start = start_run(
-        resume=args.resume, log_root=args.log_root, task=args.task,
-        name=args.name or ("distill_no_tactile" if args.distill.no_tactile else "distill"),
-        distributed=args.distributed, seed=args.seed, config=config, build=build,
-        budget=(args.distill.max_iterations, args.distill.max_env_steps, args.distill.max_wall_time),
-    )  # fmt: skip
+    name = "distill_no_tactile" if args.distill.no_tactile else "distill"
+    start = args.start(name=name, config=config, build=build, budget=args.distill)
 
     def distill() -> Path | None:
         run_dir = start()
@@ -228,7 +171,7 @@ def run(args: DistillArgs, env_state: dict) -> Path:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``tacbpm-distill``: one line and exit 2 for bad input, also after parsing."""
-    command = None if argv is None else command_line("tacbpm-distill", argv)
+    command = None if argv is None else _run.command_line("tacbpm-distill", argv)
     return run_cli("tacbpm-distill", lambda: prepare(*parse_args(argv), command=command))
 
 

@@ -28,64 +28,28 @@ from pathlib import Path
 
 import tyro
 
-from tacbpm.cli._run import (
-    apply_distributed,
-    apply_overrides,
-    apply_shortcuts,
-    command_line,
-    config_path,
-    env_cfg_from_dict,
-    from_plain,
-    load_yaml,
-    preset_path,
-    refuse_resume_changes,
-    resolve_resume,
-    run_cli,
-    start_run,
-    to_plain,
-)
+from tacbpm.cli import _run
+from tacbpm.cli._run import RunArgs, run_cli
 from tacbpm.config import AgentCfg, Variant, ppo_train_dict
 from tacbpm_tasks import EnvCfg
 
 
 @dataclass(kw_only=True)
-class TrainArgs:
+class TrainArgs(RunArgs):
     """Train a PPO policy on a registered task."""
 
-    task: str = "InHandAnyPose"
-    """Registered task id."""
     object: str | None = None
     """Object(s): a catalog name, a comma list (strided over worlds), 'multi' or 'spheres'."""
     teachers: str | None = None
     """Eight-specialist mode: one policy per object of this list ('spheres' = scales 0.3 … 1.0), one simulation."""
     robot: str | None = None
     """Your own hand: a YAML of HandSpec fields (tacbpm_tasks.load_hand_spec); default: the task's hand."""
-    num_envs: int | None = None
-    """Shortcut for --env.scene.num-envs."""
-    device: str | None = None
-    """Shortcut for --env.scene.device (also the training device): cpu or cuda:N."""
-    seed: int | None = None
-    """Seed of the run (networks, environment, noise); same seed on CPU gives the same first iteration."""
-    max_iterations: int | None = None
-    """Shortcut for --agent.max-iterations."""
     prior: str | None = None
     """Prior bundle (prior.pt from tacbpm-distill) for the downstream variants."""
     variant: Variant | None = None
     """Downstream method or baseline; default 'main' when --prior is given, else teacher training."""
     pretrained: str | None = None
     """Teacher checkpoint finetuned by --variant pretrained-actor."""
-    resume: str | None = None
-    """Run folder (or checkpoint file) to continue from."""
-    preset: str | None = None
-    """YAML preset in cfg/ (name or path) applied before the flags."""
-    name: str = ""
-    """Suffix of the run folder name."""
-    log_root: str = "runs"
-    """Parent folder of runs/<task>/<timestamp>_<name>/."""
-    progress: bool = True
-    """Show the progress bar."""
-    distributed: bool = False
-    """One simulation per process under torchrun (NCCL on GPU, gloo on CPU); rank 0 logs and checkpoints."""
     env: EnvCfg = field(default_factory=lambda: EnvCfg(task="InHandAnyPose"))
     agent: AgentCfg = field(default_factory=AgentCfg)
 
@@ -101,10 +65,9 @@ def _defaults(argv: list[str]) -> TrainArgs:
     pre.add_argument("--pretrained")
     known, _ = pre.parse_known_args(argv)
     if known.resume:
-        run_dir, _ = resolve_resume(known.resume, quiet=True)
-        saved = load_yaml(config_path(run_dir, new=False))
+        run_dir, saved = _run.saved_run(known.resume)
         objects = list(saved["env"]["scene"]["objects"])
-        refuse_resume_changes(
+        _run.refuse_resume_changes(
             run_dir,
             {
                 "--preset": known.preset, "--task": known.task, "--variant": known.variant,
@@ -127,21 +90,18 @@ def _defaults(argv: list[str]) -> TrainArgs:
             pretrained=saved.get("pretrained"),
             seed=saved.get("seed"),
             name=saved.get("name", ""),
-            env=env_cfg_from_dict(saved["env"], what=f"{run_dir}/config.yaml env"),
-            agent=from_plain(AgentCfg, saved["agent"], what=f"{run_dir}/config.yaml agent"),
+            env=_run.env_cfg_from_dict(saved["env"], what=f"{run_dir}/config.yaml env"),
+            agent=_run.from_plain(AgentCfg, saved["agent"], what=f"{run_dir}/config.yaml agent"),
         )
-    preset = load_yaml(preset_path(known.preset)) if known.preset else {}
-    unknown = set(preset) - {"task", "teachers", "object", "env", "agent"}
-    if unknown:
-        raise ValueError(f"preset {known.preset}: unknown top-level key(s) {sorted(unknown)}")
+    preset = _run.load_preset(known.preset, {"task", "teachers", "object", "env", "agent"})
     task = known.task or preset.get("task", "InHandAnyPose")
     teachers = known.teachers or preset.get("teachers")
     obj = known.object or preset.get("object")
     objects = resolve_objects(teachers) if teachers else (resolve_objects(obj) if obj else None)
     kwargs = {"objects": objects} if objects else {}
     env = tacbpm_tasks.load_env_cfg(task, **kwargs)
-    env = apply_overrides(env, preset.get("env", {}), what=f"preset {known.preset} env")
-    agent = apply_overrides(AgentCfg(), preset.get("agent", {}), what=f"preset {known.preset} agent")
+    env = _run.apply_overrides(env, preset.get("env", {}), what=f"preset {known.preset} env")
+    agent = _run.apply_overrides(AgentCfg(), preset.get("agent", {}), what=f"preset {known.preset} agent")
     return TrainArgs(task=task, teachers=teachers, object=obj, env=env, agent=agent)
 
 
@@ -158,15 +118,11 @@ def parse_args(argv: list[str] | None = None) -> TrainArgs:
     env = args.env
     if env.task != args.task:
         env = dataclasses.replace(env, task=args.task)
-    apply_shortcuts(env, num_envs=args.num_envs, device=args.device, seed=args.seed)
+    args.apply_shortcuts(env, args.agent)
     if args.robot is not None:
         import tacbpm_tasks
 
         env.scene.robot = tacbpm_tasks.load_hand_spec(args.robot)
-    if args.distributed:
-        apply_distributed(env)
-    if args.max_iterations is not None:
-        args.agent.max_iterations = args.max_iterations
     if args.teachers and not args.resume:
         env.scene.objects = resolve_objects(args.teachers)
         env.curriculum.per_object = True  # one goal curriculum per teacher partition
@@ -175,7 +131,6 @@ def parse_args(argv: list[str] | None = None) -> TrainArgs:
     if args.variant and args.teachers:
         raise ValueError("--teachers trains sphere specialists; it does not combine with --variant/--prior")
     args.env = env
-    args.seed = env.scene.seed
     import tacbpm_tasks
 
     for name in env.scene.objects:
@@ -211,23 +166,17 @@ def prepare(args: TrainArgs, *, command: str | None = None) -> Callable[[], Path
     from tacbpm.runners import PpoRunner
     from tacbpm.runners.multi_teacher_runner import MultiTeacherRunner
 
-    config = {
-        "task": args.task,
-        "teachers": list(args.env.scene.objects) if args.teachers else None,
-        "seed": args.seed,
-        "name": args.name,
-        "variant": args.variant,
-        "prior": args.prior,
-        "pretrained": args.pretrained,
-        "command": command or command_line(),
-        "env": args.env,
-        "agent": args.agent,
-    }
+    teachers = list(args.env.scene.objects) if args.teachers else None
+    config = args.run_config(
+        command, teachers=teachers, variant=args.variant, prior=args.prior, pretrained=args.pretrained,
+        env=args.env, agent=args.agent,
+    )  # fmt: skip
 
     def build(run_dir: Path | None, checkpoint: Path | None) -> object:
         env = tacbpm_tasks.make_from_cfg(args.env)
         log_dir, run_name = (str(run_dir), run_dir.name) if run_dir is not None else (None, "")
-        common = {"log_dir": log_dir, "device": env.device, "run_config": to_plain(config), "progress": args.progress}
+        run_config = _run.to_plain(config)
+        common = {"log_dir": log_dir, "device": env.device, "run_config": run_config, "progress": args.progress}
         if args.teachers:
             return MultiTeacherRunner(env, args.agent, **common)
         if not args.variant:
@@ -244,11 +193,7 @@ def prepare(args: TrainArgs, *, command: str | None = None) -> Callable[[], Path
         return runner
 
     default_name = "teachers" if args.teachers else (args.variant or "")
-    budget = (args.agent.max_iterations, args.agent.max_env_steps, args.agent.max_wall_time)
-    return start_run(
-        resume=args.resume, log_root=args.log_root, task=args.task, name=args.name or default_name,
-        distributed=args.distributed, seed=args.seed, config=config, build=build, budget=budget,
-    )  # fmt: skip
+    return args.start(name=default_name, config=config, build=build, budget=args.agent)
 
 
 def run(args: TrainArgs) -> Path:
@@ -258,7 +203,7 @@ def run(args: TrainArgs) -> Path:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``tacbpm-train``: one line and exit 2 for bad input, also after parsing."""
-    command = None if argv is None else command_line("tacbpm-train", argv)
+    command = None if argv is None else _run.command_line("tacbpm-train", argv)
     return run_cli("tacbpm-train", lambda: prepare(parse_args(argv), command=command))
 
 

@@ -18,7 +18,7 @@ from tacbpm.algorithms.distillation import DistillCfg, LatentDistillation
 from tacbpm.distributed import broadcast_module, init_distributed, report_checksum
 from tacbpm.files import atomic_save, read_checkpoint
 from tacbpm.models.latent_controller import LatentController
-from tacbpm.runners.checkpoint import check_signature, env_signature, rng_state, set_rng_state
+from tacbpm.runners.checkpoint import check_signature, env_signature
 from tacbpm.runners.loop import RolloutLoop
 from tacbpm.runners.teachers import FrozenActor
 
@@ -152,17 +152,12 @@ class DistillationRunner(RolloutLoop):
     def save(self, path: str) -> None:
         """Resumable checkpoint plus ``prior.pt`` next to it."""
         payload = {
+            **self.checkpoint_header(),
             "kind": "distillation",
             "student_state_dict": self.alg.student.state_dict(),
             "optimizer_state_dict": self.alg.optimizer.state_dict(),
-            "iter": self.current_learning_iteration - 1,
             "alg_iteration": self.alg.iteration,
-            "env_steps": self.env_steps,
-            "signature": self.signature,
             "teachers": self.names,
-            "config": self.run_config,
-            "env_state": self.env.state_dict() if hasattr(self.env, "state_dict") else {},
-            "rng": rng_state(self.env),
         }
         atomic_save(payload, path)
         self.alg.student.save_bundle(Path(path).parent / "prior.pt", self.bundle_meta())
@@ -186,9 +181,5 @@ class DistillationRunner(RolloutLoop):
         self.alg.student.load_state_dict(payload["student_state_dict"])
         self.alg.optimizer.load_state_dict(payload["optimizer_state_dict"])
         if resume:
-            self.current_learning_iteration = int(payload["iter"]) + 1
+            self.restore_header(payload)
             self.alg.iteration = int(payload["alg_iteration"])
-            self.env_steps = int(payload["env_steps"])
-            if hasattr(self.env, "load_state_dict"):
-                self.env.load_state_dict(payload.get("env_state", {}))
-            set_rng_state(payload["rng"], self.env)

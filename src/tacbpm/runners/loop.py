@@ -16,6 +16,7 @@ import torch
 from tensordict import TensorDict
 
 from tacbpm.logging.mcap_log import McapLogWriter
+from tacbpm.runners.checkpoint import env_signature, rng_state, set_rng_state
 from tacbpm.runners.progress import (
     EpisodeReturns,
     ProgressBar,
@@ -103,7 +104,31 @@ class RolloutLoop(ABC):
 
     @abstractmethod
     def save(self, path: str) -> None:
-        """Write a checkpoint."""
+        """Write a checkpoint: :meth:`checkpoint_header` plus the algorithm's state."""
+
+    # ------------------------------------------------------------------ the checkpoint protocol
+    def checkpoint_header(self) -> dict:
+        """What every checkpoint holds besides the algorithm's state.
+
+        The last iteration, env steps, run config, the env's signature and state (curriculum), the RNG streams.
+        """
+        return {
+            "iter": self.current_learning_iteration - 1,
+            "env_steps": self.env_steps,
+            "config": self.run_config,
+            "signature": env_signature(self.env),
+            "env_state": self.env.state_dict() if hasattr(self.env, "state_dict") else {},
+            "rng": rng_state(self.env),
+        }
+
+    def restore_header(self, payload: dict) -> None:
+        """Go on where ``payload`` stopped: the next iteration, its env steps, the env's state and RNG streams."""
+        self.current_learning_iteration = int(payload["iter"]) + 1
+        self.env_steps = int(payload.get("env_steps", 0))
+        if hasattr(self.env, "load_state_dict"):
+            self.env.load_state_dict(payload.get("env_state", {}))
+        if "rng" in payload:
+            set_rng_state(payload["rng"], self.env)
 
     # ------------------------------------------------------------------ the loop
     def learn(self, max_iterations: int, max_env_steps: int = 0, max_wall_time: float = 0.0) -> None:

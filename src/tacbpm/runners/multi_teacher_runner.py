@@ -21,7 +21,7 @@ from tacbpm.config import AgentCfg, ppo_train_dict
 from tacbpm.distributed import broadcast_module, init_distributed, report_checksum
 from tacbpm.files import atomic_save, read_checkpoint
 from tacbpm.models.model_cfg import serialize_model_cfg
-from tacbpm.runners.checkpoint import check_signature, env_signature, rng_state, set_rng_state
+from tacbpm.runners.checkpoint import check_signature, env_signature
 from tacbpm.runners.loop import RolloutLoop
 
 LOSS_NAMES = ("value", "surrogate", "entropy")
@@ -185,21 +185,13 @@ class MultiTeacherRunner(RolloutLoop):
         return scalars
 
     # ------------------------------------------------------------------ checkpoints
-    def _common(self) -> dict:
-        return {
-            "iter": self.current_learning_iteration - 1,
-            "env_steps": self.env_steps,
-            "config": self.run_config,
-            "signature": env_signature(self.env),
-            "obs_groups": self.obs_groups,
-            "actor_cfg": self.actor_cfg,
-            "env_state": self.env.state_dict() if hasattr(self.env, "state_dict") else {},
-        }
-
     def save(self, path: str) -> None:
-        """Write the resumable run checkpoint and, next to it, one PPO checkpoint per teacher."""
-        payload = dict(self._common(), kind="multi_teacher", teachers=self.names, batched=self.alg.state_dict())
-        atomic_save(dict(payload, rng=rng_state(self.env)), path)
+        """Write the resumable run checkpoint and, next to it, one PPO checkpoint per teacher (without RNG streams)."""
+        header = self.checkpoint_header()
+        rng = header.pop("rng")
+        payload = dict(header, obs_groups=self.obs_groups, actor_cfg=self.actor_cfg)
+        payload.update(kind="multi_teacher", teachers=self.names, batched=self.alg.state_dict())
+        atomic_save(dict(payload, rng=rng), path)
         for name, teacher in split_checkpoint(payload).items():
             atomic_save(teacher, Path(path).parent / f"teacher_{name}.pt")
         if self.writer is not None:
@@ -228,8 +220,4 @@ class MultiTeacherRunner(RolloutLoop):
                 saved = payload["teachers"][name]
                 self.alg.model.load_teacher(t, saved["actor_state_dict"], saved["critic_state_dict"])
         if resume:
-            self.current_learning_iteration = int(payload["iter"]) + 1
-            self.env_steps = int(payload["env_steps"])
-            if hasattr(self.env, "load_state_dict"):
-                self.env.load_state_dict(payload.get("env_state", {}))
-            set_rng_state(payload["rng"], self.env)
+            self.restore_header(payload)

@@ -12,7 +12,7 @@ from tensordict import TensorDict
 from tacbpm.distributed import init_distributed, report_checksum
 from tacbpm.files import atomic_save, read_checkpoint
 from tacbpm.models.model_cfg import serialize_model_cfg
-from tacbpm.runners.checkpoint import check_signature, env_signature, rng_state, set_rng_state
+from tacbpm.runners.checkpoint import check_signature, env_signature
 from tacbpm.runners.loop import RolloutLoop
 
 
@@ -124,15 +124,10 @@ class PpoRunner(RolloutLoop, OnPolicyRunner):
         """Atomically write everything a resume needs (see the class docstring)."""
         payload = self.alg.save()
         payload.update(
-            iter=self.current_learning_iteration - 1,
+            self.checkpoint_header(),
             infos=infos,
-            env_steps=self.env_steps,
-            config=self.run_config,
-            signature=env_signature(self.env),
             obs_groups=self.cfg["obs_groups"],
             actor_cfg=serialize_model_cfg(self.cfg["actor"]),
-            env_state=self.env.state_dict() if hasattr(self.env, "state_dict") else {},
-            rng=rng_state(self.env),
             kind="ppo",
         )
         atomic_save(payload, path)
@@ -159,10 +154,5 @@ class PpoRunner(RolloutLoop, OnPolicyRunner):
         check_signature(payload["signature"], env_signature(self.env), groups=groups, path=Path(path).name)
         self.alg.load(payload, load_cfg, strict)
         if resume:
-            self.current_learning_iteration = int(payload["iter"]) + 1
-            self.env_steps = int(payload.get("env_steps", 0))
-            if hasattr(self.env, "load_state_dict"):
-                self.env.load_state_dict(payload.get("env_state", {}))
-            if "rng" in payload:
-                set_rng_state(payload["rng"], self.env)
+            self.restore_header(payload)
         return payload.get("infos") or {}
