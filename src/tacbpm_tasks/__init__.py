@@ -16,6 +16,7 @@ from tacbpm_tasks.assets.hand import HandSpec, default_hand, load_hand_spec, pro
 from tacbpm_tasks.assets.mesh_objects import mesh_object
 from tacbpm_tasks.assets.objects import ObjectSpec, get_object, list_objects
 from tacbpm_tasks.config import EnvCfg, evaluation_setting, resolve_device, upgrade_env_dict
+from tacbpm_tasks.contract import TaskEnv
 from tacbpm_tasks.names import AXIS_COMMANDS, MULTI_OBJECTS, SPHERE_TEACHER_OBJECTS, resolve_objects
 from tacbpm_tasks.registry import get_task, list_tasks, load_env_cfg
 
@@ -31,6 +32,7 @@ __all__ = [
     "HandSpec",
     "ObjectSpec",
     "PlayViewer",
+    "TaskEnv",
     "VideoRenderer",
     "__version__",
     "default_hand",

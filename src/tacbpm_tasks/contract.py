@@ -74,6 +74,8 @@ class TaskEnv(Protocol):
     def reset_worlds(self, mask: torch.Tensor) -> TensorDict:
         """Reset the worlds of ``mask`` (N,) now, outside a step; returns the observations afterwards."""
 
+    # optional: ``set_command(mask, command)`` for tasks with commands (AxisRotation), which the viewer calls
+
     def state_dict(self) -> dict:
         """What a checkpoint keeps of the environment (curricula)."""
 

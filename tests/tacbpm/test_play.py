@@ -59,6 +59,7 @@ def server():
 def test_server_serves_the_viewer_page(server):
     html = urllib.request.urlopen(server, timeout=10).read().decode()
     assert "<html" in html.lower() and "script" in html.lower()
+    assert "<title>Viser</title>" in html  # viser's client, not some other page on the port
 
 
 def hand_pixels(path, box):

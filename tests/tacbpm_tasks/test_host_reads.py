@@ -32,6 +32,8 @@ def test_the_guard_lets_fixed_shape_work_through():
         u = torch.where(m, t, 0.0).masked_fill(~m, 1.0)
         u[torch.tensor([0, 2])] = 3.0
         u.index_add_(0, torch.tensor([1, 1]), torch.ones(2))
+    expected = [3.0, (t[1].item() if t[1] > 0.5 else 1.0) + 2.0, 3.0, t[3].item() if t[3] > 0.5 else 1.0]
+    assert u.tolist() == pytest.approx(expected)  # the work was done, not only left unguarded
 
 
 @pytest.mark.parametrize("task", tacbpm_tasks.list_tasks())

@@ -173,69 +173,56 @@ class Pipeline:
 
     def run(self) -> None:
         """Every stage in order; stops at --stop-after or when a stage ran out of its time slice."""
-        p, stop = self.p, self.args.stop_after
+        stop = self.args.stop_after
         if self.state.get("teachers_given") and not self.args.teachers:
             raise ValueError(f"{self.out} distills given teachers: pass --teachers {self.state['runs']['teachers']}")
-        if self.args.teachers:
-            teachers = self.given_teachers()
-        else:
-            teacher_preset = ["--preset", "teachers_spheres"] if p["paper_cfg"] else []
-            n, it = p["teacher"] or (None, None)
-            sizes = [] if n is None else ["--num-envs", str(n), "--max-iterations", str(it)]
-            teachers = self.stage(
-                "teachers", "train", [*teacher_preset, "--teachers", "spheres", *sizes], "--agent.max-wall-time"
-            )
+        teachers = self.given_teachers() if self.args.teachers else self.teachers()
         if stop == "teachers":
             return
-        n, it = p["distill"]
-        distill_preset = ["--preset", "distill_paper"] if p["paper_cfg"] else []
-        priors = {}
-        for name, extra in (("prior", []), ("prior_no_tactile", ["--no-tactile"])):
-            run = self.stage(
-                name,
-                "distill",
-                [
-                    *distill_preset,
-                    "--teachers",
-                    str(teachers),
-                    "--num-envs",
-                    str(n),
-                    "--max-iterations",
-                    str(it),
-                    *extra,
-                ],
-                "--distill.max-wall-time",
-            )
-            priors[name] = run / "prior.pt"
+        priors = self.priors(teachers)
         if stop == "prior":
             return
-        n, it = p["downstream"]
-        downstream_preset = ["--preset", "downstream_paper"] if p["paper_cfg"] else []
+        policies = self.downstream(priors["prior"])
+        if stop == "downstream":
+            return
+        self.evaluate(policies)
+
+    def teachers(self) -> Path:
+        """The eight sphere teachers in one run (the preset's sizes, or the teachers_spheres preset's)."""
+        p = self.p
+        teacher_preset = ["--preset", "teachers_spheres"] if p["paper_cfg"] else []
+        n, it = p["teacher"] or (None, None)
+        sizes = [] if n is None else ["--num-envs", str(n), "--max-iterations", str(it)]
+        flags = [*teacher_preset, "--teachers", "spheres", *sizes]
+        return self.stage("teachers", "train", flags, "--agent.max-wall-time")
+
+    def priors(self, teachers: Path) -> dict[str, Path]:
+        """The tactile and the no-tactile prior bundles distilled from ``teachers``."""
+        n, it = self.p["distill"]
+        distill_preset = ["--preset", "distill_paper"] if self.p["paper_cfg"] else []
+        sizes = ["--teachers", str(teachers), "--num-envs", str(n), "--max-iterations", str(it)]
+        priors = {}
+        for name, extra in (("prior", []), ("prior_no_tactile", ["--no-tactile"])):
+            run = self.stage(name, "distill", [*distill_preset, *sizes, *extra], "--distill.max-wall-time")
+            priors[name] = run / "prior.pt"
+        return priors
+
+    def downstream(self, prior: Path) -> dict[str, dict[str, str]]:
+        """``main``, ``frozen-decoder`` and ``scratch`` on each downstream object: variant -> object -> checkpoint."""
+        n, it = self.p["downstream"]
+        downstream_preset = ["--preset", "downstream_paper"] if self.p["paper_cfg"] else []
         policies: dict[str, dict[str, str]] = {}
         for variant in DOWNSTREAM:
             for obj in DOWNSTREAM_OBJECTS:
-                prior = [] if variant == "scratch" else ["--prior", str(priors["prior"])]
-                run = self.stage(
-                    f"{variant}_{obj}",
-                    "train",
-                    [
-                        *downstream_preset,
-                        "--object",
-                        obj,
-                        "--variant",
-                        variant,
-                        "--num-envs",
-                        str(n),
-                        "--max-iterations",
-                        str(it),
-                        *prior,
-                    ],
-                    "--agent.max-wall-time",
-                )
+                flags = ["--object", obj, "--variant", variant, "--num-envs", str(n), "--max-iterations", str(it)]
+                flags += [] if variant == "scratch" else ["--prior", str(prior)]
+                run = self.stage(f"{variant}_{obj}", "train", [*downstream_preset, *flags], "--agent.max-wall-time")
                 policies.setdefault(variant, {})[obj] = str(latest_checkpoint(run))
-        if stop == "downstream":
-            return
-        attempts, envs = p["eval"]
+        return policies
+
+    def evaluate(self, policies: dict[str, dict[str, str]]) -> None:
+        """The transfer table of the downstream policies, once per set of checkpoints."""
+        attempts, envs = self.p["eval"]
         start = time.time()
         runs = ",".join(f"{v}=" + "|".join(f"{o}:{c}" for o, c in per.items()) for v, per in policies.items())
         if self.state.get("evaluated") == runs and (self.out / "results" / "transfer.md").is_file():
@@ -244,24 +231,10 @@ class Pipeline:
         if self.seconds_left() < 120:
             raise StagePausedError("eval")
         _cli(
-            "eval",
-            "--table",
-            "transfer",
-            "--runs",
-            runs,
-            "--objects",
-            ",".join(DOWNSTREAM_OBJECTS),
-            "--episodes",
-            str(attempts),
-            "--num-envs",
-            str(envs),
-            "--device",
-            self.args.device,
-            "--out",
-            str(self.out / "results"),
-            "--name",
-            "transfer",
-        )
+            "eval", "--table", "transfer", "--runs", runs, "--objects", ",".join(DOWNSTREAM_OBJECTS),
+            "--episodes", str(attempts), "--num-envs", str(envs), "--device", self.args.device,
+            "--out", str(self.out / "results"), "--name", "transfer",
+        )  # fmt: skip
         self.timings["eval"] = time.time() - start
         self.state["evaluated"] = runs  # these checkpoints: a rerun does not evaluate them again
         self._save()

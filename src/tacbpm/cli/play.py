@@ -17,12 +17,19 @@ from __future__ import annotations
 import sys
 import time
 import webbrowser
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import tyro
 
 from tacbpm.cli._run import USER_ERRORS, env_cfg_from_dict
+
+if TYPE_CHECKING:
+    from tensordict import TensorDict
+    from torch import Tensor
+
+    from tacbpm_tasks import PlayViewer, TaskEnv
 
 
 @dataclass(kw_only=True)
@@ -179,46 +186,16 @@ def play(args: PlayArgs) -> int:
     try:
         while viewer.is_running() and (args.steps == 0 or step < args.steps):
             tick = time.time()
-            if viewer.reset_requested:
-                mask = torch.zeros(env.num_envs, dtype=torch.bool, device=env.device)
-                mask[viewer.world] = True
-                env._reset_envs(mask)
-                obs = env._obs = env._compute_observations()
-                viewer.reset_requested = False
-            if viewer.command is not None and hasattr(env, "command"):
-                world = torch.arange(env.num_envs, device=env.device) == viewer.world
-                env._start_command(world, torch.full((env.num_envs,), viewer.command, device=env.device))
-                viewer.command = None
+            obs = _viewer_requests(viewer, env, obs)
             if viewer.should_step():
                 with torch.inference_mode():
-                    if viewer.policy_mode == "trained" and trained is not None:
-                        actions = trained(obs)
-                    elif viewer.policy_mode == "hold":
-                        actions = env.normalize_joint(env.joint_target)
-                    elif viewer.policy_mode == "random":
-                        actions = torch.rand(env.num_envs, env.num_actions, generator=gen, device=env.device) * 2 - 1
-                    else:
-                        actions = torch.zeros(env.num_envs, env.num_actions, device=env.device)
-                    obs, _, dones, extras = env.step(actions)
+                    obs, _, dones, extras = env.step(_actions(viewer, env, trained, obs, gen))
                 step += 1
                 sim_time += cfg.sim.control_dt
                 if recorder is not None:
                     recorder.step(step, sim_time, **_frame(env))
                 for w in dones.nonzero().squeeze(-1).tolist():
-                    success, drop = bool(extras["success"][w]), bool(extras["drop"][w])
-                    length = int(extras["episode_length"][w])
-                    outcomes.append(success)
-                    kind = "success" if success else "drop" if drop else "time_out"
-                    viewer.record_outcome(w, kind)
-                    if video is not None:
-                        video.outcome(w, kind)
-                    print(
-                        f"step {step}: world {w} {'success' if success else 'drop' if drop else 'time-out'} "
-                        f"after {length} steps",
-                        flush=True,
-                    )
-                    if recorder is not None:
-                        recorder.episode(step, w, success=success, drop=drop, length=length)
+                    outcomes.append(_episode_end(step, w, extras, viewer, video, recorder))
                 if video is not None:
                     video.frame()
             rate = sum(outcomes[-50:]) / len(outcomes[-50:]) if outcomes else None
@@ -235,6 +212,47 @@ def play(args: PlayArgs) -> int:
             video.close()
         viewer.close()
     return step
+
+
+def _viewer_requests(viewer: PlayViewer, env: TaskEnv, obs: TensorDict) -> TensorDict:
+    """The viewer's reset and command buttons, applied to its shown world; returns the observations after them."""
+    import torch
+
+    world = torch.arange(env.num_envs, device=env.device) == viewer.world
+    if viewer.reset_requested:
+        obs = env.reset_worlds(world)
+        viewer.reset_requested = False
+    if viewer.command is not None and hasattr(env, "set_command"):
+        env.set_command(world, viewer.command)
+        viewer.command = None
+    return obs
+
+
+def _actions(viewer: PlayViewer, env: TaskEnv, trained: Callable | None, obs: TensorDict, gen: object) -> Tensor:
+    """The actions of the viewer's policy mode: the trained policy, hold the targets, random, or zero."""
+    import torch
+
+    if viewer.policy_mode == "trained" and trained is not None:
+        return trained(obs)
+    if viewer.policy_mode == "hold":
+        return env.normalize_joint(env.joint_target)
+    if viewer.policy_mode == "random":
+        return torch.rand(env.num_envs, env.num_actions, generator=gen, device=env.device) * 2 - 1
+    return torch.zeros(env.num_envs, env.num_actions, device=env.device)
+
+
+def _episode_end(step: int, w: int, extras: dict, viewer: object, video: object, recorder: object) -> bool:
+    """Report world ``w``'s finished episode to the viewer, the video, the recording and stdout; its success."""
+    success, drop = bool(extras["success"][w]), bool(extras["drop"][w])
+    length = int(extras["episode_length"][w])
+    kind = "success" if success else "drop" if drop else "time_out"
+    viewer.record_outcome(w, kind)
+    if video is not None:
+        video.outcome(w, kind)
+    print(f"step {step}: world {w} {kind.replace('_', '-')} after {length} steps", flush=True)
+    if recorder is not None:
+        recorder.episode(step, w, success=success, drop=drop, length=length)
+    return success
 
 
 def replay(args: PlayArgs) -> int:

@@ -107,6 +107,10 @@ class AxisRotationEnv(TactileHandEnv):
         self._start_command(mask)
         self.success = self.success & ~mask
 
+    def set_command(self, mask: torch.Tensor, command: int) -> None:
+        """Command ``command`` (an index of ``AXIS_COMMANDS``) in the worlds of ``mask`` (N,) from now on."""
+        self._start_command(mask, torch.full((self.num_envs,), command, dtype=torch.long, device=self.device))
+
     def _start_command(self, mask: torch.Tensor, command: torch.Tensor | None = None) -> None:
         """A new command for the masked worlds (``command`` per world, else drawn) and cleared accumulators there."""
         new = self._draw_commands(self.num_envs) if command is None else command.to(self.device)

@@ -461,6 +461,12 @@ class TactileHandEnv(VecEnv):
         self._reset_task(mask)
         self._push_frame(fill=mask)
 
+    def reset_worlds(self, mask: torch.Tensor) -> TensorDict:
+        """Reset the worlds of ``mask`` (N,) now, outside a step (the viewer's reset); returns the observations."""
+        self._reset_envs(mask)
+        self._obs = self._compute_observations()
+        return self._obs
+
     # ------------------------------------------------------------------ randomization
     @property
     def _joint_ke(self) -> torch.Tensor:
