@@ -270,3 +270,27 @@ def test_overflow_in_any_substep_is_counted():
     assert len(calls) == 2 * scene.sim_cfg.substeps
     scalars = env.pop_episode_log()[0]
     assert scalars["Physics/constraint_overflow"] == 2.0 and scalars["Physics/contact_overflow"] == 0.0
+
+
+def test_setup_task_runs_before_the_first_reset():
+    from tacbpm_tasks.envs.in_hand_any_pose import InHandAnyPoseEnv
+
+    class OrderedEnv(InHandAnyPoseEnv):
+        def _setup_task(self):
+            self.calls = ["setup"]
+            self.setup_saw_history = bool(self._hist)  # no reset has pushed a frame yet
+            self.resets = torch.zeros(self.num_envs)
+            super()._setup_task()
+
+        def _reset_task(self, mask):
+            self.calls.append("reset")
+            self.resets += mask.float()
+            super()._reset_task(mask)
+
+        def _task_observation(self):
+            self.calls.append("observe")
+            return torch.cat((super()._task_observation(), self.resets[:, None]), -1)
+
+    env = OrderedEnv(tacbpm_tasks.load_env_cfg("InHandAnyPose", num_envs=2))
+    assert env.calls[:3] == ["setup", "reset", "observe"] and not env.setup_saw_history
+    assert env.get_observations()["goal"][:, -1].tolist() == [1.0, 1.0]  # the first reset saw the task's state

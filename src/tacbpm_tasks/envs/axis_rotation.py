@@ -73,13 +73,25 @@ def make_axis_env_cfg(
 class AxisRotationEnv(TactileHandEnv):
     """Six signed axis commands with one policy; rewards commanded-axis angular velocity."""
 
-    def __init__(self, cfg: EnvCfg) -> None:
-        self.command: torch.Tensor | None = None
-        """Command index per world, (N,)."""
-        super().__init__(cfg)
-        self.rot_err = torch.zeros(self.num_envs, device=self.device)  # no orientation goal in this task
-
     # ------------------------------------------------------------------ task hooks
+    def _setup_task(self) -> None:
+        """Command and accumulator buffers (from the base constructor, before the first reset)."""
+        n, dev = self.num_envs, self.device
+        self.command = torch.zeros(n, dtype=torch.long, device=dev)
+        """Command index per world, (N,)."""
+        self.command_axis = torch.zeros(n, 3, device=dev)
+        """Commanded rotation axis, palm frame, (N, 3)."""
+        self.signed_angle = torch.zeros(n, device=dev)
+        """Rotation [rad] about the commanded axis since the command started, (N,)."""
+        self.total_angle = torch.zeros(n, device=dev)
+        """Total rotation [rad] since the command started, (N,)."""
+        self.perp_angle = torch.zeros(n, device=dev)
+        """Rotation [rad] perpendicular to the commanded axis since the command started, (N,)."""
+        self.command_steps = torch.zeros(n, dtype=torch.long, device=dev)
+        self._prev_quat = self.object_quat.clone()
+        self._vectors = AXIS_VECTORS.to(dev)
+        self.rot_err = torch.zeros(n, device=dev)  # no orientation goal in this task
+
     def _task_observation(self) -> torch.Tensor:
         return self.command_axis
 
@@ -90,20 +102,6 @@ class AxisRotationEnv(TactileHandEnv):
         return torch.randint(len(AXIS_COMMANDS), (n,), generator=self.rng, device=self.device)
 
     def _reset_task(self, mask: torch.Tensor) -> None:
-        if self.command is None:  # first reset, from the base constructor
-            n = self.num_envs
-            self.command = torch.zeros(n, dtype=torch.long, device=self.device)
-            self.command_axis = torch.zeros(n, 3, device=self.device)
-            """Commanded rotation axis, palm frame, (N, 3)."""
-            self.signed_angle = torch.zeros(n, device=self.device)
-            """Rotation [rad] about the commanded axis since the command started, (N,)."""
-            self.total_angle = torch.zeros(n, device=self.device)
-            """Total rotation [rad] since the command started, (N,)."""
-            self.perp_angle = torch.zeros(n, device=self.device)
-            """Rotation [rad] perpendicular to the commanded axis since the command started, (N,)."""
-            self.command_steps = torch.zeros(n, dtype=torch.long, device=self.device)
-            self._prev_quat = self.object_quat.clone()
-            self._vectors = AXIS_VECTORS.to(self.device)
         self._start_command(mask)
         self.success = self.success & ~mask
 

@@ -38,6 +38,10 @@ class TactileHandEnv(VecEnv):
     def __init__(self, cfg: EnvCfg) -> None:
         """Build the scene, apply start-up randomization, capture the step graph and reset every world.
 
+        The order: scene, buffers and terms (:meth:`_build_scene`, :meth:`_make_buffers`, :meth:`_make_terms`),
+        calibration and start-up randomization, the captured step, the task's state (:meth:`_setup_task`),
+        then the first reset of every world.
+
         Raises:
             ValueError: For invalid config values, unknown objects or devices.
         """
@@ -46,6 +50,27 @@ class TactileHandEnv(VecEnv):
         self.device = resolve_device(cfg.scene.device)
         self.rng = torch.Generator(device=self.device)
         self.rng.manual_seed(cfg.scene.seed)
+        self._build_scene()
+        self._make_buffers()
+        self._make_terms()
+        self._update_kinematics()
+        events.apply_calibration(self)
+        events.randomize_startup(self)
+        self.grasp_table = events.GraspTable(self._load_grasp_caches(), self.num_actions, self.device)
+        """Stable initial grasps of every object, on the device."""
+        if cfg.sim.use_graph:
+            self.scene.capture()
+        self._update_kinematics()
+        self.object_start_pos = self.object_pos.clone()
+        """Object position [m] at the start of each episode, palm frame, (N, 3)."""
+        self._setup_task()
+        self._reset_envs(torch.ones(self.num_envs, dtype=torch.bool, device=self.device))
+        self._obs = self._compute_observations()
+
+    # ------------------------------------------------------------------ construction
+    def _build_scene(self) -> None:
+        """The robot, the distinct objects, their strided assignment to worlds and the simulated :attr:`scene`."""
+        cfg = self.cfg
         self.hand = cfg.scene.robot if cfg.scene.robot is not None else default_hand()
         names = list(dict.fromkeys(cfg.scene.objects))
         self.object_specs = [get_object(n) for n in names]
@@ -61,14 +86,16 @@ class TactileHandEnv(VecEnv):
             seed=cfg.scene.seed,
             table=cfg.scene.table,
         )
-        dev = self.device
-        self.world_object = torch.tensor(world_object, device=dev)
+        self.world_object = torch.tensor(world_object, device=self.device)
         """Index into ``object_specs`` per world (strided layout), shape (N,)."""
-        hl, wl = self.scene.hand_layout, self.scene.layout
-        self.num_envs = N
-        self.num_actions = len(hl.joint_dofs)
+
+    def _make_buffers(self) -> None:
+        """Sizes, joint limits and indices, per-world object properties, action/target buffers and episode state."""
+        dev, hl, wl = self.device, self.scene.hand_layout, self.scene.layout
+        N = self.num_envs = self.cfg.scene.num_envs
+        J = self.num_actions = len(hl.joint_dofs)
         self.num_pads = len(hl.fingertip_bodies)
-        self.max_episode_length = cfg.termination.episode_length
+        self.max_episode_length = self.cfg.termination.episode_length
         self.episode_length_buf = torch.zeros(N, dtype=torch.long, device=dev)
         self.goal_steps = torch.zeros(N, dtype=torch.long, device=dev)
         """Control steps since the current goal was drawn, (N,)."""
@@ -83,9 +110,41 @@ class TactileHandEnv(VecEnv):
         self.effort_limit = torch.tensor(hl.effort_limit, device=dev)
         self.obj_coord, self.obj_dof, self.obj_body = wl.object_coord, wl.object_dof, wl.object_body
         self.fingertip_body_idx = torch.tensor(hl.fingertip_bodies, device=dev)
+
+        # per-world object properties (before randomization)
+        spec_t = lambda attr: torch.tensor([getattr(s, attr) for s in self.object_specs], device=dev)  # noqa: E731
+        self.object_scale = torch.ones(N, device=dev)
+        self.object_mass = spec_t("mass")[self.world_object]
+        self.object_friction = spec_t("friction")[self.world_object]
+        self.object_longest_side = spec_t("longest_side")[self.world_object]
+        self.is_sphere = torch.tensor([s.family == "sphere" for s in self.object_specs], device=dev)[self.world_object]
+        """Whether each world's object is a sphere (its orientation at reset is arbitrary), (N,)."""
+
+        # action, target and history buffers
+        self.actions = torch.zeros(N, J, device=dev)
+        self.prev_actions = torch.zeros(N, J, device=dev)
+        self.joint_target = self.nominal_q.repeat(N, 1)
+        """Smoothed servo targets u [rad] sent during the last step, shape (N, J)."""
+        self._hist: dict[str, torch.Tensor] = {}
+        """History buffers of the student state, one per frame term, (N, history, dim); made at the first reset."""
+        self.obs_layout: dict[str, dict[str, slice]] = {"student": {}}
+        """Channel slices of each observation group, e.g. ``obs_layout['student']['tactile_force']``."""
+        self.success = torch.zeros(N, dtype=torch.bool, device=dev)
+        self.dropped = torch.zeros(N, dtype=torch.bool, device=dev)
+        self.stats = EpisodeStats(N, dev)
+        """Sums of what finished episodes and attempts measured (read by :meth:`pop_episode_log`)."""
+        self._nonfinite_count = torch.zeros((), dtype=torch.long, device=dev)
+
+    def _make_terms(self) -> None:
+        """The palm-frame kinematics, the action term and the weighted reward terms.
+
+        Raises:
+            ValueError: If ``action.relative_joints`` names joints the robot does not have.
+        """
+        cfg, dev = self.cfg, self.device
         self.kinematics = PalmFrame(
             self.scene,
-            palm_frame=torch.tensor(hl.palm_frame),
+            palm_frame=torch.tensor(self.scene.hand_layout.palm_frame),
             fingertip_bodies=self.fingertip_body_idx,
             joint_coords=self.hand_coords,
             joint_dofs=self.hand_dofs,
@@ -102,52 +161,21 @@ class TactileHandEnv(VecEnv):
         self.action_term = JointTargetAction(
             cfg.action, lower=self.lower, upper=self.upper, relative_mask=self.relative_joint_mask
         )
-
-        # per-world object properties (before randomization)
-        spec_t = lambda attr: torch.tensor([getattr(s, attr) for s in self.object_specs], device=dev)  # noqa: E731
-        self.object_scale = torch.ones(N, device=dev)
-        self.object_mass = spec_t("mass")[self.world_object]
-        self.object_friction = spec_t("friction")[self.world_object]
-        self.object_longest_side = spec_t("longest_side")[self.world_object]
-        self.is_sphere = torch.tensor([s.family == "sphere" for s in self.object_specs], device=dev)[self.world_object]
-        """Whether each world's object is a sphere (its orientation at reset is arbitrary), (N,)."""
-
-        # action, target and history buffers
-        J = self.num_actions
-        self.actions = torch.zeros(N, J, device=dev)
-        self.prev_actions = torch.zeros(N, J, device=dev)
-        self.joint_target = self.nominal_q.repeat(N, 1)
-        """Smoothed servo targets u [rad] sent during the last step, shape (N, J)."""
-        self._update_kinematics()
-        self._hist: dict[str, torch.Tensor] = {}
-        """History buffers of the student state, one per frame term, (N, history, dim); made at the first reset."""
-        self.obs_layout: dict[str, dict[str, slice]] = {"student": {}}
-        """Channel slices of each observation group, e.g. ``obs_layout['student']['tactile_force']``."""
-
         self._reward_names = [n for n, w in cfg.reward.items() if w != 0.0]
         self._reward_funcs = [REWARD_TERMS[n] for n in self._reward_names]
         self._reward_weights = torch.tensor([cfg.reward[n] for n in self._reward_names], device=dev)
-        self._episode_sums = torch.zeros(N, len(self._reward_names), device=dev)
+        self._episode_sums = torch.zeros(self.num_envs, len(self._reward_names), device=dev)
         """Weighted reward terms summed over the current episode, (N, terms)."""
-        self.success = torch.zeros(N, dtype=torch.bool, device=dev)
-        self.dropped = torch.zeros(N, dtype=torch.bool, device=dev)
-        self.stats = EpisodeStats(N, dev)
-        """Sums of what finished episodes and attempts measured (read by :meth:`pop_episode_log`)."""
-        self._nonfinite_count = torch.zeros((), dtype=torch.long, device=dev)
-
-        events.apply_calibration(self)
-        events.randomize_startup(self)
-        self.grasp_table = events.GraspTable(self._load_grasp_caches(), J, dev)
-        """Stable initial grasps of every object, on the device."""
-        if cfg.sim.use_graph:
-            self.scene.capture()
-        self._update_kinematics()
-        self.object_start_pos = self.object_pos.clone()
-        """Object position [m] at the start of each episode, palm frame, (N, 3)."""
-        self._reset_envs(torch.ones(N, dtype=torch.bool, device=dev))
-        self._obs = self._compute_observations()
 
     # ------------------------------------------------------------------ task hooks
+    def _setup_task(self) -> None:
+        """Create the task's state (goals, commands, accumulators, curricula); nothing by default.
+
+        Called once by the constructor after the scene, the buffers, the start-up randomization (e.g.
+        ``object_scale``) and the first kinematics exist, and before the first reset, which calls the other
+        hooks (:meth:`_initial_states`, :meth:`_reset_task`, :meth:`_frame_terms`, :meth:`_task_observation`).
+        """
+
     @abstractmethod
     def _task_observation(self) -> torch.Tensor:
         """The ``goal`` group, (N, goal_dim)."""

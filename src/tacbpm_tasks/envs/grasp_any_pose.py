@@ -101,11 +101,11 @@ class GraspAnyPoseEnv(TactileHandEnv):
     def __init__(self, cfg: EnvCfg) -> None:
         if not cfg.scene.table.enabled:
             raise ValueError("invalid env config: GraspAnyPose needs scene.table.enabled")
-        self.goal_pos: torch.Tensor | None = None
         super().__init__(cfg)
 
-    # ------------------------------------------------------------------ set-up (first reset)
+    # ------------------------------------------------------------------ set-up (before the first reset)
     def _setup_task(self) -> None:
+        """Table frame, lying pose, keypoints (scaled with the randomized objects) and the goal/progress buffers."""
         n, dev, t = self.num_envs, self.device, self.cfg.scene.table
         self.table_origin = torch.tensor((*t.center, t.height), device=dev)
         """Centre of the table top [m], world frame, (3,)."""
@@ -150,8 +150,6 @@ class GraspAnyPoseEnv(TactileHandEnv):
     # ------------------------------------------------------------------ resets
     def _initial_states(self) -> tuple[torch.Tensor, ...]:
         """Home posture (with noise) and the object lying on the table at a random place and yaw, every world."""
-        if self.goal_pos is None:
-            self._setup_task()
         n, dev, g, gc = self.num_envs, self.device, self.rng, self.cfg.grasp
         q = self.nominal_q.repeat(n, 1)
         q = q + (torch.rand(q.shape, generator=g, device=dev) * 2 - 1) * self.cfg.randomization.reset_joint_noise

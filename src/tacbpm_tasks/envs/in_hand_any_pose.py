@@ -56,15 +56,11 @@ def make_in_hand_env_cfg(
 class InHandAnyPoseEnv(TactileHandEnv):
     """Goal orientations on SO(3) with a goal-angle curriculum per partition; goals continue in training."""
 
-    def __init__(self, cfg: EnvCfg) -> None:
-        self.goal_quat: torch.Tensor | None = None
-        """Goal orientation (x, y, z, w), palm frame, (N, 4)."""
-        super().__init__(cfg)
-
     def _setup_task(self) -> None:
-        """Buffers and the curriculum (first reset, from the base constructor)."""
+        """Goal buffers and the curriculum (from the base constructor, before the first reset)."""
         n, dev = self.num_envs, self.device
         self.goal_quat = torch.zeros(n, 4, device=dev)
+        """Goal orientation (x, y, z, w), palm frame, (N, 4)."""
         self.goal_quat[:, 3] = 1.0
         self.rot_err = torch.zeros(n, device=dev)
         """Orientation error to the goal [rad], (N,)."""
@@ -103,8 +99,6 @@ class InHandAnyPoseEnv(TactileHandEnv):
         self.goal_angle = torch.where(mask, err, self.goal_angle)
 
     def _reset_task(self, mask: torch.Tensor) -> None:
-        if self.goal_quat is None:
-            self._setup_task()
         self._draw_goals(mask)
         self.success = self.success & ~mask
 

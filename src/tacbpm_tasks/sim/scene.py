@@ -77,13 +77,40 @@ class Scene:
         self.sim_cfg = sim
         self.tactile_cfg = tactile
         self.seed = seed
-        num_envs = len(world_objects)
         self.frame_dt = sim.control_dt
         self.sim_dt = sim.control_dt / sim.substeps
+        table_shape = self._build_model(hand, objects, len(world_objects), table)
+        self._build_solver(objects, world_objects)
+        pad_bodies = self._build_sensors(table_shape)
+        self._make_tactile_buffers(pad_bodies)
+        self.njmax = int(self.solver.mjw_data.njmax)
+        """Constraint rows per world the solver allocates (``SimCfg.njmax`` or Newton's estimate)."""
+        self.state_0 = self.model.state()
+        self.state_1 = self.model.state()
+        self.control = self.model.control()
+        newton.eval_fk(self.model, self.model.joint_q, self.model.joint_qd, self.state_0)
+        self._make_views(len(self.hand_layout.fingertip_bodies))
+        self.articulation_world = wp.to_torch(self.model.articulation_world).long().clamp_min(0)
+        """World of each articulation (for masked forward kinematics), (articulation_count,)."""
+        self.graph = None
 
-        template = newton.ModelBuilder()
-        newton.solvers.SolverMuJoCo.register_custom_attributes(template)
-        template.rigid_gap = sim.contact_gap
+    # ------------------------------------------------------------------ construction
+    def _new_builder(self) -> newton.ModelBuilder:
+        """An empty builder with MuJoCo's custom attributes and the configured contact gap."""
+        builder = newton.ModelBuilder()
+        newton.solvers.SolverMuJoCo.register_custom_attributes(builder)
+        builder.rigid_gap = self.sim_cfg.contact_gap
+        return builder
+
+    def _build_model(self, hand: HandSpec, objects: list[ObjectSpec], num_envs: int, table: TableCfg | None) -> int:
+        """One world's template (hand, optional table, object or its variants), replicated and finalized.
+
+        Sets :attr:`hand_layout`, :attr:`layout` and :attr:`model`.
+
+        Returns:
+            The template-local shape index of the table (-1 without a table).
+        """
+        template = self._new_builder()
         self.hand_layout: HandLayout = add_hand(template, hand)
         table_shape = -1
         if table is not None and table.enabled:
@@ -101,14 +128,11 @@ class Scene:
         else:
             variants = []
             for spec in objects:
-                vb = newton.ModelBuilder()
-                newton.solvers.SolverMuJoCo.register_custom_attributes(vb)
-                vb.rigid_gap = sim.contact_gap
+                vb = self._new_builder()
                 b = vb.add_body(label=spec.name)
                 add_object_shapes(vb, b, spec)
                 variants.append(vb)
             template.add_body_variants(obj_body, variants, labels=[o.name for o in objects])
-        object_shapes = tuple(range(shapes_before, template.shape_count))
         obj_joint = [j for j in range(template.joint_count) if template.joint_child[j] == obj_body]
         self.layout = WorldLayout(
             num_envs=num_envs,
@@ -119,13 +143,18 @@ class Scene:
             object_body=obj_body,
             object_coord=template.joint_q_start[obj_joint[0]],
             object_dof=template.joint_qd_start[obj_joint[0]],
-            object_shapes=object_shapes,
+            object_shapes=tuple(range(shapes_before, template.shape_count)),
         )
         builder = newton.ModelBuilder()
         builder.replicate(template, num_envs)
-        if sim.ground_plane:
+        if self.sim_cfg.ground_plane:
             builder.add_ground_plane()
         self.model = builder.finalize(device=self.device)
+        return table_shape
+
+    def _build_solver(self, objects: list[ObjectSpec], world_objects: np.ndarray) -> None:
+        """MuJoCo-Warp through Newton (elliptic cones, Newton solver), its overflow bits and per-world variants."""
+        sim = self.sim_cfg
         optional = {
             k: v
             for k, v in (
@@ -156,29 +185,36 @@ class Scene:
         self._constraint_bits = int(mujoco_warp.OverflowType.NEFC | mujoco_warp.OverflowType.NJMAX_NNZ)
         self._contact_bits = int(bits.CONTACT_PIPELINE | bits.SOLVER_NCONMAX)
         if len(objects) > 1:
-            bodies = obj_body + self.layout.bodies_per_world * np.arange(num_envs)
+            bodies = self.layout.object_body + self.layout.bodies_per_world * np.arange(len(world_objects))
             # the solver compiles one MuJoCo model from world 0's layout, so select per world afterwards
             flags = self.model.select_body_variants(
                 wp.array(world_objects.astype(np.int32), dtype=wp.int32, device=self.device),
                 bodies=wp.array(bodies.astype(np.int32), dtype=wp.int32, device=self.device),
             )
             self.solver.notify_model_changed(flags)
+
+    def _build_sensors(self, table_shape: int) -> list[int]:
+        """Collision pipeline, the fingertip-object contact sensor, the table sensor and the solver observables.
+
+        Returns:
+            The global body index of every pad, world-major (row = world * pads + pad).
+        """
+        L, num_envs = self.layout, self.layout.num_envs
         self.pipeline = newton.CollisionPipeline(self.model)
         self.contacts = self.pipeline.contacts()
-        n_pad = len(self.hand_layout.fingertip_bodies)
-        B = self.layout.bodies_per_world
+        B = L.bodies_per_world
         pad_bodies = [w * B + b for w in range(num_envs) for b in self.hand_layout.fingertip_bodies]
         self.sensor = SensorContact(
             self.model,
             sensing_bodies=pad_bodies,
-            counterpart_bodies=[w * B + obj_body for w in range(num_envs)],
+            counterpart_bodies=[w * B + L.object_body for w in range(num_envs)],
             request_contact_attributes=False,
         )
         kinds = set(self.sensor.solver_observable_kinds)
         self.avoid_sensor = None
         avoid = self.hand_layout.avoid_contact_bodies
         if table_shape >= 0 and avoid:
-            S = self.layout.shapes_per_world
+            S = L.shapes_per_world
             self.avoid_sensor = SensorContact(
                 self.model,
                 sensing_bodies=[w * B + b for w in range(num_envs) for b in avoid],
@@ -190,29 +226,21 @@ class Scene:
         self.observables = self.solver.observables(kinds=kinds, contacts=self.contacts)
         self.overflow = wp.zeros(num_envs, dtype=wp.int32, device=self.device)
         """Per-world overflow bits of every physics step since the last :meth:`take_overflow` (OR of the solver's)."""
+        return pad_bodies
 
-        # tactile buffers (world-major: row = world * n_pad + pad); pad frames as the hand layout found them
-        offsets = [self.hand_layout.pad_offsets[p] for _ in range(num_envs) for p in range(n_pad)]
-        n_rows = num_envs * n_pad
-        self.pad_body = wp.array(np.asarray(pad_bodies, dtype=np.int32), dtype=wp.int32, device=self.device)
-        self.pad_offset = wp.array(np.asarray(offsets, dtype=np.float32), dtype=wp.transform, device=self.device)
-        self.pad_gain = wp.ones(n_rows, dtype=float, device=self.device)
-        self.tactile_step = wp.zeros(1, dtype=wp.int32, device=self.device)
-        self.tactile_force_state = wp.zeros(n_rows, dtype=float, device=self.device)
-        self.tactile_pos_state = wp.zeros(n_rows, dtype=wp.vec3, device=self.device)
-        self.tactile_force_out = wp.zeros(n_rows, dtype=float, device=self.device)
-        self.tactile_pos_out = wp.zeros(n_rows, dtype=wp.vec3, device=self.device)
-
-        self.njmax = int(self.solver.mjw_data.njmax)
-        """Constraint rows per world the solver allocates (``SimCfg.njmax`` or Newton's estimate)."""
-        self.state_0 = self.model.state()
-        self.state_1 = self.model.state()
-        self.control = self.model.control()
-        newton.eval_fk(self.model, self.model.joint_q, self.model.joint_qd, self.state_0)
-        self._make_views(n_pad)
-        self.articulation_world = wp.to_torch(self.model.articulation_world).long().clamp_min(0)
-        """World of each articulation (for masked forward kinematics), (articulation_count,)."""
-        self.graph = None
+    def _make_tactile_buffers(self, pad_bodies: list[int]) -> None:
+        """Tactile filter state and outputs, world-major (row = world * pads + pad); pad frames from the hand layout."""
+        n_pad, dev = len(self.hand_layout.fingertip_bodies), self.device
+        offsets = [self.hand_layout.pad_offsets[p] for _ in range(self.layout.num_envs) for p in range(n_pad)]
+        n_rows = self.layout.num_envs * n_pad
+        self.pad_body = wp.array(np.asarray(pad_bodies, dtype=np.int32), dtype=wp.int32, device=dev)
+        self.pad_offset = wp.array(np.asarray(offsets, dtype=np.float32), dtype=wp.transform, device=dev)
+        self.pad_gain = wp.ones(n_rows, dtype=float, device=dev)
+        self.tactile_step = wp.zeros(1, dtype=wp.int32, device=dev)
+        self.tactile_force_state = wp.zeros(n_rows, dtype=float, device=dev)
+        self.tactile_pos_state = wp.zeros(n_rows, dtype=wp.vec3, device=dev)
+        self.tactile_force_out = wp.zeros(n_rows, dtype=float, device=dev)
+        self.tactile_pos_out = wp.zeros(n_rows, dtype=wp.vec3, device=dev)
 
     # ------------------------------------------------------------------ torch views
     def _make_views(self, n_pad: int) -> None:
