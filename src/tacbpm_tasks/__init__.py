@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING
 from tacbpm_tasks.assets.hand import HandSpec, default_hand, load_hand_spec, propose_palm_frame
 from tacbpm_tasks.assets.mesh_objects import mesh_object
 from tacbpm_tasks.assets.objects import ObjectSpec, get_object, list_objects
-from tacbpm_tasks.config import EnvCfg, evaluation_setting, resolve_device, upgrade_env_dict
+from tacbpm_tasks.config import EnvCfg, RewardTermCfg, evaluation_setting, resolve_device, upgrade_env_dict
 from tacbpm_tasks.names import AXIS_COMMANDS, MULTI_OBJECTS, SPHERE_TEACHER_OBJECTS, resolve_objects
 from tacbpm_tasks.registry import get_task, list_tasks, load_env_cfg
 
@@ -31,6 +31,7 @@ __all__ = [
     "HandSpec",
     "ObjectSpec",
     "PlayViewer",
+    "RewardTermCfg",
     "VideoRenderer",
     "__version__",
     "default_hand",

@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 import torch
 
 from tacbpm_tasks.assets.hand import HandSpec
+from tacbpm_tasks.mdp.rewards import check_reward_terms
 
 
 def resolve_device(device: str) -> str:
@@ -252,6 +253,16 @@ class GraspCfg:
 
 
 @dataclass(kw_only=True)
+class RewardTermCfg:
+    """One reward term with parameters: ``name: {weight: w, params: {...}}`` in YAML (``name: w``: the weight alone)."""
+
+    weight: float
+    """Factor of the term in the reward (0 disables the term)."""
+    params: dict[str, float] = field(default_factory=dict)
+    """Keyword arguments of the term's function (e.g. ``eps`` of ``object_rot_dist_inv``); others keep its defaults."""
+
+
+@dataclass(kw_only=True)
 class EnvCfg:
     """Everything that defines one environment instance."""
 
@@ -262,8 +273,9 @@ class EnvCfg:
     tactile: TactileCfg = field(default_factory=TactileCfg)
     action: ActionCfg = field(default_factory=ActionCfg)
     observation: ObservationCfg = field(default_factory=ObservationCfg)
-    reward: dict[str, float] = field(default_factory=dict)
-    """Reward term name -> weight (terms in ``tacbpm_tasks.mdp.rewards``; 0 disables a term)."""
+    reward: dict[str, float | RewardTermCfg] = field(default_factory=dict)
+    """Reward term name -> weight, or -> :class:`RewardTermCfg` (weight and parameters); terms and their
+    parameters in ``tacbpm_tasks.mdp.rewards``, 0 disables a term."""
     termination: TerminationCfg = field(default_factory=TerminationCfg)
     curriculum: CurriculumCfg = field(default_factory=CurriculumCfg)
     randomization: RandomizationCfg = field(default_factory=RandomizationCfg)
@@ -273,6 +285,13 @@ class EnvCfg:
     """Calibration YAML (``tacbpm-calibrate servo``): its fitted servo gains replace the hand file's."""
     use_grasp_cache: bool = True
     """Start episodes from the committed stable-grasp cache (objects/grasps/); off: from a palm drop."""
+
+    def reward_terms(self) -> dict[str, RewardTermCfg]:
+        """Every entry of :attr:`reward` as a :class:`RewardTermCfg` (a plain weight has no parameters), in order."""
+        return {
+            name: term if isinstance(term, RewardTermCfg) else RewardTermCfg(weight=term)
+            for name, term in self.reward.items()
+        }
 
     def validate(self) -> None:
         """Reject impossible values with a message naming the field.
@@ -329,14 +348,26 @@ class EnvCfg:
             checks.append((0.0 < lo <= hi, f"randomization.{name}", "needs 0 < low <= high"))
         lo, hi = self.tactile.gain_range
         checks.append((0.0 < lo <= hi, "tactile.gain_range", "needs 0 < low <= high"))
-        from tacbpm_tasks.mdp.rewards import REWARD_TERMS
-
-        for name in self.reward:
-            checks.append((name in REWARD_TERMS, f"reward.{name}", f"is not a reward term ({', '.join(REWARD_TERMS)})"))
         for ok, key, why in checks:
             if not ok:
                 raise ValueError(f"invalid env config: {key} {why}")
+        self._validate_reward()
         resolve_device(self.scene.device)
+
+    def _validate_reward(self) -> None:
+        """Each reward entry is a weight or a :class:`RewardTermCfg` of a known term and its parameters.
+
+        Raises:
+            ValueError: Naming the entry (``reward.<term>``) or the parameter (``reward.<term>.params.<name>``).
+        """
+        for name, term in self.reward.items():
+            weight = term.weight if isinstance(term, RewardTermCfg) else term
+            if isinstance(weight, bool) or not isinstance(weight, int | float):
+                raise ValueError(f"invalid env config: reward.{name} must be a weight or RewardTermCfg(weight, params)")
+        try:
+            check_reward_terms({name: term.params for name, term in self.reward_terms().items()})
+        except ValueError as err:
+            raise ValueError(f"invalid env config: {err}") from None
 
 
 def evaluation_setting(cfg: EnvCfg) -> EnvCfg:

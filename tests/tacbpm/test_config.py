@@ -177,3 +177,20 @@ def test_a_resume_keeps_the_agent_its_run_saved(tmp_path):
     torch.save({"kind": "ppo"}, run / "model_0.pt")
     args = train_cli.parse_args(["--resume", str(run)])
     assert args.variant == "scratch" and args.agent.actor_class == "mlp"
+
+
+def test_saved_reward_configs_load_as_weights_or_terms_with_params():
+    from tacbpm.cli._run import env_cfg_from_dict, parse_yaml, to_plain, to_yaml
+    from tacbpm_tasks import RewardTermCfg
+
+    old = {"task": "InHandAnyPose", "reward": {"goal_reached": 50.0, "object_drop": -50.0}}
+    assert env_cfg_from_dict(old, what="old run").reward == {"goal_reached": 50.0, "object_drop": -50.0}
+    new = {
+        "task": "InHandAnyPose",
+        "reward": {"goal_reached": 50.0, "object_rot_dist_inv": {"weight": 0.5, "params": {"eps": 0.2}}},
+    }
+    cfg = env_cfg_from_dict(new, what="new run")
+    assert cfg.reward["object_rot_dist_inv"] == RewardTermCfg(weight=0.5, params={"eps": 0.2})
+    cfg.validate()
+    again = env_cfg_from_dict(parse_yaml(to_yaml(to_plain(cfg))), what="dumped run")  # a dumped run reloads
+    assert again.reward == cfg.reward

@@ -12,6 +12,7 @@ it once per iteration).
 
 from __future__ import annotations
 
+import functools
 import warnings
 from abc import abstractmethod
 
@@ -161,9 +162,10 @@ class TactileHandEnv(VecEnv):
         self.action_term = JointTargetAction(
             cfg.action, lower=self.lower, upper=self.upper, relative_mask=self.relative_joint_mask
         )
-        self._reward_names = [n for n, w in cfg.reward.items() if w != 0.0]
-        self._reward_funcs = [REWARD_TERMS[n] for n in self._reward_names]
-        self._reward_weights = torch.tensor([cfg.reward[n] for n in self._reward_names], device=dev)
+        terms = {n: t for n, t in cfg.reward_terms().items() if t.weight != 0.0}
+        self._reward_names = list(terms)
+        self._reward_funcs = [functools.partial(REWARD_TERMS[n], **t.params) for n, t in terms.items()]
+        self._reward_weights = torch.tensor([t.weight for t in terms.values()], device=dev)
         self._episode_sums = torch.zeros(self.num_envs, len(self._reward_names), device=dev)
         """Weighted reward terms summed over the current episode, (N, terms)."""
 

@@ -1,11 +1,16 @@
-"""Reward terms: pure functions ``f(env) -> Tensor (num_envs,)``, named after what they measure.
+"""Reward terms: pure functions ``f(env, **params) -> Tensor (num_envs,)``, named after what they measure.
 
-Weights live in the environment config (``cfg.reward``, name -> weight); each weighted term is
-summed into the reward and logged per episode as ``Episode_Reward/<name>``.
+Weights and parameters live in the environment config (``cfg.reward``: name -> weight, or name ->
+``RewardTermCfg(weight, params)`` whose ``params`` are keyword arguments of the function here, e.g.
+``object_rot_dist_inv: {weight: 0.5, params: {eps: 0.2}}``); each weighted term is summed into the
+reward and logged per episode as ``Episode_Reward/<name>``. This module imports nothing of the package
+at run time (the config validates against :data:`REWARD_TERMS`).
 """
 
 from __future__ import annotations
 
+import inspect
+from collections.abc import Mapping
 from typing import TYPE_CHECKING
 
 import torch
@@ -133,3 +138,30 @@ REWARD_TERMS = {
     )
 }
 """Every reward term by name; a task's config picks terms and weights from these."""
+
+
+def reward_term_params(name: str) -> dict[str, float]:
+    """The parameters of term ``name`` with their defaults (its keyword arguments after ``env``)."""
+    params = list(inspect.signature(REWARD_TERMS[name]).parameters.values())[1:]
+    return {p.name: p.default for p in params}
+
+
+def check_reward_terms(terms: Mapping[str, Mapping[str, float]]) -> None:
+    """Check term names and parameter names against :data:`REWARD_TERMS`.
+
+    Args:
+        terms: Term name -> its configured parameters.
+
+    Raises:
+        ValueError: Naming the first unknown term (``reward.<term>``) or parameter (``reward.<term>.params.<p>``).
+    """
+    for name, params in terms.items():
+        if name not in REWARD_TERMS:
+            raise ValueError(f"reward.{name} is not a reward term ({', '.join(REWARD_TERMS)})")
+        known = reward_term_params(name)
+        for key, value in params.items():
+            if key not in known:
+                takes = ", ".join(known) or "none"
+                raise ValueError(f"reward.{name}.params.{key} is not a parameter of {name} (parameters: {takes})")
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise ValueError(f"reward.{name}.params.{key} must be a number, got {value!r}")
