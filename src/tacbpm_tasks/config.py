@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import torch
 
@@ -164,7 +164,11 @@ class TerminationCfg:
 
 @dataclass(kw_only=True)
 class CurriculumCfg:
-    """Goal-angle curriculum, advanced by the success rate per attempt (one goal); shared by every method."""
+    """Goal-angle curriculum, advanced by the success rate per attempt (one goal); shared by every method.
+
+    Read by InHandAnyPose only; AxisRotation and GraspAnyPose ignore it. Not refused for them: the evaluation
+    setting (:func:`evaluation_setting`) switches it off for every task.
+    """
 
     enabled: bool = True
     """Off: goals uniform on SO(3) with the final tolerance (the evaluation setting)."""
@@ -216,7 +220,11 @@ class RandomizationCfg:
 
 @dataclass(kw_only=True)
 class AxisCommandCfg:
-    """Command sampling of the AxisRotation task (other tasks ignore it)."""
+    """Command sampling of the AxisRotation task (``--env.command.*``).
+
+    Read by AxisRotation only. InHandAnyPose and GraspAnyPose refuse values other than these defaults
+    (:meth:`EnvCfg.validate`); their saved configs drop the section when loaded (:func:`upgrade_env_dict`).
+    """
 
     switch_every: float = 0.0
     """Seconds between command switches within an episode (0: one command per episode)."""
@@ -226,7 +234,11 @@ class AxisCommandCfg:
 
 @dataclass(kw_only=True)
 class GraspCfg:
-    """Grasp-to-AnyPose settings (other tasks ignore them). Positions are relative to the table top centre."""
+    """Grasp-to-AnyPose settings (``--env.grasp.*``). Positions are relative to the table top centre.
+
+    Read by GraspAnyPose only. InHandAnyPose and AxisRotation refuse values other than these defaults
+    (:meth:`EnvCfg.validate`); their saved configs drop the section when loaded (:func:`upgrade_env_dict`).
+    """
 
     keypoint_offset: float = 0.05
     """Distance [m] of the three off-centre keypoints from the object origin along its axes (times the scale)."""
@@ -250,6 +262,12 @@ class GraspCfg:
     """Position error [cm] counted for a failed episode (and the cap of every error)."""
     error_cap_deg: float = 20.0
     """Rotation error [deg] counted for a failed episode (and the cap of every error)."""
+
+
+BUILTIN_TASKS = ("InHandAnyPose", "AxisRotation", "GraspAnyPose")
+"""The task ids this package registers (a user's own task may read any section)."""
+TASK_SECTIONS = {"command": "AxisRotation", "grasp": "GraspAnyPose"}
+"""Config sections read by one built-in task only; the other built-in tasks refuse non-default values."""
 
 
 @dataclass(kw_only=True)
@@ -280,7 +298,9 @@ class EnvCfg:
     curriculum: CurriculumCfg = field(default_factory=CurriculumCfg)
     randomization: RandomizationCfg = field(default_factory=RandomizationCfg)
     command: AxisCommandCfg = field(default_factory=AxisCommandCfg)
+    """AxisRotation's commands (the other built-in tasks refuse non-default values)."""
     grasp: GraspCfg = field(default_factory=GraspCfg)
+    """GraspAnyPose's goals, placements and errors (the other built-in tasks refuse non-default values)."""
     calibration: str | None = None
     """Calibration YAML (``tacbpm-calibrate servo``): its fitted servo gains replace the hand file's."""
     use_grasp_cache: bool = True
@@ -352,7 +372,26 @@ class EnvCfg:
             if not ok:
                 raise ValueError(f"invalid env config: {key} {why}")
         self._validate_reward()
+        self._validate_task_sections()
         resolve_device(self.scene.device)
+
+    def _validate_task_sections(self) -> None:
+        """A built-in task refuses settings in another built-in task's section (:data:`TASK_SECTIONS`).
+
+        Raises:
+            ValueError: Naming the first field that differs from its default (``grasp.goal_tolerance``).
+        """
+        if self.task not in BUILTIN_TASKS:
+            return
+        for section, reader in TASK_SECTIONS.items():
+            value = getattr(self, section)
+            default = type(value)()
+            changed = [f.name for f in fields(value) if getattr(value, f.name) != getattr(default, f.name)]
+            if self.task != reader and changed:
+                raise ValueError(
+                    f"invalid env config: {section}.{changed[0]} is read by {reader} only ({self.task} ignores the "
+                    f"{section} section: leave it at its defaults)"
+                )
 
     def _validate_reward(self) -> None:
         """Each reward entry is a weight or a :class:`RewardTermCfg` of a known term and its parameters.
@@ -388,7 +427,9 @@ def upgrade_env_dict(data: dict) -> dict:
     """A saved environment config (plain dict) of an earlier version, in the current schema (a copy).
 
     Before goals continued past success, ``grasp.continue_after_success`` was the arm-hand task's switch
-    and every In-Hand-to-AnyPose episode was one goal of ``termination.episode_length`` steps.
+    and every In-Hand-to-AnyPose episode was one goal of ``termination.episode_length`` steps. A built-in
+    task's saved config drops the sections of other tasks (:data:`TASK_SECTIONS`): it never read them, and
+    their defaults may have changed since.
     """
     import copy
 
@@ -401,4 +442,8 @@ def upgrade_env_dict(data: dict) -> dict:
         in_hand = data.get("task") == "InHandAnyPose"
         term["goal_timeout"] = term.get("episode_length", 100) if in_hand else 0
         term.setdefault("continue_after_success", data.get("task") == "GraspAnyPose")
+    if data.get("task") in BUILTIN_TASKS:
+        for section, reader in TASK_SECTIONS.items():
+            if data["task"] != reader:
+                data.pop(section, None)
     return data

@@ -52,3 +52,29 @@ def test_hand_spec_needs_five_fingertips_and_existing_names():
             num_envs=1,
             robot=HandSpec(path="nowhere.xml", joint_names=("a",), fingertip_bodies=tuple("abcde")),
         )
+
+
+def test_a_built_in_task_refuses_settings_of_another_tasks_section():
+    cfg = tacbpm_tasks.load_env_cfg("InHandAnyPose")
+    cfg.grasp.goal_tolerance = 0.1
+    with pytest.raises(ValueError, match=r"grasp\.goal_tolerance is read by GraspAnyPose only"):
+        cfg.validate()
+    cfg = tacbpm_tasks.load_env_cfg("GraspAnyPose")
+    cfg.command.fixed_command = 2
+    with pytest.raises(ValueError, match=r"command\.fixed_command is read by AxisRotation only"):
+        cfg.validate()
+    cfg = tacbpm_tasks.load_env_cfg("AxisRotation", play=True)  # its own section, the curriculum switched off
+    cfg.command.fixed_command = 2
+    cfg.validate()
+
+
+def test_saved_configs_drop_the_sections_of_other_tasks():
+    saved = {"task": "InHandAnyPose", "grasp": {"goal_tolerance": 0.1}, "command": {"fixed_command": 3}}
+    upgraded = tacbpm_tasks.upgrade_env_dict(saved)
+    assert "grasp" not in upgraded and "command" not in upgraded and saved["grasp"] == {"goal_tolerance": 0.1}
+    kept = tacbpm_tasks.upgrade_env_dict({"task": "GraspAnyPose", "grasp": {"goal_tolerance": 0.1}})
+    assert kept["grasp"] == {"goal_tolerance": 0.1}
+    old = tacbpm_tasks.upgrade_env_dict({"task": "InHandAnyPose", "grasp": {"continue_after_success": False}})
+    assert old["termination"]["continue_after_success"] is False and "grasp" not in old
+    own = tacbpm_tasks.upgrade_env_dict({"task": "MyTask", "command": {"fixed_command": 1}})
+    assert own["command"] == {"fixed_command": 1}  # a user's task may read any section
