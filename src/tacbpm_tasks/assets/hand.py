@@ -312,18 +312,16 @@ def _distal_end(builder: newton.ModelBuilder, body: int) -> tuple[float, ...]:
     return (*(float(v) for v in tip), 0.0, 0.0, 0.0, 1.0)
 
 
-def add_hand(builder: newton.ModelBuilder, spec: HandSpec) -> HandLayout:
-    """Load ``spec`` into ``builder`` (palm up, fixed base) and resolve its names to indices.
+def _mount_hand(builder: newton.ModelBuilder, spec: HandSpec, body_start: int) -> tuple[float, ...]:
+    """Load the hand file palm up at ``spec.mount_height`` (the palm frame, if given, on the mount).
 
-    Raises:
-        ValueError: If a joint, fingertip body or pad shape named in ``spec`` is not in the file, or the
-            file's hand has other actuated joints that are not listed.
+    Returns:
+        The palm frame (pos xyz, quat xyzw) in the palm body's frame.
     """
     import newton
     import warp as wp
 
     path = spec.resolved_path()
-    body_start, shape_start, joint_start = builder.body_count, builder.shape_count, builder.joint_count
     palm_frame = tuple(spec.palm_frame) if spec.palm_frame is not None else (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0)
     up = wp.transform((0.0, 0.0, spec.mount_height), wp.quat_identity())
     if spec.palm_frame is None:
@@ -337,6 +335,19 @@ def add_hand(builder: newton.ModelBuilder, spec: HandSpec) -> HandLayout:
     _load_file(builder, path, xform)
     if spec.palm_frame is not None:
         _check_palm_frame(builder, spec, body_start, spec.mount_height)
+    return palm_frame
+
+
+def _resolve_joints(builder: newton.ModelBuilder, spec: HandSpec, joint_start: int) -> tuple[list, ...]:
+    """Find the actuated joints, make them position servos and read their limits.
+
+    Returns:
+        (dofs, coords, lower, upper, effort limits), one entry per joint of ``spec.joint_names``.
+
+    Raises:
+        ValueError: A joint that is missing, not 1-DoF or without finite limits, or a movable joint not listed.
+    """
+    import newton
 
     dofs, coords, lower, upper, effort = [], [], [], [], []
     revolute = {int(newton.JointType.REVOLUTE), int(newton.JointType.PRISMATIC)}
@@ -360,7 +371,7 @@ def add_hand(builder: newton.ModelBuilder, spec: HandSpec) -> HandLayout:
             warnings.warn(
                 f"joint '{name}' has no armature; servo hands need their rotor inertia (MJCF 'armature'), "
                 "and light links without it can fail to hold contacts in MuJoCo",
-                stacklevel=3,
+                stacklevel=4,
             )
     movable = [
         _leaf(builder.joint_label[j])
@@ -369,25 +380,46 @@ def add_hand(builder: newton.ModelBuilder, spec: HandSpec) -> HandLayout:
     ]
     if movable:
         raise ValueError(f"the hand file has joints not in HandSpec.joint_names: {', '.join(movable)}")
+    return dofs, coords, lower, upper, effort
 
-    tips = tuple(_find_unique(builder.body_label, n, "fingertip body", body_start) for n in spec.fingertip_bodies)
+
+def _resolve_pads(builder: newton.ModelBuilder, spec: HandSpec, tips: tuple[int, ...], shape_start: int) -> tuple:
+    """The pad shape of each fingertip body: named in ``spec.pad_shapes``, else its shape named ``*pad*`` (-1: none).
+
+    Raises:
+        ValueError: If a named pad shape is missing or not attached to its fingertip body.
+    """
     if spec.pad_shapes is not None:
         pads = tuple(_find_unique(builder.shape_label, n, "pad shape", shape_start) for n in spec.pad_shapes)
         for name, pad, tip in zip(spec.pad_shapes, pads, tips, strict=True):
             if builder.shape_body[pad] != tip:
                 raise ValueError(f"pad shape '{name}' is not attached to its fingertip body")
-    else:
-        pads = tuple(
-            next(
-                (
-                    s
-                    for s in range(shape_start, builder.shape_count)
-                    if builder.shape_body[s] == tip and "pad" in _leaf(builder.shape_label[s]).lower()
-                ),
-                -1,
-            )
-            for tip in tips
+        return pads
+    return tuple(
+        next(
+            (
+                s
+                for s in range(shape_start, builder.shape_count)
+                if builder.shape_body[s] == tip and "pad" in _leaf(builder.shape_label[s]).lower()
+            ),
+            -1,
         )
+        for tip in tips
+    )
+
+
+def add_hand(builder: newton.ModelBuilder, spec: HandSpec) -> HandLayout:
+    """Load ``spec`` into ``builder`` (palm up, fixed base) and resolve its names to indices.
+
+    Raises:
+        ValueError: If a joint, fingertip body or pad shape named in ``spec`` is not in the file, or the
+            file's hand has other actuated joints that are not listed.
+    """
+    body_start, shape_start, joint_start = builder.body_count, builder.shape_count, builder.joint_count
+    palm_frame = _mount_hand(builder, spec, body_start)
+    dofs, coords, lower, upper, effort = _resolve_joints(builder, spec, joint_start)
+    tips = tuple(_find_unique(builder.body_label, n, "fingertip body", body_start) for n in spec.fingertip_bodies)
+    pads = _resolve_pads(builder, spec, tips, shape_start)
     palm = (
         body_start
         if spec.palm_body is None
