@@ -36,6 +36,127 @@ def _finite_or_zero(x: float) -> float:
     return 0.0
 
 
+@wp.func
+def _clean_world(
+    i: int,
+    max_speed: float,
+    joint_q: wp.array2d[float],
+    joint_qd: wp.array2d[float],
+    body_q: wp.array3d[float],
+    body_qd: wp.array3d[float],
+    tactile_force: wp.array2d[float],
+    tactile_position: wp.array3d[float],
+) -> int:
+    """Zero world ``i``'s non-finite physics values (and its joint velocities if any); 1 if it blew up."""
+    broken = int(0)
+    for c in range(joint_q.shape[1]):
+        x = joint_q[i, c]
+        if not wp.isfinite(x):
+            broken = 1
+            joint_q[i, c] = 0.0
+    for d in range(joint_qd.shape[1]):
+        v = joint_qd[i, d]
+        if not wp.isfinite(v):
+            broken = 1
+            joint_qd[i, d] = 0.0
+        elif wp.abs(v) >= max_speed:
+            broken = 1
+    for b in range(body_q.shape[1]):
+        for k in range(7):
+            x = body_q[i, b, k]
+            if not wp.isfinite(x):
+                broken = 1
+                body_q[i, b, k] = 0.0
+        for k in range(6):
+            body_qd[i, b, k] = _finite_or_zero(body_qd[i, b, k])
+    for p in range(tactile_force.shape[1]):
+        f = tactile_force[i, p]
+        if not wp.isfinite(f):
+            broken = 1
+            tactile_force[i, p] = 0.0
+        for k in range(3):
+            tactile_position[i, p, k] = _finite_or_zero(tactile_position[i, p, k])
+    if broken != 0:
+        for d in range(joint_qd.shape[1]):
+            joint_qd[i, d] = 0.0
+    return broken
+
+
+@wp.func
+def _write_poses(
+    i: int,
+    palm_body: int,
+    palm_frame: wp.transform,
+    object_body: int,
+    fingertip_body: wp.array[wp.int32],
+    body_q: wp.array3d[float],
+    body_qd: wp.array3d[float],
+    out: wp.array2d[float],
+):
+    """World ``i``'s palm pose, object pose and twist and fingertip poses (palm frame) into ``out``."""
+    pb = palm_body
+    body = wp.transform(
+        wp.vec3(body_q[i, pb, 0], body_q[i, pb, 1], body_q[i, pb, 2]),
+        wp.quat(body_q[i, pb, 3], body_q[i, pb, 4], body_q[i, pb, 5], body_q[i, pb, 6]),
+    )
+    palm = body * palm_frame
+    palm_pos = wp.transform_get_translation(palm)
+    palm_quat = wp.transform_get_rotation(palm)
+    inv = wp.quat_inverse(palm_quat)
+    ob = object_body
+    obj_pos = wp.quat_rotate(inv, wp.vec3(body_q[i, ob, 0], body_q[i, ob, 1], body_q[i, ob, 2]) - palm_pos)
+    obj_quat = inv * wp.quat(body_q[i, ob, 3], body_q[i, ob, 4], body_q[i, ob, 5], body_q[i, ob, 6])
+    linvel = wp.quat_rotate(inv, wp.vec3(body_qd[i, ob, 0], body_qd[i, ob, 1], body_qd[i, ob, 2]))
+    angvel = wp.quat_rotate(inv, wp.vec3(body_qd[i, ob, 3], body_qd[i, ob, 4], body_qd[i, ob, 5]))
+    for k in range(3):
+        out[i, PALM_POS + k] = palm_pos[k]
+        out[i, OBJECT_POS + k] = obj_pos[k]
+        out[i, OBJECT_LINVEL + k] = linvel[k]
+        out[i, OBJECT_ANGVEL + k] = angvel[k]
+    for k in range(4):
+        out[i, PALM_QUAT + k] = palm_quat[k]
+        out[i, OBJECT_QUAT + k] = obj_quat[k]
+    n_pad = fingertip_body.shape[0]
+    col = FINGERTIPS
+    for p in range(n_pad):
+        tb = fingertip_body[p]
+        tip_pos = wp.quat_rotate(inv, wp.vec3(body_q[i, tb, 0], body_q[i, tb, 1], body_q[i, tb, 2]) - palm_pos)
+        tip_quat = inv * wp.quat(body_q[i, tb, 3], body_q[i, tb, 4], body_q[i, tb, 5], body_q[i, tb, 6])
+        for k in range(3):
+            out[i, col + 3 * p + k] = tip_pos[k]
+        for k in range(4):
+            out[i, col + 3 * n_pad + 4 * p + k] = tip_quat[k]
+
+
+@wp.func
+def _write_joints(
+    i: int,
+    joint_coord: wp.array[wp.int32],
+    joint_dof: wp.array[wp.int32],
+    unit_scale: wp.array[float],
+    unit_offset: wp.array[float],
+    effort_limit: wp.array[float],
+    joint_target: wp.array2d[float],
+    ke: wp.array2d[float],
+    kd: wp.array2d[float],
+    joint_q: wp.array2d[float],
+    joint_qd: wp.array2d[float],
+    col: int,
+    out: wp.array2d[float],
+):
+    """World ``i``'s joint positions, normalized positions, velocities and clamped servo torques from ``col``."""
+    n_joint = joint_coord.shape[0]
+    for j in range(n_joint):
+        q = joint_q[i, joint_coord[j]]
+        dof = joint_dof[j]
+        qd = joint_qd[i, dof]
+        torque = ke[i, dof] * (joint_target[i, j] - q) - kd[i, dof] * qd
+        out[i, col + j] = q
+        out[i, col + n_joint + j] = unit_scale[j] * q + unit_offset[j]
+        out[i, col + 2 * n_joint + j] = qd
+        out[i, col + 3 * n_joint + j] = wp.clamp(torque, -effort_limit[j], effort_limit[j])
+
+
 @wp.kernel(enable_backward=False)
 def palm_frame_kernel(
     palm_body: int,
@@ -92,82 +213,24 @@ def palm_frame_kernel(
     """
     i = wp.tid()
     if detect != 0:
-        broken = int(0)
-        for c in range(joint_q.shape[1]):
-            x = joint_q[i, c]
-            if not wp.isfinite(x):
-                broken = 1
-                joint_q[i, c] = 0.0
-        for d in range(joint_qd.shape[1]):
-            v = joint_qd[i, d]
-            if not wp.isfinite(v):
-                broken = 1
-                joint_qd[i, d] = 0.0
-            elif wp.abs(v) >= max_speed:
-                broken = 1
-        for b in range(body_q.shape[1]):
-            for k in range(7):
-                x = body_q[i, b, k]
-                if not wp.isfinite(x):
-                    broken = 1
-                    body_q[i, b, k] = 0.0
-            for k in range(6):
-                body_qd[i, b, k] = _finite_or_zero(body_qd[i, b, k])
-        for p in range(tactile_force.shape[1]):
-            f = tactile_force[i, p]
-            if not wp.isfinite(f):
-                broken = 1
-                tactile_force[i, p] = 0.0
-            for k in range(3):
-                tactile_position[i, p, k] = _finite_or_zero(tactile_position[i, p, k])
-        if broken != 0:
-            for d in range(joint_qd.shape[1]):
-                joint_qd[i, d] = 0.0
-        bad[i] = broken
-
-    pb = palm_body
-    body = wp.transform(
-        wp.vec3(body_q[i, pb, 0], body_q[i, pb, 1], body_q[i, pb, 2]),
-        wp.quat(body_q[i, pb, 3], body_q[i, pb, 4], body_q[i, pb, 5], body_q[i, pb, 6]),
+        bad[i] = _clean_world(i, max_speed, joint_q, joint_qd, body_q, body_qd, tactile_force, tactile_position)
+    _write_poses(i, palm_body, palm_frame, object_body, fingertip_body, body_q, body_qd, out)
+    col = FINGERTIPS + 7 * fingertip_body.shape[0]
+    _write_joints(
+        i,
+        joint_coord,
+        joint_dof,
+        unit_scale,
+        unit_offset,
+        effort_limit,
+        joint_target,
+        ke,
+        kd,
+        joint_q,
+        joint_qd,
+        col,
+        out,
     )
-    palm = body * palm_frame
-    palm_pos = wp.transform_get_translation(palm)
-    palm_quat = wp.transform_get_rotation(palm)
-    inv = wp.quat_inverse(palm_quat)
-    ob = object_body
-    obj_pos = wp.quat_rotate(inv, wp.vec3(body_q[i, ob, 0], body_q[i, ob, 1], body_q[i, ob, 2]) - palm_pos)
-    obj_quat = inv * wp.quat(body_q[i, ob, 3], body_q[i, ob, 4], body_q[i, ob, 5], body_q[i, ob, 6])
-    linvel = wp.quat_rotate(inv, wp.vec3(body_qd[i, ob, 0], body_qd[i, ob, 1], body_qd[i, ob, 2]))
-    angvel = wp.quat_rotate(inv, wp.vec3(body_qd[i, ob, 3], body_qd[i, ob, 4], body_qd[i, ob, 5]))
-    for k in range(3):
-        out[i, PALM_POS + k] = palm_pos[k]
-        out[i, OBJECT_POS + k] = obj_pos[k]
-        out[i, OBJECT_LINVEL + k] = linvel[k]
-        out[i, OBJECT_ANGVEL + k] = angvel[k]
-    for k in range(4):
-        out[i, PALM_QUAT + k] = palm_quat[k]
-        out[i, OBJECT_QUAT + k] = obj_quat[k]
-    n_pad = fingertip_body.shape[0]
-    col = FINGERTIPS
-    for p in range(n_pad):
-        tb = fingertip_body[p]
-        tip_pos = wp.quat_rotate(inv, wp.vec3(body_q[i, tb, 0], body_q[i, tb, 1], body_q[i, tb, 2]) - palm_pos)
-        tip_quat = inv * wp.quat(body_q[i, tb, 3], body_q[i, tb, 4], body_q[i, tb, 5], body_q[i, tb, 6])
-        for k in range(3):
-            out[i, col + 3 * p + k] = tip_pos[k]
-        for k in range(4):
-            out[i, col + 3 * n_pad + 4 * p + k] = tip_quat[k]
-    col = FINGERTIPS + 7 * n_pad
-    n_joint = joint_coord.shape[0]
-    for j in range(n_joint):
-        q = joint_q[i, joint_coord[j]]
-        dof = joint_dof[j]
-        qd = joint_qd[i, dof]
-        torque = ke[i, dof] * (joint_target[i, j] - q) - kd[i, dof] * qd
-        out[i, col + j] = q
-        out[i, col + n_joint + j] = unit_scale[j] * q + unit_offset[j]
-        out[i, col + 2 * n_joint + j] = qd
-        out[i, col + 3 * n_joint + j] = wp.clamp(torque, -effort_limit[j], effort_limit[j])
 
 
 @dataclass(frozen=True)
