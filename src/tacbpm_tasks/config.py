@@ -363,11 +363,10 @@ class EnvCfg:
             ),
             (all(h > 0 for h in self.scene.table.half_size), "scene.table.half_size", "must be > 0"),
         ]
-        for name in ("object_scale", "object_mass", "object_friction", "actuator_gain", "gravity_magnitude"):
-            lo, hi = getattr(self.randomization, name)
-            checks.append((0.0 < lo <= hi, f"randomization.{name}", "needs 0 < low <= high"))
-        lo, hi = self.tactile.gain_range
-        checks.append((0.0 < lo <= hi, "tactile.gain_range", "needs 0 < low <= high"))
+        names = ("object_scale", "object_mass", "object_friction", "actuator_gain", "gravity_magnitude")
+        ranges = {f"randomization.{n}": getattr(self.randomization, n) for n in names}
+        ranges["tactile.gain_range"] = self.tactile.gain_range
+        checks += [(0.0 < lo <= hi, key, "needs 0 < low <= high") for key, (lo, hi) in ranges.items()]
         for ok, key, why in checks:
             if not ok:
                 raise ValueError(f"invalid env config: {key} {why}")
