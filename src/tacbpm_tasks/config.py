@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import torch
 
 from tacbpm_tasks.assets.hand import HandSpec
+from tacbpm_tasks.mdp.rewards import check_reward_terms
 
 
 def resolve_device(device: str) -> str:
@@ -163,7 +164,11 @@ class TerminationCfg:
 
 @dataclass(kw_only=True)
 class CurriculumCfg:
-    """Goal-angle curriculum, advanced by the success rate per attempt (one goal); shared by every method."""
+    """Goal-angle curriculum, advanced by the success rate per attempt (one goal); shared by every method.
+
+    Read by InHandAnyPose only; AxisRotation and GraspAnyPose ignore it. Not refused for them: the evaluation
+    setting (:func:`evaluation_setting`) switches it off for every task.
+    """
 
     enabled: bool = True
     """Off: goals uniform on SO(3) with the final tolerance (the evaluation setting)."""
@@ -215,7 +220,11 @@ class RandomizationCfg:
 
 @dataclass(kw_only=True)
 class AxisCommandCfg:
-    """Command sampling of the AxisRotation task (other tasks ignore it)."""
+    """Command sampling of the AxisRotation task (``--env.command.*``).
+
+    Read by AxisRotation only. InHandAnyPose and GraspAnyPose refuse values other than these defaults
+    (:meth:`EnvCfg.validate`); their saved configs drop the section when loaded (:func:`upgrade_env_dict`).
+    """
 
     switch_every: float = 0.0
     """Seconds between command switches within an episode (0: one command per episode)."""
@@ -225,7 +234,11 @@ class AxisCommandCfg:
 
 @dataclass(kw_only=True)
 class GraspCfg:
-    """Grasp-to-AnyPose settings (other tasks ignore them). Positions are relative to the table top centre."""
+    """Grasp-to-AnyPose settings (``--env.grasp.*``). Positions are relative to the table top centre.
+
+    Read by GraspAnyPose only. InHandAnyPose and AxisRotation refuse values other than these defaults
+    (:meth:`EnvCfg.validate`); their saved configs drop the section when loaded (:func:`upgrade_env_dict`).
+    """
 
     keypoint_offset: float = 0.05
     """Distance [m] of the three off-centre keypoints from the object origin along its axes (times the scale)."""
@@ -251,6 +264,22 @@ class GraspCfg:
     """Rotation error [deg] counted for a failed episode (and the cap of every error)."""
 
 
+BUILTIN_TASKS = ("InHandAnyPose", "AxisRotation", "GraspAnyPose")
+"""The task ids this package registers (a user's own task may read any section)."""
+TASK_SECTIONS = {"command": "AxisRotation", "grasp": "GraspAnyPose"}
+"""Config sections read by one built-in task only; the other built-in tasks refuse non-default values."""
+
+
+@dataclass(kw_only=True)
+class RewardTermCfg:
+    """One reward term with parameters: ``name: {weight: w, params: {...}}`` in YAML (``name: w``: the weight alone)."""
+
+    weight: float
+    """Factor of the term in the reward (0 disables the term)."""
+    params: dict[str, float] = field(default_factory=dict)
+    """Keyword arguments of the term's function (e.g. ``eps`` of ``object_rot_dist_inv``); others keep its defaults."""
+
+
 @dataclass(kw_only=True)
 class EnvCfg:
     """Everything that defines one environment instance."""
@@ -262,17 +291,27 @@ class EnvCfg:
     tactile: TactileCfg = field(default_factory=TactileCfg)
     action: ActionCfg = field(default_factory=ActionCfg)
     observation: ObservationCfg = field(default_factory=ObservationCfg)
-    reward: dict[str, float] = field(default_factory=dict)
-    """Reward term name -> weight (terms in ``tacbpm_tasks.mdp.rewards``; 0 disables a term)."""
+    reward: dict[str, float | RewardTermCfg] = field(default_factory=dict)
+    """Reward term name -> weight, or -> :class:`RewardTermCfg` (weight and parameters); terms and their
+    parameters in ``tacbpm_tasks.mdp.rewards``, 0 disables a term."""
     termination: TerminationCfg = field(default_factory=TerminationCfg)
     curriculum: CurriculumCfg = field(default_factory=CurriculumCfg)
     randomization: RandomizationCfg = field(default_factory=RandomizationCfg)
     command: AxisCommandCfg = field(default_factory=AxisCommandCfg)
+    """AxisRotation's commands (the other built-in tasks refuse non-default values)."""
     grasp: GraspCfg = field(default_factory=GraspCfg)
+    """GraspAnyPose's goals, placements and errors (the other built-in tasks refuse non-default values)."""
     calibration: str | None = None
     """Calibration YAML (``tacbpm-calibrate servo``): its fitted servo gains replace the hand file's."""
     use_grasp_cache: bool = True
     """Start episodes from the committed stable-grasp cache (objects/grasps/); off: from a palm drop."""
+
+    def reward_terms(self) -> dict[str, RewardTermCfg]:
+        """Every entry of :attr:`reward` as a :class:`RewardTermCfg` (a plain weight has no parameters), in order."""
+        return {
+            name: term if isinstance(term, RewardTermCfg) else RewardTermCfg(weight=term)
+            for name, term in self.reward.items()
+        }
 
     def validate(self) -> None:
         """Reject impossible values with a message naming the field.
@@ -324,19 +363,49 @@ class EnvCfg:
             ),
             (all(h > 0 for h in self.scene.table.half_size), "scene.table.half_size", "must be > 0"),
         ]
-        for name in ("object_scale", "object_mass", "object_friction", "actuator_gain", "gravity_magnitude"):
-            lo, hi = getattr(self.randomization, name)
-            checks.append((0.0 < lo <= hi, f"randomization.{name}", "needs 0 < low <= high"))
-        lo, hi = self.tactile.gain_range
-        checks.append((0.0 < lo <= hi, "tactile.gain_range", "needs 0 < low <= high"))
-        from tacbpm_tasks.mdp.rewards import REWARD_TERMS
-
-        for name in self.reward:
-            checks.append((name in REWARD_TERMS, f"reward.{name}", f"is not a reward term ({', '.join(REWARD_TERMS)})"))
+        names = ("object_scale", "object_mass", "object_friction", "actuator_gain", "gravity_magnitude")
+        ranges = {f"randomization.{n}": getattr(self.randomization, n) for n in names}
+        ranges["tactile.gain_range"] = self.tactile.gain_range
+        checks += [(0.0 < lo <= hi, key, "needs 0 < low <= high") for key, (lo, hi) in ranges.items()]
         for ok, key, why in checks:
             if not ok:
                 raise ValueError(f"invalid env config: {key} {why}")
+        self._validate_reward()
+        self._validate_task_sections()
         resolve_device(self.scene.device)
+
+    def _validate_task_sections(self) -> None:
+        """A built-in task refuses settings in another built-in task's section (:data:`TASK_SECTIONS`).
+
+        Raises:
+            ValueError: Naming the first field that differs from its default (``grasp.goal_tolerance``).
+        """
+        if self.task not in BUILTIN_TASKS:
+            return
+        for section, reader in TASK_SECTIONS.items():
+            value = getattr(self, section)
+            default = type(value)()
+            changed = [f.name for f in fields(value) if getattr(value, f.name) != getattr(default, f.name)]
+            if self.task != reader and changed:
+                raise ValueError(
+                    f"invalid env config: {section}.{changed[0]} is read by {reader} only ({self.task} ignores the "
+                    f"{section} section: leave it at its defaults)"
+                )
+
+    def _validate_reward(self) -> None:
+        """Each reward entry is a weight or a :class:`RewardTermCfg` of a known term and its parameters.
+
+        Raises:
+            ValueError: Naming the entry (``reward.<term>``) or the parameter (``reward.<term>.params.<name>``).
+        """
+        for name, term in self.reward.items():
+            weight = term.weight if isinstance(term, RewardTermCfg) else term
+            if isinstance(weight, bool) or not isinstance(weight, int | float):
+                raise ValueError(f"invalid env config: reward.{name} must be a weight or RewardTermCfg(weight, params)")
+        try:
+            check_reward_terms({name: term.params for name, term in self.reward_terms().items()})
+        except ValueError as err:
+            raise ValueError(f"invalid env config: {err}") from None
 
 
 def evaluation_setting(cfg: EnvCfg) -> EnvCfg:
@@ -357,7 +426,9 @@ def upgrade_env_dict(data: dict) -> dict:
     """A saved environment config (plain dict) of an earlier version, in the current schema (a copy).
 
     Before goals continued past success, ``grasp.continue_after_success`` was the arm-hand task's switch
-    and every In-Hand-to-AnyPose episode was one goal of ``termination.episode_length`` steps.
+    and every In-Hand-to-AnyPose episode was one goal of ``termination.episode_length`` steps. A built-in
+    task's saved config drops the sections of other tasks (:data:`TASK_SECTIONS`): it never read them, and
+    their defaults may have changed since.
     """
     import copy
 
@@ -370,4 +441,8 @@ def upgrade_env_dict(data: dict) -> dict:
         in_hand = data.get("task") == "InHandAnyPose"
         term["goal_timeout"] = term.get("episode_length", 100) if in_hand else 0
         term.setdefault("continue_after_success", data.get("task") == "GraspAnyPose")
+    if data.get("task") in BUILTIN_TASKS:
+        for section, reader in TASK_SECTIONS.items():
+            if data["task"] != reader:
+                data.pop(section, None)
     return data

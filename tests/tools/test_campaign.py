@@ -131,13 +131,13 @@ def test_substeps_follow_the_landed_ab_rows(repo_root, landing_repo, tmp_path):
 
 
 def test_the_real_queue_is_well_formed(repo_root, tmp_path):
-    spec = c.load_queue(repo_root / "cfg" / "campaign.yaml")
+    spec = c.load_queue(repo_root / "cfg" / "campaign" / "units.yaml")
     names = [u["name"] for u in spec["units"]]
     assert names[:2] == ["substeps6", "bench"] and "teachers-06-10" in names
     teachers = [o for u in spec["units"] if u["kind"] == "teachers" for o in u["objects"]]
     assert sorted(teachers) == sorted(f"sphere_{s / 10:.1f}" for s in range(3, 11))  # each scale once
     assert all(u["minutes"] <= 9 for u in spec["units"])  # each fits one call after staging
-    bad = yaml.safe_load((repo_root / "cfg" / "campaign.yaml").read_text())
+    bad = yaml.safe_load((repo_root / "cfg" / "campaign" / "units.yaml").read_text())
     bad["units"].append(dict(bad["units"][0]))
     path = tmp_path / "campaign_dupe.yaml"
     path.write_text(yaml.safe_dump(bad))

@@ -1,4 +1,4 @@
-# The GPU campaign: the paper's results as a queue of small units, each run and landed within one GPU call.
+# The GPU campaign (tools/campaign.py): the paper's results as a queue of small units, each run and landed within one GPU call.
 #   python tools/campaign.py next                          # the first unit not yet landed (read from the repo)
 #   python tools/campaign.py run UNIT --out $OUT --commit C --minutes-left M   # on the GPU machine
 #   python tools/campaign.py land UNIT <files_at>          # what came back -> zoo/, results/, the ledger
