@@ -579,8 +579,9 @@ def write_readme_results(spec: dict, queued: list[dict]) -> None:
         start,
         "",
         "Each number: one unit of the GPU campaign (`cfg/campaign/units.yaml`), run in one GPU call on the card",
-        "named and landed by `python tools/campaign.py land`; every attempt is in [results/campaign.md](results/campaign.md),",
-        "the teachers' rows in [results/teachers.md](results/teachers.md), the zoo's entries in `zoo/manifest.yaml`.",
+        "named and landed by `python tools/campaign.py land`; every attempt is in",
+        "[results/campaign.md](results/campaign.md), the teachers' rows in [results/teachers.md](results/teachers.md),",
+        "the zoo's entries in `zoo/manifest.yaml`.",
         "",
     ]
     if rows:
