@@ -17,6 +17,7 @@ import time
 from pathlib import Path
 
 import pytest
+from test_failures import one_line_error, snapshot  # beside this file
 
 import tacbpm_tasks
 from tacbpm.cli import _run
@@ -33,18 +34,6 @@ TINY += ["--agent.num-steps-per-env", "4"]
 
 def train(*argv):
     return train_cli.main(list(argv))
-
-
-def one_line_error(capsys, *needles):
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "Traceback" not in err[0], err
-    for needle in needles:
-        assert needle in err[0], err[0]
-    return err[0]
-
-
-def snapshot(folder):
-    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
 
 
 @pytest.fixture(scope="module")
