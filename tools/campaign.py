@@ -30,6 +30,12 @@ Kinds:
   each to ``env_steps_per_teacher``, evaluated on its object (1000 attempts, the protocol), with the curve
   points of every ``curve_every``-th iteration as time allows; lands slim teachers in ``zoo/teachers_spheres/``
   with manifest entries, and rows of ``results/teachers.md``.
+- ``prior``: a latent prior distilled from the zoo's teachers (``tacbpm-distill``), evaluated on ``eval_objects``
+  (``tacbpm-eval --table``); lands ``zoo/priors/<unit>.pt`` and ``results/campaign/<unit>/table.*``.
+- ``downstream``: a downstream variant (``tacbpm-train --variant``, on the zoo's prior), evaluated on its object;
+  lands the slim policy in ``zoo/downstream/<unit>.pt`` and its table.
+
+A unit that needs what others land (the zoo's teachers, its prior) refuses to start until they are there.
 """
 
 from __future__ import annotations
@@ -330,7 +336,85 @@ def split_teachers(ckpt: Path, out: Path, ctx: dict) -> dict:
     return {"iter": int(payload["iter"]), "env_steps": int(payload.get("env_steps", 0))}
 
 
-KINDS = {"ab": run_ab, "bench": run_bench, "teachers": run_teachers}
+def eval_table(unit: dict, policies: dict[str, str], out: Path, ctx: dict) -> dict:
+    """``tacbpm-eval --table <unit's table>`` of ``policies`` on the unit's ``eval_objects``; returns the CSV rows.
+
+    ``policies`` maps a method to a checkpoint (or ``object:checkpoint|...``); the table goes to ``out``/table.md
+    and .csv.
+    """
+    attempts = int(unit.get("eval_attempts", 1000))
+    runs = ",".join(f"{m}={c}" for m, c in policies.items())
+    cmd = [sys.executable, "-m", "tacbpm.cli.eval", "--table", unit.get("table", "transfer"), "--runs", runs,
+           "--episodes", str(attempts), "--num-envs", str(min(attempts, 1000)), "--device", ctx["device"],
+           "--out", str(out), "--name", "table"]  # fmt: skip
+    if unit.get("eval_objects"):
+        cmd += ["--objects", ",".join(unit["eval_objects"])]
+    sh(cmd, ctx["log"], timeout=ctx["deadline"].left())
+    with open(out / "table.csv", newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def avg_rows(rows: list[dict], method: str) -> str:
+    """The table's average rows (``Seen Avg.``, ``Unseen Avg.``) or per-object cells of ``method``, in words."""
+    key = next((k for k in rows[0] if k.endswith("_success") and k.startswith(method)), None) if rows else None
+    if key is not None:  # sphere-generalist: cases as rows
+        picked = [r for r in rows if r["case"].endswith("Avg.")] or rows
+        return ", ".join(f"{r['case']} {100 * float(r[key]):.1f} %" for r in picked if r[key])
+    row = next(r for r in rows if r["method"] == method)  # transfer: methods as rows
+    return ", ".join(
+        f"{k[: -len('_success')]} {100 * float(v):.1f} %" for k, v in row.items() if k.endswith("_success") and v
+    )
+
+
+def run_prior(unit: dict, out: Path, ctx: dict) -> dict:
+    """A latent prior distilled from the zoo's teachers (``tacbpm-distill``), evaluated with the protocol."""
+    from tacbpm.files import read_checkpoint
+
+    runs = ctx["work"] / "runs"
+    wall = int(ctx["deadline"].left() - float(unit.get("eval_seconds", 240)) - 60)
+    cmd = [sys.executable, "-m", "tacbpm.cli.distill", "--preset", unit.get("preset", "distill_paper"),
+           "--teachers", str(ROOT / unit["teachers"]), "--num-envs", str(unit["worlds"]),
+           "--max-iterations", str(unit["iterations"]), "--distill.max-wall-time", str(wall), "--device", ctx["device"],
+           "--log-root", str(runs), "--name", unit["name"], "--seed", "0", "--no-progress"]  # fmt: skip
+    sh([*cmd, *(["--no-tactile"] if unit.get("no_tactile") else [])], ctx["log"], timeout=ctx["deadline"].left())
+    run = sorted(runs.glob(f"*/*_{unit['name']}"))[-1]
+    shutil.copy(run / "prior.pt", out / "prior.pt")
+    meta = read_checkpoint(out / "prior.pt")["meta"]
+    rows = eval_table(unit, {unit["name"]: str(out / "prior.pt")}, out, ctx)
+    with tarfile.open(out / "run.tar", "w") as tar:
+        for p in run.glob("config*.yaml"):
+            tar.add(p, arcname=p.name)
+    return {
+        "headline": f"{avg_rows(rows, unit['name'])} after {meta['iteration'] + 1} distillation iterations",
+        "result": {"iterations": meta["iteration"] + 1, "env_steps": meta["env_steps"]},
+    }
+
+
+def run_downstream(unit: dict, out: Path, ctx: dict) -> dict:
+    """A downstream policy (``tacbpm-train --variant``, on the zoo's prior unless scratch), evaluated on its object."""
+    from tacbpm.runners.checkpoint import latest_checkpoint
+
+    runs = ctx["work"] / "runs"
+    wall = int(ctx["deadline"].left() - float(unit.get("eval_seconds", 60)) - 60)
+    preset = unit.get("preset", "downstream_paper")  # null: the task's defaults (tiny CPU runs)
+    cmd = [sys.executable, "-m", "tacbpm.cli.train", *(["--preset", preset] if preset else []),
+           "--object", unit["object"], "--variant", unit["variant"], "--num-envs", str(unit["worlds"]),
+           "--max-iterations", str(unit["iterations"]), "--agent.max-wall-time", str(wall), "--device", ctx["device"],
+           "--log-root", str(runs), "--name", unit["name"], "--seed", "0", "--no-progress"]  # fmt: skip
+    if unit.get("prior"):
+        cmd += ["--prior", str(ROOT / unit["prior"])]
+    sh(cmd, ctx["log"], timeout=ctx["deadline"].left())
+    run = sorted(runs.glob(f"*/*_{unit['name']}"))[-1]
+    ckpt = latest_checkpoint(run)
+    sh([sys.executable, "tools/zoo.py", "slim", str(ckpt), str(out / "policy.pt")], ctx["log"])
+    rows = eval_table(unit, {unit["variant"]: f"{unit['object']}:{out / 'policy.pt'}"}, out, ctx)
+    with tarfile.open(out / "run.tar", "w") as tar:
+        for p in run.glob("config*.yaml"):
+            tar.add(p, arcname=p.name)
+    return {"headline": avg_rows(rows, unit["variant"]), "result": {"checkpoint": ckpt.name}}
+
+
+KINDS = {"ab": run_ab, "bench": run_bench, "teachers": run_teachers, "prior": run_prior, "downstream": run_downstream}
 
 
 def run(args: argparse.Namespace) -> int:
@@ -344,6 +428,10 @@ def run(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     if any(out.iterdir()):
         raise CampaignError(f"--out {out} is not empty: a unit's output folder holds only what it lands")
+    inputs = [ROOT / unit[k] for k in ("teachers", "prior") if unit.get(k)]
+    missing = [str(p.relative_to(ROOT)) for p in inputs if not p.exists()]
+    if missing:
+        raise CampaignError(f"{unit['name']} needs {missing}: land the units that make them first (`next` says which)")
     if args.device.startswith("cuda") and device_card() == "CPU":
         raise CampaignError(f"--device {args.device}: no CUDA device here")
     work = Path(args.work)
@@ -438,8 +526,8 @@ def land_teachers(unit: dict, src: Path, record: dict) -> list[Path]:
     dest.mkdir(parents=True, exist_ok=True)
     shutil.copy(src / "rows.json", dest / "rows.json")
     shutil.copy(src / "curve.csv", dest / "curve.csv")
-    with tarfile.open(src / "run.tar") as tar:
-        tar.extractall(dest, filter="data")
+    with tarfile.open(src / "run.tar") as tar:  # the configs; the MCAP logs stay out of the repo (its ~15 MB)
+        tar.extractall(dest, members=[m for m in tar.getmembers() if m.name.endswith(".yaml")], filter="data")
     write_teachers_table()
     return [*landed_files, dest, TEACHERS_TABLE]
 
@@ -478,7 +566,44 @@ def write_teachers_table() -> None:
     TEACHERS_TABLE.write_text("\n".join(lines) + "\n")
 
 
-LANDERS = {"ab": land_ab, "bench": land_bench, "teachers": land_teachers}
+def land_policy(unit: dict, src: Path, record: dict) -> list[Path]:
+    """A prior bundle (``zoo/priors/``) or a downstream policy (``zoo/downstream/``), its manifest entry and table."""
+    folder = "priors" if unit["kind"] == "prior" else "downstream"
+    source = src / ("prior.pt" if unit["kind"] == "prior" else "policy.pt")
+    zoo = ROOT / "zoo" / folder
+    zoo.mkdir(parents=True, exist_ok=True)
+    shutil.copy(source, zoo / f"{unit['name']}.pt")
+    dest = ROOT / "results" / "campaign" / unit["name"]
+    dest.mkdir(parents=True, exist_ok=True)
+    for name in ("table.md", "table.csv"):
+        shutil.copy(src / name, dest / name)
+    with tarfile.open(src / "run.tar") as tar:
+        tar.extractall(dest, filter="data")
+    manifest_path = ROOT / "zoo" / "manifest.yaml"
+    manifest = yaml.safe_load(manifest_path.read_text()) or {}
+    objects = unit.get("eval_objects") or [unit.get("object", "spheres")]
+    manifest[f"{folder}/{unit['name']}"] = {
+        "file": f"{folder}/{unit['name']}.pt", "task": "InHandAnyPose", "object": unit.get("object", "spheres"),
+        "kind": unit.get("variant", "prior_no_tactile" if unit.get("no_tactile") else "prior"),
+        "train_command": f"python tools/campaign.py run {unit['name']} (cfg/campaign/units.yaml)",
+        "commit": record["commit"], "card": record["card"], "env_steps": record["result"].get("env_steps", 0),
+        "eval": {"on": record["card"], "result": record["headline"],
+                 "table": f"results/campaign/{unit['name']}/table.md",
+                 "command": f"tacbpm-eval --table {unit.get('table', 'transfer')} --runs {unit['name']}="
+                 f"zoo/{folder}/{unit['name']}.pt --objects {','.join(objects)} --episodes 1000 --device cuda:0"},
+    }  # fmt: skip
+    header = "# The zoo's policies (tools/zoo.py add): where each came from and how it scored.\n"
+    manifest_path.write_text(header + yaml.safe_dump(manifest, sort_keys=True))
+    return [zoo / f"{unit['name']}.pt", manifest_path, dest]
+
+
+LANDERS = {
+    "ab": land_ab,
+    "bench": land_bench,
+    "teachers": land_teachers,
+    "prior": land_policy,
+    "downstream": land_policy,
+}
 
 
 def land(args: argparse.Namespace) -> int:

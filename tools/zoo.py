@@ -153,6 +153,9 @@ def main() -> int:
     p = sub.add_parser("teachers", help="an eight-teacher run checkpoint as slim teacher_<object>.pt files")
     p.add_argument("checkpoint", help="model_<it>.pt of an eight-teacher run, or a folder of teacher_<object>.pt")
     p.add_argument("out", help="folder for the teacher_<object>.pt files")
+    p = sub.add_parser("slim", help="a PPO checkpoint as a slim file (actor only, fp16 MLP weights)")
+    p.add_argument("checkpoint")
+    p.add_argument("out")
     p = sub.add_parser("eval", help="evaluate every in-hand policy of the zoo on its object (one table)")
     p.add_argument("--episodes", type=int, default=32)
     p.add_argument("--num-envs", type=int, default=32)
@@ -161,6 +164,9 @@ def main() -> int:
     args = parser.parse_args()
     if args.cmd == "eval":
         return evaluate_zoo(args)
+    if args.cmd == "slim":
+        torch.save(slim(torch.load(args.checkpoint, map_location="cpu", weights_only=False)), args.out)
+        return 0
     {"add": add, "teachers": teachers}[args.cmd](args)
     return 0
 

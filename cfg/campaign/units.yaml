@@ -1,11 +1,11 @@
-# The GPU campaign (tools/campaign.py): the paper's results as a queue of small units, each run and landed within one GPU call.
+# The GPU campaign (tools/campaign.py): the paper's results as a queue of units, each run and landed in one GPU call.
 #   python tools/campaign.py next                          # the first unit not yet landed (read from the repo)
 #   python tools/campaign.py run UNIT --out $OUT --commit C --minutes-left M   # on the GPU machine
 #   python tools/campaign.py land UNIT <files_at>          # what came back -> zoo/, results/, the ledger
 # A unit writes only to its output folder (at most 8 files), ends inside `call_seconds`, and refuses to start
 # when the caller's GPU minutes left are fewer than its `minutes` (staging excluded). What it lands is final
 # (slim policies, rows, curve points); a unit lost mid-way is run again from the start.
-# Ledger: results/campaign.md (tools/campaign.py ledger). Unit kinds: ab, bench, teachers, pipeline.
+# Ledger: results/campaign.md (tools/campaign.py ledger). Unit kinds: ab, bench, teachers, prior, downstream.
 call_seconds: 570            # a device call's 600 s less the margin for starting Python and packing $OUT
 units:
   - name: substeps6
@@ -45,3 +45,62 @@ units:
     name: teachers-06-10
     what: sphere teachers 0.6 and 1.0 (2 x 4096 worlds, 26.2 M env steps each), 1000 attempts each
     objects: [sphere_0.6, sphere_1.0]
+  # The priors, distilled from the eight zoo teachers (the pipeline's fast budget: 150 iterations of 8192 worlds),
+  # each evaluated on the seen sphere scales and the unseen ones (Table II's prior rows).
+  - &prior
+    name: prior-tactile
+    kind: prior
+    minutes: 9.0
+    what: the tactile latent prior from zoo/teachers_spheres (150 iterations, 8192 worlds), seen and unseen spheres
+    teachers: zoo/teachers_spheres
+    worlds: 8192
+    iterations: 150
+    table: sphere-generalist
+    eval_objects: [sphere_0.3, sphere_0.4, sphere_0.5, sphere_0.6, sphere_0.7, sphere_0.8, sphere_0.9, sphere_1.0,
+                   sphere_1.1, sphere_1.2]
+    eval_seconds: 240
+  - <<: *prior
+    name: prior-no-tactile
+    what: the no-tactile latent prior (tactile channels zeroed), same budget and evaluation
+    no_tactile: true
+  # Downstream (Table III): residual-latent PPO on the zoo's tactile prior, its frozen-decoder ablation and PPO
+  # from scratch, 200 iterations of 8192 worlds each (the pipeline's fast budget), 1000 attempts on the object.
+  - &downstream
+    name: block_03-main
+    kind: downstream
+    minutes: 6.0
+    what: TacBPM (residual latent on the tactile prior, decoder finetuned) on block_03
+    object: block_03
+    variant: main
+    prior: zoo/priors/prior-tactile.pt
+    worlds: 8192
+    iterations: 200
+    table: transfer
+    eval_objects: [block_03]
+  - <<: *downstream
+    name: block_03-frozen-decoder
+    what: the frozen-decoder ablation on block_03
+    variant: frozen-decoder
+  - <<: *downstream
+    name: block_03-scratch
+    what: PPO from scratch (the teachers' action head, no prior) on block_03
+    variant: scratch
+    prior: null
+  - <<: *downstream
+    name: multi-main
+    what: TacBPM on the five-object Multi set
+    object: multi
+    eval_objects: [multi]
+  - <<: *downstream
+    name: multi-frozen-decoder
+    what: the frozen-decoder ablation on Multi
+    object: multi
+    variant: frozen-decoder
+    eval_objects: [multi]
+  - <<: *downstream
+    name: multi-scratch
+    what: PPO from scratch on Multi
+    object: multi
+    variant: scratch
+    prior: null
+    eval_objects: [multi]

@@ -18,3 +18,28 @@ units:
     eval_attempts: 4
     substeps: {from: substeps6, base: recipe, within_points: 2.0, then: 6, otherwise: 10}
     curve_every: 1
+  - name: prior-tiny
+    kind: prior
+    minutes: 1.0
+    what: a tiny tactile prior from the landed tiny teachers
+    teachers: zoo/teachers_spheres
+    preset: distill_paper
+    worlds: 4
+    iterations: 1
+    table: sphere-generalist
+    eval_objects: [sphere_0.3, sphere_1.1]
+    eval_attempts: 2
+    eval_seconds: 60
+  - name: downstream-tiny
+    kind: downstream
+    minutes: 1.0
+    what: a tiny TacBPM policy on block_03 with the tiny prior
+    object: block_03
+    variant: main
+    prior: zoo/priors/prior-tiny.pt
+    preset: null
+    worlds: 4
+    iterations: 1
+    table: transfer
+    eval_objects: [block_03]
+    eval_attempts: 2

@@ -53,7 +53,8 @@ def as_gpu_record(out, commit):
 def test_teachers_unit_runs_lands_and_next_moves_on(repo_root, landing_repo, tmp_path):
     root, commit = landing_repo
     assert campaign(repo_root, root, "next").stdout.strip() == "ab-tiny"
-    out = tmp_path / "out"
+    shared = tmp_path / "shared" / "campaign"  # laid out as a unit that arrives already run (../shared/campaign/)
+    out = shared / "teachers-tiny"
     campaign(repo_root, root, "run", "teachers-tiny", "--out", str(out), "--commit", commit, "--device", "cpu",
              "--work", str(tmp_path / "work"))  # fmt: skip
     files = sorted(p.name for p in out.iterdir())
@@ -72,7 +73,7 @@ def test_teachers_unit_runs_lands_and_next_moves_on(repo_root, landing_repo, tmp
     assert refused.returncode == 2 and "not in this repository" in refused.stderr
 
     as_gpu_record(out, commit)
-    campaign(repo_root, root, "land", "teachers-tiny", str(out))
+    campaign(repo_root, root, "land", "teachers-tiny", str(shared))  # the unit's folder is found in it
     manifest = yaml.safe_load((root / "zoo" / "manifest.yaml").read_text())
     entry = manifest["teachers_spheres/teacher_sphere_0.3"]
     assert entry["card"] == "NVIDIA test card" and entry["commit"] == commit and entry["env_steps"] == 128
@@ -80,6 +81,8 @@ def test_teachers_unit_runs_lands_and_next_moves_on(repo_root, landing_repo, tmp
         entry["eval"]["attempts"] == 4 and "tacbpm-eval --checkpoint zoo/teachers_spheres/" in entry["eval"]["command"]
     )
     assert (root / "zoo" / "teachers_spheres" / "teacher_sphere_0.7.pt").is_file()
+    landed = sorted(p.name for p in (root / "results" / "teachers" / "teachers-tiny").iterdir())
+    assert landed == ["config.yaml", "curve.csv", "rows.json"]  # no MCAP log: the repo stays small
     table = (root / "results" / "teachers.md").read_text()
     assert "| sphere_0.3 |" in table and "| sphere_0.7 |" in table and "NVIDIA test card" in table
     ledger = (root / "results" / "campaign.md").read_text()
@@ -95,6 +98,34 @@ def test_teachers_unit_runs_lands_and_next_moves_on(repo_root, landing_repo, tmp
     assert campaign(repo_root, root, "next").stdout.strip() == "ab-tiny"
 
 
+@pytest.mark.slow
+def test_prior_and_downstream_units_run_on_the_landed_zoo_and_land(repo_root, landing_repo, tmp_path):
+    root, commit = landing_repo
+
+    def run_and_land(unit):
+        out = tmp_path / unit
+        campaign(repo_root, root, "run", unit, "--out", str(out), "--commit", commit, "--device", "cpu",
+                 "--work", str(tmp_path / "work"))  # fmt: skip
+        as_gpu_record(out, commit)
+        campaign(repo_root, root, "land", unit, str(out))
+        return json.loads((out / "unit.json").read_text())
+
+    run_and_land("teachers-tiny")
+    prior = run_and_land("prior-tiny")
+    assert prior["status"] == "landed" and "Seen Avg." in prior["headline"] and "Unseen Avg." in prior["headline"]
+    assert (root / "zoo" / "priors" / "prior-tiny.pt").is_file()
+    assert (root / "results" / "campaign" / "prior-tiny" / "table.csv").is_file()
+    down = run_and_land("downstream-tiny")
+    assert down["status"] == "landed" and down["headline"].startswith("block_03 ")
+    manifest = yaml.safe_load((root / "zoo" / "manifest.yaml").read_text())
+    assert manifest["downstream/downstream-tiny"]["kind"] == "main"
+    entry = manifest["priors/prior-tiny"]
+    assert entry["kind"] == "prior" and entry["card"] == "NVIDIA test card"
+    from tacbpm.eval.policy import checkpoint_config
+
+    assert checkpoint_config(root / "zoo" / "downstream" / "downstream-tiny.pt")["variant"] == "main"
+
+
 def test_units_refuse_what_they_cannot_finish(repo_root, landing_repo, tmp_path):
     root, commit = landing_repo
     out = tmp_path / "out"
@@ -106,6 +137,8 @@ def test_units_refuse_what_they_cannot_finish(repo_root, landing_repo, tmp_path)
     busy = campaign(repo_root, root, "run", "teachers-tiny", "--out", str(out), "--commit", commit, "--device", "cpu",
                     ok=False)  # fmt: skip
     assert busy.returncode == 2 and "not empty" in busy.stderr
+    early = campaign(repo_root, root, "run", "prior-tiny", "--out", str(tmp_path / "o3"), "--commit", commit, ok=False)
+    assert early.returncode == 2 and "needs ['zoo/teachers_spheres']" in early.stderr
     unknown = campaign(repo_root, root, "run", "banana", "--out", str(tmp_path / "o2"), "--commit", commit, ok=False)
     assert unknown.returncode == 2 and "no unit 'banana'" in unknown.stderr and "teachers-tiny" in unknown.stderr
 
