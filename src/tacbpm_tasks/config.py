@@ -100,6 +100,57 @@ class SimCfg:
 
 
 @dataclass(kw_only=True)
+class TaxelCfg:
+    """A pressure and shear grid on every fingertip pad (``TactileCfg.taxels``), laid in the pad's frame.
+
+    The grid is flat: ``rows`` × ``cols`` taxels ``pitch`` apart, centred at ``center``, facing out along
+    ``normal``, rows counted along ``row_axis``. The defaults cover the palmar cap of the default hand's pad
+    spheres (pad frame at the sphere's centre, +z palmar, +x along the finger), 15 × 10.5 mm; hands made by
+    ``tools/make_hand.py`` (``robots/leap16_hand``) share these axes. Contacts are projected onto the grid
+    along its normal (:mod:`tacbpm_tasks.sim.taxels`).
+    """
+
+    rows: int = 10
+    """Taxels along ``row_axis``."""
+    cols: int = 7
+    """Taxels across it (along ``normal`` × ``row_axis``)."""
+    pitch: float = 1.5e-3
+    """Distance [m] between neighbouring taxel centres."""
+    center: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """Centre [m] of the grid in the pad's frame."""
+    normal: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    """Outward normal of the grid in the pad's frame (normalized when used)."""
+    row_axis: tuple[float, float, float] = (1.0, 0.0, 0.0)
+    """Direction in the pad's frame along which the row index grows (made orthogonal to ``normal``)."""
+    blur: float = 1.0e-3
+    """Gaussian std [m] of a point contact's footprint (the skin spreads a load over about one pitch)."""
+    skin_radius: float = 9.3e-3
+    """Curvature radius [m] of the pad in the Hertz footprint radius a = sqrt(skin_radius · depth): deeper
+    contacts press a wider patch (std² = blur² + a²/4). 0: every footprint has the std ``blur``."""
+
+    def validate(self, prefix: str = "tactile.taxels") -> None:
+        """Reject impossible grids with a message naming the field.
+
+        Raises:
+            ValueError: On the first invalid field.
+        """
+        n = math.sqrt(sum(v * v for v in self.normal))
+        r = math.sqrt(sum(v * v for v in self.row_axis))
+        dot = sum(a * b for a, b in zip(self.normal, self.row_axis, strict=True))
+        checks = [
+            (self.rows >= 1 and self.cols >= 1, "rows", "and cols must be >= 1"),
+            (self.pitch > 0.0, "pitch", "must be > 0"),
+            (self.blur > 0.0, "blur", "must be > 0"),
+            (self.skin_radius >= 0.0, "skin_radius", "must be >= 0"),
+            (n > 1e-9, "normal", "must not be zero"),
+            (r > 1e-9 and n > 1e-9 and abs(dot) < 0.999 * n * r, "row_axis", "must not be zero or along normal"),
+        ]
+        for ok, key, why in checks:
+            if not ok:
+                raise ValueError(f"invalid env config: {prefix}.{key} {why}")
+
+
+@dataclass(kw_only=True)
 class TactileCfg:
     """Tactile pad model applied to the simulated fingertip contacts."""
 
@@ -117,6 +168,9 @@ class TactileCfg:
     """Probability per step and pad of a zero reading."""
     gain_range: tuple[float, float] = (1.0, 1.0)
     """Per-world, per-pad sensitivity factor, drawn at start-up."""
+    taxels: TaxelCfg | None = None
+    """A pressure and shear grid per pad (``env.tactile_taxels``, the ``student_taxels`` observation group);
+    ``None``: the five magnitudes and contact points only (the paper's setting)."""
 
 
 @dataclass(kw_only=True)
@@ -370,6 +424,8 @@ class EnvCfg:
         for ok, key, why in checks:
             if not ok:
                 raise ValueError(f"invalid env config: {key} {why}")
+        if self.tactile.taxels is not None:
+            self.tactile.taxels.validate()
         self._validate_reward()
         self._validate_task_sections()
         resolve_device(self.scene.device)

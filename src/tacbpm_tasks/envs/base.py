@@ -130,6 +130,9 @@ class TactileHandEnv(VecEnv):
         """History buffers of the student state, one per frame term, (N, history, dim); made at the first reset."""
         self.obs_layout: dict[str, dict[str, slice]] = {"student": {}}
         """Channel slices of each observation group, e.g. ``obs_layout['student']['tactile_force']``."""
+        taxels = self.cfg.tactile.taxels
+        if taxels is not None:
+            self.obs_layout["student_taxels"] = {"taxels": slice(0, self.num_pads * taxels.rows * taxels.cols * 3)}
         self.success = torch.zeros(N, dtype=torch.bool, device=dev)
         self.dropped = torch.zeros(N, dtype=torch.bool, device=dev)
         self.stats = EpisodeStats(N, dev)
@@ -239,7 +242,10 @@ class TactileHandEnv(VecEnv):
 
     # ------------------------------------------------------------------ VecEnv
     def get_observations(self) -> TensorDict:
-        """Current observations (the groups ``student``, ``goal``, ``object_cue``, ``privileged``, ``critic``)."""
+        """Current observations (the groups ``student``, ``goal``, ``object_cue``, ``privileged``, ``critic``).
+
+        With ``tactile.taxels`` also ``student_taxels``: the current taxel grids (:attr:`tactile_taxels`, flattened).
+        """
         return self._obs
 
     def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
@@ -388,6 +394,16 @@ class TactileHandEnv(VecEnv):
         return self.scene.tactile_force, self.scene.tactile_position
 
     @property
+    def tactile_taxels(self) -> torch.Tensor | None:
+        """Taxel grids [N] of every pad, (N, pads, rows, cols, 3), thumb first; ``None`` without ``tactile.taxels``.
+
+        Channels: normal pressure (>= 0), then the tangential force on the pad along the grid's row axis and
+        across it, in the pad's grid frame (:class:`~tacbpm_tasks.config.TaxelCfg`). Zero on a pad that reports
+        no contact (:attr:`tactile`'s force is zero).
+        """
+        return self.scene.tactile_taxels
+
+    @property
     def joint_armature(self) -> torch.Tensor:
         """Rotor armature [kg·m²] of each actuated joint (the dominant inertia of a geared servo), (J,)."""
         return events.model_view(self, "joint_armature")[0, self.hand_dofs]
@@ -430,11 +446,10 @@ class TactileHandEnv(VecEnv):
         cue = obs_terms.object_longest_side(self)
         privileged = self._privileged_observation()
         critic = torch.cat((student, goal, privileged), -1)
-        return TensorDict(
-            {"student": student, "goal": goal, "object_cue": cue, "privileged": privileged, "critic": critic},
-            batch_size=[self.num_envs],
-            device=self.device,
-        )
+        groups = {"student": student, "goal": goal, "object_cue": cue, "privileged": privileged, "critic": critic}
+        if self.tactile_taxels is not None:
+            groups["student_taxels"] = obs_terms.tactile_taxels(self)
+        return TensorDict(groups, batch_size=[self.num_envs], device=self.device)
 
     def _push_frame(self, fill: torch.Tensor | None = None) -> None:
         """Append the newest frame to every world's history.

@@ -36,6 +36,14 @@ def tactile_position(env: TactileHandEnv) -> torch.Tensor:
     return env.scene.tactile_position.flatten(1)
 
 
+def tactile_taxels(env: TactileHandEnv) -> torch.Tensor:
+    """Taxel grids [N] of the current step, flattened pad-major (pads, rows, cols, 3), (N, pads * rows * cols * 3).
+
+    Reshape with ``view(N, pads, rows, cols, 3)`` (sizes in ``env.cfg.tactile.taxels``); only with taxels on.
+    """
+    return env.tactile_taxels.flatten(1)
+
+
 def goal_relative_rotation(env: TactileHandEnv) -> torch.Tensor:
     """Rotation from the object to the goal orientation, palm frame, sign-canonical (w >= 0), (N, 4)."""
     return quat_canonical(quat_mul(env.goal_quat, quat_conj(env.object_quat)))

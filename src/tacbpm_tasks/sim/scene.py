@@ -21,6 +21,7 @@ from tacbpm_tasks.assets.hand import HandLayout, HandSpec, add_hand
 from tacbpm_tasks.assets.objects import ObjectSpec, add_object_shapes
 from tacbpm_tasks.config import SimCfg, TableCfg, TactileCfg, resolve_device
 from tacbpm_tasks.sim.tactile import accumulate_overflow_kernel, advance_counter_kernel, tactile_update_kernel
+from tacbpm_tasks.sim.taxels import taxel_clear_kernel, taxel_finish_kernel, taxel_splat_kernel
 
 OBJECT_LABEL = "object"
 TABLE_LABEL = "table"
@@ -83,6 +84,7 @@ class Scene:
         self._build_solver(objects, world_objects)
         pad_bodies = self._build_sensors(table_shape)
         self._make_tactile_buffers(pad_bodies)
+        self._make_taxel_buffers(pad_bodies)
         self.njmax = int(self.solver.mjw_data.njmax)
         """Constraint rows per world the solver allocates (``SimCfg.njmax`` or Newton's estimate)."""
         self.state_0 = self.model.state()
@@ -242,6 +244,35 @@ class Scene:
         self.tactile_force_out = wp.zeros(n_rows, dtype=float, device=dev)
         self.tactile_pos_out = wp.zeros(n_rows, dtype=wp.vec3, device=dev)
 
+    def _make_taxel_buffers(self, pad_bodies: list[int]) -> None:
+        """The taxel grids' frames, the shape-to-pad map and their buffers (``tactile.taxels``; none without)."""
+        self.taxel_raw = self.taxel_out = None
+        t = self.tactile_cfg.taxels
+        if t is None:
+            return
+        n_pad, dev = len(self.hand_layout.fingertip_bodies), self.device
+        z = np.asarray(t.normal, dtype=float) / np.linalg.norm(t.normal)
+        x = np.asarray(t.row_axis, dtype=float)
+        x = x - (x @ z) * z
+        x /= np.linalg.norm(x)
+        rot = np.stack((x, np.cross(z, x), z), axis=1)
+        grid = wp.transform(wp.vec3(*t.center), wp.quat_from_matrix(wp.mat33(*rot.flatten().tolist())))
+        frames = [
+            wp.transform(*self.hand_layout.pad_offsets[p][:3], *self.hand_layout.pad_offsets[p][3:]) * grid
+            for _ in range(self.layout.num_envs)
+            for p in range(n_pad)
+        ]
+        self.taxel_frame = wp.array(np.asarray(frames, dtype=np.float32), dtype=wp.transform, device=dev)
+        """Each pad row's grid frame in its fingertip body's frame (z: the grid's normal, x: its row axis)."""
+        row_of_body = {b: r for r, b in enumerate(pad_bodies)}
+        shape_body = self.model.shape_body.numpy()
+        rows = np.array([row_of_body.get(int(b), -1) for b in shape_body], dtype=np.int32)
+        self.shape_pad_row = wp.array(rows, dtype=wp.int32, device=dev)
+        """Pad row of every shape on a fingertip body, -1 for the others, (shape_count,)."""
+        n_rows = self.layout.num_envs * n_pad
+        self.taxel_raw = wp.zeros((n_rows, t.rows * t.cols), dtype=wp.vec3, device=dev)
+        self.taxel_out = wp.zeros((n_rows, t.rows * t.cols), dtype=wp.vec3, device=dev)
+
     # ------------------------------------------------------------------ torch views
     def _make_views(self, n_pad: int) -> None:
         N, L = self.layout.num_envs, self.layout
@@ -263,6 +294,15 @@ class Scene:
         self.tactile_state_force = wp.to_torch(self.tactile_force_state).view(N, n_pad)
         self.tactile_state_position = wp.to_torch(self.tactile_pos_state).view(N, n_pad, 3)
         self.pad_gains = wp.to_torch(self.pad_gain).view(N, n_pad)
+        self.tactile_taxels = None
+        """Reported taxel grids (pressure, shear along the rows, shear across) [N] in each pad's grid frame,
+        shape (num_envs, 5, rows, cols, 3); ``None`` without ``tactile.taxels``."""
+        self.taxel_clean = None
+        """The grids before gain, noise and dead-band [N], same shape; ``None`` without ``tactile.taxels``."""
+        if self.taxel_out is not None:
+            t = self.tactile_cfg.taxels
+            self.tactile_taxels = wp.to_torch(self.taxel_out).view(N, n_pad, t.rows, t.cols, 3)
+            self.taxel_clean = wp.to_torch(self.taxel_raw).view(N, n_pad, t.rows, t.cols, 3)
         """Per-pad sensitivity, shape (num_envs, 5); written by the randomization."""
         self.raw_pad_force = wp.to_torch(self.sensor.force_matrix).view(N, n_pad, -1, 3)[:, :, 0]
         """Net contact force [N] on each fingertip body from the object, world frame, shape (num_envs, 5, 3)."""
@@ -325,7 +365,61 @@ class Scene:
             outputs=[self.tactile_force_state, self.tactile_pos_state, self.tactile_force_out, self.tactile_pos_out],
             device=self.device,
         )
+        if self.taxel_out is not None:
+            self.simulate_taxels()
         wp.launch(advance_counter_kernel, dim=1, inputs=[self.tactile_step], device=self.device)
+
+    def simulate_taxels(self) -> None:
+        """The taxel grids from the current contacts (after the pad kernel, before the step counter advances)."""
+        t, c, dev = self.tactile_cfg, self.contacts, self.device
+        g = t.taxels
+        wp.launch(taxel_clear_kernel, dim=self.taxel_raw.shape, outputs=[self.taxel_raw], device=dev)
+        wp.launch(
+            taxel_splat_kernel,
+            dim=c.rigid_contact_max,
+            inputs=[
+                c.rigid_contact_count,
+                c.rigid_contact_shape0,
+                c.rigid_contact_shape1,
+                c.rigid_contact_point0,
+                c.rigid_contact_point1,
+                c.rigid_contact_offset0,
+                c.rigid_contact_offset1,
+                c.rigid_contact_normal,
+                self.observables.contact_f,
+                self.model.shape_body,
+                self.state_0.body_q,
+                self.shape_pad_row,
+                self.pad_body,
+                self.taxel_frame,
+                len(self.hand_layout.fingertip_bodies),
+                self.layout.bodies_per_world,
+                self.layout.object_body,
+                g.rows,
+                g.cols,
+                g.pitch,
+                g.blur,
+                g.skin_radius,
+            ],
+            outputs=[self.taxel_raw],
+            device=dev,
+        )
+        wp.launch(
+            taxel_finish_kernel,
+            dim=self.taxel_out.shape[0],
+            inputs=[
+                self.taxel_raw,
+                self.tactile_force_out,
+                self.pad_gain,
+                self.tactile_step,
+                t.force_noise,
+                t.force_noise_rel,
+                t.dropout,
+                self.seed,
+            ],
+            outputs=[self.taxel_out],
+            device=dev,
+        )
 
     def capture(self) -> None:
         """Record :meth:`simulate` as a graph (after one eager call has compiled every kernel)."""
@@ -381,6 +475,8 @@ class Scene:
         self.tactile_state_position.masked_fill_(m[..., None], 0.0)
         self.tactile_force.masked_fill_(m, 0.0)
         self.tactile_position.masked_fill_(m[..., None], 0.0)
+        if self.tactile_taxels is not None:
+            self.tactile_taxels.masked_fill_(m[..., None, None, None], 0.0)
 
     def notify(self, flags: int) -> None:
         """Tell the solver that model properties changed (start-up randomization)."""
