@@ -387,6 +387,8 @@ class Scene:
                 c.rigid_contact_offset1,
                 c.rigid_contact_normal,
                 self.observables.contact_f,
+                self.sensor.force_matrix,
+                self.sensor.force_matrix_friction,
                 self.model.shape_body,
                 self.state_0.body_q,
                 self.shape_pad_row,

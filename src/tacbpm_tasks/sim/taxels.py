@@ -7,8 +7,9 @@ magnitudes of :mod:`tacbpm_tasks.sim.tactile` (the last physics substep's), thre
 1. :func:`taxel_clear_kernel` zeroes the accumulator.
 2. :func:`taxel_splat_kernel` (one thread per contact) takes each contact between a fingertip body and the
    object, splits its force on the pad into the part along the contact normal and the tangential rest, and
-   spreads both over the taxels with a Gaussian footprint around the contact point projected onto the grid
-   (along the grid's normal). The footprint's std grows with penetration like a Hertz contact patch,
+   spreads its normal force's component along the pad's net normal (the direction of the pad magnitude) and
+   its tangential force over the taxels, with a Gaussian footprint around the contact point projected onto
+   the grid (along the grid's normal). The footprint's std grows with penetration like a Hertz contact patch,
    std² = blur² + a²/4 with a = sqrt(skin_radius · depth). The weights are normalized over the grid, so each
    contact's normal force is conserved exactly, also when its footprint hangs over the grid's edge; a contact
    whose projected point lies beyond the edge (the back of the fingertip, the phalanx behind the pad) is felt
@@ -20,18 +21,24 @@ magnitudes of :mod:`tacbpm_tasks.sim.tactile` (the last physics substep's), thre
    (below its threshold) or drops out this step (the same draw as the pad's). The grid is not smoothed: it is
    the instantaneous map, so its shape never lags the contact.
 
-Channels per taxel [N]: normal pressure (>= 0, the contacts' normal force), then the tangential force on the pad
-along the grid's row axis and column axis (the object dragging the skin: shear in the direction the object
-moves over the pad). Conservation: a pad's taxel normal forces sum to the sum of its contacts' normal-force
-magnitudes; the pad magnitude is the magnitude of their vector sum. Both agree when the contact normals of a
-pad are parallel (one contact, or a flat face): to float32 rounding, tested at 1e-4 relative. Where a pad touches
-a curved object at several points the grid's sum is the larger, by 1 - cos of the spread of the normals.
+Channels per taxel [N]: normal pressure (>= 0), then the tangential force on the pad along the grid's row axis
+and column axis (the object dragging the skin: shear in the direction the object moves over the pad).
+
+Conservation: the pad magnitude is the length of the vector sum of its contacts' normal forces, N = |Σ f_n,c|.
+Each contact adds (f_n,c · N̂) to the pressure, so the grid's pressures sum to Σ f_n,c · N̂ = N exactly: to float32
+rounding (measured ≤ 6e-7 relative; the tests allow 1e-4), for any number of contacts and however their normals
+spread (a mesh fingertip pressed into a sphere makes dozens of contacts whose magnitudes add up to 1.5 N for every
+1 N of net normal force). Only a contact pressing against the pad's net direction (> 90° from it: a mesh
+fingertip's spray of contacts, or pinching a thin object round the fingertip) adds negative pressure, which the
+reported grid clips at zero: then the reported sum exceeds N a little (≤ 1.7e-3 relative measured on
+``robots/leap16_hand``'s mesh fingertips, 0 on the default hand's pad spheres). The reported grid also carries
+the pad's gain and noise; the clean grid is ``Scene.taxel_clean``.
 
 Why our own kernel and not MuJoCo Warp's tactile sensor (``mujoco_warp/_src/sensor.py``, ``_sensor_tactile``):
 it reports per taxel the penetration depth [m] of the touching geoms' SDF at the taxel and the summed absolute
 slip *velocity* along two axes — not forces, no signs, nothing that sums to the contact force. It needs a mesh
 per pad for the taxel positions and SDF-capable counterparts, and runs in MuJoCo's sensor stage, which Newton's
-``SolverMuJoCo`` builds from the Newton model without MJCF sensors (its output would not be reachable). Newton's
+``SolverMuJoCo`` builds from the Newton model without any MuJoCo sensors (there is nothing to switch on). Newton's
 contacts and the solver's per-contact forces, which the pad magnitudes already use, give pressure and shear in
 newtons for any pad shape of any hand.
 """
@@ -71,6 +78,8 @@ def taxel_splat_kernel(
     contact_offset1: wp.array[wp.vec3],
     contact_normal: wp.array[wp.vec3],
     contact_force: wp.array[wp.spatial_vector],
+    force_matrix: wp.array2d[wp.vec3],
+    friction_matrix: wp.array2d[wp.vec3],
     shape_body: wp.array[wp.int32],
     body_q: wp.array[wp.transform],
     shape_pad_row: wp.array[wp.int32],
@@ -99,6 +108,8 @@ def taxel_splat_kernel(
         contact_offset1: Surface offset of shape 1 [m], its body's frame.
         contact_normal: Contact normal (world frame, from shape 0 towards shape 1).
         contact_force: Solver force on shape 0 (linear part first) [N], world frame.
+        force_matrix: The contact sensor's net force [N] on each pad row from the object (column 0).
+        friction_matrix: Its tangential part [N] (the pad's net normal force is the difference).
         shape_body: Body of each shape (-1: static).
         body_q: Body poses.
         shape_pad_row: Pad row (world * pads + pad) of each shape on a fingertip body, else -1.
@@ -132,10 +143,14 @@ def taxel_splat_kernel(
         sign = -1.0
     if row < 0:
         return
+    net_normal = force_matrix[row, 0] - friction_matrix[row, 0]
+    if wp.length(net_normal) <= 0.0:
+        return  # the pad reads no normal force (and reports no contact)
     f = sign * wp.spatial_top(contact_force[tid])  # the force on the pad's body
     n = wp.normalize(contact_normal[tid])
     fn = wp.dot(f, n)
     ft = f - fn * n
+    pressure = fn * wp.dot(n, wp.normalize(net_normal))  # the part along the pad's net normal: sums to its length
     p0 = _surface_point(shape_body, body_q, s0, contact_point0[tid] + contact_offset0[tid])
     p1 = _surface_point(shape_body, body_q, s1, contact_point1[tid] + contact_offset1[tid])
     depth = wp.max(-wp.dot(p1 - p0, n), 0.0)
@@ -159,7 +174,7 @@ def taxel_splat_kernel(
         dx = float(k // cols) * pitch - hx - cx
         dy = float(k % cols) * pitch - hy - cy
         total += wp.exp(-(dx * dx + dy * dy - d2_min) * inv_two_var)
-    load = wp.vec3(wp.abs(fn), ft_local[0], ft_local[1]) / total
+    load = wp.vec3(pressure, ft_local[0], ft_local[1]) / total
     for k in range(rows * cols):
         dx = float(k // cols) * pitch - hx - cx
         dy = float(k % cols) * pitch - hy - cy
@@ -220,7 +235,7 @@ def taxel_finish_kernel(
         if noisy:
             for c in range(3):
                 v[c] = v[c] + v[c] * force_noise_rel * wp.randn(trng) + add_std * wp.randn(trng)
-            v[0] = wp.max(v[0], 0.0)
+        v[0] = wp.max(v[0], 0.0)
         if not (wp.isfinite(v[0]) and wp.isfinite(v[1]) and wp.isfinite(v[2])):
             v = wp.vec3(0.0, 0.0, 0.0)
         taxel_out[i, k] = v
