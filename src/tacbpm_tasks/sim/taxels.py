@@ -67,6 +67,59 @@ def taxel_clear_kernel(
     taxel_raw[i, k] = wp.vec3(0.0, 0.0, 0.0)
 
 
+@wp.func
+def _pad_of_contact(
+    shape_pad_row: wp.array[wp.int32],
+    shape_body: wp.array[wp.int32],
+    s0: int,
+    s1: int,
+    pads_per_world: int,
+    bodies_per_world: int,
+    object_body: int,
+):
+    """(pad row, sign of the force on the pad) of a contact between a pad's shape and its world's object, else -1."""
+    r0 = shape_pad_row[s0]
+    r1 = shape_pad_row[s1]
+    if r0 >= 0 and shape_body[s1] == (r0 // pads_per_world) * bodies_per_world + object_body:
+        return r0, 1.0
+    if r1 >= 0 and shape_body[s0] == (r1 // pads_per_world) * bodies_per_world + object_body:
+        return r1, -1.0
+    return -1, 1.0
+
+
+@wp.func
+def _spread(
+    load: wp.vec3,
+    row: int,
+    cx: float,
+    cy: float,
+    hx: float,
+    hy: float,
+    rows: int,
+    cols: int,
+    pitch: float,
+    inv_two_var: float,
+    taxel_raw: wp.array2d[wp.vec3],
+):
+    """Add ``load`` to pad ``row``'s taxels under a Gaussian footprint at (cx, cy), its weights summing to one."""
+    # weights relative to the nearest taxel's (>= 1 in all), so their sum never underflows
+    d2_min = float(1.0e30)
+    for k in range(rows * cols):
+        dx = float(k // cols) * pitch - hx - cx
+        dy = float(k % cols) * pitch - hy - cy
+        d2_min = wp.min(d2_min, dx * dx + dy * dy)
+    total = float(0.0)
+    for k in range(rows * cols):
+        dx = float(k // cols) * pitch - hx - cx
+        dy = float(k % cols) * pitch - hy - cy
+        total += wp.exp(-(dx * dx + dy * dy - d2_min) * inv_two_var)
+    for k in range(rows * cols):
+        dx = float(k // cols) * pitch - hx - cx
+        dy = float(k % cols) * pitch - hy - cy
+        w = wp.exp(-(dx * dx + dy * dy - d2_min) * inv_two_var)
+        wp.atomic_add(taxel_raw, row, k, w * load / total)
+
+
 @wp.kernel(enable_backward=False)
 def taxel_splat_kernel(
     num_contacts: wp.array[wp.int32],
@@ -132,15 +185,7 @@ def taxel_splat_kernel(
     s1 = contact_shape1[tid]
     if s0 < 0 or s1 < 0:
         return
-    row = int(-1)
-    sign = float(1.0)
-    r0 = shape_pad_row[s0]
-    r1 = shape_pad_row[s1]
-    if r0 >= 0 and shape_body[s1] == (r0 // pads_per_world) * bodies_per_world + object_body:
-        row = r0
-    elif r1 >= 0 and shape_body[s0] == (r1 // pads_per_world) * bodies_per_world + object_body:
-        row = r1
-        sign = -1.0
+    row, sign = _pad_of_contact(shape_pad_row, shape_body, s0, s1, pads_per_world, bodies_per_world, object_body)
     if row < 0:
         return
     net_normal = force_matrix[row, 0] - friction_matrix[row, 0]
@@ -163,23 +208,8 @@ def taxel_splat_kernel(
     cx = wp.clamp(p_local[0], -hx, hx)
     cy = wp.clamp(p_local[1], -hy, hy)
     inv_two_var = 1.0 / (2.0 * (blur * blur + 0.25 * skin_radius * depth))
-    # weights relative to the nearest taxel's (>= 1 in all), so their sum never underflows
-    d2_min = float(1.0e30)
-    for k in range(rows * cols):
-        dx = float(k // cols) * pitch - hx - cx
-        dy = float(k % cols) * pitch - hy - cy
-        d2_min = wp.min(d2_min, dx * dx + dy * dy)
-    total = float(0.0)
-    for k in range(rows * cols):
-        dx = float(k // cols) * pitch - hx - cx
-        dy = float(k % cols) * pitch - hy - cy
-        total += wp.exp(-(dx * dx + dy * dy - d2_min) * inv_two_var)
-    load = wp.vec3(pressure, ft_local[0], ft_local[1]) / total
-    for k in range(rows * cols):
-        dx = float(k // cols) * pitch - hx - cx
-        dy = float(k % cols) * pitch - hy - cy
-        w = wp.exp(-(dx * dx + dy * dy - d2_min) * inv_two_var)
-        wp.atomic_add(taxel_raw, row, k, w * load)
+    load = wp.vec3(pressure, ft_local[0], ft_local[1])
+    _spread(load, row, cx, cy, hx, hy, rows, cols, pitch, inv_two_var, taxel_raw)
 
 
 @wp.kernel(enable_backward=False)
