@@ -151,32 +151,14 @@ def taxel_splat_kernel(
 ):
     """Spread every pad-object contact's force over its pad's taxels (one thread per contact slot).
 
-    Args:
-        num_contacts: Number of valid contacts (one element).
-        contact_shape0: First shape of each contact.
-        contact_shape1: Second shape of each contact.
-        contact_point0: Contact point on shape 0 [m], its body's frame.
-        contact_point1: Contact point on shape 1 [m], its body's frame.
-        contact_offset0: Surface offset of shape 0 [m], its body's frame.
-        contact_offset1: Surface offset of shape 1 [m], its body's frame.
-        contact_normal: Contact normal (world frame, from shape 0 towards shape 1).
-        contact_force: Solver force on shape 0 (linear part first) [N], world frame.
-        force_matrix: The contact sensor's net force [N] on each pad row from the object (column 0).
-        friction_matrix: Its tangential part [N] (the pad's net normal force is the difference).
-        shape_body: Body of each shape (-1: static).
-        body_q: Body poses.
-        shape_pad_row: Pad row (world * pads + pad) of each shape on a fingertip body, else -1.
-        pad_body: Body index of each pad row.
-        grid_frame: The grid's frame in its pad body's frame, per pad row (z: outward normal, x: row axis).
-        pads_per_world: Pads per world.
-        bodies_per_world: Bodies per world (the object of world w is body w * bodies_per_world + object_body).
-        object_body: Template-local body index of the object.
-        rows: Taxel rows (along the grid's x).
-        cols: Taxel columns (along the grid's y).
-        pitch: Taxel spacing [m].
-        blur: Footprint std [m] of a point contact.
-        skin_radius: Curvature radius [m] of the Hertz footprint (0: fixed footprint).
-        taxel_raw: Accumulated (normal, shear x, shear y) [N] per pad row and taxel (row-major r * cols + c).
+    Inputs: Newton's contacts (count; shapes, points and surface offsets in their bodies' frames; world normal from
+    shape 0 to shape 1; the solver's force on shape 0, linear part first [N]); the contact sensor's net force on each
+    pad row (world * pads + pad) from the object and its tangential part [N] (their difference is the pad's net
+    normal force); each shape's body (-1: static) and pad row (-1: not on a fingertip); the body poses; per pad row
+    its body and the grid's frame in it (z: outward normal, x: row axis); the world layout (pads and bodies per
+    world, the object's template-local body); the grid (rows along x, cols along y, pitch [m]) and the footprint
+    (``blur``: std [m] of a point contact; ``skin_radius``: curvature radius [m] of the Hertz widening, 0: none).
+    Output: ``taxel_raw`` accumulates (normal, shear x, shear y) [N] per pad row and taxel (row-major).
     """
     tid = wp.tid()
     if tid >= num_contacts[0]:
