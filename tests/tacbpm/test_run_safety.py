@@ -161,7 +161,9 @@ def _start_long_run(repo_root, root):
     raise AssertionError(f"the run did not reach iteration 1: {proc.communicate()[1][-2000:]}")
 
 
-@pytest.mark.parametrize(("sig", "code"), [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
+@pytest.mark.parametrize(
+    ("sig", "code"), [(signal.SIGTERM, 143), pytest.param(signal.SIGINT, 130, marks=pytest.mark.slow)]
+)
 def test_a_signal_saves_the_iteration_in_flight_and_says_where_to_resume(repo_root, tmp_path, sig, code):
     """Was: SIGTERM ended the run at once without a save (rc 143); Ctrl-C an 18-line traceback and a .tmp."""
     proc, run = _start_long_run(repo_root, tmp_path / "runs")
@@ -182,6 +184,7 @@ def test_a_signal_saves_the_iteration_in_flight_and_says_where_to_resume(repo_ro
         assert read_checkpoint(latest_checkpoint(run))["iter"] == logged + 1
 
 
+@pytest.mark.slow
 def test_a_second_signal_stops_at_once(repo_root, tmp_path):
     proc, run = _start_long_run(repo_root, tmp_path / "runs")
     proc.send_signal(signal.SIGINT)
