@@ -167,6 +167,7 @@ def eval_protocol(checkpoint: Path, obj: str, device: str, attempts: int = 1000)
 
 
 def run_ab(unit: dict, out: Path, ctx: dict) -> dict:
+    import torch
     from ab_teacher import latest_run, train_seconds
 
     from tacbpm.logging.mcap_log import read_run_scalars
@@ -195,11 +196,10 @@ def run_ab(unit: dict, out: Path, ctx: dict) -> dict:
             print(f"curve point {it}: {'no checkpoint' if not ckpt.is_file() else 'no time left'}")
             continue
         s = eval_protocol(ckpt, obj, ctx["device"], attempts)
-        points.append(curve_point(unit["name"], obj, it, ckpt, scalars, s))
+        steps = int(torch.load(ckpt, map_location="cpu", weights_only=False).get("env_steps", 0))
+        points.append(curve_point(unit["name"], obj, it, steps, scalars, s))
     write_curve(out / "curve.csv", points)
-    with tarfile.open(out / "run.tar", "w") as tar:
-        for p in [*run.glob("config*.yaml"), *run.glob("log*.mcap")]:
-            tar.add(p, arcname=p.name)
+    pack_run(run, out / "run.tar", logs=True)
     s = row["summary"]
     return {
         "headline": f"{100 * s['success']:.1f} % ({s['attempts']} attempts) after {row['env_steps'] / 1e6:.1f} M "
@@ -216,11 +216,10 @@ def ab_spec(variants: str) -> tuple[str, int]:
     return spec["object"], int(spec["eval_episodes"])
 
 
-def curve_point(unit: str, obj: str, it: int, ckpt: Path, scalars: dict, s: dict) -> dict:
-    import torch
+def curve_point(unit: str, obj: str, it: int, steps: int, scalars: dict, s: dict) -> dict:
+    """One learning-curve point: iteration ``it`` (``steps`` env steps of this policy) and its evaluation ``s``."""
     from teacher_curve import minutes_at
 
-    steps = int(torch.load(ckpt, map_location="cpu", weights_only=False).get("env_steps", 0))
     return {
         "unit": unit, "object": obj, "iteration": it, "env_steps": steps,
         "train_min": round(minutes_at(scalars, it), 3), "attempts": s["attempts"],
@@ -302,7 +301,7 @@ def run_teachers(unit: dict, out: Path, ctx: dict) -> dict:
         minutes = round(minutes_at(scalars, final["iter"]), 3)
         rows.append({"object": obj, "env_steps": steps, "iteration": final["iter"], "train_min": minutes,
                      "summary": s, "substeps": substeps})  # fmt: skip
-        points.append(curve_point(unit["name"], obj, final["iter"], ckpt, scalars, s) | {"env_steps": steps})
+        points.append(curve_point(unit["name"], obj, final["iter"], steps, scalars, s))
     every = int(unit.get("curve_every", 0))
     for it in range(every - 1, final["iter"], every) if every else []:
         path = run / f"model_{it}.pt"
@@ -312,13 +311,10 @@ def run_teachers(unit: dict, out: Path, ctx: dict) -> dict:
         info = split_teachers(path, tmp, ctx)
         for obj in objects:
             s = eval_protocol(tmp / f"teacher_{obj}.pt", obj, ctx["device"], attempts)
-            steps = info["env_steps"] // len(objects)
-            points.append(curve_point(unit["name"], obj, it, path, scalars, s) | {"env_steps": steps})
+            points.append(curve_point(unit["name"], obj, it, info["env_steps"] // len(objects), scalars, s))
     write_curve(out / "curve.csv", sorted(points, key=lambda p: (p["object"], p["iteration"])))
     (out / "rows.json").write_text(json.dumps(rows, indent=1))
-    with tarfile.open(out / "run.tar", "w") as tar:
-        for p in [*run.glob("config*.yaml"), *run.glob("log*.mcap")]:
-            tar.add(p, arcname=p.name)
+    pack_run(run, out / "run.tar", logs=True)
     short = ", ".join(f"{r['object']} {100 * r['summary']['success']:.1f} %" for r in rows)
     each = final["env_steps"] / len(objects) / 1e6
     return {
@@ -334,6 +330,13 @@ def split_teachers(ckpt: Path, out: Path, ctx: dict) -> dict:
     sh([sys.executable, "tools/zoo.py", "teachers", str(ckpt), str(out)], ctx["log"])
     payload = torch.load(ckpt, map_location="cpu", weights_only=False)
     return {"iter": int(payload["iter"]), "env_steps": int(payload.get("env_steps", 0))}
+
+
+def pack_run(run: Path, path: Path, *, logs: bool) -> None:
+    """A run folder's config segments (and with ``logs`` its MCAP logs) as one tar."""
+    with tarfile.open(path, "w") as tar:
+        for p in [*run.glob("config*.yaml"), *(run.glob("log*.mcap") if logs else [])]:
+            tar.add(p, arcname=p.name)
 
 
 def eval_table(unit: dict, policies: dict[str, str], out: Path, ctx: dict) -> dict:
@@ -381,9 +384,7 @@ def run_prior(unit: dict, out: Path, ctx: dict) -> dict:
     shutil.copy(run / "prior.pt", out / "prior.pt")
     meta = read_checkpoint(out / "prior.pt")["meta"]
     rows = eval_table(unit, {unit["name"]: str(out / "prior.pt")}, out, ctx)
-    with tarfile.open(out / "run.tar", "w") as tar:
-        for p in run.glob("config*.yaml"):
-            tar.add(p, arcname=p.name)
+    pack_run(run, out / "run.tar", logs=False)
     return {
         "headline": f"{avg_rows(rows, unit['name'])} after {meta['iteration'] + 1} distillation iterations",
         "result": {"iterations": meta["iteration"] + 1, "env_steps": meta["env_steps"]},
@@ -408,9 +409,7 @@ def run_downstream(unit: dict, out: Path, ctx: dict) -> dict:
     ckpt = latest_checkpoint(run)
     sh([sys.executable, "tools/zoo.py", "slim", str(ckpt), str(out / "policy.pt")], ctx["log"])
     rows = eval_table(unit, {unit["variant"]: f"{unit['object']}:{out / 'policy.pt'}"}, out, ctx)
-    with tarfile.open(out / "run.tar", "w") as tar:
-        for p in run.glob("config*.yaml"):
-            tar.add(p, arcname=p.name)
+    pack_run(run, out / "run.tar", logs=False)
     return {"headline": avg_rows(rows, unit["variant"]), "result": {"checkpoint": ckpt.name}}
 
 
@@ -500,28 +499,25 @@ def land_bench(unit: dict, src: Path, record: dict) -> list[Path]:
 def land_teachers(unit: dict, src: Path, record: dict) -> list[Path]:
     zoo = ROOT / "zoo" / "teachers_spheres"
     zoo.mkdir(parents=True, exist_ok=True)
+    from zoo import eval_entry, update_manifest
+
     rows = json.loads((src / "rows.json").read_text())
-    manifest_path = ROOT / "zoo" / "manifest.yaml"
-    manifest = yaml.safe_load(manifest_path.read_text()) or {}
-    landed_files = [manifest_path]
+    entries, landed_files = {}, []
     for r in rows:
         name = f"teacher_{r['object']}"
         shutil.copy(src / f"{name}.pt", zoo / f"{name}.pt")
         s = r["summary"]
-        manifest[f"teachers_spheres/{name}"] = {
+        command = (f"tacbpm-eval --checkpoint zoo/teachers_spheres/{name}.pt --objects {r['object']} "
+                   f"--episodes {s['attempts']} --num-envs {min(s['attempts'], 1000)} --device cuda:0")  # fmt: skip
+        entries[f"teachers_spheres/{name}"] = {
             "file": f"teachers_spheres/{name}.pt", "task": "InHandAnyPose", "object": r["object"], "kind": "teacher",
             "train_command": f"python tools/campaign.py run {unit['name']} (cfg/campaign/units.yaml)",
             "commit": record["commit"], "card": record["card"], "env_steps": r["env_steps"],
             "train_minutes": round(r["train_min"], 1), "substeps": r["substeps"],
-            "eval": {"attempts": s["attempts"], "success": s["success"], "success_ci": s["success_ci"],
-                     "wilson_95": [s["success_wilson_low"], s["success_wilson_high"]], "steps": s["steps"],
-                     "drop": s["drop"], "on": record["card"],
-                     "command": f"tacbpm-eval --checkpoint zoo/teachers_spheres/{name}.pt --objects {r['object']} "
-                     f"--episodes {s['attempts']} --num-envs {min(s['attempts'], 1000)} --device cuda:0"},
+            "eval": eval_entry(s, on=record["card"], command=command),
         }  # fmt: skip
         landed_files.append(zoo / f"{name}.pt")
-    header = "# The zoo's policies (tools/zoo.py add): where each came from and how it scored.\n"
-    manifest_path.write_text(header + yaml.safe_dump(manifest, sort_keys=True))
+    landed_files.append(update_manifest(entries, ROOT / "zoo"))
     dest = ROOT / "results" / "teachers" / unit["name"]
     dest.mkdir(parents=True, exist_ok=True)
     shutil.copy(src / "rows.json", dest / "rows.json")
@@ -579,10 +575,10 @@ def land_policy(unit: dict, src: Path, record: dict) -> list[Path]:
         shutil.copy(src / name, dest / name)
     with tarfile.open(src / "run.tar") as tar:
         tar.extractall(dest, filter="data")
-    manifest_path = ROOT / "zoo" / "manifest.yaml"
-    manifest = yaml.safe_load(manifest_path.read_text()) or {}
+    from zoo import update_manifest
+
     objects = unit.get("eval_objects") or [unit.get("object", "spheres")]
-    manifest[f"{folder}/{unit['name']}"] = {
+    entry = {
         "file": f"{folder}/{unit['name']}.pt", "task": "InHandAnyPose", "object": unit.get("object", "spheres"),
         "kind": unit.get("variant", "prior_no_tactile" if unit.get("no_tactile") else "prior"),
         "train_command": f"python tools/campaign.py run {unit['name']} (cfg/campaign/units.yaml)",
@@ -592,8 +588,7 @@ def land_policy(unit: dict, src: Path, record: dict) -> list[Path]:
                  "command": f"tacbpm-eval --table {unit.get('table', 'transfer')} --runs {unit['name']}="
                  f"zoo/{folder}/{unit['name']}.pt --objects {','.join(objects)} --episodes 1000 --device cuda:0"},
     }  # fmt: skip
-    header = "# The zoo's policies (tools/zoo.py add): where each came from and how it scored.\n"
-    manifest_path.write_text(header + yaml.safe_dump(manifest, sort_keys=True))
+    manifest_path = update_manifest({f"{folder}/{unit['name']}": entry}, ROOT / "zoo")
     return [zoo / f"{unit['name']}.pt", manifest_path, dest]
 
 

@@ -84,23 +84,35 @@ def add(args: argparse.Namespace) -> None:
         row = ab_row(args.ab_row)
         s = row["summary"]
         entry["train_minutes"] = round(row["train_seconds"] / 60, 1)
-        entry["eval"] = {
-            "attempts": s["attempts"],
-            "success": s["success"],
-            "success_ci": s["success_ci"],
-            "wilson_95": [s["success_wilson_low"], s["success_wilson_high"]],
-            "steps": s["steps"],
-            "drop": s["drop"],
-            "on": row["eval_card"],
-            "command": f"tools/ab_teacher.py (cfg/ab/teachers.yaml variant {row['variant']}), seed 0",
-        }
-    manifest_path = ZOO / "manifest.yaml"
-    manifest = yaml.safe_load(manifest_path.read_text()) if manifest_path.is_file() else {}
-    manifest = manifest or {}
-    manifest[args.name] = entry
-    header = "# The zoo's policies (tools/zoo.py add): where each came from and how it scored.\n"
-    manifest_path.write_text(header + yaml.safe_dump(manifest, sort_keys=True))
+        command = f"tools/ab_teacher.py (cfg/ab/teachers.yaml variant {row['variant']}), seed 0"
+        entry["eval"] = eval_entry(s, on=row["eval_card"], command=command)
+    manifest_path = update_manifest({args.name: entry})
     print(f"wrote {out} ({out.stat().st_size / 1e6:.2f} MB) and its entry in {manifest_path}")
+
+
+def eval_entry(summary: dict, *, on: str, command: str) -> dict:
+    """A manifest's ``eval`` entry from a protocol summary: the figure, its intervals, the card and the command."""
+    s = summary
+    return {
+        "attempts": s["attempts"],
+        "success": s["success"],
+        "success_ci": s["success_ci"],
+        "wilson_95": [s["success_wilson_low"], s["success_wilson_high"]],
+        "steps": s["steps"],
+        "drop": s["drop"],
+        "on": on,
+        "command": command,
+    }
+
+
+def update_manifest(entries: dict[str, dict], zoo: Path = ZOO) -> Path:
+    """Add (or replace) ``entries`` in ``<zoo>/manifest.yaml``; returns its path."""
+    path = zoo / "manifest.yaml"
+    manifest = (yaml.safe_load(path.read_text()) if path.is_file() else None) or {}
+    manifest.update(entries)
+    header = "# The zoo's policies (tools/zoo.py add): where each came from and how it scored.\n"
+    path.write_text(header + yaml.safe_dump(manifest, sort_keys=True))
+    return path
 
 
 def teachers(args: argparse.Namespace) -> None:

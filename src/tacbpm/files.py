@@ -123,12 +123,20 @@ def describe_os_error(err: OSError) -> str:
     if isinstance(err, WriteError):
         return str(err)
     name = err.filename
+    if err.errno == errno.ENOSPC and not name:
+        return "disk full; free space"
     if err.errno == errno.ENOSPC:
-        where = f"disk full at {Path(name).parent}" if name else "disk full"
-        return f"could not write {name}: {where}; free space and --resume" if name else f"{where}; free space"
+        return f"could not write {name}: {_write_failure(err, Path(name).parent)}; free space and --resume"
     if name and err.strerror:
         return f"{err.strerror}: {name}" + (f" -> {err.filename2}" if err.filename2 else "")
     return str(err) or type(err).__name__
+
+
+def yaml_problem(err: Exception) -> str:
+    """Where and what of a ``yaml.YAMLError``, in one line: ``line 3, column 7: mapping values are not allowed``."""
+    mark = getattr(err, "problem_mark", None)
+    problem = getattr(err, "problem", None) or str(err).splitlines()[0]
+    return f"line {mark.line + 1}, column {mark.column + 1}: {problem}" if mark is not None else problem
 
 
 def remove_stale_tmp(folder: str | Path) -> list[Path]:

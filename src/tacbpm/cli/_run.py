@@ -18,10 +18,13 @@ import signal
 import sys
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import dacite
 import yaml
+
+if TYPE_CHECKING:
+    from tacbpm.runners.stop import RunInterrupted
 
 T = TypeVar("T")
 _DACITE = dacite.Config(strict=True, cast=[tuple])
@@ -41,8 +44,7 @@ def claim_run_dir(log_root: str, task: str, name: str) -> tuple[Path, Path]:
     stamp = datetime.datetime.now().strftime("%Y-%m-%d_%H-%M-%S")
     base = f"{stamp}_{name}" if name else stamp
     parent = check_writable_dir(Path(log_root) / task, "--log-root")
-    top = next(q for q in (parent, *parent.parents) if q.parent.exists())  # what this call creates first
-    top = None if top.exists() else top
+    missing = [q for q in (parent, *parent.parents) if not q.exists()]  # made here, the topmost last
     parent.mkdir(parents=True, exist_ok=True)
     for k in range(10_000):
         run_dir = parent / (base if k == 0 else f"{base}-{k}")
@@ -50,7 +52,7 @@ def claim_run_dir(log_root: str, task: str, name: str) -> tuple[Path, Path]:
             run_dir.mkdir()
         except FileExistsError:
             continue
-        return run_dir, top or run_dir
+        return run_dir, missing[-1] if missing else run_dir
     raise FileExistsError(f"{parent}: 10000 runs named {base} already")
 
 
@@ -204,17 +206,12 @@ def load_yaml(path: str | Path) -> dict:
     try:
         data = parse_yaml(path.read_text()) or {}
     except yaml.YAMLError as err:
+        from tacbpm.files import yaml_problem
+
         raise ValueError(f"{path}: not valid YAML ({yaml_problem(err)}); fix the file or start from a preset") from None
     if not isinstance(data, dict):
         raise ValueError(f"{path}: expected a mapping at the top level")
     return data
-
-
-def yaml_problem(err: yaml.YAMLError) -> str:
-    """Where and what, in one line: ``line 3, column 7: mapping values are not allowed here``."""
-    mark = getattr(err, "problem_mark", None)
-    problem = getattr(err, "problem", None) or str(err).splitlines()[0]
-    return f"line {mark.line + 1}, column {mark.column + 1}: {problem}" if mark is not None else problem
 
 
 def dump_yaml(path: str | Path, data: dict) -> None:
@@ -364,13 +361,13 @@ def run_cli(prog: str, prepare: Callable[[], Callable[[], object]]) -> int:
     return 0
 
 
-def interrupted_line(prog: str, err: object) -> str:
+def interrupted_line(prog: str, err: RunInterrupted) -> str:
     """``stopped by SIGTERM; saved <run>/model_12.pt; continue with: <prog> --resume <run>``."""
     from tacbpm.runners.checkpoint import latest_checkpoint
 
     if err.checkpoint is not None:
         return f"{err}; saved {err.checkpoint}; continue with: {prog} --resume {err.checkpoint.parent}"
-    run_dir = getattr(err, "run_dir", None)
+    run_dir = err.run_dir
     try:
         newest = latest_checkpoint(run_dir) if run_dir is not None else None
     except FileNotFoundError:

@@ -215,25 +215,20 @@ def _tables(args: EvalArgs) -> tuple[str, str, str, str]:
 def check_inputs(args: EvalArgs) -> None:
     """Check everything the evaluation needs before its first episode.
 
-    Sizes, every object name, every checkpoint (there and readable) and that ``--out`` can be written.
+    Sizes, every object name and that ``--out`` can be written; the checkpoints (there, readable, of one task)
+    are read by :func:`check_tasks`, also before the first episode.
 
     Raises:
         ValueError, OSError: Naming the first problem found.
     """
     import tacbpm_tasks
     from tacbpm.cli._run import check_writable_dir
-    from tacbpm.eval.policy import checkpoint_config
 
     if args.episodes < 1 or args.num_envs < 1:
         raise ValueError("--episodes and --num-envs must be >= 1")
     for row in _rows(args.objects, ()):
         for name in tacbpm_tasks.resolve_objects(row):
             tacbpm_tasks.get_object(name)  # an unknown name lists the catalog
-    runs = _parse_runs(args.runs) if args.runs else {}
-    paths = [args.checkpoint] if args.checkpoint else []
-    paths += [p for t in runs.values() for p in (t.values() if isinstance(t, dict) else [t])]
-    for path in paths:
-        checkpoint_config(path)  # missing or unreadable: named
     check_writable_dir(args.out, "--out")
 
 

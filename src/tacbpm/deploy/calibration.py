@@ -141,9 +141,9 @@ class Calibration:
         try:
             data = yaml.safe_load(Path(path).read_text()) or {}
         except yaml.YAMLError as err:
-            mark = getattr(err, "problem_mark", None)
-            where = f"line {mark.line + 1}: " if mark is not None else ""
-            raise ValueError(f"calibration {path}: not valid YAML ({where}{getattr(err, 'problem', err)})") from None
+            from tacbpm.files import yaml_problem
+
+            raise ValueError(f"calibration {path}: not valid YAML ({yaml_problem(err)})") from None
         return cls(
             servo=data.get("servo", {}), tactile_maps={int(k): v for k, v in (data.get("tactile") or {}).items()}
         )

@@ -154,9 +154,8 @@ class RolloutLoop(ABC):
                         max_wall_time=max_wall_time,
                     ):
                         break
-                    scalars = self.iteration(it, returns, obs)
+                    scalars, obs = self.iteration(it, returns, obs)
                     last = it
-                    obs = scalars.pop("_obs")
                     bar.update(
                         fps=scalars["Perf/total_fps"],
                         reward=scalars.get("Train/mean_reward"),
@@ -179,8 +178,8 @@ class RolloutLoop(ABC):
         bar.close()
         self.end(aborted=False)
 
-    def iteration(self, it: int, returns: EpisodeReturns, obs: TensorDict) -> dict:
-        """One rollout and update from ``obs``; returns the logged scalars, and the last observations as ``_obs``."""
+    def iteration(self, it: int, returns: EpisodeReturns, obs: TensorDict) -> tuple[dict[str, float], TensorDict]:
+        """One rollout and update from ``obs``; returns the logged scalars and the last observations."""
         env = self.env
         start = time.time()
         with torch.inference_mode():
@@ -197,7 +196,7 @@ class RolloutLoop(ABC):
         learn_time = time.time() - start
         self.env_steps += self.num_steps * env.num_envs
         self.current_learning_iteration = it + 1
-        return {**self.log(it, collect_time, learn_time, losses, returns), "_obs": obs}
+        return self.log(it, collect_time, learn_time, losses, returns), obs
 
     def _checkpoint_path(self, it: int) -> Path:
         return Path(self.log_dir) / f"model_{it}.pt"

@@ -27,6 +27,8 @@ class RunInterrupted(Exception):  # noqa: N818 (it is what happened, not an erro
 
     def __init__(self, signum: int, checkpoint: Path | None = None) -> None:
         self.signum, self.checkpoint = signum, checkpoint
+        self.run_dir: Path | None = None
+        """The run it stopped (set by the CLI's run lifecycle), for the line that says where to continue."""
         super().__init__(f"stopped by {signal.Signals(signum).name}")
 
     @property
