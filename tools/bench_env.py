@@ -33,6 +33,10 @@ worlds reset for non-finite physics during the run, and the torch ops per ``env.
 numbers of one run on one card are then comparable (a setting is kept only if the hold test, the
 non-finite count and a teacher A/B agree, see the README).
 
+``--taxels`` repeats every row with the fingertip taxel grids on (``tactile.taxels``, the default 10 × 7 grid per
+pad; variant ``<name>+taxels``): the cost of the grids in the same run, with the memory their buffers take
+(``taxel_buffers_mib_per_1k_worlds``, any device; on CUDA ``device_mem_mib_per_1k_worlds`` has the whole env's).
+
 With ``--profile K`` the torch profiler records K more ``env.step`` calls per world count and writes
 the ops table (host and device time, sorted by host time) to ``profile_<device>_<worlds>.txt`` next to
 ``--out``; on CUDA the row also counts the host-device synchronizations one ``env.step`` makes
@@ -41,6 +45,7 @@ the ops table (host and device time, sorted by host time) to ``profile_<device>_
     python tools/bench_env.py --device cpu --worlds 4,16 --steps 50
     python tools/bench_env.py --device cuda:0 --worlds 1024,4096,8192 --profile 20 --out results/bench.json
     python tools/bench_env.py --device cuda:0 --worlds 8192 --variants "base:;iters10:solver_iterations=10"
+    python tools/bench_env.py --device cpu --worlds 1024,8192 --steps 5 --taxels --out results/bench_taxels_cpu.json
 """
 
 from __future__ import annotations
@@ -124,10 +129,13 @@ def parse_variants(spec: str) -> list[tuple[str, dict]]:
     return out or [("base", {})]
 
 
-def make_env(args: argparse.Namespace, worlds: int, sim: dict, objects: tuple[str, ...] | None = None) -> object:
+def make_env(
+    args: argparse.Namespace, worlds: int, sim: dict, objects: tuple[str, ...] | None = None, taxels: bool = False
+) -> object:
     objects = objects or (args.object,)
     cfg = tacbpm_tasks.load_env_cfg("InHandAnyPose", objects=objects, num_envs=worlds, device=args.device)
     cfg.curriculum.per_object = len(objects) > 1
+    cfg.tactile.taxels = tacbpm_tasks.TaxelCfg() if taxels else None
     for key, value in sim.items():
         if not hasattr(cfg.sim, key):
             raise SystemExit(f"--variants: SimCfg has no field '{key}'")
@@ -170,13 +178,19 @@ def random_steps(env: object, actions: list[torch.Tensor]) -> object:
 
 
 def bench_one(
-    args: argparse.Namespace, worlds: int, variant: str = "base", sim: dict | None = None, *, first: bool = True
+    args: argparse.Namespace,
+    worlds: int,
+    variant: str = "base",
+    sim: dict | None = None,
+    *,
+    first: bool = True,
+    taxels: bool = False,
 ) -> dict:
-    """One row: ``worlds`` worlds with the physics settings ``sim``; profile and training only for ``first``."""
+    """One row: ``worlds`` worlds, physics settings ``sim``, taxels on or off; profile and training if ``first``."""
     cuda = args.device.startswith("cuda")
     free_before = torch.cuda.mem_get_info(torch.device(args.device))[0] if cuda else 0
     t0 = time.perf_counter()
-    env = make_env(args, worlds, sim or {})
+    env = make_env(args, worlds, sim or {}, taxels=taxels)
     env.step(torch.zeros(worlds, env.num_actions, device=env.device))
     sync(args.device)
     first_step_s = time.perf_counter() - t0
@@ -241,9 +255,12 @@ def bench_one(
             scene_rate, scene_update_s = time_training(runner, args)
             runner = MultiTeacherRunner(teachers_env, AgentCfg(), log_dir=None, device=args.device, progress=False)
             teachers_rate, teachers_update_s = time_training(runner, args)
+    taxel_bytes = sum(a.capacity for a in (sc.taxel_raw, sc.taxel_out, sc.taxel_frame) if taxels and a is not None)
     row = {
         "worlds": worlds,
         "variant": variant,
+        "taxels": taxels,
+        "taxel_buffers_mib_per_1k_worlds": taxel_bytes / 2**20 / worlds * 1000 if taxels else None,
         "sim": sim or {},
         "substeps": env.cfg.sim.substeps,
         "physics_steps_per_s": worlds / t_phys,
@@ -396,16 +413,19 @@ def main() -> int:
         "--compile", default=None, help="also time PPO training with this agent.torch_compile_mode (e.g. default)"
     )
     parser.add_argument("--hold", type=int, default=0, help="also run the grasp-cache hold test per variant, N worlds")
+    parser.add_argument("--taxels", action="store_true", help="also every row with the taxel grids on")
     args = parser.parse_args()
     card = device_name(args.device)
     rows = []
     variants = parse_variants(args.variants)
     for w in args.worlds.split(","):
         for k, (name, sim) in enumerate(variants):
-            rows.append(bench_one(args, int(w), name, sim, first=k == 0))
-            if args.hold:
-                rows[-1].update(hold_check(args, args.hold, sim))
-            print(json.dumps(rows[-1]), flush=True)
+            for taxels in (False, True) if args.taxels else (False,):
+                label = f"{name}+taxels" if taxels else name
+                rows.append(bench_one(args, int(w), label, sim, first=k == 0 and not taxels, taxels=taxels))
+                if args.hold:
+                    rows[-1].update(hold_check(args, args.hold, sim))
+                print(json.dumps(rows[-1]), flush=True)
             if args.out:  # after every row: a job stopped by its time limit keeps the rows it finished
                 Path(args.out).parent.mkdir(parents=True, exist_ok=True)
                 report = {"device": card, "object": args.object, "rows": rows}

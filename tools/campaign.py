@@ -238,7 +238,8 @@ def run_bench(unit: dict, out: Path, ctx: dict) -> dict:
     worlds = ",".join(str(w) for w in unit["worlds"])
     sh(
         [sys.executable, "tools/bench_env.py", "--device", ctx["device"], "--worlds", worlds,
-         "--steps", str(unit.get("steps", 30)), "--profile", "0", "--train-iterations", "3", "--teachers", "",
+         "--steps", str(unit.get("steps", 30)), "--profile", "0", "--teachers", "",
+         "--train-iterations", str(unit.get("train_iterations", 3)), *(["--taxels"] if unit.get("taxels") else []),
          "--out", str(out / "bench.json")],
         ctx["log"], timeout=ctx["deadline"].left(),
     )  # fmt: skip
@@ -251,7 +252,10 @@ def bench_headline(rows: dict | list) -> str:
     parts = []
     for r in rows:
         ratios = [f"{k} {r[k]:.2f}" for k in ("env_over_physics", "train_over_env") if isinstance(r.get(k), float)]
-        parts.append(f"{r.get('worlds')} worlds: " + ", ".join(ratios))
+        label = f"{r.get('worlds')} worlds" + (f" {r['variant']}" if r.get("variant", "base") != "base" else "")
+        if r.get("taxels") is not None:  # the taxel rows: the rate itself is the point
+            ratios.insert(0, f"{r['env_steps_per_s']:.0f} env-steps/s")
+        parts.append(f"{label}: " + ", ".join(ratios))
     return "; ".join(parts)
 
 
@@ -491,7 +495,7 @@ def land_ab(unit: dict, src: Path, record: dict) -> list[Path]:
 
 def land_bench(unit: dict, src: Path, record: dict) -> list[Path]:
     slug = "h200" if "H200" in record["card"] else "h100" if "H100" in record["card"] else "gpu"
-    dest = ROOT / "results" / f"bench_{slug}_{record['commit']}.json"
+    dest = ROOT / "results" / f"{unit.get('prefix', 'bench')}_{slug}_{record['commit']}.json"
     shutil.copy(src / "bench.json", dest)
     return [dest]
 

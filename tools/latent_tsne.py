@@ -31,7 +31,7 @@ def prior_samples(prior: str, steps: int, num_envs: int, device: str) -> np.ndar
     obs, out = env.get_observations(), []
     with torch.inference_mode():
         for _ in range(steps):
-            h = controller.normalize(obs["student"])
+            h = controller.normalize(controller.state_of(obs))
             mu, log_std = controller.prior_params(h)
             out.append((mu + log_std.exp() * torch.randn_like(mu)).cpu().numpy())
             obs, *_ = env.step(controller.decode(h, mu).clamp(-1, 1))

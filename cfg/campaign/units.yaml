@@ -20,6 +20,15 @@ units:
     what: env/physics, train/env (rsl_rl PPO and the batched single teacher) and host syncs at 1024 and 8192 worlds
     worlds: [1024, 8192]
     steps: 30
+  - name: bench-taxels
+    kind: bench
+    minutes: 3.0
+    what: env steps/s with and without the fingertip taxel grids at 1024 and 8192 worlds, memory per 1k worlds
+    worlds: [1024, 8192]
+    steps: 30
+    taxels: true             # tools/bench_env.py --taxels: every row also with tactile.taxels on
+    train_iterations: 0      # the env only
+    prefix: bench_taxels     # results/bench_taxels_<card>_<commit>.json
   # Two sphere teachers per unit in one batched run (2 x 4096 worlds: physics saturates near 8192 worlds), each
   # to the recipe's measured budget (26.2 M env steps: 93.6 % at 10 substeps, results/ab/curve.csv).
   # `substeps` follows the substeps6 unit: 6 if its success is within 2 points of the recipe's, else 10.

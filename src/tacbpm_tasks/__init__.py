@@ -15,10 +15,18 @@ from typing import TYPE_CHECKING
 from tacbpm_tasks.assets.hand import HandSpec, default_hand, load_hand_spec, propose_palm_frame
 from tacbpm_tasks.assets.mesh_objects import mesh_object
 from tacbpm_tasks.assets.objects import ObjectSpec, get_object, list_objects
-from tacbpm_tasks.config import EnvCfg, RewardTermCfg, evaluation_setting, resolve_device, upgrade_env_dict
+from tacbpm_tasks.config import (
+    EnvCfg,
+    RewardTermCfg,
+    TaxelCfg,
+    evaluation_setting,
+    resolve_device,
+    upgrade_env_dict,
+)
 from tacbpm_tasks.contract import TaskEnv
 from tacbpm_tasks.names import AXIS_COMMANDS, MULTI_OBJECTS, SPHERE_TEACHER_OBJECTS, resolve_objects
 from tacbpm_tasks.registry import get_task, list_tasks, load_env_cfg
+from tacbpm_tasks.taxel_image import taxel_panel
 
 if TYPE_CHECKING:
     from tacbpm_tasks.envs.base import TactileHandEnv
@@ -34,6 +42,7 @@ __all__ = [
     "PlayViewer",
     "RewardTermCfg",
     "TaskEnv",
+    "TaxelCfg",
     "VideoRenderer",
     "__version__",
     "default_hand",
@@ -51,6 +60,7 @@ __all__ = [
     "resolve_device",
     "resolve_objects",
     "status_lines",
+    "taxel_panel",
     "upgrade_env_dict",
     "write_video",
 ]

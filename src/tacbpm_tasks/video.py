@@ -8,7 +8,13 @@ object, the ground); :class:`VideoRenderer` poses it from a world's joint coordi
   goal pose (Grasp-to-AnyPose); the commanded axis as an arrow (AxisRotation);
 - the force each pad applies to the object as an arrow at its contact point, its length growing with the
   logarithm of the force (``ARROW_PER_LOG_N``, stated in the overlay), only where the pad reports contact;
-- per-pad force bars and text lines (the caller's, e.g. the rotation error and the success counts).
+- per-pad force bars and text lines (the caller's, e.g. the rotation error and the success counts);
+- with taxel grids on (``tactile.taxels``), the five grids beside each world: pressure heat maps with the pads'
+  shear arrows (:func:`tacbpm_tasks.taxel_image.taxel_panel`).
+
+The camera looks down at the object, close enough that the hand fills the view (``IN_HAND_DISTANCE``); the
+in-hand goal ghost sits just beside the object, to its right on screen (at the same depth, so both are the
+same size). ``hand_alpha`` < 1 makes the hand translucent, so an object held inside the fingers stays visible.
 
 Rendering needs an OpenGL context: set ``MUJOCO_GL=egl`` before anything imports ``mujoco`` (``tacbpm-play
 --video`` does); EGL runs on NVIDIA GPUs and, through Mesa's software renderer, on CPU machines.
@@ -33,8 +39,12 @@ CONTACT_RGBA = (1.0, 0.45, 0.05, 1.0)
 """Colour of the contact-force arrows."""
 OBJECT_ALPHA = 0.4
 """Opacity of the object (its triad stays visible inside it)."""
-GHOST_OFFSET = (0.0, 0.0, 0.13)
-"""Where the in-hand goal ghost is drawn relative to the object [m] (beside it, so both stay visible)."""
+GHOST_GAP = 0.02
+"""Gap [m] between the object and its in-hand goal ghost (centres a longest side + the gap apart)."""
+IN_HAND_DISTANCE = 0.26
+"""Camera distance [m] to the point between the object and its ghost (in-hand tasks)."""
+CAMERA_AZIMUTH, CAMERA_ELEVATION = 135.0, -40.0
+"""Camera azimuth and elevation [deg] (looking down onto the palm and the fingers)."""
 ARROW_PER_LOG_N = 0.02
 """Contact arrow length [m] per unit of ln(1 + F / 1 N): 1 N -> 1.4 cm, 10 N -> 4.8 cm, 100 N -> 9.2 cm."""
 BAR_MAX_N = 10.0
@@ -54,6 +64,17 @@ def quat_xyzw_to_mat(q: np.ndarray) -> np.ndarray:
     )
 
 
+def ghost_offset(longest_side: float, direction: tuple[float, float, float] = (0.0, 0.0, 1.0)) -> np.ndarray:
+    """Where the in-hand goal ghost is drawn relative to the object [m]: along ``direction``, just clear of it."""
+    return np.asarray(direction, dtype=np.float64) * (float(longest_side) + GHOST_GAP)
+
+
+def camera_right(azimuth: float) -> tuple[float, float, float]:
+    """The screen's right in the world of a MuJoCo free camera at ``azimuth`` [deg] (horizontal)."""
+    a = math.radians(azimuth)
+    return (math.sin(a), -math.cos(a), 0.0)
+
+
 def contact_arrow_length(force: float) -> float:
     """Arrow length [m] of a pad force [N]: logarithmic, so 0.5 N and 150 N both stay legible."""
     return ARROW_PER_LOG_N * math.log1p(max(force, 0.0))
@@ -63,15 +84,24 @@ class VideoRenderer:
     """Frames of some worlds of an environment, side by side (see the module docstring)."""
 
     def __init__(
-        self, env: TactileHandEnv, *, worlds: tuple[int, ...] = (0,), width: int = 480, height: int = 360
+        self,
+        env: TactileHandEnv,
+        *,
+        worlds: tuple[int, ...] = (0,),
+        width: int = 480,
+        height: int = 360,
+        hand_alpha: float = 1.0,
+        taxels: bool = True,
     ) -> None:
         """A MuJoCo renderer on the environment's compiled scene.
 
         Args:
             env: The environment (any registered task).
             worlds: Worlds to show, side by side.
-            width: Width [px] of each world's view.
+            width: Width [px] of each world's view (the taxel panel comes on top of it).
             height: Height [px].
+            hand_alpha: Opacity of the hand (1: opaque; e.g. 0.4 to see an object inside the fingers).
+            taxels: Draw the taxel grids beside each world when the environment has them.
 
         Raises:
             ValueError: For a world the environment does not have.
@@ -82,7 +112,12 @@ class VideoRenderer:
         bad = [w for w in worlds if not 0 <= w < env.num_envs]
         if bad:
             raise ValueError(f"worlds {bad} do not exist ({env.num_envs} worlds)")
+        if not 0.0 <= hand_alpha <= 1.0:
+            raise ValueError(f"hand_alpha must be in [0, 1], got {hand_alpha}")
         self.env, self.worlds, self.width, self.height = env, tuple(worlds), width, height
+        self.hand_alpha = hand_alpha
+        self.taxels = taxels and env.tactile_taxels is not None
+        """Whether the frames carry the taxel panels."""
         self.model = env.scene.solver.mj_model
         self.data = mujoco.MjData(self.model)
         try:
@@ -93,9 +128,9 @@ class VideoRenderer:
             ) from err
         self.camera = mujoco.MjvCamera()
         self.camera.type = mujoco.mjtCamera.mjCAMERA_FREE
-        self.camera.azimuth, self.camera.elevation = 135.0, -20.0
+        self.camera.azimuth, self.camera.elevation = CAMERA_AZIMUTH, CAMERA_ELEVATION
         table = env.cfg.scene.table
-        self.camera.distance = 1.6 if table.enabled else 0.4
+        self.camera.distance = 1.6 if table.enabled else IN_HAND_DISTANCE
         self.model.vis.headlight.ambient[:] = 0.45  # a brighter headlight (rendering only)
         self.model.vis.headlight.diffuse[:] = 0.6
         self._free_quat = [
@@ -106,6 +141,12 @@ class VideoRenderer:
         obj_geoms = [g for g in range(self.model.ngeom) if self._geom_is_object(g)]
         self._object_geoms = obj_geoms
         """MuJoCo geoms of the object (for the goal ghost)."""
+        self._hand_geoms = {g for g in range(self.model.ngeom) if self._geom_is_hand(g)}
+        """MuJoCo geoms of the hand (and arm): what ``hand_alpha`` makes translucent."""
+
+    def _geom_is_hand(self, g: int) -> bool:
+        body = int(self.model.geom_bodyid[g])
+        return body != 0 and not self._geom_is_object(g)  # body 0: the world (ground, table)
 
     def _geom_is_object(self, g: int) -> bool:
         name = self.model.geom(g).name or ""
@@ -134,18 +175,23 @@ class VideoRenderer:
             qpos[adr : adr + 4] = np.roll(qpos[adr : adr + 4], 1)
         d.qpos[:] = qpos[: m.nq]
         mujoco.mj_kinematics(m, d)
-        # look between the palm and the goal ghost above it (the table's middle for the arm-hand)
-        self.camera.lookat[:] = env.palm_pos[w].detach().cpu().numpy() + np.array([0.0, 0.0, 0.09])
+        obj = env.scene.body_q[w, env.obj_body].detach().cpu().double().numpy()
+        size = float(env.object_longest_side[w])
+        # look between the object and the goal ghost above it (the table's middle for the arm-hand)
+        self.camera.lookat[:] = obj[:3] + 0.5 * ghost_offset(size, camera_right(CAMERA_AZIMUTH))
         if env.cfg.scene.table.enabled:
             self.camera.lookat[:] = np.array([*env.cfg.scene.table.center, env.cfg.scene.table.height + 0.15])
         self.renderer.update_scene(d, self.camera)
         scene = self.renderer.scene
-        for i in range(scene.ngeom):  # a see-through object, so its triad shows inside it
+        for i in range(scene.ngeom):  # a see-through object, so its triad shows inside it (and the hand)
             geom = scene.geoms[i]
-            if geom.objtype == int(mujoco.mjtObj.mjOBJ_GEOM) and geom.objid in self._object_geoms:
+            if geom.objtype != int(mujoco.mjtObj.mjOBJ_GEOM):
+                continue
+            if geom.objid in self._object_geoms:
                 geom.rgba[3] = OBJECT_ALPHA
-        obj = env.scene.body_q[w, env.obj_body].detach().cpu().double().numpy()
-        size = float(env.object_longest_side[w])
+            elif geom.objid in self._hand_geoms:
+                geom.rgba[3] *= self.hand_alpha
+            geom.transparent = int(geom.rgba[3] < 1.0)  # drawn in the blended pass, after the opaque geoms
         if triads:
             self._triad(scene, obj[:3], quat_xyzw_to_mat(obj[3:]), 0.5 * size + 0.035)
         goal = self._goal_pose(w, obj)
@@ -159,8 +205,16 @@ class VideoRenderer:
             tip = obj[:3] + palm @ axis[w].detach().cpu().double().numpy() * (0.5 * size + 0.05)
             self._arrow(scene, obj[:3], tip, (1.0, 0.85, 0.1, 1.0), 0.004)
         forces = self._contact_arrows(scene, w) if contacts else self.env.scene.tactile_force[w].detach().cpu().numpy()
-        image = self.renderer.render()
-        return self._overlay(image, lines, forces)
+        image = self._overlay(self.renderer.render(), lines, forces)
+        if not self.taxels:
+            return image
+        from tacbpm_tasks.taxel_image import cell_size, taxel_panel
+
+        grids = env.tactile_taxels[w].detach().cpu().numpy()
+        panel = taxel_panel(grids, cell=cell_size(grids.shape[1], grids.shape[0], self.height, 2), columns=2)
+        column = np.zeros((self.height, panel.shape[1], 3), np.uint8)
+        column[: min(self.height, panel.shape[0])] = panel[: self.height]
+        return np.concatenate((image, column), axis=1)
 
     def _goal_pose(self, w: int, obj: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
         """Where the goal is drawn (position, rotation matrix), world frame; None without an orientation goal."""
@@ -174,7 +228,8 @@ class VideoRenderer:
             pos = (env.table_origin + env.goal_pos[w]).detach().cpu().double().numpy()
             return pos, quat_xyzw_to_mat(goal_quat[w].detach().cpu().double().numpy())
         world_goal = quat_mul(env.palm_quat[w], goal_quat[w]).detach().cpu().double().numpy()
-        return obj[:3] + np.asarray(GHOST_OFFSET), quat_xyzw_to_mat(world_goal)
+        size = float(env.object_longest_side[w])
+        return obj[:3] + ghost_offset(size, camera_right(CAMERA_AZIMUTH)), quat_xyzw_to_mat(world_goal)
 
     # ------------------------------------------------------------------ scene additions
     @staticmethod

@@ -7,8 +7,10 @@ contact point, its length logarithmic in the force (``tacbpm_tasks.video.contact
 the panel). The side panel has Newton's pause/step/reset, our controls (world selection, the policy source,
 the axis command) and the selected world's numbers: rotation error, goal angle, step, successes,
 time-outs and drops (the keypoint error for Grasp-to-AnyPose, the command for AxisRotation); live plots of
-the success rate and the five pad forces. Newton's toggles that do not apply here (cloth, springs,
-particles, ...) are hidden. Transforms are updated each control step; shape meshes are uploaded once.
+the success rate and the five pad forces; with taxel grids on, the selected world's five grids in the image
+panel (pressure heat maps with each pad's shear arrow, :func:`tacbpm_tasks.taxel_image.taxel_panel`).
+Newton's toggles that do not apply here (cloth, springs, particles, ...) are hidden. Transforms are updated
+each control step; shape meshes are uploaded once.
 """
 
 from __future__ import annotations
@@ -19,12 +21,13 @@ import torch
 import warp as wp
 
 from tacbpm_tasks.envs.base import TactileHandEnv
+from tacbpm_tasks.taxel_image import taxel_panel
 from tacbpm_tasks.video import (
     ARROW_PER_LOG_N,
     CONTACT_RGBA,
-    GHOST_OFFSET,
     TRIAD_COLORS,
     contact_arrow_length,
+    ghost_offset,
     status_lines,
 )
 
@@ -173,6 +176,9 @@ class PlayViewer:
             v.log_scalar(f"tactile/{name} [N]", float(f))
         if success_rate is not None:
             v.log_scalar("success rate", float(success_rate))
+        if env.tactile_taxels is not None:
+            grids = env.tactile_taxels[self.world].cpu().numpy()
+            v.log_image(f"taxels (world {self.world})", taxel_panel(grids, cell=8))
         v.end_frame()
 
     def _goal_frames(self, worlds: list[int]) -> list[tuple[torch.Tensor, torch.Tensor] | None]:
@@ -188,7 +194,8 @@ class PlayViewer:
             if goal_pos is not None:
                 out.append(((env.table_origin + goal_pos[w]).cpu(), env.goal_quat[w].cpu()))
             else:  # in-hand: the goal orientation (palm frame), drawn beside the object
-                base = env.scene.body_q[w, env.obj_body, :3].cpu() + torch.tensor(GHOST_OFFSET)
+                lift = torch.as_tensor(ghost_offset(float(env.object_longest_side[w])), dtype=torch.float32)
+                base = env.scene.body_q[w, env.obj_body, :3].cpu() + lift
                 out.append((base, quat_mul(env.palm_quat[w].cpu(), env.goal_quat[w].cpu())))
         return out
 

@@ -193,3 +193,64 @@ def test_pipeline_tool_records_stages_and_skips_finished_ones(tmp_path):
     assert wrong.returncode != 0 and "--teachers" in wrong.stderr
     forgot = subprocess.run(given[:-2], capture_output=True, text=True)  # a rerun must not train teachers
     assert forgot.returncode != 0 and "pass --teachers" in forgot.stderr
+
+
+def test_a_taxel_prior_distils_trains_evaluates_and_exports_with_the_grids(pipeline):
+    """``--model.tactile taxels`` end to end: distil, one downstream run, evaluation, ONNX with a ``taxels`` input."""
+    import numpy as np
+    import onnxruntime as ort
+
+    import tacbpm_tasks
+    from tacbpm.cli import export
+    from tacbpm.cli._run import env_cfg_from_dict
+    from tacbpm.eval.policy import load_policy
+    from tacbpm.runners.checkpoint import env_signature
+
+    root, teachers, _ = pipeline
+    runs = str(root / "runs_taxels")
+    common = ["--no-progress", "--log-root", runs]
+    cli("distill", "--teachers", str(teachers), "--num-envs", "16", "--max-iterations", "2", "--model.tactile",
+        "taxels", "--name", "prior_taxels", *common)  # fmt: skip
+    (distill,) = (root / "runs_taxels" / "InHandAnyPose").glob("*_prior_taxels")
+    model, meta = LatentController.load_bundle(distill / "prior.pt")
+    assert model.dims["taxels"] == [5, 10, 7] and model.obs_groups == ["student", "student_taxels"]
+    assert meta["obs_dims"]["student"] == 192 and meta["config"]["env"]["tactile"]["taxels"]["rows"] == 10
+    cli("train", "--object", "block_03", "--num-envs", "8", "--max-iterations", "2", "--prior",
+        str(distill / "prior.pt"), "--name", "main_taxels", *common)  # fmt: skip
+    (ckpt,) = (root / "runs_taxels" / "InHandAnyPose").glob("*_main_taxels/model_1.pt")
+    payload = torch.load(ckpt, weights_only=False)
+    assert payload["obs_groups"]["actor"] == ["student", "student_taxels", "goal"]
+    assert payload["config"]["env"]["tactile"]["taxels"] is not None  # the env got the prior's grids
+    cli("eval", "--checkpoint", str(ckpt), "--objects", "block_03", "--episodes", "2", "--num-envs", "2",
+        "--out", str(root / "results"), "--name", "main_taxels")  # fmt: skip
+    assert (root / "results" / "main_taxels.md").is_file()
+    # both the bundle (prior mean) and the downstream policy export with the grids as an input
+    cfg = env_cfg_from_dict(payload["config"]["env"], what="checkpoint")
+    cfg.scene.num_envs, cfg.scene.device, cfg.scene.objects = 1, "cpu", ("block_03",)
+    for source, name in ((distill / "prior.pt", "prior"), (ckpt, "main")):
+        out = root / f"{name}_taxels.onnx"
+        assert export.main(["--checkpoint", str(source), "--out", str(out)]) == 0
+        sess = ort.InferenceSession(str(out), providers=["CPUExecutionProvider"])
+        inputs = [i.name for i in sess.get_inputs()]
+        assert inputs[-1] == "taxels" and ("goal" in inputs) == (name == "main")  # the prior mean reads no goal
+        env = tacbpm_tasks.make_from_cfg(cfg)
+        obs = env.get_observations()
+        policy, _ = load_policy(source, obs, env_signature(env), "cpu", bundle_mode="prior")
+        frames, worst, pressed = [], 0.0, 0.0
+        for _ in range(8):
+            frames = [*(frames or [None] * 3)[1:], (env.joint_pos.clone(), env.joint_target.clone(),
+                      env.scene.tactile_force.clone(), env.scene.tactile_position.clone())]  # fmt: skip
+            frames = [f if f is not None else frames[-1] for f in frames]
+            feeds = {k: torch.stack([f[i] for f in frames], 1).numpy() for i, k in
+                     enumerate(("joint_pos", "prev_targets", "pad_force", "pad_position"))}  # fmt: skip
+            feeds["goal"], feeds["taxels"] = obs["goal"].numpy(), env.tactile_taxels.numpy()
+            feeds = {k: v for k, v in feeds.items() if k in inputs}
+            pressed = max(pressed, float(env.tactile_taxels[..., 0].sum()))
+            target = sess.run(["target"], feeds)[0]
+            with torch.inference_mode():
+                obs, _, dones, _ = env.step(policy(obs))
+            if dones.any():
+                break
+            worst = max(worst, float(np.abs(target - env.joint_target.numpy()).max()))
+        assert worst <= 1e-5, name
+        assert pressed > 0, "the grids never saw contact: the parity check says nothing about them"

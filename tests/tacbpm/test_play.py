@@ -192,3 +192,56 @@ def test_record_then_replay_reproduces_the_poses(tmp_path):
 
     gif = Image.open(video)
     assert gif.size == (192, 72) and gif.n_frames == 6
+
+
+def test_taxel_grids_are_recorded_as_arrays_and_foxglove_images_and_replay_into_the_video(tmp_path):
+    import base64
+
+    from mcap.reader import make_reader
+
+    path = tmp_path / "taxels.mcap"
+    base = [sys.executable, "-m", "tacbpm.cli.play", "--headless", "--no-realtime", "--port", str(free_port())]
+    cmd = [*base, "--object", "sphere_1.0", "--policy", "hold", "--taxels", "--num-envs", "2", "--steps", "4",
+           "--record", str(path)]  # fmt: skip
+    run = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, run.stderr[-3000:]
+    _, steps, _ = read_rollout(path)
+    grids = np.asarray(steps[-1]["taxels"])
+    assert grids.shape == (2, 5, 10, 7, 3) and grids[..., 0].sum() > 0  # the held sphere presses the pads
+    with open(path, "rb") as f:
+        images = [(s.name, c.topic, m) for s, c, m in make_reader(f).iter_messages() if "taxels/" in c.topic]
+    assert {t for _, t, _ in images} == {"/rollout/taxels/world_0", "/rollout/taxels/world_1"}
+    assert {name for name, _, _ in images} == {"foxglove.RawImage"} and len(images) == 2 * 5  # initial + 4 steps
+    msg = __import__("json").loads(images[-1][2].data)
+    assert msg["encoding"] == "rgb8" and msg["step"] == 3 * msg["width"]
+    assert len(base64.b64decode(msg["data"])) == msg["height"] * msg["width"] * 3
+    # the replayed video shows the recorded grids beside the world (the config brings the grids back)
+    video = tmp_path / "grids.gif"
+    flags = ["--replay", str(path), "--video", str(video), "--video-size", "96", "160", "--steps", "3"]
+    run = subprocess.run([*base, *flags], capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0 and "wrote 3 frames" in run.stdout, run.stdout[-2000:] + run.stderr[-2000:]
+    from PIL import Image
+
+    frame = np.asarray(Image.open(video).convert("RGB"))
+    assert frame.shape[0] == 160 and frame.shape[1] > 96 + 40
+    assert (frame[:, 96:].astype(int).sum(-1) > 300).sum() > 10  # the pressed taxels are bright
+
+
+def test_the_viewer_shows_the_selected_world_grids_in_its_image_panel():
+    from tacbpm_tasks import PlayViewer, TaxelCfg
+
+    cfg = tacbpm_tasks.load_env_cfg("InHandAnyPose", objects=("sphere_1.0",), num_envs=2, play=True)
+    cfg.tactile.taxels = TaxelCfg()
+    env = tacbpm_tasks.make_from_cfg(cfg)
+    env.step(env.normalize_joint(env.joint_target))
+    viewer = PlayViewer(env, port=free_port(), verbose=False)
+    shown = []
+    log_image = viewer.viewer.log_image
+    viewer.viewer.log_image = lambda name, image, **kw: (shown.append((name, image)), log_image(name, image, **kw))
+    try:
+        viewer.world = 1
+        viewer.render(0.05)
+    finally:
+        viewer.close()
+    ((name, image),) = shown
+    assert name == "taxels (world 1)" and image.ndim == 3 and image.shape[-1] == 3 and image.shape[1] > image.shape[0]

@@ -100,7 +100,7 @@ def test_no_tactile_prior_sees_zeros_in_exactly_the_tactile_channels(env, tmp_pa
     obs = env.get_observations().clone()
     obs["student"][:, layout["tactile_force"]] = 5.0
     obs["student"][:, layout["tactile_position"]] = 0.01
-    masked = actor._mask_state(obs["student"])
+    masked = LatentController.load_bundle(prior)[0].mask_state(obs["student"])
     assert (masked[:, 132:192] == 0).all()
     assert torch.equal(masked[:, :132], obs["student"][:, :132])
     out_a = actor(obs)

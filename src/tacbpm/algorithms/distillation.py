@@ -114,7 +114,7 @@ class LatentDistillation:
         self.device = device
         self.optimizer = torch.optim.Adam(student.parameters(), lr=cfg.learning_rate)
         T, d = cfg.num_steps_per_env, student.dims
-        self.state = torch.zeros(T, num_envs, d["state"], device=device)
+        self.state = torch.zeros(T, num_envs, student.input_dim, device=device)
         self.goal = torch.zeros(T, num_envs, d["goal"], device=device)
         self.cue = torch.zeros(T, num_envs, d["cue"], device=device)
         self.label = torch.zeros(T, num_envs, d["action"], device=device)

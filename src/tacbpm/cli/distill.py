@@ -3,6 +3,7 @@
     tacbpm-distill --task InHandAnyPose --teachers runs/InHandAnyPose/<teachers-run>     # the eight specialists
     tacbpm-distill --teachers runs/.../<run> --no-tactile                               # the no-tactile prior
     tacbpm-distill --teachers runs/.../<run> --only sphere_1.0                          # a single-scale prior
+    tacbpm-distill --teachers runs/.../<run> --model.tactile taxels                     # also read the taxel grids
     tacbpm-distill --resume runs/InHandAnyPose/<distill-run>
     tacbpm-distill --preset distill_paper --teachers ...                                # the paper's settings
     torchrun --nproc-per-node 2 -m tacbpm.cli.distill --teachers ... --distributed      # one simulation per GPU
@@ -11,6 +12,9 @@
 checkpoint files, comma-separated. The environment is the teachers' own (same physics, reward and
 goal curriculum state), with one world partition per teacher in the strided layout. The run folder
 gets ``prior.pt`` (normalizer + encoder + prior + decoder + config and name lists) at every save.
+``--model.tactile taxels`` distils a controller that also reads the fingertip taxel grids (through a small
+CNN per pad, :class:`tacbpm.models.latent_controller.TaxelEncoder`); it turns on the environment's grids
+(``env.tactile.taxels``, the default 10 × 7 grid) when the teachers' environment has none.
 """
 
 from __future__ import annotations
@@ -20,6 +24,7 @@ import sys
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Literal
 
 import tyro
 
@@ -27,7 +32,16 @@ from tacbpm.algorithms.distillation import DistillCfg
 from tacbpm.cli import _run
 from tacbpm.cli._run import RunArgs, run_cli
 from tacbpm.files import read_checkpoint
-from tacbpm_tasks import EnvCfg
+from tacbpm_tasks import EnvCfg, TaxelCfg
+
+
+@dataclass(kw_only=True)
+class ModelArgs:
+    """Shortcuts for the student's architecture (the full set is --distill.latent.*)."""
+
+    tactile: Literal["pads", "taxels"] | None = None
+    """What of touch the latent controller reads (sets --distill.latent.tactile): 'pads', the five magnitudes
+    and contact points; 'taxels', those and the taxel grids (turns on env.tactile.taxels if unset)."""
 
 
 @dataclass(kw_only=True)
@@ -40,6 +54,7 @@ class DistillArgs(RunArgs):
     """Distill only these teacher objects (comma list), e.g. sphere_1.0 for the single-scale prior."""
     no_tactile: bool = False
     """Shortcut for --distill.no-tactile (tactile channels zeroed before normalization)."""
+    model: ModelArgs = field(default_factory=ModelArgs)
     env: EnvCfg = field(default_factory=lambda: EnvCfg(task="InHandAnyPose"))
     distill: DistillCfg = field(default_factory=DistillCfg)
 
@@ -69,6 +84,7 @@ def _defaults(argv: list[str]) -> tuple[DistillArgs, dict]:
     pre = argparse.ArgumentParser(add_help=False)
     for flag in ("--teachers", "--only", "--resume", "--preset", "--task"):
         pre.add_argument(flag)
+    pre.add_argument("--model.tactile", dest="model_tactile")
     pre.add_argument("--no-tactile", action="store_const", const=True, default=None)
     known, _ = pre.parse_known_args(argv)
     if known.resume:
@@ -76,9 +92,10 @@ def _defaults(argv: list[str]) -> tuple[DistillArgs, dict]:
         _run.refuse_resume_changes(
             run_dir,
             {"--preset": known.preset, "--teachers": known.teachers, "--only": known.only, "--task": known.task,
-             "--no-tactile": known.no_tactile},
+             "--no-tactile": known.no_tactile, "--model.tactile": known.model_tactile},
             {"--teachers": saved["teachers"], "--only": None, "--task": saved["task"],
-             "--no-tactile": True if saved["distill"].get("no_tactile") else None},
+             "--no-tactile": True if saved["distill"].get("no_tactile") else None,
+             "--model.tactile": saved["distill"].get("latent", {}).get("tactile", "pads")},
         )  # fmt: skip
         args = DistillArgs(
             task=saved["task"],
@@ -114,6 +131,10 @@ def parse_args(argv: list[str] | None = None) -> tuple[DistillArgs, dict]:
     args.apply_shortcuts(args.env, args.distill)
     if args.no_tactile:
         args.distill.no_tactile = True
+    if args.model.tactile is not None:
+        args.distill.latent.tactile = args.model.tactile
+    if args.distill.latent.tactile == "taxels" and args.env.tactile.taxels is None:
+        args.env.tactile.taxels = TaxelCfg()
     args.env.validate()
     k = len(dict.fromkeys(args.env.scene.objects))
     if args.env.scene.num_envs % k:

@@ -18,7 +18,7 @@ from typing import Literal
 
 import tyro
 
-from tacbpm.cli._run import USER_ERRORS, env_cfg_from_dict
+from tacbpm.cli._run import USER_ERRORS, env_cfg_from_dict, to_plain
 
 
 @dataclass(kw_only=True)
@@ -52,9 +52,12 @@ def export(args: ExportArgs) -> Path:
     cfg.scene.num_envs, cfg.scene.device = 1, "cpu"
     env = tacbpm_tasks.make_from_cfg(cfg)
     obs = env.get_observations()
+    taxels = cfg.tactile.taxels
+    grid = (env.num_pads, taxels.rows, taxels.cols) if taxels is not None else None
     module = build_exported(
-        args.checkpoint, obs, env_signature(env), lower=env.lower, upper=env.upper, ema=cfg.action.ema
-    )
+        args.checkpoint, obs, env_signature(env), lower=env.lower, upper=env.upper, ema=cfg.action.ema,
+        taxel_grid=grid,
+    )  # fmt: skip
     meta = {
         "task": cfg.task,
         "checkpoint": str(args.checkpoint),
@@ -73,6 +76,9 @@ def export(args: ExportArgs) -> Path:
         "tactile_threshold": cfg.tactile.threshold,
         "units": {"joint_pos": "rad", "pad_force": "N", "pad_position": "m, pad frame"},
     }
+    if module.taxel_grid is not None:
+        meta["taxels"] = {"grid": list(module.taxel_grid), **to_plain(taxels)}
+        meta["units"]["taxels"] = "N per taxel: pressure, shear along the grid's rows and columns (pad frame)"
     path = export_onnx(
         module,
         args.out,

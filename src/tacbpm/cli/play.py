@@ -5,11 +5,14 @@
     tacbpm-play --replay rollout.mcap
     tacbpm-play --checkpoint model.pt --video rollout.mp4 --steps 200 --headless --no-realtime   # offscreen video
     tacbpm-play --replay rollout.mcap --video rollout.gif --video-worlds 0,1
+    tacbpm-play --object sphere_1.0 --policy hold --taxels --video grids.mp4 --video-hand-alpha 0.4 --headless
 
 The policy runs deterministically; episode outcomes are printed as they happen. Without a checkpoint
 the policy holds the grasp's servo targets, or gives zero or random actions. ``--record`` writes joint
 coordinates, targets, object pose, goal and tactile readings of every world at every control step (see
-``tacbpm.logging.rollout``), which Foxglove and ``--replay`` read.
+``tacbpm.logging.rollout``), which Foxglove and ``--replay`` read. With taxel grids on (a taxel policy's
+environment, or ``--taxels``) the viewer's image panel, the video and the recording also show them: heat maps
+of pressure with each pad's shear arrow, and ``foxglove.RawImage`` topics of the first worlds' grids.
 """
 
 from __future__ import annotations
@@ -73,7 +76,11 @@ class PlayArgs:
     video_worlds: str = "0"
     """Comma list of the worlds side by side in the video."""
     video_size: tuple[int, int] = (480, 360)
-    """Width and height [px] of each world in the video."""
+    """Width and height [px] of each world in the video (the taxel grids, when on, come beside it)."""
+    video_hand_alpha: float = 1.0
+    """Opacity of the hand in the video (e.g. 0.4: see the object inside the fingers)."""
+    taxels: bool = False
+    """Turn on the fingertip taxel grids (env.tactile.taxels, the default grid) if the environment has none."""
 
 
 def _env_cfg(args: PlayArgs) -> object:
@@ -90,6 +97,8 @@ def _env_cfg(args: PlayArgs) -> object:
         objects = resolve_objects(args.object) if args.object else tacbpm_tasks.get_task(args.task).default_objects
         cfg = tacbpm_tasks.load_env_cfg(args.task, objects=objects)
     cfg.scene.num_envs, cfg.scene.device, cfg.scene.seed = args.num_envs, args.device, args.seed
+    if args.taxels and cfg.tactile.taxels is None:
+        cfg.tactile.taxels = tacbpm_tasks.TaxelCfg()
     return tacbpm_tasks.evaluation_setting(cfg)
 
 
@@ -104,7 +113,19 @@ def _frame(env: object) -> dict:
     out["goal"] = env.get_observations()["goal"]  # what the policy reads (relative rotation or axis command)
     if getattr(env, "goal_quat", None) is not None:
         out["goal_orientation"] = env.goal_quat
+    if env.tactile_taxels is not None:
+        out["taxels"] = env.tactile_taxels
     return {k: v.detach().cpu().numpy() for k, v in out.items()}
+
+
+def _record(recorder: object, step: int, sim_time: float, env: object) -> None:
+    """One step into the recording: the arrays of :func:`_frame`, and the first worlds' grids as images."""
+    from tacbpm_tasks import taxel_panel
+
+    frame = _frame(env)
+    recorder.step(step, sim_time, **frame)
+    for w, grids in enumerate(frame.get("taxels", [])[: recorder.image_worlds]):
+        recorder.image(f"/rollout/taxels/world_{w}", sim_time, taxel_panel(grids, cell=8))
 
 
 class VideoSink:
@@ -115,7 +136,9 @@ class VideoSink:
 
         worlds = tuple(int(w) for w in args.video_worlds.split(",") if w.strip())
         self.path, self.env, self.fps = args.video, env, 1.0 / env.cfg.sim.control_dt
-        self.renderer = VideoRenderer(env, worlds=worlds, width=args.video_size[0], height=args.video_size[1])
+        self.renderer = VideoRenderer(
+            env, worlds=worlds, width=args.video_size[0], height=args.video_size[1], hand_alpha=args.video_hand_alpha
+        )
         self.frames: list = []
         self.counts = {w: {"success": 0, "time_out": 0, "drop": 0} for w in worlds}
 
@@ -182,7 +205,7 @@ def play(args: PlayArgs) -> int:
     gen = torch.Generator(device=env.device).manual_seed(args.seed)
     obs, step, sim_time, outcomes = env.get_observations(), 0, 0.0, []
     if recorder is not None:
-        recorder.step(0, 0.0, **_frame(env))  # the state the first action sees
+        _record(recorder, 0, 0.0, env)  # the state the first action sees
     try:
         while viewer.is_running() and (args.steps == 0 or step < args.steps):
             tick = time.time()
@@ -193,7 +216,7 @@ def play(args: PlayArgs) -> int:
                 step += 1
                 sim_time += cfg.sim.control_dt
                 if recorder is not None:
-                    recorder.step(step, sim_time, **_frame(env))
+                    _record(recorder, step, sim_time, env)
                 for w in dones.nonzero().squeeze(-1).tolist():
                     outcomes.append(_episode_end(step, w, extras, viewer, video, recorder))
                 if video is not None:
@@ -310,6 +333,8 @@ def _restore_recorded(env: object, frame: dict) -> None:
     force = torch.as_tensor(frame["tactile_force"], dtype=torch.float32, device=env.device)
     if force.shape == env.scene.tactile_force.shape:
         env.scene.tactile_force.copy_(force)
+    if "taxels" in frame and env.tactile_taxels is not None:
+        env.tactile_taxels.copy_(torch.as_tensor(frame["taxels"], dtype=torch.float32, device=env.device))
 
 
 def main(argv: list[str] | None = None) -> int:

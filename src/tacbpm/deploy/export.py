@@ -7,14 +7,18 @@ Inputs (batch 1, history H oldest first, J joints, P = 5 pads, thumb first):
 ``prev_targets``    (1, H, J) rad   servo targets sent at those frames
 ``pad_force``       (1, H, P) N     processed (smoothed, thresholded) pad forces
 ``pad_position``    (1, H, P, 3) m  processed contact points in each pad's frame
-``goal``            (1, G)          the task input (relative goal rotation xyzw, or axis command)
+``goal``            (1, G)          the task input (relative goal rotation xyzw, or axis command); absent
+                                    from a prior bundle's graph (the prior mean reads no goal)
+``taxels``          (1, P, R, C, 3) the current taxel grids [N per taxel]: pressure, shear along the rows and
+                                    along the columns (only graphs of policies on a taxel prior)
 ==================  ==============  ===========================================================
 
 Output ``target`` (1, J) rad: the next servo targets, and ``action`` (1, J) the normalized action. Fused
 inside: the joint-limit normalization, the policy's state normalizer, the prior mean, the residual policy
 mean and the decoder (residual-latent variants) or the MLP, and the action term (scaling to the joint
 limits and the EMA with the last target). The tactile processing is the runtime's (it needs state across
-steps the graph does not keep).
+steps the graph does not keep); the grids are read as the simulation reports them (gain, noise and the
+pad's dead-band applied, not smoothed).
 """
 
 from __future__ import annotations
@@ -29,7 +33,7 @@ from tacbpm.files import read_checkpoint
 from tacbpm.models.latent_controller import BUNDLE_FORMAT, LatentController
 from tacbpm.models.model_cfg import build_model
 
-DEPLOYABLE_GROUPS = {"student", "goal"}
+DEPLOYABLE_GROUPS = {"student", "student_taxels", "goal"}
 
 
 class ExportedPolicy(nn.Module):
@@ -45,9 +49,12 @@ class ExportedPolicy(nn.Module):
         ema: float,
         latent_dim: int = 0,
         zero_privileged: int = 0,
+        taxel_grid: tuple[int, int, int] | None = None,
     ) -> None:
         super().__init__()
         self.policy, self.mode, self.latent_dim, self.zero_privileged = policy, mode, latent_dim, zero_privileged
+        self.taxel_grid = tuple(taxel_grid) if taxel_grid else None
+        """(pads, rows, cols) of the ``taxels`` input; ``None``: the graph has none."""
         self.register_buffer("lower", lower.float())
         self.register_buffer("upper", upper.float())
         self.ema = float(ema)
@@ -63,6 +70,7 @@ class ExportedPolicy(nn.Module):
         pad_force: torch.Tensor,
         pad_position: torch.Tensor,
         goal: torch.Tensor,
+        taxels: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """Next targets [rad] and the normalized action."""
         b = joint_pos.shape[0]
@@ -75,10 +83,12 @@ class ExportedPolicy(nn.Module):
             ),
             dim=-1,
         )
+        obs = {"student": student, "goal": goal}
+        if self.taxel_grid is not None:
+            obs["student_taxels"] = taxels.reshape(b, -1)
         if self.mode == "prior":
-            action = self.policy.act_prior(student)
+            action = self.policy.act_prior(self.policy.state_of(obs))
         else:
-            obs = {"student": student, "goal": goal}
             if self.zero_privileged:
                 obs["privileged"] = torch.zeros(b, self.zero_privileged, dtype=student.dtype)
             action = self.policy(obs)[..., self.latent_dim :]
@@ -89,9 +99,19 @@ class ExportedPolicy(nn.Module):
 
 
 def build_exported(
-    checkpoint: str | Path, example_obs: dict, signature: dict, *, lower: torch.Tensor, upper: torch.Tensor, ema: float
+    checkpoint: str | Path,
+    example_obs: dict,
+    signature: dict,
+    *,
+    lower: torch.Tensor,
+    upper: torch.Tensor,
+    ema: float,
+    taxel_grid: tuple[int, int, int] | None = None,
 ) -> ExportedPolicy:
     """An :class:`ExportedPolicy` for a policy checkpoint or a prior bundle (prior mode).
+
+    ``taxel_grid`` is the environment's (pads, rows, cols); the graph gets a ``taxels`` input when the policy
+    reads the grids.
 
     Raises:
         ValueError: For teachers (they read privileged simulator state) and other non-deployable checkpoints.
@@ -99,7 +119,8 @@ def build_exported(
     payload = read_checkpoint(checkpoint)
     if payload.get("format") == BUNDLE_FORMAT:
         controller, _ = LatentController.load_bundle(checkpoint)
-        return ExportedPolicy(controller.eval(), mode="prior", lower=lower, upper=upper, ema=ema)
+        grid = controller.dims["taxels"]
+        return ExportedPolicy(controller.eval(), mode="prior", lower=lower, upper=upper, ema=ema, taxel_grid=grid)
     if payload.get("kind") != "ppo":
         raise ValueError(f"{checkpoint} is not a policy checkpoint or a prior bundle")
     variant = payload.get("config", {}).get("variant")
@@ -114,9 +135,11 @@ def build_exported(
     actor = build_model(payload["actor_cfg"], example_obs, {"actor": groups}, "actor", num_actions, "cpu")
     actor.load_state_dict(payload["actor_state_dict"])
     privileged = example_obs["privileged"].shape[-1] if variant == "pretrained-actor" else 0
+    grid = taxel_grid if "student_taxels" in groups else None
     return ExportedPolicy(
-        actor.eval(), mode="actor", lower=lower, upper=upper, ema=ema, latent_dim=latent, zero_privileged=privileged
-    )
+        actor.eval(), mode="actor", lower=lower, upper=upper, ema=ema, latent_dim=latent, zero_privileged=privileged,
+        taxel_grid=grid,
+    )  # fmt: skip
 
 
 def export_onnx(
@@ -129,7 +152,10 @@ def export_onnx(
     goal_dim: int,
     metadata: dict,
 ) -> Path:
-    """Write the ONNX graph (opset 18) with ``metadata`` (JSON) in its metadata properties."""
+    """Write the ONNX graph (opset 18) with ``metadata`` (JSON) in its metadata properties.
+
+    The inputs are the module docstring's; ``taxels`` only when ``module`` reads the grids.
+    """
     import onnx
 
     path = Path(path)
@@ -141,18 +167,19 @@ def export_onnx(
         torch.zeros(1, history, num_pads, 3),
         torch.zeros(1, goal_dim),
     )
+    names = ["joint_pos", "prev_targets", "pad_force", "pad_position", "goal"]
+    if module.taxel_grid is not None:
+        inputs += (torch.zeros(1, *module.taxel_grid, 3),)
+        names.append("taxels")
     torch.onnx.export(
         module,
         inputs,
         str(path),
-        input_names=["joint_pos", "prev_targets", "pad_force", "pad_position", "goal"],
+        input_names=names,
         output_names=["target", "action"],
         opset_version=18,
         dynamo=False,
-        dynamic_axes={
-            n: {0: "batch"}
-            for n in ("joint_pos", "prev_targets", "pad_force", "pad_position", "goal", "target", "action")
-        },
+        dynamic_axes={n: {0: "batch"} for n in (*names, "target", "action")},
     )
     model = onnx.load(str(path))
     entry = model.metadata_props.add()

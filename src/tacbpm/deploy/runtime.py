@@ -5,7 +5,9 @@
 
 ``read_sensors()`` returns ``(joint_pos [rad] (J,), pad_force (P,), pad_position (P, 3))`` in the frame
 layout of the README's "Real hand" section: joints in the policy's order, pads thumb first, raw sensor
-readings (the calibration maps them to newtons and metres in each pad's frame). The runtime keeps the
+readings (the calibration maps them to newtons and metres in each pad's frame); a graph of a taxel policy
+also takes ``taxels=`` (P, rows, cols, 3) [N] each step, zeroed where the processed pad reads no contact (the
+simulation's dead-band). The runtime keeps the
 frame history, repeats the simulation's tactile processing (EMA, threshold, hold-last-position),
 normalizes and clips as in simulation, and never sends a target from a bad frame: a frame of the wrong
 size or with non-finite values raises :class:`FrameError` from :meth:`step`, and :meth:`run` then holds
@@ -38,6 +40,8 @@ class DeployRuntime:
 
         self.meta = read_metadata(onnx_path)
         self.session = ort.InferenceSession(str(onnx_path), providers=["CPUExecutionProvider"])
+        self._inputs = {i.name for i in self.session.get_inputs()}
+        """The graph's inputs (a prior-mean graph reads no goal and has no ``goal`` input)."""
         m = self.meta
         self.H, self.J, self.P, self.G = m["history"], len(m["joint_names"]), len(m["pad_names"]), m["goal_dim"]
         self.lower = np.asarray(m["lower"], dtype=np.float32)
@@ -47,6 +51,8 @@ class DeployRuntime:
             calibration = Calibration.load(calibration)
         self.calibration = calibration
         self.tactile = TactileFilter(self.P, smoothing=m["tactile_smoothing"], threshold=m["tactile_threshold"])
+        self.taxel_shape = (self.P, *m["taxels"]["grid"][1:], 3) if "taxels" in m else None
+        """Shape of the ``taxels`` frame the graph takes; ``None``: it takes none."""
         self.last_target: np.ndarray | None = None
         """The last target sent (held when a frame is rejected)."""
         self._hist: dict[str, np.ndarray] | None = None
@@ -79,6 +85,7 @@ class DeployRuntime:
         pad_position: np.ndarray,
         goal: np.ndarray,
         *,
+        taxels: np.ndarray | None = None,
         processed_tactile: bool = False,
     ) -> np.ndarray:
         """One control step: validate, process tactile, update the history, run the policy.
@@ -88,6 +95,7 @@ class DeployRuntime:
             pad_force: Raw (or, with ``processed_tactile``, already processed) pad forces, (P,).
             pad_position: Raw (or processed) contact points, (P, 3).
             goal: Task input, (G,).
+            taxels: The taxel grids [N], (P, rows, cols, 3): required by (and only by) a taxel policy's graph.
             processed_tactile: The tactile readings are already smoothed/thresholded (replaying simulation).
 
         Returns:
@@ -100,6 +108,10 @@ class DeployRuntime:
         f = self._check("pad_force", pad_force, (self.P,))
         p = self._check("pad_position", pad_position, (self.P, 3))
         g = self._check("goal", goal, (self.G,))
+        if (taxels is None) != (self.taxel_shape is None):
+            need = f"taxels of shape {self.taxel_shape}" if self.taxel_shape else "no taxels"
+            raise FrameError(f"this policy takes {need}; got {'none' if taxels is None else 'taxels'}")
+        grid = self._check("taxels", taxels, self.taxel_shape) if taxels is not None else None
         if self._hist is None:
             self.reset(q)
         if not processed_tactile:
@@ -111,6 +123,9 @@ class DeployRuntime:
             self._hist[key] = np.concatenate((self._hist[key][1:], value[None]), 0)
         feeds = {k: v[None].astype(np.float32) for k, v in self._hist.items()}
         feeds["goal"] = g[None]
+        if grid is not None:
+            feeds["taxels"] = (grid * (f > 0)[:, None, None, None])[None]  # the pad's dead-band
+        feeds = {k: v for k, v in feeds.items() if k in self._inputs}
         target = self.session.run(["target"], feeds)[0][0]
         target = np.clip(target, self.lower, self.upper)
         self._hist["prev_targets"] = np.concatenate((self._hist["prev_targets"][1:], target[None]), 0)

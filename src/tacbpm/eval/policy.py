@@ -43,10 +43,12 @@ def load_policy(
         check_bundle_fits(meta, signature, path=name)
         controller.to(device).eval()
         if bundle_mode == "prior":
-            return (lambda o: controller.act_prior(o["student"]).clamp(-1, 1)), "prior bundle: decoder(h, μ_prior)"
+            return (lambda o: controller.act_prior(controller.state_of(o)).clamp(-1, 1)), (
+                "prior bundle: decoder(h, μ_prior)"
+            )
         if bundle_mode != "encoder":
             raise ValueError(f"bundle_mode must be 'encoder' or 'prior', got '{bundle_mode}'")
-        return (lambda o: controller.act_encoder(o["student"], o["goal"], o["object_cue"]).clamp(-1, 1)), (
+        return (lambda o: controller.act_encoder(controller.state_of(o), o["goal"], o["object_cue"]).clamp(-1, 1)), (
             "prior bundle: decoder(h, μ_enc)"
         )
     kind = payload.get("kind")

@@ -7,12 +7,17 @@ Topics (JSON messages, explicit JSON schemas):
   included: enough to replay the scene exactly), ``joint_targets`` [rad], ``object_pose`` (palm frame,
   position [m] + quaternion xyzw), ``goal`` (the policy's goal input: rotation object → goal, or the axis
   command), ``goal_orientation`` (in-hand: the goal orientation, palm frame), ``tactile_force`` [N] (N, 5)
-  and ``tactile_position`` [m] (N, 5, 3) in the pads' frames.
+  and ``tactile_position`` [m] (N, 5, 3) in the pads' frames; with taxel grids on also ``taxels`` [N]
+  (N, 5, rows, cols, 3): pressure, shear along the grid's rows and columns.
 - ``/rollout/episode``: one event per finished episode (world, success, drop, length).
+- ``/rollout/taxels/world_<w>``: with taxel grids on, for the first :attr:`RolloutWriter.image_worlds` worlds,
+  the picture of the five grids (heat maps and shear arrows) as ``foxglove.RawImage`` (rgb8), which
+  Foxglove's Image panel shows.
 """
 
 from __future__ import annotations
 
+import base64
 import json
 import time
 from pathlib import Path
@@ -45,6 +50,7 @@ STEP_SCHEMA = {
         "goal_orientation": _matrix(2),
         "tactile_force": _matrix(2),
         "tactile_position": _matrix(3),
+        "taxels": _matrix(5),
     },
     "required": ["step", "time", "joint_q"],
 }
@@ -59,10 +65,30 @@ EPISODE_SCHEMA = {
     },
 }
 CONFIG_SCHEMA = {"type": "object"}
+RAW_IMAGE_SCHEMA = {
+    "title": "foxglove.RawImage",
+    "type": "object",
+    "properties": {
+        "timestamp": {
+            "type": "object",
+            "properties": {"sec": {"type": "integer", "minimum": 0}, "nsec": {"type": "integer", "minimum": 0}},
+        },
+        "frame_id": {"type": "string"},
+        "width": {"type": "integer"},
+        "height": {"type": "integer"},
+        "encoding": {"type": "string"},
+        "step": {"type": "integer", "description": "bytes per row"},
+        "data": {"type": "string", "contentEncoding": "base64"},
+    },
+}
+"""Foxglove's raw image schema (its JSON form): the Image panel draws messages of this schema name."""
 
 
 class RolloutWriter:
     """Write a rollout MCAP (see the module docstring); flushed every step, so a crash loses nothing."""
+
+    image_worlds: int = 4
+    """Worlds whose taxel pictures are recorded (the arrays are recorded for all)."""
 
     def __init__(self, path: str | Path, config: dict) -> None:
         self.path = Path(path)
@@ -79,6 +105,7 @@ class RolloutWriter:
         ):
             sid = self._w.register_schema(name, "jsonschema", json.dumps(schema).encode())
             self._channels[topic] = self._w.register_channel(topic, "json", sid)
+        self._image_schema: int | None = None
         self._write("/rollout/config", config)
 
     def _write(self, topic: str, payload: dict) -> None:
@@ -92,6 +119,30 @@ class RolloutWriter:
         self._write("/rollout/step", {"step": step, "time": sim_time, **{k: np.asarray(v) for k, v in arrays.items()}})
         with named_write_errors(self.path, "the rollout recording"):
             self._w.flush()
+
+    def image(self, topic: str, sim_time: float, rgb: np.ndarray) -> None:
+        """Record an (H, W, 3) uint8 picture on ``topic`` as ``foxglove.RawImage`` stamped with the simulation time."""
+        rgb = np.ascontiguousarray(rgb, dtype=np.uint8)
+        if rgb.ndim != 3 or rgb.shape[-1] != 3:
+            raise ValueError(f"images are (height, width, 3) uint8, got shape {rgb.shape}")
+        if topic not in self._channels:
+            if self._image_schema is None:
+                blob = json.dumps(RAW_IMAGE_SCHEMA).encode()
+                self._image_schema = self._w.register_schema("foxglove.RawImage", "jsonschema", blob)
+            self._channels[topic] = self._w.register_channel(topic, "json", self._image_schema)
+        sec = int(sim_time)
+        self._write(
+            topic,
+            {
+                "timestamp": {"sec": sec, "nsec": round((sim_time - sec) * 1e9)},
+                "frame_id": topic.rsplit("/", 1)[-1],
+                "width": int(rgb.shape[1]),
+                "height": int(rgb.shape[0]),
+                "encoding": "rgb8",
+                "step": int(rgb.shape[1] * 3),
+                "data": base64.b64encode(rgb.tobytes()).decode(),
+            },
+        )
 
     def episode(self, step: int, world: int, *, success: bool, drop: bool, length: int) -> None:
         """Record a finished episode."""

@@ -36,14 +36,15 @@ class ActionResidualActor(FeedForwardModel):
     ) -> None:
         """Build the residual head around a frozen controller (see the module docstring)."""
         super().__init__()
-        if obs_groups[obs_set] != ["student", "goal"]:
-            raise ValueError(f"the action-residual actor reads ['student', 'goal'], got {obs_groups[obs_set]}")
+        want = [*controller.obs_groups, "goal"]
+        if obs_groups[obs_set] != want:
+            raise ValueError(f"the action-residual actor reads {want}, got {obs_groups[obs_set]}")
         if output_dim != controller.dims["action"]:
             raise ValueError(f"output_dim must be {controller.dims['action']}, got {output_dim}")
         self.obs_groups = obs_groups[obs_set]
         self.controller = copy.deepcopy(controller)
         self.controller.requires_grad_(False)
-        in_dim = obs["student"].shape[-1] + obs["goal"].shape[-1]
+        in_dim = controller.h_dim + obs["goal"].shape[-1]
         self.residual = MLP(in_dim, output_dim, list(hidden_dims), activation)
         scale_last_layer(self.residual, 0.0)
         self.log_std = nn.Parameter(torch.full((output_dim,), float(torch.tensor(init_std).log())))
@@ -58,7 +59,7 @@ class ActionResidualActor(FeedForwardModel):
     ) -> torch.Tensor:
         """Mean: prior action + residual; sampled when ``stochastic_output``."""
         with torch.no_grad():
-            h = self.controller.normalize(obs["student"])
+            h = self.controller.normalize(self.controller.state_of(obs))
             base = self.controller.decode(h, self.controller.prior_params(h)[0])
         mean = base + self.residual(torch.cat((h, obs["goal"]), dim=-1))
         self._dist = Normal(mean, self.log_std.exp().expand_as(mean))

@@ -5,16 +5,26 @@ networks are independent MLPs (the paper's MLP-concatenation setting): no shared
 the prior and finetuning the decoder downstream cannot change the prior through shared weights.
 The controller is saved as one *prior bundle* with its normalizer, configuration and the name lists
 needed to check it against an environment.
+
+With ``LatentCfg.tactile = "taxels"`` the controller also reads the taxel grids (the ``student_taxels``
+group, the current frame): :class:`TaxelEncoder`, one small CNN shared by the five pads, turns each pad's
+normalized grid into a few features that join ``h``. The grids and their encoder are part of the *state*
+(like the normalizer): the encoder, the prior and the decoder all read the same ``h``, and downstream the
+taxel encoder is frozen with the prior. The controller's input is then one tensor, the student state
+followed by the flattened grids (:meth:`LatentController.state_of` builds it from observations).
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Literal
 
 import torch
 import torch.nn as nn
 from rsl_rl.modules import MLP, EmpiricalNormalization
+from rsl_rl.utils import resolve_nn_activation
 
 BUNDLE_FORMAT = "tacbpm.prior_bundle/1"
 
@@ -33,6 +43,51 @@ class LatentCfg:
     """Lower bound of the encoder/prior log standard deviations."""
     log_std_max: float = 1.0
     """Upper bound of the encoder/prior log standard deviations."""
+    tactile: Literal["pads", "taxels"] = "pads"
+    """What of touch the networks read: ``pads``, the student state's five magnitudes and contact points (the
+    paper); ``taxels``, those and the taxel grids (``student_taxels``, the env's ``tactile.taxels``) through
+    :class:`TaxelEncoder`."""
+    taxel_channels: tuple[int, ...] = (16, 32)
+    """Output channels of the taxel encoder's 3×3 convolutions (the first keeps the grid size, the others halve it)."""
+    taxel_features: int = 16
+    """Features per pad the taxel encoder adds to ``h``."""
+
+    @classmethod
+    def from_plain(cls, values: Mapping) -> LatentCfg:
+        """Rebuild from a stored dict (lists back to tuples)."""
+        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in values.items()})
+
+
+class TaxelEncoder(nn.Module):
+    """One CNN shared by the pads: grids (..., pads, rows, cols, 3) -> features (..., pads · features).
+
+    Each pad's grid (pressure, shear along the rows, shear along the columns) goes through 3×3 convolutions
+    (stride 1, then 2) and a linear layer over the flattened map, so the features keep where on the pad the
+    load sits; the pads share the weights (a pad is a pad) and their features are concatenated thumb first.
+    """
+
+    def __init__(self, grid: tuple[int, int, int], channels: tuple[int, ...], features: int, activation: str) -> None:
+        super().__init__()
+        self.grid, self.features = tuple(grid), features
+        layers, c_in = [], 3
+        for i, c in enumerate(channels):
+            layers += [nn.Conv2d(c_in, c, 3, stride=1 if i == 0 else 2, padding=1), resolve_nn_activation(activation)]
+            c_in = c
+        self.conv = nn.Sequential(*layers, nn.Flatten())
+        with torch.no_grad():
+            flat = self.conv(torch.zeros(1, 3, *self.grid[1:])).shape[-1]
+        self.head = nn.Linear(flat, features)
+
+    @property
+    def out_dim(self) -> int:
+        """Features over all pads."""
+        return self.grid[0] * self.features
+
+    def forward(self, grid: torch.Tensor) -> torch.Tensor:
+        """Features of every pad, (..., pads · features)."""
+        lead = grid.shape[:-4]
+        x = grid.reshape(-1, *self.grid[1:], 3).permute(0, 3, 1, 2)
+        return self.head(self.conv(x)).reshape(*lead, self.out_dim)
 
 
 def diag_gaussian_kl(
@@ -55,8 +110,9 @@ class LatentController(nn.Module):
         action_dim: int,
         cfg: LatentCfg,
         zero_channels: list[tuple[int, int]] | None = None,
+        taxel_grid: tuple[int, int, int] | None = None,
     ) -> None:
-        """Build the three MLPs.
+        """Build the three MLPs (and with ``cfg.tactile == "taxels"`` the taxel encoder).
 
         Args:
             state_dim: Size of the student state (192 for the paper's hand).
@@ -64,18 +120,72 @@ class LatentController(nn.Module):
             cue_dim: Size of the object cue the encoder reads (longest side).
             action_dim: Number of joint targets the decoder outputs.
             cfg: Network sizes.
-            zero_channels: (start, stop) slices of the state zeroed *before* normalization (the no-tactile
-                prior zeroes the tactile channels).
+            zero_channels: (start, stop) slices of the input (state, then grids) zeroed *before* normalization
+                (the no-tactile prior zeroes the tactile channels).
+            taxel_grid: (pads, rows, cols) of the taxel grids; required with ``cfg.tactile == "taxels"``.
+
+        Raises:
+            ValueError: For ``taxels`` without a grid, or a grid with ``pads``.
         """
         super().__init__()
+        if (cfg.tactile == "taxels") != (taxel_grid is not None):
+            raise ValueError(
+                f"latent tactile '{cfg.tactile}' with taxel grid {taxel_grid}: 'taxels' needs the environment's "
+                "taxel grids (env.tactile.taxels) and 'pads' takes none"
+            )
         self.cfg = cfg
-        self.dims = {"state": state_dim, "goal": goal_dim, "cue": cue_dim, "action": action_dim}
+        grid = [int(v) for v in taxel_grid] if taxel_grid is not None else None
+        self.dims = {"state": state_dim, "goal": goal_dim, "cue": cue_dim, "action": action_dim, "taxels": grid}
         self.zero_channels = [tuple(c) for c in (zero_channels or [])]
         self.normalizer = EmpiricalNormalization(state_dim)
+        self.taxel_normalizer = EmpiricalNormalization(3) if grid else None
+        """Per-channel statistics of the grids (pressure, two shears), shared by every taxel of every pad."""
+        self.taxel_encoder = (
+            TaxelEncoder(grid, cfg.taxel_channels, cfg.taxel_features, cfg.activation) if grid else None
+        )
+        h_dim = self.h_dim = state_dim + (self.taxel_encoder.out_dim if grid else 0)
+        """Size of ``h``: the normalized state and the taxel features."""
         z, hidden = cfg.latent_dim, list(cfg.hidden_dims)
-        self.encoder = MLP(state_dim + goal_dim + cue_dim, 2 * z, hidden, cfg.activation)
-        self.prior = MLP(state_dim, 2 * z, hidden, cfg.activation)
-        self.decoder = MLP(state_dim + z, action_dim, hidden, cfg.activation)
+        self.encoder = MLP(h_dim + goal_dim + cue_dim, 2 * z, hidden, cfg.activation)
+        self.prior = MLP(h_dim, 2 * z, hidden, cfg.activation)
+        self.decoder = MLP(h_dim + z, action_dim, hidden, cfg.activation)
+
+    @classmethod
+    def from_spec(cls, latent_cfg: Mapping, dims: Mapping, zero_channels: list | None) -> LatentController:
+        """An untrained controller of a stored architecture (a bundle's or a checkpoint's ``latent_cfg``/``dims``)."""
+        return cls(
+            state_dim=dims["state"],
+            goal_dim=dims["goal"],
+            cue_dim=dims["cue"],
+            action_dim=dims["action"],
+            cfg=LatentCfg.from_plain(latent_cfg),
+            zero_channels=zero_channels,
+            taxel_grid=dims.get("taxels"),
+        )
+
+    @property
+    def obs_groups(self) -> list[str]:
+        """The observation groups the state is made of (:meth:`state_of`)."""
+        return ["student", "student_taxels"] if self.taxel_encoder is not None else ["student"]
+
+    @property
+    def input_dim(self) -> int:
+        """Size of the controller's input: the student state, then the flattened grids."""
+        grid = self.dims["taxels"]
+        return self.dims["state"] + (grid[0] * grid[1] * grid[2] * 3 if grid else 0)
+
+    def state_of(self, obs: Mapping[str, torch.Tensor]) -> torch.Tensor:
+        """The controller's input from observations: ``student`` (and ``student_taxels``, flattened grids).
+
+        Raises:
+            KeyError: Naming a missing group (the environment has no taxel grids on).
+        """
+        missing = [g for g in self.obs_groups if g not in obs]
+        if missing:
+            raise KeyError(f"the latent controller reads {self.obs_groups}; the observations lack {missing}")
+        if self.taxel_encoder is None:
+            return obs["student"]
+        return torch.cat((obs["student"], obs["student_taxels"]), dim=-1)
 
     @property
     def latent_dim(self) -> int:
@@ -91,13 +201,23 @@ class LatentController(nn.Module):
             state[..., start:stop] = 0.0
         return state
 
+    def _grids(self, state: torch.Tensor) -> torch.Tensor:
+        return state[..., self.dims["state"] :].unflatten(-1, (*self.dims["taxels"], 3))
+
     def normalize(self, state: torch.Tensor) -> torch.Tensor:
-        """h: masked, empirically normalized student state."""
-        return self.normalizer(self.mask_state(state))
+        """h: the masked, empirically normalized student state (and the features of the normalized grids)."""
+        state = self.mask_state(state)
+        h = self.normalizer(state[..., : self.dims["state"]])
+        if self.taxel_encoder is None:
+            return h
+        return torch.cat((h, self.taxel_encoder(self.taxel_normalizer(self._grids(state)))), dim=-1)
 
     def update_normalizer(self, state: torch.Tensor) -> None:
-        """Accumulate normalization statistics (distillation only; frozen afterwards)."""
-        self.normalizer.update(self.mask_state(state))
+        """Accumulate normalization statistics of a batch (B, input_dim) (distillation only; frozen afterwards)."""
+        state = self.mask_state(state)
+        self.normalizer.update(state[..., : self.dims["state"]])
+        if self.taxel_normalizer is not None:
+            self.taxel_normalizer.update(self._grids(state).reshape(-1, 3))
 
     def _gaussian(self, out: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         mu, log_std = out.chunk(2, dim=-1)
@@ -156,16 +276,7 @@ class LatentController(nn.Module):
         payload = read_checkpoint(path, map_location=map_location)
         if payload.get("format") != BUNDLE_FORMAT:
             raise ValueError(f"{path} is not a tacbpm prior bundle (expected format {BUNDLE_FORMAT})")
-        cfg = LatentCfg(**{k: tuple(v) if isinstance(v, list) else v for k, v in payload["latent_cfg"].items()})
-        d = payload["dims"]
-        model = cls(
-            state_dim=d["state"],
-            goal_dim=d["goal"],
-            cue_dim=d["cue"],
-            action_dim=d["action"],
-            cfg=cfg,
-            zero_channels=payload.get("zero_channels"),
-        )
+        model = cls.from_spec(payload["latent_cfg"], payload["dims"], payload.get("zero_channels"))
         model.load_state_dict(payload["state_dict"])
         return model, payload["meta"]
 

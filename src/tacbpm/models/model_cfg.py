@@ -10,7 +10,7 @@ from rsl_rl.modules.distribution import GaussianDistribution
 from tensordict import TensorDict
 
 from tacbpm.models.action_residual_actor import ActionResidualActor
-from tacbpm.models.latent_controller import LatentCfg, LatentController
+from tacbpm.models.latent_controller import LatentController
 from tacbpm.models.residual_latent_actor import ResidualLatentActor
 from tacbpm.models.target_residual import TargetResidualMLPModel
 
@@ -48,16 +48,7 @@ def _resolve(cfg: dict) -> dict:
     for key, value in list(out.items()):
         if isinstance(value, dict) and _CONTROLLER in value:
             spec = value[_CONTROLLER]
-            lc = LatentCfg(**{k: tuple(v) if isinstance(v, list) else v for k, v in spec["latent_cfg"].items()})
-            d = spec["dims"]
-            out[key] = LatentController(
-                state_dim=d["state"],
-                goal_dim=d["goal"],
-                cue_dim=d["cue"],
-                action_dim=d["action"],
-                cfg=lc,
-                zero_channels=spec["zero_channels"],
-            )
+            out[key] = LatentController.from_spec(spec["latent_cfg"], spec["dims"], spec["zero_channels"])
             continue
         if key == "class_name" and isinstance(value, str):
             if value not in _CLASSES:

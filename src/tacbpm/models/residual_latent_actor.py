@@ -14,9 +14,10 @@ carries the policy gradient into the decoder. rsl_rl stores and steps the same a
 algorithm sees ``num_actions = latent_dim + num_joints``; the KL of the adaptive learning-rate schedule
 sums both terms. ``frozen_decoder=True`` is the same with the decoder's ``requires_grad`` off.
 
-The prior network and the state normalizer come from the prior bundle and are frozen: no gradient, and
-:meth:`update_normalization` (which rsl_rl's PPO calls after every update) does not touch them. The
-Δz head starts at zero (the initial policy is the prior) with its std set relative to the prior's σ.
+The prior network and the state normalizer (and a taxel prior's taxel encoder) come from the prior bundle
+and are frozen: no gradient, and :meth:`update_normalization` (which rsl_rl's PPO calls after every update)
+does not touch them. The Δz head starts at zero (the initial policy is the prior) with its std set relative
+to the prior's σ.
 """
 
 from __future__ import annotations
@@ -55,8 +56,9 @@ class ResidualLatentActor(FeedForwardModel):
         """Build the Δz policy around a distilled controller.
 
         Args:
-            obs: Example observations (needs ``student`` and ``goal``).
-            obs_groups: rsl_rl observation sets; the actor's set must be ``[student, goal]``.
+            obs: Example observations (needs ``student`` and ``goal``, and ``student_taxels`` for a taxel prior).
+            obs_groups: rsl_rl observation sets; the actor's set must be the controller's groups and ``goal``
+                (``[student, goal]``, or ``[student, student_taxels, goal]`` for a taxel prior).
             obs_set: This model's set (``actor``).
             output_dim: ``latent_dim + num_joints``.
             controller: The distilled latent controller (its normalizer and prior are frozen here).
@@ -68,8 +70,8 @@ class ResidualLatentActor(FeedForwardModel):
         """
         super().__init__()
         groups = obs_groups[obs_set]
-        if groups != ["student", "goal"]:
-            raise ValueError(f"the residual-latent actor reads ['student', 'goal'], got {groups}")
+        if groups != [*controller.obs_groups, "goal"]:
+            raise ValueError(f"the residual-latent actor reads {[*controller.obs_groups, 'goal']}, got {groups}")
         z, a = controller.latent_dim, controller.dims["action"]
         if output_dim != z + a:
             raise ValueError(f"output_dim must be latent_dim + num_joints = {z + a}, got {output_dim}")
@@ -77,15 +79,19 @@ class ResidualLatentActor(FeedForwardModel):
         self.obs_groups = groups
         controller = copy.deepcopy(controller)
         self.normalizer = controller.normalizer
+        self.taxel_normalizer = controller.taxel_normalizer
+        self.taxel_encoder = controller.taxel_encoder
         self.prior = controller.prior
         self.decoder = controller.decoder
         self._controller_cfg = controller.cfg
-        self._mask_state = controller.mask_state
-        for module in (self.normalizer, self.prior):
-            module.requires_grad_(False)
+        self._features = controller.normalize  # the same (registered, frozen) modules
+        self._state_of = controller.state_of
+        for module in (self.normalizer, self.taxel_normalizer, self.taxel_encoder, self.prior):
+            if module is not None:
+                module.requires_grad_(False)
         self.decoder.requires_grad_(not frozen_decoder)
         self.frozen_decoder = frozen_decoder
-        in_dim = obs["student"].shape[-1] + obs["goal"].shape[-1]
+        in_dim = controller.h_dim + obs["goal"].shape[-1]
         self.policy = MLP(in_dim, z, list(hidden_dims), activation)
         scale_last_layer(self.policy, 0.0)
         with torch.no_grad():
@@ -97,7 +103,7 @@ class ResidualLatentActor(FeedForwardModel):
     # ------------------------------------------------------------------ pieces
     def _h(self, obs: TensorDict) -> torch.Tensor:
         with torch.no_grad():
-            return self.normalizer(self._mask_state(obs["student"]))
+            return self._features(self._state_of(obs))
 
     def _prior(self, h: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         with torch.no_grad():

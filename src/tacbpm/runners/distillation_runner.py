@@ -23,10 +23,33 @@ from tacbpm.runners.loop import RolloutLoop
 from tacbpm.runners.teachers import FrozenActor
 
 
-def tactile_slices(env: VecEnv) -> list[tuple[int, int]]:
-    """(start, stop) of the tactile channels of the student state (from the environment's layout)."""
+def tactile_slices(env: VecEnv, *, taxels: bool = False) -> list[tuple[int, int]]:
+    """(start, stop) of the tactile channels of the student state (from the environment's layout).
+
+    With ``taxels`` also the grids that follow the state in a taxel controller's input (all of them).
+    """
     layout = env.obs_layout["student"]
-    return [(s.start, s.stop) for key, s in layout.items() if key.startswith("tactile")]
+    slices = [(s.start, s.stop) for key, s in layout.items() if key.startswith("tactile")]
+    if taxels:
+        state = max(s.stop for s in layout.values())
+        slices.append((state, state + env.obs_layout["student_taxels"]["taxels"].stop))
+    return slices
+
+
+def taxel_grid(env: VecEnv) -> tuple[int, int, int]:
+    """(pads, rows, cols) of the environment's taxel grids.
+
+    Raises:
+        ValueError: If the environment has no taxel grids (``env.tactile.taxels`` unset).
+    """
+    taxels = env.cfg.tactile.taxels
+    if taxels is None or "student_taxels" not in env.obs_layout:
+        raise ValueError(
+            "--model.tactile taxels needs the environment's taxel grids: set env.tactile.taxels "
+            "(tacbpm-distill turns them on with the default grid)"
+        )
+    size = env.obs_layout["student_taxels"]["taxels"].stop
+    return size // (taxels.rows * taxels.cols * 3), taxels.rows, taxels.cols
 
 
 class DistillationRunner(RolloutLoop):
@@ -58,13 +81,15 @@ class DistillationRunner(RolloutLoop):
         self.ids = [torch.arange(p, env.num_envs, len(teachers), device=env.device) for p in range(len(teachers))]
         obs = env.get_observations()
         self.signature = env_signature(env)
+        grid = taxel_grid(env) if cfg.latent.tactile == "taxels" else None
         student = LatentController(
             state_dim=obs["student"].shape[-1],
             goal_dim=obs["goal"].shape[-1],
             cue_dim=obs["object_cue"].shape[-1],
             action_dim=env.num_actions,
             cfg=cfg.latent,
-            zero_channels=tactile_slices(env) if cfg.no_tactile else None,
+            zero_channels=tactile_slices(env, taxels=grid is not None) if cfg.no_tactile else None,
+            taxel_grid=grid,
         )
         self.multi_gpu = init_distributed(device)
         """torchrun job (rank, world size) or None; ranks average gradients and stay identical."""
@@ -109,11 +134,12 @@ class DistillationRunner(RolloutLoop):
 
     def act(self, obs: TensorDict) -> torch.Tensor:
         """The student acts (DAgger); the teachers' labels of the same states are kept for :meth:`record`."""
-        action = self.alg.act(obs["student"], obs["goal"], obs["object_cue"])
+        state = self.alg.student.state_of(obs)
+        action = self.alg.act(state, obs["goal"], obs["object_cue"])
         label = self.labels(obs)
         k = len(self.names)  # world i belongs to teacher i % k (strided): per-teacher sums stay on the device
         self._gap += (action - label).square().sum(-1).view(-1, k).mean(0) / self.num_steps
-        self._pending = (obs["student"], obs["goal"], obs["object_cue"], label)
+        self._pending = (state, obs["goal"], obs["object_cue"], label)
         return action
 
     def record(self, obs: TensorDict, rewards: torch.Tensor, dones: torch.Tensor, extras: dict) -> None:

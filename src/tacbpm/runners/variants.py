@@ -14,7 +14,9 @@ variant                   policy
 ``scratch-plain``         PPO on raw absolute targets (an MLP whose zero output opens the grasp)
 ========================  ======================================================================
 
-All read ``student`` + ``goal`` only and share the reward, curriculum, env count and PPO settings.
+All read ``student`` + ``goal`` only (on a taxel prior the prior's variants also ``student_taxels``, the grids
+it was distilled with, which ``tacbpm-train`` turns on) and share the reward, curriculum, env count and
+PPO settings.
 """
 
 from __future__ import annotations
@@ -86,6 +88,15 @@ def critic_tactile_slices(env: VecEnv) -> list[tuple[int, int]]:
     return tactile_slices(env)
 
 
+PRIOR_VARIANTS = (*LATENT_VARIANTS, "action-residual")
+
+
+def prior_groups(path: str) -> tuple[str, ...]:
+    """The observation groups a prior bundle's controller reads (``student``, and ``student_taxels``)."""
+    payload = read_checkpoint(path)
+    return ("student", "student_taxels") if payload.get("dims", {}).get("taxels") else ("student",)
+
+
 def load_prior(path: str, env: VecEnv, variant: str, device: str) -> LatentController:
     """Load a prior bundle and check that it fits ``env`` and ``variant``.
 
@@ -93,7 +104,7 @@ def load_prior(path: str, env: VecEnv, variant: str, device: str) -> LatentContr
         ValueError: For a bundle of another robot/dimensions, or of the wrong kind for the variant.
     """
     controller, meta = LatentController.load_bundle(path, map_location=device)
-    check_bundle_fits(meta, env_signature(env), path=str(path), groups=("student",))
+    check_bundle_fits(meta, env_signature(env), path=str(path), groups=tuple(controller.obs_groups))
     if variant == "no-tactile" and not meta.get("no_tactile"):
         raise ValueError(f"--variant no-tactile needs a prior distilled with --no-tactile; {path} has tactile input")
     if variant in ("main", "frozen-decoder", "single-scale") and meta.get("no_tactile"):
@@ -103,7 +114,9 @@ def load_prior(path: str, env: VecEnv, variant: str, device: str) -> LatentContr
     return controller.to(device)
 
 
-def resolve_agent(variant: str, agent: AgentCfg, teacher: dict | None = None) -> AgentCfg:
+def resolve_agent(
+    variant: str, agent: AgentCfg, teacher: dict | None = None, prior: tuple[str, ...] = ("student",)
+) -> AgentCfg:
     """The PPO settings ``variant`` trains with: ``agent`` with the variant's inputs and actor (a new object).
 
     Resolved once, before a run writes its ``config.yaml``, so that the saved config is what ran; resolving a
@@ -113,6 +126,7 @@ def resolve_agent(variant: str, agent: AgentCfg, teacher: dict | None = None) ->
         variant: One of :data:`VARIANTS`.
         agent: The parsed settings (not modified).
         teacher: For ``pretrained-actor``: the teacher checkpoint's payload (its actor inputs and shape).
+        prior: For the prior's variants: the groups its controller reads (:func:`prior_groups`).
 
     Raises:
         ValueError: For an unknown variant, or ``pretrained-actor`` without a teacher.
@@ -130,7 +144,8 @@ def resolve_agent(variant: str, agent: AgentCfg, teacher: dict | None = None) ->
             actor_class="target_residual" if "offset_slice" in teacher["actor_cfg"] else "mlp",
             actor_hidden_dims=tuple(teacher["actor_cfg"]["hidden_dims"]),
         )
-    agent = dataclasses.replace(agent, actor_obs=("student", "goal"))
+    groups = prior if variant in PRIOR_VARIANTS else ("student",)
+    agent = dataclasses.replace(agent, actor_obs=(*groups, "goal"))
     if variant == "scratch":  # without the prior, with the teachers' action head (previous target + correction)
         return dataclasses.replace(agent, actor_class="target_residual")
     return dataclasses.replace(agent, actor_class="mlp") if variant == "scratch-plain" else agent
@@ -166,8 +181,9 @@ def build_downstream(
         )
     if variant == "pretrained-actor" and teacher is None:
         raise ValueError("--variant pretrained-actor needs --pretrained <teacher checkpoint>")
-    agent = agent if resolved else resolve_agent(variant, agent, teacher)
-    if variant in (*LATENT_VARIANTS, "action-residual"):
+    if not resolved:
+        agent = resolve_agent(variant, agent, teacher, prior_groups(prior) if prior is not None else ("student",))
+    if variant in PRIOR_VARIANTS:
         if prior is None:
             raise ValueError(f"--variant {variant} needs --prior <prior.pt>")
         controller = load_prior(prior, env, variant, device)
