@@ -255,7 +255,8 @@ def bench_one(
             scene_rate, scene_update_s = time_training(runner, args)
             runner = MultiTeacherRunner(teachers_env, AgentCfg(), log_dir=None, device=args.device, progress=False)
             teachers_rate, teachers_update_s = time_training(runner, args)
-    taxel_bytes = sum(a.capacity for a in (sc.taxel_raw, sc.taxel_out, sc.taxel_frame) if taxels and a is not None)
+    buffers = (sc.taxel_raw, sc.taxel_out, getattr(sc, "taxel_frame", None))  # the frames exist with taxels only
+    taxel_bytes = sum(a.capacity for a in buffers if a is not None)
     row = {
         "worlds": worlds,
         "variant": variant,

@@ -24,13 +24,24 @@ def test_bench_env_runs_on_cpu_and_writes_json(tmp_path, repo_root):
         "3",
         "--teachers",
         "8",
+        "--taxels",
         "--out",
         str(out),
     ]
     run = subprocess.run(cmd, cwd=repo_root, capture_output=True, text=True)
     assert run.returncode == 0, run.stderr[-3000:]
     data = json.loads(out.read_text())
-    (row,) = data["rows"]
+    row, taxel_row = data["rows"]
+    assert (row["variant"], row["taxels"], taxel_row["variant"], taxel_row["taxels"]) == (
+        "base",
+        False,
+        "base+taxels",
+        True,
+    )
+    assert taxel_row["env_steps_per_s"] > 0 and taxel_row["train_steps_per_s"] is None  # the env only
+    # the grids' buffers: raw and reported, 5 pads x 70 taxels x 3 floats per world, and the grid frames
+    grids = 2 * 5 * 70 * 12 * 1000 / 2**20
+    assert grids < taxel_row["taxel_buffers_mib_per_1k_worlds"] < 1.05 * grids
     for key in (
         "physics_steps_per_s",
         "sim_steps_per_s",
