@@ -383,7 +383,9 @@ def run_prior(unit: dict, out: Path, ctx: dict) -> dict:
            "--teachers", str(ROOT / unit["teachers"]), "--num-envs", str(unit["worlds"]),
            "--max-iterations", str(unit["iterations"]), "--distill.max-wall-time", str(wall), "--device", ctx["device"],
            "--log-root", str(runs), "--name", unit["name"], "--seed", "0", "--no-progress"]  # fmt: skip
-    sh([*cmd, *(["--no-tactile"] if unit.get("no_tactile") else [])], ctx["log"], timeout=ctx["deadline"].left())
+    cmd += ["--no-tactile"] if unit.get("no_tactile") else []
+    cmd += ["--only", unit["only"]] if unit.get("only") else []  # the single-scale prior: one teacher's worlds
+    sh(cmd, ctx["log"], timeout=ctx["deadline"].left())
     run = sorted(runs.glob(f"*/*_{unit['name']}"))[-1]
     shutil.copy(run / "prior.pt", out / "prior.pt")
     meta = read_checkpoint(out / "prior.pt")["meta"]
@@ -406,8 +408,9 @@ def run_downstream(unit: dict, out: Path, ctx: dict) -> dict:
            "--object", unit["object"], "--variant", unit["variant"], "--num-envs", str(unit["worlds"]),
            "--max-iterations", str(unit["iterations"]), "--agent.max-wall-time", str(wall), "--device", ctx["device"],
            "--log-root", str(runs), "--name", unit["name"], "--seed", "0", "--no-progress"]  # fmt: skip
-    if unit.get("prior"):
-        cmd += ["--prior", str(ROOT / unit["prior"])]
+    for key in ("prior", "pretrained"):  # the prior bundle, or the teacher the pretrained-actor baseline finetunes
+        if unit.get(key):
+            cmd += [f"--{key}", str(ROOT / unit[key])]
     sh(cmd, ctx["log"], timeout=ctx["deadline"].left())
     run = sorted(runs.glob(f"*/*_{unit['name']}"))[-1]
     ckpt = latest_checkpoint(run)
@@ -431,7 +434,7 @@ def run(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     if any(out.iterdir()):
         raise CampaignError(f"--out {out} is not empty: a unit's output folder holds only what it lands")
-    inputs = [ROOT / unit[k] for k in ("teachers", "prior") if unit.get(k)]
+    inputs = [ROOT / unit[k] for k in ("teachers", "prior", "pretrained") if unit.get(k)]
     missing = [str(p.relative_to(ROOT)) for p in inputs if not p.exists()]
     if missing:
         raise CampaignError(f"{unit['name']} needs {missing}: land the units that make them first (`next` says which)")

@@ -113,3 +113,57 @@ units:
     variant: scratch
     prior: null
     eval_objects: [multi]
+  # The single-scale prior for the single-scale baseline: distilled from the sphere_1.0 teacher alone.
+  - <<: *prior
+    name: prior-single-scale
+    what: a tactile prior distilled from the sphere_1.0 teacher alone (the single-scale baseline's), same budget
+    only: sphere_1.0
+  # Table III's other rows on block_03 and Multi: the no-tactile ablation and the baselines (README's variants).
+  - <<: *downstream
+    name: block_03-no-tactile
+    what: the no-tactile ablation (residual latent on the no-tactile prior, tactile zeroed for the critic too)
+    variant: no-tactile
+    prior: zoo/priors/prior-no-tactile.pt
+  - <<: *downstream
+    name: block_03-action-residual
+    what: the action-residual baseline (a joint-space residual on the tactile prior's decoded action)
+    variant: action-residual
+  - <<: *downstream
+    name: block_03-pretrained-actor
+    what: the pretrained baseline (the sphere_1.0 teacher's actor finetuned, privileged inputs zeroed)
+    variant: pretrained-actor
+    prior: null
+    pretrained: zoo/teachers_spheres/teacher_sphere_1.0.pt
+  - <<: *downstream
+    name: block_03-single-scale
+    what: the single-scale baseline (residual latent on the prior of the sphere_1.0 teacher alone)
+    variant: single-scale
+    prior: zoo/priors/prior-single-scale.pt
+  - <<: *downstream
+    name: multi-no-tactile
+    what: the no-tactile ablation on Multi
+    object: multi
+    variant: no-tactile
+    prior: zoo/priors/prior-no-tactile.pt
+    eval_objects: [multi]
+  - <<: *downstream
+    name: multi-action-residual
+    what: the action-residual baseline on Multi
+    object: multi
+    variant: action-residual
+    eval_objects: [multi]
+  - <<: *downstream
+    name: multi-pretrained-actor
+    what: the pretrained baseline on Multi
+    object: multi
+    variant: pretrained-actor
+    prior: null
+    pretrained: zoo/teachers_spheres/teacher_sphere_1.0.pt
+    eval_objects: [multi]
+  - <<: *downstream
+    name: multi-single-scale
+    what: the single-scale baseline on Multi
+    object: multi
+    variant: single-scale
+    prior: zoo/priors/prior-single-scale.pt
+    eval_objects: [multi]

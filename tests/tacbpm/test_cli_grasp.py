@@ -4,6 +4,7 @@ import csv
 import subprocess
 import sys
 
+import pytest
 import torch
 
 
@@ -13,6 +14,8 @@ def cli(module, *args):
     return run
 
 
+# ~89 s on 2 cores: the whole arm-hand pipeline (the task's env, rewards and host reads stay in the default suite)
+@pytest.mark.slow
 def test_grasp_pipeline_trains_distills_finetunes_and_evaluates(tmp_path):
     runs = str(tmp_path / "runs")
     common = ("--num-envs", "8", "--max-iterations", "2", "--no-progress", "--log-root", runs)

@@ -133,9 +133,7 @@ def test_bundle_round_trip_and_the_architecture_checks(tmp_path):
     with pytest.raises(ValueError, match="'taxels' needs the environment's taxel grids"):
         LatentController(state_dim=12, goal_dim=4, cue_dim=1, action_dim=3, cfg=SMALL)
     with pytest.raises(ValueError, match="'pads' takes none"):
-        LatentController(
-            state_dim=12, goal_dim=4, cue_dim=1, action_dim=3, cfg=LatentCfg(), taxel_grid=GRID
-        )
+        LatentController(state_dim=12, goal_dim=4, cue_dim=1, action_dim=3, cfg=LatentCfg(), taxel_grid=GRID)
 
 
 def test_the_residual_latent_actor_reads_the_grids_and_keeps_their_encoder_frozen():

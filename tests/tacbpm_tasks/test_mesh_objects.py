@@ -81,6 +81,8 @@ def test_a_missing_grasp_cache_names_the_command(meshes):
     assert torch.isfinite(rew).all() and obs["object_cue"][0, 0] == pytest.approx(0.06)
 
 
+# ~56 s on 2 cores: grasp search, a teacher and its evaluation on a mesh (its env and errors stay in the default suite)
+@pytest.mark.slow
 def test_grasps_train_and_eval_with_a_mesh_object(meshes, tmp_path):
     name = mesh_object(meshes / "block.obj", scale=0.8)
     grasps = [sys.executable, "-m", "tacbpm_tasks.grasp_search", "--objects", name, "--grasps", "2"]

@@ -5,6 +5,7 @@ import subprocess
 import sys
 import tarfile
 
+import pytest
 import torch
 import yaml
 
@@ -17,6 +18,7 @@ def run_ab(repo_root, variants, root, out, *extra):
     return done.stdout
 
 
+@pytest.mark.slow  # ~62 s on 2 cores: two tiny teacher runs and their resume
 def test_ab_rows_are_resumable_and_carry_their_overrides(repo_root, tmp_path):
     small = {"scene": {"num_envs": 8}}
     spec = {

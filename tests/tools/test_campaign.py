@@ -176,3 +176,35 @@ def test_the_real_queue_is_well_formed(repo_root, tmp_path):
     path.write_text(yaml.safe_dump(bad))
     with pytest.raises(c.CampaignError, match="appear twice"):
         c.load_queue(path)
+
+
+def test_every_input_a_unit_reads_is_landed_by_an_earlier_unit(repo_root):
+    """The queue's order is its dependency order: no unit waits on a file that only a later unit makes."""
+    made = set()
+    for unit in c.load_queue(repo_root / "cfg" / "campaign" / "units.yaml")["units"]:
+        for key in ("teachers", "prior", "pretrained"):
+            if unit.get(key):
+                assert unit[key] in made, f"{unit['name']} reads {unit[key]}, which no earlier unit lands"
+        if unit["kind"] == "teachers":
+            made |= {"zoo/teachers_spheres", *(f"zoo/teachers_spheres/teacher_{o}.pt" for o in unit["objects"])}
+        if unit["kind"] == "prior":
+            made.add(f"zoo/priors/{unit['name']}.pt")
+
+
+def test_baseline_units_pass_their_one_teacher_and_their_pretrained_actor(repo_root, monkeypatch, tmp_path):
+    units = {u["name"]: u for u in c.load_queue(repo_root / "cfg" / "campaign" / "units.yaml")["units"]}
+    commands = []
+
+    def stop(cmd, log, timeout=None):
+        commands.append(cmd)
+        raise c.CampaignError("stopped after the command")
+
+    monkeypatch.setattr(c, "sh", stop)
+    ctx = {"device": "cpu", "work": tmp_path, "log": tmp_path / "log.txt", "deadline": c.Deadline(570)}
+    for name, run in (("prior-single-scale", c.run_prior), ("block_03-pretrained-actor", c.run_downstream)):
+        with pytest.raises(c.CampaignError, match="stopped"):
+            run(units[name], tmp_path, ctx)
+    single, pretrained = commands
+    assert single[single.index("--only") + 1] == "sphere_1.0" and "--no-tactile" not in single
+    assert pretrained[pretrained.index("--variant") + 1] == "pretrained-actor" and "--prior" not in pretrained
+    assert pretrained[pretrained.index("--pretrained") + 1].endswith("zoo/teachers_spheres/teacher_sphere_1.0.pt")
