@@ -119,6 +119,8 @@ def test_downstream_variants_train_and_evaluate(pipeline, variant):
     assert (root / "results" / f"{variant}.md").is_file()
 
 
+# ~61 s on 2 cores (the AxisRotation env, rewards, commands and host reads stay in the default suite)
+@pytest.mark.slow
 def test_axis_rotation_trains_on_the_in_hand_prior_and_evaluates(pipeline):
     root, _, distill = pipeline
     runs = str(root / "runs_axis")
