@@ -105,8 +105,11 @@ def _defaults(argv: list[str]) -> TrainArgs:
     return TrainArgs(task=task, teachers=teachers, object=obj, env=env, agent=agent)
 
 
-def _fit_env_to_prior(path: str, env: object) -> None:
+def _fit_env_to_prior(path: str, env: object) -> tuple[str, ...]:
     """Give an ``EnvCfg`` the taxel grids a taxel prior was distilled with (no change for a pads prior).
+
+    Returns:
+        The observation groups the prior's controller reads (:func:`tacbpm.runners.variants.prior_groups`).
 
     Raises:
         ValueError: If the config already has other grids than the prior's.
@@ -115,13 +118,16 @@ def _fit_env_to_prior(path: str, env: object) -> None:
     from tacbpm.runners.variants import prior_groups
     from tacbpm_tasks import TaxelCfg
 
-    if prior_groups(path) == ("student",):
-        return
-    saved = read_checkpoint(path)["meta"]["config"]["env"]["tactile"]["taxels"]
+    bundle = read_checkpoint(path)
+    groups = prior_groups(bundle)
+    if groups == ("student",):
+        return groups
+    saved = bundle["meta"]["config"]["env"]["tactile"]["taxels"]
     want = _run.from_plain(TaxelCfg, saved, what=f"{path} taxel grid")
     if env.tactile.taxels is not None and env.tactile.taxels != want:
         raise ValueError(f"{path} reads taxel grids {want}; the env config has {env.tactile.taxels}")
     env.tactile.taxels = want
+    return groups
 
 
 def parse_args(argv: list[str] | None = None) -> TrainArgs:
@@ -160,13 +166,12 @@ def parse_args(argv: list[str] | None = None) -> TrainArgs:
         raise ValueError(f"--teachers: num_envs ({env.scene.num_envs}) must be a multiple of the {partitions} teachers")
     if args.variant and not args.resume:  # resolved before config.yaml is written; a resume keeps what it saved
         from tacbpm.files import read_checkpoint
-        from tacbpm.runners.variants import prior_groups, resolve_agent
+        from tacbpm.runners.variants import resolve_agent
 
         teacher = read_checkpoint(args.pretrained, map_location="cpu") if args.pretrained else None
-        if args.prior:
-            _fit_env_to_prior(args.prior, env)  # a taxel prior reads the grids it was distilled with
-        groups = prior_groups(args.prior) if args.prior else ("student",)
         teacher = teacher if args.variant == "pretrained-actor" else None
+        # a taxel prior reads the grids it was distilled with: the env gets them, the actor reads them
+        groups = _fit_env_to_prior(args.prior, env) if args.prior else ("student",)
         args.agent = resolve_agent(args.variant, args.agent, teacher, groups)
     args.agent.validate(env.scene.num_envs // partitions)
     return args

@@ -91,10 +91,13 @@ def critic_tactile_slices(env: VecEnv) -> list[tuple[int, int]]:
 PRIOR_VARIANTS = (*LATENT_VARIANTS, "action-residual")
 
 
-def prior_groups(path: str) -> tuple[str, ...]:
-    """The observation groups a prior bundle's controller reads (``student``, and ``student_taxels``)."""
-    payload = read_checkpoint(path)
-    return ("student", "student_taxels") if payload.get("dims", {}).get("taxels") else ("student",)
+def prior_groups(bundle: dict) -> tuple[str, ...]:
+    """The observation groups a prior bundle's controller reads (``student``, and ``student_taxels``).
+
+    Args:
+        bundle: The bundle file's contents (``read_checkpoint``).
+    """
+    return ("student", "student_taxels") if bundle.get("dims", {}).get("taxels") else ("student",)
 
 
 def load_prior(path: str, env: VecEnv, variant: str, device: str) -> LatentController:
@@ -182,7 +185,8 @@ def build_downstream(
     if variant == "pretrained-actor" and teacher is None:
         raise ValueError("--variant pretrained-actor needs --pretrained <teacher checkpoint>")
     if not resolved:
-        agent = resolve_agent(variant, agent, teacher, prior_groups(prior) if prior is not None else ("student",))
+        groups = prior_groups(read_checkpoint(prior)) if prior is not None else ("student",)
+        agent = resolve_agent(variant, agent, teacher, groups)
     if variant in PRIOR_VARIANTS:
         if prior is None:
             raise ValueError(f"--variant {variant} needs --prior <prior.pt>")
