@@ -111,14 +111,18 @@ class AgentCfg:
             num_envs: Environments one policy collects from (a partition in the eight-teacher mode).
 
         Raises:
-            ValueError: On the first invalid field.
+            ValueError: On the first invalid field (a non-finite number first, :func:`tacbpm_tasks.check_finite`).
         """
+        from tacbpm_tasks import check_finite
+
+        check_finite(self, "agent", what="agent")
         batch = self.batch_size(num_envs)
         checks = [
             (self.num_steps_per_env >= 1, "agent.num_steps_per_env", "must be >= 1"),
             (self.max_iterations >= 1, "agent.max_iterations", "must be >= 1"),
             (self.max_env_steps >= 0, "agent.max_env_steps", "must be >= 0"),
             (self.save_interval >= 1, "agent.save_interval", "must be >= 1"),
+            (self.max_wall_time >= 0, "agent.max_wall_time", "must be >= 0 (0: no limit)"),
             (self.learning_rate > 0, "agent.learning_rate", "must be > 0"),
             (self.desired_kl > 0, "agent.desired_kl", "must be > 0"),
             (self.num_learning_epochs >= 1, "agent.num_learning_epochs", "must be >= 1"),

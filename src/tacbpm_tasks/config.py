@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields
+from collections.abc import Iterator
+from dataclasses import dataclass, field, fields, is_dataclass
 
 import torch
 
@@ -31,6 +32,36 @@ def resolve_device(device: str) -> str:
         have = "use --device cpu" if n == 0 else f"use cpu or cuda:0 … cuda:{n - 1}"
         raise ValueError(f"device '{device}' requested but CUDA has {n} device(s) here ({have})")
     return f"cuda:{index}"
+
+
+def check_finite(cfg: object, prefix: str = "", *, what: str) -> None:
+    """Reject a config holding a NaN or an infinity anywhere, naming the number's dotted path.
+
+    Walks dataclass fields, dict entries and tuple items (``reward.<term>.weight``, ``tactile.taxels.pitch``,
+    ``agent.learning_rate``). Run it before the range rules: ``inf`` passes ``> 0`` and ``nan`` fails every
+    comparison, so those would pass nonsense or blame another field. The method's configs use it too.
+
+    Raises:
+        ValueError: ``invalid <what> config: <path> must be a finite number (got nan)``.
+    """
+    for path, value in _floats(cfg, prefix):
+        if not math.isfinite(value):
+            raise ValueError(f"invalid {what} config: {path} must be a finite number (got {value})")
+
+
+def _floats(obj: object, path: str) -> Iterator[tuple[str, float]]:
+    """Every float of a config with its dotted path (ints and bools cannot be non-finite)."""
+    if is_dataclass(obj) and not isinstance(obj, type):
+        for f in fields(obj):
+            yield from _floats(getattr(obj, f.name), f"{path}.{f.name}" if path else f.name)
+    elif isinstance(obj, dict):
+        for key, value in obj.items():
+            yield from _floats(value, f"{path}.{key}" if path else str(key))
+    elif isinstance(obj, list | tuple):
+        for i, value in enumerate(obj):
+            yield from _floats(value, f"{path}[{i}]")
+    elif isinstance(obj, float):
+        yield path, obj
 
 
 @dataclass(kw_only=True)
@@ -370,9 +401,13 @@ class EnvCfg:
     def validate(self) -> None:
         """Reject impossible values with a message naming the field.
 
+        Every number must be finite (checked first: ``inf`` passes ``> 0`` and ``nan`` fails every comparison,
+        so the range rules would pass nonsense or blame another field; a NaN reward weight switched its term off).
+
         Raises:
             ValueError: On the first invalid field.
         """
+        check_finite(self, what="env")
         checks = [
             (self.scene.num_envs >= 1, "scene.num_envs", "must be >= 1"),
             (len(self.scene.objects) >= 1, "scene.objects", "needs at least one object"),

@@ -10,6 +10,7 @@ import torch
 import warp as wp
 
 import tacbpm_tasks
+from tacbpm.cli._run import to_plain
 from tacbpm.config import AgentCfg
 from tacbpm.deploy import Calibration, DeployRuntime, FrameError, TactileFilter, fit_servo_gains, fit_tactile
 from tacbpm.deploy.calibration import simulate_servo
@@ -157,6 +158,85 @@ def test_runtime_rejects_bad_frames_and_holds_the_last_safe_target(exported):
     assert rt.meta["joint_names"][0] == "thumb_cmc_flex" and rt.meta["history"] == 3
 
 
+def _poisoned(path, out, section, key, value, env):
+    """A copy of checkpoint ``path`` with three values of tensor ``payload[section][key]`` set to ``value``."""
+    payload = torch.load(path, weights_only=False)
+    payload[section][key].view(-1)[:3] = value
+    if "meta" in payload:  # a bundle: the run config tacbpm-distill stores in it
+        payload["meta"].setdefault("config", {"env": to_plain(env.cfg)})
+    torch.save(payload, out)
+    return out
+
+
+@pytest.mark.parametrize(
+    ("kind", "section", "key", "value"),
+    [
+        ("policy", "actor_state_dict", "decoder.0.weight", float("nan")),  # a diverged run's weights
+        ("policy", "actor_state_dict", "normalizer._var", float("inf")),  # its state normalizer
+        ("bundle", "state_dict", "normalizer._mean", float("nan")),  # a prior bundle (prior-mean graph)
+        ("bundle", "state_dict", "prior.4.bias", float("-inf")),
+    ],
+)
+def test_export_refuses_non_finite_weights_in_one_line(exported, tmp_path, capsys, kind, section, key, value):
+    from tacbpm.cli import export as export_cli
+
+    env, ckpt, _ = exported
+    source = ckpt if kind == "policy" else ckpt.parent / "prior.pt"
+    bad = _poisoned(source, tmp_path / f"diverged_{kind}.pt", section, key, value, env)
+    out = tmp_path / "policy.onnx"
+    capsys.readouterr()
+    assert export_cli.main(["--checkpoint", str(bad), "--out", str(out)]) == 2  # was: exit 0 and a NaN graph
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("tacbpm-export: error: "), err
+    assert str(bad) in err[0] and key in err[0] and "non-finite" in err[0], err[0]
+    assert not out.exists()
+
+
+def test_runtime_never_sends_a_non_finite_policy_output(exported, tmp_path, caplog):
+    """A graph that returns NaN (np.clip keeps it): the frame is dropped, the state kept, the last target held."""
+    import onnx
+    import onnxruntime as ort
+    from onnx import numpy_helper
+
+    from tacbpm.deploy.runtime import PolicyOutputError
+
+    env, _, onnx_path = exported
+    model = onnx.load(str(onnx_path))
+    for init in model.graph.initializer:  # every weight matrix of the graph
+        weights = numpy_helper.to_array(init)
+        if weights.ndim == 2 and weights.dtype == np.float32:
+            init.CopyFrom(numpy_helper.from_array(np.full_like(weights, np.nan), init.name))
+    onnx.save(model, str(tmp_path / "nan.onnx"))
+    rt = DeployRuntime(onnx_path)
+    q, u, goal = env.joint_pos[0].numpy(), env.joint_target[0].numpy(), np.array([0, 0, 0, 1.0])
+    rt.reset(q, u)
+    touch = (np.full(5, 0.5), np.full((5, 3), 0.004))
+    good = rt.step(q, *touch, goal)
+    rt.session = ort.InferenceSession(str(tmp_path / "nan.onnx"), providers=["CPUExecutionProvider"])
+    hist = {k: v.copy() for k, v in rt._hist.items()}
+    force, position = rt.tactile.force_state.copy(), rt.tactile.position_state.copy()
+    with pytest.raises(PolicyOutputError, match="non-finite target") as err:
+        rt.step(q + 0.01, *touch, goal)
+    assert isinstance(err.value, FrameError)
+    assert np.array_equal(rt.last_target, good)
+    assert all(np.array_equal(rt._hist[k], v) for k, v in hist.items())  # no frame of it entered the history
+    assert np.array_equal(rt.tactile.force_state, force) and np.array_equal(rt.tactile.position_state, position)
+    sent, errors = [], []
+    with caplog.at_level("WARNING", logger="tacbpm.deploy.runtime"):
+        rt.run(
+            read_sensors=lambda: (q, *touch),
+            write_targets=sent.append,
+            goal=lambda: goal,
+            rate_hz=1000,
+            max_steps=3,
+            on_error=errors.append,
+        )
+    assert len(sent) == 3 and all(np.array_equal(t, good) for t in sent)
+    assert len(errors) == 3 and all(isinstance(e, PolicyOutputError) for e in errors)
+    warnings = [r for r in caplog.records if "holding the last safe target" in r.getMessage()]
+    assert len(warnings) == 1  # the first one is logged, the rest go to on_error only
+
+
 def test_servo_and_tactile_calibration_recover_known_values(tmp_path):
     t = np.arange(0, 3.0, 0.005)
     commanded = 0.5 + 0.3 * np.sin(2 * np.pi * 1.0 * t)
@@ -222,3 +302,26 @@ def test_dry_run_from_a_recorded_rollout_reproduces_the_simulated_targets(export
     ours, recorded = DeployRuntime(onnx_path).dry_run(rollout)
     assert len(ours) >= 5 and ours.shape == recorded.shape
     assert np.abs(ours - recorded).max() <= 1e-5
+
+
+def test_export_on_a_full_disk_names_the_graph_and_leaves_no_partial_file(exported, tmp_path, capsys, monkeypatch):
+    import errno
+
+    from tacbpm.cli import export as export_cli
+
+    _, ckpt, _ = exported
+    real_export = torch.onnx.export
+
+    def full_disk(module, args, f, *a, **k):
+        real_export(module, args, f, *a, **k)
+        with open(f, "r+b") as half:
+            half.truncate(0)  # what reached the disk: nothing
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(torch.onnx, "export", full_disk)
+    out = tmp_path / "deploy" / "policy.onnx"
+    capsys.readouterr()
+    assert export_cli.main(["--checkpoint", str(ckpt), "--out", str(out)]) == 2  # was: a 0-byte policy.onnx
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and str(out) in err[0] and "disk full at" in err[0], err
+    assert list(out.parent.iterdir()) == []

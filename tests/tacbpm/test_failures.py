@@ -155,5 +155,5 @@ def test_a_tmp_left_by_a_killed_save_is_removed_at_the_next_start(run_dir, tmp_p
     (run / "model_5.pt.tmp").write_bytes(b"half")
     assert remove_stale_tmp(run) == [run / "model_5.pt.tmp"] and not (run / "model_5.pt.tmp").exists()
     (run / "model_5.pt.tmp").write_bytes(b"half")
-    assert train("--resume", str(run), "--max-iterations", "2") == 0
+    assert train("--resume", str(run), "--max-iterations", "3") == 0  # a resume that trains (at its budget: no write)
     assert not (run / "model_5.pt.tmp").exists() and "model_5.pt.tmp" in capsys.readouterr().err

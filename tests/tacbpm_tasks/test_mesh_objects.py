@@ -105,3 +105,33 @@ def test_grasps_train_and_eval_with_a_mesh_object(meshes, tmp_path):
     run = subprocess.run(evaluate, capture_output=True, text=True, timeout=900)
     assert run.returncode == 0, run.stderr[-3000:]
     assert "block.obj" in run.stdout and "over 4 attempts" in run.stdout
+
+
+def test_a_non_convex_mesh_on_a_read_only_share_puts_its_parts_in_the_user_cache(tmp_path, monkeypatch):
+    import errno
+    from pathlib import Path
+
+    import trimesh
+
+    share = tmp_path / "share"
+    share.mkdir()
+    trimesh.creation.annulus(r_min=0.01, r_max=0.028, height=0.02).export(share / "washer.stl")
+    real_mkdir = Path.mkdir
+
+    def read_only(self, *a, **k):  # as a read-only mount answers (root ignores chmod)
+        if share in self.parents or self == share:
+            raise OSError(errno.EROFS, "Read-only file system", str(self))
+        return real_mkdir(self, *a, **k)
+
+    monkeypatch.setattr(Path, "mkdir", read_only)
+    monkeypatch.setenv("TACBPM_CACHE", str(tmp_path / "cache"))
+    load_mesh_object.cache_clear()
+    washer = load_mesh_object(str(share / "washer.stl"))  # was: an OSError, the object unusable
+    assert len(washer.parts) >= 3 and not (share / "washer.parts").exists()
+    (cached,) = (tmp_path / "cache" / "parts").iterdir()
+    assert all(Path(p["file"]).parent == cached for p in washer.parts)
+    import coacd
+
+    monkeypatch.setattr(coacd, "run_coacd", lambda *a, **k: pytest.fail("the decomposition ran again"))
+    load_mesh_object.cache_clear()
+    assert len(load_mesh_object(str(share / "washer.stl")).parts) == len(washer.parts)  # found in the cache

@@ -38,9 +38,14 @@ def claim_run_dir(log_root: str, task: str, name: str) -> tuple[Path, Path]:
     before its first checkpoint removes its folder again (:func:`discard_unstarted`).
 
     Raises:
+        ValueError: If ``name`` is not one folder name (``a/b``).
         PermissionError: If the log root cannot be written.
         NotADirectoryError: If a file stands where the log root should be.
     """
+    if name and (Path(name).name != name or name in (".", "..") or "\\" in name):
+        raise ValueError(
+            f"--name {name!r}: a run name is one folder name (no '/', '\\' or '..'); use --log-root for where"
+        )
     stamp = datetime.datetime.now().strftime("%Y-%m-%d_%H-%M-%S")
     base = f"{stamp}_{name}" if name else stamp
     parent = check_writable_dir(Path(log_root) / task, "--log-root")
@@ -256,6 +261,7 @@ def resolve_resume(path: str, *, quiet: bool = False) -> tuple[Path, Path]:
     p = Path(path)
     if p.is_file():
         read_checkpoint(p)
+        refuse_older_checkpoint(p)
         return p.parent, p
     if not p.is_dir():
         raise FileNotFoundError(f"--resume: no run folder or checkpoint at {p}")
@@ -264,6 +270,38 @@ def resolve_resume(path: str, *, quiet: bool = False) -> tuple[Path, Path]:
         for why in skipped:
             print(f"--resume: skipping {why}; using {checkpoint.name}", file=sys.stderr)
     return p, checkpoint
+
+
+def refuse_older_checkpoint(checkpoint: Path) -> None:
+    """``--resume <run>/model_1.pt`` while ``model_2.pt`` loads: refused, since training on would overwrite it.
+
+    Newer checkpoints that do not load (a save cut short, bit rot) are what a folder's resume skips anyway.
+
+    Raises:
+        ValueError: If a newer readable checkpoint exists in the checkpoint's folder.
+    """
+    from tacbpm.files import read_checkpoint
+    from tacbpm.runners.checkpoint import CHECKPOINT_RE
+
+    match = CHECKPOINT_RE.search(checkpoint.name)
+    if match is None:
+        return
+    newer = []
+    for other in checkpoint.parent.glob("model_*.pt"):
+        m = CHECKPOINT_RE.search(other.name)
+        if m and int(m.group(1)) > int(match.group(1)):
+            try:
+                read_checkpoint(other)
+            except ValueError:
+                continue
+            newer.append((int(m.group(1)), other.name))
+    if newer:
+        names = ", ".join(name for _, name in sorted(newer))
+        raise ValueError(
+            f"--resume {checkpoint}: the run has newer checkpoints ({names}) that training on from "
+            f"{checkpoint.name} would overwrite; resume the run folder to continue from the newest, or copy "
+            f"{checkpoint.name} into a folder of its own to branch from it"
+        )
 
 
 def saved_run(resume: str) -> tuple[Path, dict]:
@@ -308,6 +346,79 @@ def refuse_resume_changes(run_dir: Path, given: dict[str, object], saved: dict[s
                 f"--resume {run_dir}: the run was started {was}; {flag} {shown} cannot change a resumed run "
                 "(start a new run for it)"
             )
+
+
+def refuse_resolved_changes(run_dir: Path, saved: dict, resolved: dict, keys: tuple[str, ...]) -> None:
+    """After every flag is applied: what defines a resumed run must be what it was started with.
+
+    :func:`refuse_resume_changes` reads the shortcut flags; this compares the resolved config, so
+    ``--env.scene.objects block_03`` cannot move a sphere teacher to another object either.
+
+    Args:
+        run_dir: The resumed run (for the message).
+        saved: Its newest config segment.
+        resolved: The config this resume would record (plain, :func:`to_plain`).
+        keys: Dotted keys to compare (``env.scene.objects``).
+
+    Raises:
+        ValueError: If one of them differs.
+    """
+
+    def dig(data: Any, key: str) -> Any:
+        for part in key.split("."):
+            data = data.get(part) if isinstance(data, dict) else None
+        return to_plain(data)
+
+    for key in keys:
+        old, new = dig(saved, key), dig(resolved, key)
+        if old != new:
+            raise ValueError(
+                f"--resume {run_dir}: {key} is {new} with these flags, the run was started with {old}; it cannot "
+                "change in a resumed run (start a new run for it)"
+            )
+
+
+def resumed_input(run_dir: Path, flag: str, given: str | None, saved_path: str | None, saved_hash: str | None) -> str:
+    """The file (prior bundle, pretrained actor) a resumed run reads, found again if it moved.
+
+    A run records such a file by absolute path and SHA-256. Resumed, it reads the recorded path; a ``flag``
+    given again is accepted when it is the same file by content (a moved or copied prior), and it must be
+    given when the recorded path is gone (or was recorded relative to another folder by an older version).
+
+    Returns:
+        The path to read (absolute).
+
+    Raises:
+        ValueError: If the given file's content differs from the recorded one, or the file is not found.
+    """
+    from tacbpm.files import file_sha256
+
+    recorded = f"{flag} {saved_path}" + (f" (sha256 {saved_hash[:12]}…)" if saved_hash else "")
+    if given is None:
+        if saved_path is None or not Path(saved_path).is_file():
+            raise ValueError(
+                f"--resume {run_dir}: the run reads {recorded}, which is not there (moved, or recorded relative to "
+                f"the folder it was started in); pass {flag} <its path now>"
+            )
+        if saved_hash and file_sha256(saved_path) != saved_hash:
+            raise ValueError(f"--resume {run_dir}: {saved_path} changed since the run started ({recorded})")
+        return str(Path(saved_path).resolve())
+    path = Path(given)
+    if not path.is_file():
+        raise FileNotFoundError(f"{flag} {given}: no such file")
+    if saved_hash and file_sha256(path) != saved_hash:
+        raise ValueError(
+            f"--resume {run_dir}: {flag} {given} is not the file the run was started with ({recorded}); a resumed "
+            "run keeps its inputs (start a new run for another)"
+        )
+    if (
+        not saved_hash
+        and saved_path is not None
+        and Path(saved_path).is_file()
+        and path.resolve() != Path(saved_path).resolve()
+    ):
+        raise ValueError(f"--resume {run_dir}: the run reads {recorded}; {flag} {given} cannot change it")
+    return str(path.resolve())
 
 
 USER_ERRORS = (ValueError, KeyError, OSError)
@@ -377,6 +488,16 @@ def interrupted_line(prog: str, err: RunInterrupted) -> str:
     return f"{err} at once; the newest checkpoint is {newest}; continue with: {prog} --resume {run_dir}"
 
 
+def budget_reached(runner: Any, budget: tuple[int, int, float]) -> str:
+    """Why a resumed runner has nothing left to train (``3 of 3 iterations``), or ``""``."""
+    max_iterations, max_env_steps, _ = budget
+    if runner.current_learning_iteration >= max_iterations:
+        return f"{runner.current_learning_iteration} of {max_iterations} iterations"
+    if max_env_steps and runner.env_steps >= max_env_steps:
+        return f"{runner.env_steps} of {max_env_steps} env steps"
+    return ""
+
+
 def start_run(
     *,
     resume: str | None,
@@ -400,12 +521,12 @@ def start_run(
     Raises:
         ValueError, KeyError, OSError: Bad input (named in the message).
     """
-    from tacbpm.files import remove_stale_tmp
+    from tacbpm.files import RunLock, remove_stale_tmp
     from tacbpm.runners.checkpoint import seed_everything
     from tacbpm.runners.stop import RunInterrupted
 
     rank = int(os.getenv("RANK", "0")) if distributed else 0
-    checkpoint, claimed = None, None
+    checkpoint, claimed, lock = None, None, None
     if resume:
         run_dir, checkpoint = resolve_resume(resume)
     elif rank > 0:
@@ -414,18 +535,31 @@ def start_run(
         run_dir, top = claim_run_dir(log_root, task, name)
         claimed = run_dir
     try:
+        if run_dir is not None and rank == 0:
+            lock = RunLock(run_dir)  # one writer per run: a second --resume of a live run stops here
+            if checkpoint is not None:  # read again under the lock: a writer that just ended may have saved since
+                run_dir, checkpoint = resolve_resume(resume, quiet=True)
         seed_everything(seed)
         runner = build(run_dir if rank == 0 else None, checkpoint)
         if checkpoint is not None:
             runner.load(str(checkpoint), resume=True)
-        if rank == 0:
+        done = checkpoint is not None and budget_reached(runner, budget)
+        if rank == 0 and not done:
             for stale in remove_stale_tmp(run_dir):
                 print(f"removed {stale.name}, left by an interrupted save", file=sys.stderr)
             dump_yaml(config_path(run_dir, new=True), config)
     except BaseException:
+        if lock is not None:
+            lock.release()
         if claimed is not None:
             discard_unstarted(claimed, top)
         raise
+    if done:
+        if lock is not None:
+            lock.release()
+        print(f"{run_dir} already reached its budget ({done}); nothing to train and nothing written (raise the "
+              "budget, e.g. --max-iterations, to continue it)")  # fmt: skip
+        return lambda: run_dir
     if checkpoint is not None:
         print(f"resuming {run_dir} from {checkpoint.name} (next iteration {runner.current_learning_iteration})")
 
@@ -438,6 +572,9 @@ def start_run(
             if claimed is not None:
                 discard_unstarted(claimed, top)  # only while it holds no checkpoint
             raise
+        finally:
+            if lock is not None:
+                lock.release()
         if run_dir is not None:
             print(f"run folder: {run_dir}")
         return run_dir

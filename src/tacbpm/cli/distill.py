@@ -78,6 +78,43 @@ def _select(teachers: list[tuple[str, Path]], only: str | None) -> list[tuple[st
     return [t for t in teachers if t[0] in wanted]
 
 
+def _check_task(task: str | None, teachers_task: str | None = None) -> None:
+    """``--task`` must name a registered task, and the teachers' own once they are read (their env is the run's).
+
+    Raises:
+        ValueError: For an unknown task (the line lists the registered ones) or another task than the teachers'.
+    """
+    import tacbpm_tasks
+
+    known = tacbpm_tasks.list_tasks()
+    if task is not None and task not in known:
+        raise ValueError(f"--task {task}: unknown task; tacbpm-distill distils teachers of {', '.join(known)}")
+    if task is not None and teachers_task is not None and task != teachers_task:
+        raise ValueError(
+            f"--task {task}: the teachers are {teachers_task} policies and the distillation runs in their "
+            f"environment; pass --task {teachers_task} or leave --task out"
+        )
+
+
+def _check_budget(distill: DistillCfg) -> None:
+    """Numbers :meth:`DistillCfg.validate` lets through: NaN or infinite values, no checkpoints, a negative time.
+
+    Raises:
+        ValueError: Naming the field (``distill.save_interval``), before any environment is built.
+    """
+    from tacbpm_tasks import check_finite
+
+    check_finite(distill, "distill", what="distillation")
+    checks = [
+        (distill.save_interval >= 1, "distill.save_interval", "must be >= 1"),
+        (distill.max_wall_time >= 0, "distill.max_wall_time", "must be >= 0 (0: no limit)"),
+        (distill.max_env_steps >= 0, "distill.max_env_steps", "must be >= 0 (0: no budget)"),
+    ]
+    for ok, key, why in checks:
+        if not ok:
+            raise ValueError(f"invalid distillation config: {key} {why}")
+
+
 def _defaults(argv: list[str]) -> tuple[DistillArgs, dict]:
     from tacbpm.runners.teachers import find_teacher_checkpoints
 
@@ -87,6 +124,7 @@ def _defaults(argv: list[str]) -> tuple[DistillArgs, dict]:
     pre.add_argument("--model.tactile", dest="model_tactile")
     pre.add_argument("--no-tactile", action="store_const", const=True, default=None)
     known, _ = pre.parse_known_args(argv)
+    _check_task(known.task)
     if known.resume:
         run_dir, saved = _run.saved_run(known.resume)
         _run.refuse_resume_changes(
@@ -110,7 +148,9 @@ def _defaults(argv: list[str]) -> tuple[DistillArgs, dict]:
         raise ValueError("--teachers is required (run folders or checkpoint files of the PPO teachers)")
     teachers = _select(find_teacher_checkpoints(known.teachers), known.only)
     env, env_state = _teacher_env_default(teachers)
+    _check_task(known.task, env.task)
     preset = _run.load_preset(known.preset, {"task", "env", "distill"})
+    _check_task(preset.get("task"), env.task)
     env = _run.apply_overrides(env, preset.get("env", {}), what=f"preset {known.preset} env")
     distill = _run.apply_overrides(DistillCfg(), preset.get("distill", {}), what=f"preset {known.preset} distill")
     teacher_spec = ",".join(str(p) for _, p in teachers)
@@ -139,6 +179,7 @@ def parse_args(argv: list[str] | None = None) -> tuple[DistillArgs, dict]:
     k = len(dict.fromkeys(args.env.scene.objects))
     if args.env.scene.num_envs % k:
         raise ValueError(f"num_envs ({args.env.scene.num_envs}) must be a multiple of the {k} teachers")
+    _check_budget(args.distill)
     args.distill.validate(args.env.scene.num_envs)
     return args, env_state
 

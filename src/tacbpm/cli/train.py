@@ -74,7 +74,9 @@ def _defaults(argv: list[str]) -> TrainArgs:
                 "--object": list(resolve_objects(known.object)) if known.object else None,
                 "--teachers": list(resolve_objects(known.teachers)) if known.teachers else None,
                 "--robot": known.robot and str(Path(known.robot).resolve()),
-                "--prior": known.prior and str(known.prior), "--pretrained": known.pretrained and str(known.pretrained),
+                # a run with a prior (pretrained actor) takes the same file again, moved: resumed_input below
+                "--prior": None if saved.get("prior") else known.prior,
+                "--pretrained": None if saved.get("pretrained") else known.pretrained,
             },
             {
                 "--task": saved["task"], "--variant": saved.get("variant"), "--object": objects,
@@ -82,12 +84,17 @@ def _defaults(argv: list[str]) -> TrainArgs:
                 "--prior": saved.get("prior"), "--pretrained": saved.get("pretrained"),
             },
         )  # fmt: skip
+        inputs = {
+            key: _run.resumed_input(run_dir, f"--{key}", getattr(known, key), saved[key], saved.get(f"{key}_sha256"))
+            for key in ("prior", "pretrained")
+            if saved.get(key)
+        }
         return TrainArgs(
             task=saved["task"],
             teachers=saved.get("teachers"),
             variant=saved.get("variant"),
-            prior=saved.get("prior"),
-            pretrained=saved.get("pretrained"),
+            prior=inputs.get("prior"),
+            pretrained=inputs.get("pretrained"),
             seed=saved.get("seed"),
             name=saved.get("name", ""),
             env=_run.env_cfg_from_dict(saved["env"], what=f"{run_dir}/config.yaml env"),
@@ -174,7 +181,18 @@ def parse_args(argv: list[str] | None = None) -> TrainArgs:
         groups = _fit_env_to_prior(args.prior, env) if args.prior else ("student",)
         args.agent = resolve_agent(args.variant, args.agent, teacher, groups)
     args.agent.validate(env.scene.num_envs // partitions)
+    for key in ("prior", "pretrained"):  # recorded absolute: a resume from another folder finds them
+        if getattr(args, key):
+            setattr(args, key, str(Path(getattr(args, key)).resolve()))
+    if args.resume:
+        run_dir, saved = _run.saved_run(args.resume)
+        resolved = {"task": args.task, "variant": args.variant, "env": _run.to_plain(env)}
+        _run.refuse_resolved_changes(run_dir, saved, resolved, RESUME_FIXED)
     return args
+
+
+RESUME_FIXED = ("task", "variant", "env.task", "env.scene.objects", "env.scene.robot")
+"""What a resumed run keeps whatever the flags say (its inputs, ``prior``/``pretrained``, by content)."""
 
 
 def prepare(args: TrainArgs, *, command: str | None = None) -> Callable[[], Path]:
@@ -195,8 +213,11 @@ def prepare(args: TrainArgs, *, command: str | None = None) -> Callable[[], Path
     from tacbpm.runners.multi_teacher_runner import MultiTeacherRunner
 
     teachers = list(args.env.scene.objects) if args.teachers else None
+    from tacbpm.files import file_sha256
+
+    hashes = {f"{key}_sha256": file_sha256(path) for key in ("prior", "pretrained") if (path := getattr(args, key))}
     config = args.run_config(
-        command, teachers=teachers, variant=args.variant, prior=args.prior, pretrained=args.pretrained,
+        command, teachers=teachers, variant=args.variant, prior=args.prior, pretrained=args.pretrained, **hashes,
         env=args.env, agent=args.agent,
     )  # fmt: skip
 

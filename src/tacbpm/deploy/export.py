@@ -114,7 +114,9 @@ def build_exported(
     reads the grids.
 
     Raises:
-        ValueError: For teachers (they read privileged simulator state) and other non-deployable checkpoints.
+        ValueError: For teachers (they read privileged simulator state), other non-deployable checkpoints, and
+            weights or normalizer statistics with NaN or inf (a diverged run: the graph would send NaN targets;
+            :func:`tacbpm.files.read_checkpoint` refuses them).
     """
     payload = read_checkpoint(checkpoint)
     if payload.get("format") == BUNDLE_FORMAT:
@@ -154,9 +156,16 @@ def export_onnx(
 ) -> Path:
     """Write the ONNX graph (opset 18) with ``metadata`` (JSON) in its metadata properties.
 
-    The inputs are the module docstring's; ``taxels`` only when ``module`` reads the grids.
+    The inputs are the module docstring's; ``taxels`` only when ``module`` reads the grids. The graph is
+    traced into a temporary file and swapped into place whole (:func:`tacbpm.files.atomic_write`): a full
+    disk leaves the previous ``path`` (or none), never a truncated graph.
+
+    Raises:
+        WriteError: If the graph cannot be written (the path, and a full disk named as such).
     """
     import onnx
+
+    from tacbpm.files import WriteError, atomic_write, write_failure
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -171,21 +180,26 @@ def export_onnx(
     if module.taxel_grid is not None:
         inputs += (torch.zeros(1, *module.taxel_grid, 3),)
         names.append("taxels")
-    torch.onnx.export(
-        module,
-        inputs,
-        str(path),
-        input_names=names,
-        output_names=["target", "action"],
-        opset_version=18,
-        dynamo=False,
-        dynamic_axes={n: {0: "batch"} for n in (*names, "target", "action")},
-    )
-    model = onnx.load(str(path))
+    traced = path.with_name(path.name + ".trace.tmp")
+    try:
+        torch.onnx.export(
+            module,
+            inputs,
+            str(traced),
+            input_names=names,
+            output_names=["target", "action"],
+            opset_version=18,
+            dynamo=False,
+            dynamic_axes={n: {0: "batch"} for n in (*names, "target", "action")},
+        )
+        model = onnx.load(str(traced))
+    except OSError as err:  # the trace's own write: a full disk, permissions
+        raise WriteError(f"could not write {path}: {write_failure(err, path.parent)}") from err
+    finally:
+        traced.unlink(missing_ok=True)
     entry = model.metadata_props.add()
     entry.key, entry.value = "tacbpm", json.dumps(metadata)
-    onnx.save(model, str(path))
-    return path
+    return atomic_write(path, model.SerializeToString())
 
 
 def read_metadata(path: str | Path) -> dict:

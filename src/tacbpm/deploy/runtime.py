@@ -9,14 +9,17 @@ readings (the calibration maps them to newtons and metres in each pad's frame); 
 also takes ``taxels=`` (P, rows, cols, 3) [N] each step, zeroed where the processed pad reads no contact (the
 simulation's dead-band). The runtime keeps the
 frame history, repeats the simulation's tactile processing (EMA, threshold, hold-last-position),
-normalizes and clips as in simulation, and never sends a target from a bad frame: a frame of the wrong
-size or with non-finite values raises :class:`FrameError` from :meth:`step`, and :meth:`run` then holds
-the last safe target.
+normalizes and clips as in simulation, and never sends a target from a bad frame or a bad output: a frame
+of the wrong size or with non-finite values raises :class:`FrameError` from :meth:`step`, a policy output
+with a non-finite value (clipping keeps NaN) raises :class:`PolicyOutputError` (a :class:`FrameError`), and
+neither changes the runtime's state; :meth:`run` then holds the last safe target, passes the error to
+``on_error`` and logs a warning the first time each kind happens.
 """
 
 from __future__ import annotations
 
 import itertools
+import logging
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -27,9 +30,18 @@ from tacbpm.deploy.calibration import Calibration
 from tacbpm.deploy.export import read_metadata
 from tacbpm.deploy.tactile_filter import TactileFilter
 
+_LOG = logging.getLogger(__name__)
+
 
 class FrameError(ValueError):
     """A sensor frame that must not reach the policy (wrong size, non-finite values)."""
+
+
+class PolicyOutputError(FrameError):
+    """A frame whose policy output must not reach the hand: a non-finite target (NaN or inf weights, a diverged policy).
+
+    Like a bad frame, it leaves the runtime's state as it was.
+    """
 
 
 class DeployRuntime:
@@ -88,7 +100,9 @@ class DeployRuntime:
         taxels: np.ndarray | None = None,
         processed_tactile: bool = False,
     ) -> np.ndarray:
-        """One control step: validate, process tactile, update the history, run the policy.
+        """One control step: validate, process tactile, run the policy on the new history, check its output.
+
+        The new history (and tactile filter state) is kept only when the target is sent.
 
         Args:
             joint_pos: Measured joint positions [rad], (J,).
@@ -103,6 +117,8 @@ class DeployRuntime:
 
         Raises:
             FrameError: For a frame of the wrong size or with non-finite values (nothing is updated).
+            PolicyOutputError: If the graph returns a non-finite target (nothing is updated: the history, the
+                tactile filter and :attr:`last_target` stay as they were).
         """
         q = self._check("joint_pos", joint_pos, (self.J,))
         f = self._check("pad_force", pad_force, (self.P,))
@@ -112,6 +128,7 @@ class DeployRuntime:
             need = f"taxels of shape {self.taxel_shape}" if self.taxel_shape else "no taxels"
             raise FrameError(f"this policy takes {need}; got {'none' if taxels is None else 'taxels'}")
         grid = self._check("taxels", taxels, self.taxel_shape) if taxels is not None else None
+        saved = self._hist, self.last_target, self.tactile.force_state.copy(), self.tactile.position_state.copy()
         if self._hist is None:
             self.reset(q)
         if not processed_tactile:
@@ -119,17 +136,24 @@ class DeployRuntime:
                 f, p = self.calibration.tactile(f, p)
             f, p = self.tactile.update(f, p)
         frame = {"joint_pos": q, "pad_force": f, "pad_position": p}
-        for key, value in frame.items():
-            self._hist[key] = np.concatenate((self._hist[key][1:], value[None]), 0)
-        feeds = {k: v[None].astype(np.float32) for k, v in self._hist.items()}
+        hist = {k: np.concatenate((v[1:], frame[k][None]), 0) if k in frame else v for k, v in self._hist.items()}
+        feeds = {k: v[None].astype(np.float32) for k, v in hist.items()}
         feeds["goal"] = g[None]
         if grid is not None:
             feeds["taxels"] = (grid * (f > 0)[:, None, None, None])[None]  # the pad's dead-band
         feeds = {k: v for k, v in feeds.items() if k in self._inputs}
         target = self.session.run(["target"], feeds)[0][0]
+        bad = ~np.isfinite(target)
+        if bad.any():  # np.clip keeps NaN: the frame is dropped as a bad sensor frame is
+            self._hist, self.last_target, self.tactile.force_state, self.tactile.position_state = saved
+            joints = [self.meta["joint_names"][j] for j in np.flatnonzero(bad)]
+            raise PolicyOutputError(
+                f"the policy returned {len(joints)} non-finite target(s) ({', '.join(joints[:3])}"
+                f"{', ...' if len(joints) > 3 else ''}); not sent (a diverged policy or a broken graph?)"
+            )
         target = np.clip(target, self.lower, self.upper)
-        self._hist["prev_targets"] = np.concatenate((self._hist["prev_targets"][1:], target[None]), 0)
-        self.last_target = target
+        hist["prev_targets"] = np.concatenate((hist["prev_targets"][1:], target[None]), 0)
+        self._hist, self.last_target = hist, target
         return target
 
     def run(
@@ -142,9 +166,15 @@ class DeployRuntime:
         max_steps: int | None = None,
         on_error: Callable[[FrameError], None] | None = None,
     ) -> int:
-        """Fixed-rate loop (default: the policy's 20 Hz); returns the steps run. Bad frames hold the last target."""
+        """Fixed-rate loop (default: the policy's 20 Hz); returns the steps run.
+
+        A bad frame or a non-finite policy output (:class:`FrameError`, :class:`PolicyOutputError`) holds the
+        last safe target: the error goes to ``on_error``, and the first of each kind is logged as a warning.
+        Before any target was sent (no :meth:`reset`, a bad first frame) there is none to hold, and it raises.
+        """
         period = 1.0 / rate_hz if rate_hz else self.dt
         steps, deadline = 0, time.perf_counter()
+        warned: set[type] = set()
         while max_steps is None or steps < max_steps:
             try:
                 q, f, p = read_sensors()
@@ -154,6 +184,9 @@ class DeployRuntime:
                     on_error(err)
                 if self.last_target is None:
                     raise
+                if type(err) not in warned:
+                    warned.add(type(err))
+                    _LOG.warning("step %d: %s; holding the last safe target (later ones: on_error only)", steps, err)
                 target = self.last_target
             write_targets(target)
             steps += 1

@@ -8,7 +8,7 @@ from pathlib import Path
 import torch
 from tensordict import TensorDict
 
-from tacbpm.files import read_checkpoint
+from tacbpm.files import CHECKPOINT_KEYS, read_checkpoint
 from tacbpm.models.latent_controller import BUNDLE_FORMAT, LatentController, check_bundle_fits
 from tacbpm.models.model_cfg import build_model
 from tacbpm.runners.checkpoint import check_signature
@@ -17,8 +17,12 @@ LATENT_VARIANTS = ("main", "frozen-decoder", "no-tactile", "single-scale")
 
 
 def checkpoint_config(path: str | Path) -> dict:
-    """The run config stored in a PPO checkpoint or a prior bundle."""
-    payload = read_checkpoint(path)
+    """The run config stored in a PPO checkpoint or a prior bundle.
+
+    Raises:
+        ValueError: If ``path`` is not a (complete) tacbpm checkpoint.
+    """
+    payload = read_checkpoint(path, kinds=tuple(CHECKPOINT_KEYS))
     if payload.get("format") == BUNDLE_FORMAT:
         return payload["meta"].get("config", {})
     return payload.get("config", {})

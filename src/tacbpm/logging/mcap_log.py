@@ -107,11 +107,11 @@ class McapLogWriter(LogWriter):
         """Write the footer and close the file."""
         if not self._closed:
             self._closed = True
-            try:
-                with named_write_errors(self.path, "the MCAP log"):
+            with named_write_errors(self.path, "the MCAP log"):  # closing flushes too: a full disk shows here
+                try:
                     self._writer.finish()
-            finally:
-                self._file.close()
+                finally:
+                    self._file.close()
 
 
 def read_messages(path: str | Path) -> list[tuple[str, dict]]:

@@ -26,7 +26,7 @@ import torch.nn as nn
 from rsl_rl.modules import MLP, EmpiricalNormalization
 from rsl_rl.utils import resolve_nn_activation
 
-BUNDLE_FORMAT = "tacbpm.prior_bundle/1"
+from tacbpm.files import BUNDLE_FORMAT
 
 
 @dataclass(kw_only=True)

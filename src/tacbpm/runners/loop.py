@@ -8,6 +8,7 @@ the update itself needs.
 
 from __future__ import annotations
 
+import sys
 import time
 from abc import ABC, abstractmethod
 from pathlib import Path
@@ -173,7 +174,10 @@ class RolloutLoop(ABC):
                 self._save_iteration(last)
         except BaseException:
             bar.close()
-            self.end(aborted=True)
+            try:
+                self.end(aborted=True)
+            except Exception as close_err:  # closing the log of a failing run (a full disk) must not hide why
+                print(f"note: while stopping, also: {close_err}", file=sys.stderr)
             raise
         bar.close()
         self.end(aborted=False)

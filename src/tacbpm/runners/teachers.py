@@ -37,8 +37,12 @@ def find_teacher_checkpoints(spec: str) -> list[tuple[str, Path]]:
 
 
 def teacher_object(path: Path) -> str:
-    """The object a teacher checkpoint was trained on."""
-    payload = read_checkpoint(path)
+    """The object a teacher checkpoint was trained on.
+
+    Raises:
+        ValueError: If ``path`` is no PPO (or eight-teacher) checkpoint, or one of several objects.
+    """
+    payload = read_checkpoint(path, kinds=("ppo", "multi_teacher"))
     if "teacher" in payload:
         return payload["teacher"]
     objects = payload["config"]["env"]["scene"]["objects"]

@@ -4,9 +4,10 @@ An object is named in configs by its file, with optional properties as a query:
 ``my_mug.obj?scale=0.8&mass=0.12&friction=0.9`` (or ``density=`` [kg/m³] instead of the mass);
 :func:`mesh_object` writes that name. The mesh is loaded with trimesh, centred on its bounding box,
 scaled, and split into convex parts with CoACD unless it is convex already; the parts are cached
-next to the mesh (``<stem>.parts/``, keyed by the file's hash, the scale and the threshold), so only the
-first use pays for the decomposition. The object then behaves like a catalog entry: longest-side cue,
-grasp caches (``<stem>.grasps/``), strided multi-object worlds, evaluation rows named after the file.
+next to the mesh (``<stem>.parts/``, keyed by the file's hash, the scale and the threshold; in the user
+cache, :func:`parts_cache_root`, when the mesh's folder is read-only), so only the first use pays for the
+decomposition. The object then behaves like a catalog entry: longest-side cue, grasp caches
+(``<stem>.grasps/``), strided multi-object worlds, evaluation rows named after the file.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import functools
 import hashlib
 import json
 import math
+import os
 from pathlib import Path
 from urllib.parse import parse_qsl, urlencode
 
@@ -89,18 +91,58 @@ def _write_obj(path: Path, vertices: object, faces: object) -> None:
     path.write_text("\n".join(lines) + "\n")
 
 
-def _convex_parts(mesh: object, source: Path, scale: float) -> list[Path]:
-    """Convex pieces of ``mesh`` (already scaled and centred) as OBJ files, cached next to the source."""
+def parts_cache_root() -> Path:
+    """Where convex parts go when the mesh's own folder cannot be written (a read-only share).
+
+    ``$TACBPM_CACHE/parts``, else ``$XDG_CACHE_HOME/tacbpm/parts``, else ``~/.cache/tacbpm/parts``.
+    """
+    root = os.environ.get("TACBPM_CACHE")
+    if root:
+        return Path(root) / "parts"
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "tacbpm" / "parts"
+
+
+def _cached_parts(folder: Path, key: dict) -> list[Path] | None:
+    meta = folder / "parts.json"
+    try:
+        saved = json.loads(meta.read_text())
+    except (OSError, ValueError):
+        return None
+    if saved.get("key") == key and all((folder / f).is_file() for f in saved.get("files", [])):
+        return [folder / f for f in saved["files"]]
+    return None
+
+
+def _write_parts(folder: Path, pieces: list, key: dict) -> list[Path]:
     import trimesh
 
+    folder.mkdir(parents=True, exist_ok=True)
+    files = []
+    for i, (v, f) in enumerate(pieces):
+        hull = trimesh.Trimesh(v, f).convex_hull  # exactly convex, outward faces
+        name = f"part_{i:03d}.obj"
+        _write_obj(folder / name, hull.vertices, hull.faces)
+        files.append(name)
+    (folder / "parts.json").write_text(json.dumps({"key": key, "files": files}, indent=1))  # last: complete
+    return [folder / f for f in files]
+
+
+def _convex_parts(mesh: object, source: Path, scale: float) -> list[Path]:
+    """Convex pieces of ``mesh`` (already scaled and centred) as OBJ files, cached next to the source.
+
+    Where the source's folder cannot be written (a read-only share), the parts go to the user cache
+    (:func:`parts_cache_root`, keyed by the file's hash), and are found there next time.
+
+    Raises:
+        OSError: If neither folder can be written (naming both).
+    """
     digest = hashlib.sha256(source.read_bytes()).hexdigest()[:16]
-    folder = source.parent / f"{source.stem}.parts"
     key = {"source": digest, "scale": scale, "threshold": DECOMPOSITION_THRESHOLD}
-    meta = folder / "parts.json"
-    if meta.is_file():
-        saved = json.loads(meta.read_text())
-        if saved.get("key") == key and all((folder / f).is_file() for f in saved["files"]):
-            return [folder / f for f in saved["files"]]
+    folders = (source.parent / f"{source.stem}.parts", parts_cache_root() / f"{source.stem}-{digest}")
+    for folder in folders:
+        found = _cached_parts(folder, key)
+        if found is not None:
+            return found
     if mesh.is_convex:
         pieces = [(mesh.vertices, mesh.faces)]
     else:
@@ -108,15 +150,16 @@ def _convex_parts(mesh: object, source: Path, scale: float) -> list[Path]:
 
         coacd.set_log_level("error")
         pieces = coacd.run_coacd(coacd.Mesh(mesh.vertices, mesh.faces), threshold=DECOMPOSITION_THRESHOLD)
-    folder.mkdir(exist_ok=True)
-    files = []
-    for i, (v, f) in enumerate(pieces):
-        hull = trimesh.Trimesh(v, f).convex_hull  # exactly convex, outward faces
-        name = f"part_{i:03d}.obj"
-        _write_obj(folder / name, hull.vertices, hull.faces)
-        files.append(name)
-    meta.write_text(json.dumps({"key": key, "files": files}, indent=1))
-    return [folder / f for f in files]
+    try:
+        return _write_parts(folders[0], pieces, key)
+    except OSError as beside:
+        try:
+            return _write_parts(folders[1], pieces, key)
+        except OSError as cache:
+            raise OSError(
+                f"cannot write the convex parts of {source}: {folders[0]} ({beside.strerror or beside}) nor "
+                f"{folders[1]} ({cache.strerror or cache}); set TACBPM_CACHE to a writable folder"
+            ) from None
 
 
 @functools.cache
