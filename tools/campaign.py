@@ -16,9 +16,13 @@ unit first in the queue and it is simply run again.
 ``run`` writes only to ``--out`` (at most 8 files: ``unit.json``, the log, and the kind's artifacts), stops its
 training at ``call_seconds`` less what its evaluation needs, and refuses to start when ``--minutes-left`` (the
 GPU time the caller has left) is below the unit's estimate. ``unit.json`` holds the card, the commit, the GPU
-minutes the unit took, its headline number and the commands it ran; ``land`` checks the card (a CUDA device)
-and the commit (one of this repository's) before it copies anything, then appends the attempt to
-``results/campaign/attempts.jsonl``, from which ``results/campaign.md`` is generated.
+minutes the unit took, its headline number and the commands it ran. ``land`` checks everything before it
+writes anything: ``unit.json``'s fields, its card (an NVIDIA GPU's name) and commit (a hash of one of this
+repository's commits, not a ref name), and each file the unit's kind lands (there, and read whole: checkpoints
+load, JSON parses, tars read through). Then it copies, records the zoo files' SHA-256 in ``zoo/manifest.yaml``,
+regenerates ``results/campaign.md`` and README's results, and appends the attempt to
+``results/campaign/attempts.jsonl`` last; it prints every path it changed, to commit. A refusal is one line
+(``campaign.py: error: ...``, exit 2) and leaves the repository as it was.
 
 Kinds:
 
@@ -42,12 +46,14 @@ from __future__ import annotations
 
 import argparse
 import csv
+import hashlib
 import json
 import os
 import shutil
 import subprocess
 import sys
 import tarfile
+import tempfile
 import time
 from datetime import datetime, timezone
 from pathlib import Path
@@ -465,54 +471,226 @@ def run(args: argparse.Namespace) -> int:
 
 
 # -------------------------------------------------------------------------------------------------- landing
+#
+# A landing reads and checks everything first (each file the unit's kind lands, the record, the zoo's manifest,
+# the tables it regenerates) into a Landing: the files it will write, with their contents. Only then are they
+# written, each whole, the attempt (attempts.jsonl) last; a refusal leaves the repository as it was.
+
+LANDS = {
+    "ab": ("row.json", "curve.csv", "run.tar"),
+    "bench": ("bench.json",),
+    "teachers": ("rows.json", "curve.csv", "run.tar"),  # and teacher_<object>.pt of each of the unit's objects
+    "prior": ("prior.pt", "table.md", "table.csv", "run.tar"),
+    "downstream": ("policy.pt", "table.md", "table.csv", "run.tar"),
+}
+"""The files each kind's ``run`` writes beside ``unit.json`` and its landing reads."""
+NUMBER = int | float
+RECORD_FIELDS = {"unit": str, "status": str, "card": str, "commit": str, "gpu_minutes": NUMBER, "headline": str,
+                 "command": str, "started": str}  # fmt: skip
+"""A ``unit.json``'s fields (a landed unit's also ``result``); an attempt in the ledger is these."""
+SUMMARY_FIELDS = dict.fromkeys(
+    ("attempts", "success", "success_ci", "success_wilson_low", "success_wilson_high", "steps", "drop"), NUMBER
+)
+TEACHER_ROW_FIELDS = {"object": str, "env_steps": int, "train_min": NUMBER, "substeps": int, "summary": dict}
+AB_ROW_FIELDS = {"variant": str, "commit": str, "card": str, "eval_card": str, "env_steps": int,
+                 "train_seconds": NUMBER, "overrides": dict, "summary": dict}  # fmt: skip
 
 
-def check_record(unit: dict, record: dict) -> None:
-    if record.get("unit") != unit["name"]:
-        raise CampaignError(f"unit.json is of unit {record.get('unit')!r}, not {unit['name']!r}")
-    if not str(record.get("card", "")).startswith("NVIDIA"):
-        raise CampaignError(f"unit.json names card {record.get('card')!r}; campaign results come from a GPU")
-    commit = str(record.get("commit", ""))
-    ok = subprocess.run(["git", "cat-file", "-e", f"{commit}^{{commit}}"], cwd=ROOT, capture_output=True)
-    if not commit or ok.returncode:
-        raise CampaignError(f"unit.json names commit {commit!r}, which is not in this repository")
+class Landing:
+    """The files a landing writes and their contents, gathered (read and checked) before the first is written."""
+
+    def __init__(self) -> None:
+        self.files: dict[Path, bytes] = {}
+
+    def write(self, path: Path, data: str | bytes) -> None:
+        """Write ``data`` to ``path`` after the files given so far."""
+        self.files.pop(path, None)
+        self.files[path] = data.encode() if isinstance(data, str) else data
+
+    def commit(self) -> list[Path]:
+        """Write the files in the order given, each atomically; returns those it changed."""
+        from tacbpm.files import atomic_write
+
+        changed = []
+        for path, data in self.files.items():
+            if path.is_file() and path.read_bytes() == data:
+                continue
+            path.parent.mkdir(parents=True, exist_ok=True)
+            atomic_write(path, data)
+            changed.append(path)
+        return changed
 
 
-def land_ab(unit: dict, src: Path, record: dict) -> list[Path]:
-    from ab_teacher import load_rows, write_table
+def first_line(err: BaseException) -> str:
+    return str(err).splitlines()[0] if str(err) else type(err).__name__
+
+
+def read_json(path: Path) -> object:
+    """A JSON file's content; a missing file or a parse error is a CampaignError naming it."""
+    if not path.is_file():
+        raise CampaignError(f"{path}: missing")
+    try:
+        return json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise CampaignError(f"{path}: not JSON ({first_line(e)})") from None
+
+
+def read_jsonl(path: Path) -> list[dict]:
+    """The objects of a JSON-lines file (``[]`` when there is none); a bad line is a CampaignError naming it."""
+    if not path.is_file():
+        return []
+    rows = []
+    for k, line in enumerate(path.read_text().splitlines()):
+        if not line.strip():
+            continue
+        try:
+            rows.append(json.loads(line))
+        except json.JSONDecodeError as e:
+            raise CampaignError(f"{path}: line {k + 1} is not JSON ({first_line(e)})") from None
+        if not isinstance(rows[-1], dict):
+            raise CampaignError(f"{path}: line {k + 1} is not a JSON object")
+    return rows
+
+
+def fields(path: Path, obj: object, spec: dict[str, type], what: str) -> dict:
+    """``obj`` (read from ``path``) as a JSON object holding each of ``spec``'s keys, of its type."""
+    if not isinstance(obj, dict):
+        raise CampaignError(f"{path}: {what} is not a JSON object")
+    missing = [k for k in spec if k not in obj]
+    if missing:
+        raise CampaignError(f"{path}: {what} lacks {missing}")
+    wrong = [f"{k} ({type(obj[k]).__name__})" for k, t in spec.items() if not isinstance(obj[k], t)]
+    if wrong:
+        raise CampaignError(f"{path}: {what} has {', '.join(wrong)} of the wrong type")
+    return obj
+
+
+def tar_files(path: Path) -> dict[str, bytes]:
+    """A tar's files by member name, read through; each must be a plain file that unpacks inside its folder."""
+    files = {}
+    try:
+        with tarfile.open(path) as tar:
+            for member in tar:
+                tarfile.data_filter(member, "/dest")  # absolute names, `..` and links out of the folder: refused
+                if member.isdir():
+                    continue
+                data = tar.extractfile(member) if member.isfile() else None
+                if data is None:
+                    raise CampaignError(f"{path}: {member.name} is not a plain file")
+                files[member.name] = data.read()
+    except (tarfile.TarError, OSError, EOFError) as e:
+        raise CampaignError(f"{path}: not a readable tar ({first_line(e)})") from None
+    return files
+
+
+def check_file(path: Path) -> None:
+    """``path`` is there and reads as its name says: a checkpoint loads, JSON parses, a tar reads through."""
+    if not path.is_file():
+        raise CampaignError(f"{path}: missing")
+    if path.suffix == ".pt":
+        from tacbpm.files import read_checkpoint
+
+        try:
+            read_checkpoint(path)
+        except ValueError as e:
+            raise CampaignError(first_line(e)) from None
+    elif path.suffix == ".json":
+        read_json(path)
+    elif path.suffix == ".tar":
+        tar_files(path)
+    else:
+        try:
+            path.read_text()
+        except UnicodeDecodeError as e:
+            raise CampaignError(f"{path}: not text ({first_line(e)})") from None
+
+
+def unit_files(unit: dict) -> list[str]:
+    """The files a landed unit's folder holds beside ``unit.json``."""
+    teachers = [f"teacher_{o}.pt" for o in unit["objects"]] if unit["kind"] == "teachers" else []
+    return [*LANDS[unit["kind"]], *teachers]
+
+
+def read_record(path: Path, unit: dict) -> dict:
+    """``unit.json``, checked: its fields, the unit, an NVIDIA card and a commit (a hash) of this repository."""
+    from zoo import card_problem, commit_problem
+
+    record = fields(path, read_json(path), RECORD_FIELDS, "the record")
+    if record["unit"] != unit["name"] or record.get("kind", unit["kind"]) != unit["kind"]:
+        raise CampaignError(
+            f"{path} is of unit {record['unit']!r} ({record.get('kind')}), not {unit['name']!r} ({unit['kind']})"
+        )
+    if record["status"] not in ("landed", "failed"):
+        raise CampaignError(f"{path}: status {record['status']!r}, not 'landed' or 'failed'")
+    if record["status"] == "landed":
+        fields(path, record, {"result": dict}, "the record of a landed unit")
+    problem = card_problem(record["card"])
+    if problem:
+        raise CampaignError(f"{path}: {problem}; campaign results come from a GPU")
+    problem = commit_problem(record["commit"], ROOT)
+    if problem:
+        raise CampaignError(f"{path}: {problem}")
+    return record
+
+
+def manifest_text(entries: dict[str, dict]) -> str:
+    """``zoo/manifest.yaml`` with ``entries``, once the manifest reads and the zoo's other files match it."""
+    from zoo import ZooError, manifest_with, read_manifest, verify_files
+
+    try:
+        verify_files(read_manifest(ROOT / "zoo"), ROOT / "zoo", skip=set(entries))
+        return manifest_with(entries, ROOT / "zoo")
+    except ZooError as e:
+        raise CampaignError(str(e)) from None
+
+
+def sha256(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
+def land_ab(unit: dict, src: Path, record: dict, landing: Landing) -> None:
+    from ab_teacher import write_table
 
     from tacbpm.cli._run import load_yaml
 
-    row = json.loads((src / "row.json").read_text())
-    rows = [r for r in load_rows(AB_ROWS.parent) if r["variant"] != row["variant"]] + [row]
-    AB_ROWS.write_text("".join(json.dumps(r) + "\n" for r in rows))
+    row = fields(src / "row.json", read_json(src / "row.json"), AB_ROW_FIELDS, "the row")
+    fields(src / "row.json", row["summary"], SUMMARY_FIELDS, "the row's summary")
+    if row["variant"] != unit["variant"]:
+        raise CampaignError(f"{src / 'row.json'} is of variant {row['variant']!r}, not {unit['variant']!r}")
+    rows = [r for r in read_jsonl(AB_ROWS) if r.get("variant") != row["variant"]] + [row]
     table = AB_ROWS.parent / "teachers.md"
-    write_table(rows, table, load_yaml(REPO / unit.get("variants_file", "cfg/ab/teachers.yaml")))
+    variants = load_yaml(REPO / unit.get("variants_file", "cfg/ab/teachers.yaml"))
+    with tempfile.TemporaryDirectory() as tmp:  # ab_teacher writes its table to a file
+        try:
+            write_table(rows, Path(tmp) / table.name, variants)
+        except (KeyError, TypeError, ValueError) as e:
+            raise CampaignError(f"{AB_ROWS}: a row does not make a table row ({type(e).__name__}: {e})") from None
+        text = (Path(tmp) / table.name).read_text()
+    landing.write(AB_ROWS, "".join(json.dumps(r) + "\n" for r in rows))
+    landing.write(table, text)
     dest = AB_ROWS.parent / row["variant"]
-    dest.mkdir(parents=True, exist_ok=True)
-    with tarfile.open(src / "run.tar") as tar:
-        tar.extractall(dest, filter="data")
-    shutil.copy(src / "curve.csv", dest / "curve.csv")
-    return [AB_ROWS, table, dest]
+    for name, data in tar_files(src / "run.tar").items():
+        landing.write(dest / name, data)
+    landing.write(dest / "curve.csv", (src / "curve.csv").read_bytes())
 
 
-def land_bench(unit: dict, src: Path, record: dict) -> list[Path]:
+def land_bench(unit: dict, src: Path, record: dict, landing: Landing) -> None:
     slug = "h200" if "H200" in record["card"] else "h100" if "H100" in record["card"] else "gpu"
     dest = ROOT / "results" / f"{unit.get('prefix', 'bench')}_{slug}_{record['commit']}.json"
-    shutil.copy(src / "bench.json", dest)
-    return [dest]
+    landing.write(dest, (src / "bench.json").read_bytes())
 
 
-def land_teachers(unit: dict, src: Path, record: dict) -> list[Path]:
-    zoo = ROOT / "zoo" / "teachers_spheres"
-    zoo.mkdir(parents=True, exist_ok=True)
-    from zoo import eval_entry, update_manifest
+def land_teachers(unit: dict, src: Path, record: dict, landing: Landing) -> None:
+    from zoo import eval_entry
 
-    rows = json.loads((src / "rows.json").read_text())
-    entries, landed_files = {}, []
+    path = src / "rows.json"
+    rows = teacher_rows(path)
+    if sorted(r["object"] for r in rows) != sorted(unit["objects"]):
+        raise CampaignError(f"{path}: rows of {[r['object'] for r in rows]}, not of the unit's {unit['objects']}")
+    entries, files = {}, {}
     for r in rows:
         name = f"teacher_{r['object']}"
-        shutil.copy(src / f"{name}.pt", zoo / f"{name}.pt")
+        files[name] = (src / f"{name}.pt").read_bytes()
         s = r["summary"]
         command = (f"tacbpm-eval --checkpoint zoo/teachers_spheres/{name}.pt --objects {r['object']} "
                    f"--episodes {s['attempts']} --num-envs {min(s['attempts'], 1000)} --device cuda:0")  # fmt: skip
@@ -520,28 +698,46 @@ def land_teachers(unit: dict, src: Path, record: dict) -> list[Path]:
             "file": f"teachers_spheres/{name}.pt", "task": "InHandAnyPose", "object": r["object"], "kind": "teacher",
             "train_command": f"python tools/campaign.py run {unit['name']} (cfg/campaign/units.yaml)",
             "commit": record["commit"], "card": record["card"], "env_steps": r["env_steps"],
-            "train_minutes": round(r["train_min"], 1), "substeps": r["substeps"],
+            "train_minutes": round(r["train_min"], 1), "substeps": r["substeps"], "sha256": sha256(files[name]),
             "eval": eval_entry(s, on=record["card"], command=command),
         }  # fmt: skip
-        landed_files.append(zoo / f"{name}.pt")
-    landed_files.append(update_manifest(entries, ROOT / "zoo"))
+    manifest = manifest_text(entries)
+    for name, data in files.items():
+        landing.write(ROOT / "zoo" / "teachers_spheres" / f"{name}.pt", data)
+    landing.write(ROOT / "zoo" / "manifest.yaml", manifest)
     dest = ROOT / "results" / "teachers" / unit["name"]
-    dest.mkdir(parents=True, exist_ok=True)
-    shutil.copy(src / "rows.json", dest / "rows.json")
-    shutil.copy(src / "curve.csv", dest / "curve.csv")
-    with tarfile.open(src / "run.tar") as tar:  # the configs; the MCAP logs stay out of the repo (its ~15 MB)
-        tar.extractall(dest, members=[m for m in tar.getmembers() if m.name.endswith(".yaml")], filter="data")
-    write_teachers_table()
-    return [*landed_files, dest, TEACHERS_TABLE]
+    landing.write(dest / "rows.json", path.read_bytes())
+    landing.write(dest / "curve.csv", (src / "curve.csv").read_bytes())
+    for name, data in tar_files(src / "run.tar").items():  # the configs; the MCAP logs stay out of the repo (~15 MB)
+        if name.endswith(".yaml"):
+            landing.write(dest / name, data)
+    landing.write(TEACHERS_TABLE, teachers_table({unit["name"]: (record, rows)}))
 
 
-def write_teachers_table() -> None:
-    """``results/teachers.md`` from every landed teachers unit's rows (one row per sphere scale)."""
-    rows = []
+def teacher_rows(path: Path) -> list[dict]:
+    """A teachers unit's ``rows.json``, checked: a list of rows, each with its figures and protocol summary."""
+    rows = read_json(path)
+    if not isinstance(rows, list):
+        raise CampaignError(f"{path}: not a list of rows")
+    for r in rows:
+        fields(path, r, TEACHER_ROW_FIELDS, "a row")
+        fields(path, r["summary"], SUMMARY_FIELDS, f"the summary of {r['object']}")
+    return rows
+
+
+def landed_teachers(new: dict[str, tuple[dict, list[dict]]]) -> list[tuple[str, dict, dict]]:
+    """(unit, its record, a row) of every landed teachers unit, ``new``'s (a landing's) among them."""
+    units = {}
     for path in sorted((ROOT / "results" / "teachers").glob("*/rows.json")):
-        record = json.loads((RECORDS / f"{path.parent.name}.json").read_text())
-        rows += [(path.parent.name, record, r) for r in json.loads(path.read_text())]
-    rows.sort(key=lambda x: float(x[2]["object"].split("_")[1]))
+        record = RECORDS / f"{path.parent.name}.json"
+        units[path.parent.name] = (fields(record, read_json(record), RECORD_FIELDS, "the record"), teacher_rows(path))
+    units |= new
+    return [(name, record, r) for name, (record, rows) in sorted(units.items()) for r in rows]
+
+
+def teachers_table(new: dict[str, tuple[dict, list[dict]]] | None = None) -> str:
+    """``results/teachers.md`` from every landed teachers unit's rows (one row per sphere scale)."""
+    rows = sorted(landed_teachers(new or {}), key=lambda x: float(x[2]["object"].split("_")[1]))
     lines = [
         "# Sphere teachers (PPO specialists), one per scale",
         "",
@@ -566,37 +762,33 @@ def write_teachers_table() -> None:
     if rows:
         mean = sum(r["summary"]["success"] for *_, r in rows) / len(rows)
         lines += ["", f"Mean over {len(rows)} scales: {100 * mean:.1f} %."]
-    TEACHERS_TABLE.write_text("\n".join(lines) + "\n")
+    return "\n".join(lines) + "\n"
 
 
-def land_policy(unit: dict, src: Path, record: dict) -> list[Path]:
+def land_policy(unit: dict, src: Path, record: dict, landing: Landing) -> None:
     """A prior bundle (``zoo/priors/``) or a downstream policy (``zoo/downstream/``), its manifest entry and table."""
     folder = "priors" if unit["kind"] == "prior" else "downstream"
-    source = src / ("prior.pt" if unit["kind"] == "prior" else "policy.pt")
-    zoo = ROOT / "zoo" / folder
-    zoo.mkdir(parents=True, exist_ok=True)
-    shutil.copy(source, zoo / f"{unit['name']}.pt")
-    dest = ROOT / "results" / "campaign" / unit["name"]
-    dest.mkdir(parents=True, exist_ok=True)
-    for name in ("table.md", "table.csv"):
-        shutil.copy(src / name, dest / name)
-    with tarfile.open(src / "run.tar") as tar:
-        tar.extractall(dest, filter="data")
-    from zoo import update_manifest
-
+    data = (src / ("prior.pt" if unit["kind"] == "prior" else "policy.pt")).read_bytes()
     objects = unit.get("eval_objects") or [unit.get("object", "spheres")]
     entry = {
         "file": f"{folder}/{unit['name']}.pt", "task": "InHandAnyPose", "object": unit.get("object", "spheres"),
         "kind": unit.get("variant", "prior_no_tactile" if unit.get("no_tactile") else "prior"),
         "train_command": f"python tools/campaign.py run {unit['name']} (cfg/campaign/units.yaml)",
         "commit": record["commit"], "card": record["card"], "env_steps": record["result"].get("env_steps", 0),
+        "sha256": sha256(data),
         "eval": {"on": record["card"], "result": record["headline"],
                  "table": f"results/campaign/{unit['name']}/table.md",
                  "command": f"tacbpm-eval --table {unit.get('table', 'transfer')} --runs {unit['name']}="
                  f"zoo/{folder}/{unit['name']}.pt --objects {','.join(objects)} --episodes 1000 --device cuda:0"},
     }  # fmt: skip
-    manifest_path = update_manifest({f"{folder}/{unit['name']}": entry}, ROOT / "zoo")
-    return [zoo / f"{unit['name']}.pt", manifest_path, dest]
+    manifest = manifest_text({f"{folder}/{unit['name']}": entry})
+    landing.write(ROOT / "zoo" / folder / f"{unit['name']}.pt", data)
+    landing.write(ROOT / "zoo" / "manifest.yaml", manifest)
+    dest = RECORDS / unit["name"]
+    for name in ("table.md", "table.csv"):
+        landing.write(dest / name, (src / name).read_bytes())
+    for name, member in tar_files(src / "run.tar").items():
+        landing.write(dest / name, member)
 
 
 LANDERS = {
@@ -606,61 +798,94 @@ LANDERS = {
     "prior": land_policy,
     "downstream": land_policy,
 }
+"""Each kind's landing: reads and checks the unit's files, and gives the Landing what they make."""
 
 
 def land(args: argparse.Namespace) -> int:
-    unit = get_unit(load_queue(), args.unit)
+    spec = load_queue()
+    unit = get_unit(spec, args.unit)
     src = Path(args.source)
     nested = src / unit["name"]  # ../shared/campaign/ holds one folder per unit
     if not (src / "unit.json").is_file() and (nested / "unit.json").is_file():
         src = nested
     if not (src / "unit.json").is_file():
         raise CampaignError(f"{src}: no unit.json (give the folder a unit's run wrote)")
-    record = json.loads((src / "unit.json").read_text())
-    check_record(unit, record)
-    if record.get("status") == "landed":
-        RECORDS.mkdir(parents=True, exist_ok=True)  # first: the tables read the unit's card and commit from it
-        (RECORDS / f"{unit['name']}.json").write_text(json.dumps(record, indent=1) + "\n")
-        paths = [*LANDERS[unit["kind"]](unit, src, record), RECORDS / f"{unit['name']}.json"]
+    record = read_record(src / "unit.json", unit)
+    landing, records = Landing(), unit_records(spec)
+    if record["status"] == "landed":
+        for name in unit_files(unit):
+            check_file(src / name)
+        LANDERS[unit["kind"]](unit, src, record, landing)
+        landing.write(RECORDS / f"{unit['name']}.json", json.dumps(record, indent=1) + "\n")
+        records[unit["name"]] = record
     else:
-        paths = []
-        print(f"{unit['name']} {record.get('status')}: {record.get('headline')}; its attempt goes into the ledger only")
+        print(f"{unit['name']} {record['status']}: {record['headline']}; its attempt goes into the ledger only")
     log = src / "log.txt"
-    if log.is_file():  # the call's log beside the record, compressed (kept for the record, not for next)
-        logs = RECORDS / "logs"
-        logs.mkdir(parents=True, exist_ok=True)
-        shutil.copy(log, logs / f"{unit['name']}_{record['commit']}.txt")
-    append_attempt(record)
-    write_ledger()
-    print(f"landed {unit['name']}: {record.get('headline')}; commit these:")
-    for p in [*paths, LEDGER]:
+    if log.is_file():  # the call's log beside the record (kept for the record, not for next)
+        landing.write(RECORDS / "logs" / f"{unit['name']}_{record['commit']}.txt", log.read_bytes())
+    ledger_files(landing, spec, records, attempt=record)
+    paths = landing.commit()
+    done = "landed" if record["status"] == "landed" else "recorded the attempt of"
+    print(f"{done} {unit['name']}: {record['headline']}; commit these:")
+    for p in paths:
         print("  ", p.relative_to(ROOT))
     return 0
 
 
-def append_attempt(record: dict) -> None:
-    RECORDS.mkdir(parents=True, exist_ok=True)
-    keep = ("unit", "status", "card", "commit", "gpu_minutes", "headline", "command", "started")
-    with open(RECORDS / "attempts.jsonl", "a") as f:
-        f.write(json.dumps({k: record.get(k) for k in keep}) + "\n")
+def unit_records(spec: dict) -> dict[str, dict]:
+    """The record of each landed unit (``results/campaign/<unit>.json``), by unit name."""
+    paths = {u["name"]: RECORDS / f"{u['name']}.json" for u in spec["units"]}
+    return {name: fields(path, read_json(path), RECORD_FIELDS, "the record") for name, path in paths.items()
+            if path.is_file()}  # fmt: skip
+
+
+def ledger_files(landing: Landing, spec: dict, records: dict[str, dict], *, attempt: dict | None = None) -> None:
+    """The ledger, README's results and, last, ``attempts.jsonl`` with ``attempt`` appended."""
+    path = RECORDS / "attempts.jsonl"
+    attempts = read_jsonl(path)
+    if attempt is not None:
+        attempts.append({k: attempt.get(k) for k in RECORD_FIELDS})
+    queued = [u for u in spec["units"] if u["name"] not in records]
+    landing.write(LEDGER, ledger_text(attempts, queued))
+    readme = ROOT / "README.md"
+    text = readme_results(spec, records, queued, readme.read_text() if readme.is_file() else "")
+    if text is not None:
+        landing.write(readme, text)
+    if attempt is not None:  # appended: the lines before stay as they are
+        before = path.read_text() if path.is_file() else ""
+        newline = "\n" if before and not before.endswith("\n") else ""
+        landing.write(path, f"{before}{newline}{json.dumps(attempts[-1])}\n")
 
 
 def lost(args: argparse.Namespace) -> int:
-    unit = get_unit(load_queue(), args.unit)
-    append_attempt({
+    spec = load_queue()
+    unit = get_unit(spec, args.unit)
+    landing = Landing()
+    ledger_files(landing, spec, unit_records(spec), attempt={
         "unit": unit["name"], "status": "lost", "card": args.card, "commit": args.commit, "gpu_minutes": args.minutes,
         "headline": args.why, "command": f"python tools/campaign.py run {unit['name']} --commit {args.commit}",
         "started": datetime.now(timezone.utc).isoformat(timespec="seconds"),
     })  # fmt: skip
-    write_ledger()
+    landing.commit()
     return 0
 
 
 def write_ledger() -> None:
-    """``results/campaign.md``: one row per attempt, then the units still queued."""
+    """``results/campaign.md`` and README's results from ``attempts.jsonl`` and the landed records."""
     spec = load_queue()
-    path = RECORDS / "attempts.jsonl"
-    attempts = [json.loads(x) for x in path.read_text().splitlines() if x.strip()] if path.is_file() else []
+    landing = Landing()
+    ledger_files(landing, spec, unit_records(spec))
+    landing.commit()
+
+
+def write_teachers_table() -> None:
+    landing = Landing()
+    landing.write(TEACHERS_TABLE, teachers_table())
+    landing.commit()
+
+
+def ledger_text(attempts: list[dict], queued: list[dict]) -> str:
+    """``results/campaign.md``: one row per attempt, then the units still queued."""
     lines = [
         "# The GPU campaign's ledger",
         "",
@@ -673,13 +898,11 @@ def write_ledger() -> None:
     ]
     for a in attempts:
         lines.append(
-            f"| {a['unit']} | {a['status']} | {a['card']} | {a['commit']} | {a['gpu_minutes']} | {a['headline']} | "
-            f"`{a['command']}` |"
+            f"| {a.get('unit')} | {a.get('status')} | {a.get('card')} | {a.get('commit')} | {a.get('gpu_minutes')} | "
+            f"{a.get('headline')} | `{a.get('command')}` |"
         )
-    queued = [u for u in spec["units"] if not (RECORDS / f"{u['name']}.json").is_file()]
     lines += ["", "Queued: " + (", ".join(f"{u['name']} (~{u['minutes']} min)" for u in queued) or "nothing") + "."]
-    LEDGER.write_text("\n".join(lines) + "\n")
-    write_readme_results(spec, queued)
+    return "\n".join(lines) + "\n"
 
 
 README_MARKERS = (
@@ -689,19 +912,19 @@ README_MARKERS = (
 """The README's Results section lies between these lines and is rewritten by every landing."""
 
 
-def write_readme_results(spec: dict, queued: list[dict]) -> None:
-    """The README's Results section: every landed unit's headline with its card, commit and command."""
-    readme = ROOT / "README.md"
-    text = readme.read_text() if readme.is_file() else ""
+def readme_results(spec: dict, records: dict[str, dict], queued: list[dict], text: str) -> str | None:
+    """README ``text`` with its Results section made of every landed unit's headline, card, commit and minutes.
+
+    ``None`` when the README has no such section.
+    """
     start, end = README_MARKERS
     if start not in text or end not in text:
-        return
-    rows = []
-    for unit in spec["units"]:
-        path = RECORDS / f"{unit['name']}.json"
-        if path.is_file():
-            r = json.loads(path.read_text())
-            rows.append(f"| {unit['name']} | {r['headline']} | {r['card']} | {r['commit']} | {r['gpu_minutes']} |")
+        return None
+    rows = [
+        f"| {name} | {r['headline']} | {r['card']} | {r['commit']} | {r['gpu_minutes']} |"
+        for name, r in ((u["name"], records.get(u["name"])) for u in spec["units"])
+        if r is not None
+    ]
     body = [
         start,
         "",
@@ -717,7 +940,7 @@ def write_readme_results(spec: dict, queued: list[dict]) -> None:
         body += ["No unit has landed yet.", ""]
     body += [f"Still queued: {', '.join(u['name'] for u in queued) or 'nothing'}.", "", end]
     before, after = text.split(start, 1)[0], text.split(end, 1)[1]
-    readme.write_text(before + "\n".join(body) + after)
+    return before + "\n".join(body) + after
 
 
 def main() -> int:
@@ -760,7 +983,12 @@ def main() -> int:
         else:
             return {"run": run, "land": land, "lost": lost}[args.cmd](args)
     except CampaignError as e:
-        print(f"error: {e}", file=sys.stderr)
+        print(f"campaign.py: error: {e}", file=sys.stderr)
+        return 2
+    except OSError as e:  # a file that cannot be written (disk full, a folder in its place) or read
+        from tacbpm.files import describe_os_error
+
+        print(f"campaign.py: error: {describe_os_error(e)}", file=sys.stderr)
         return 2
     return 0
 

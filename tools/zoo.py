@@ -5,7 +5,9 @@ weights in float16 and its normalizer in float32, with the checkpoint's config, 
 state, so that ``tacbpm-eval``, ``tacbpm-play`` (and, for downstream policies, ``tacbpm-export``) take it as
 they take the original. It
 adds (or replaces) the policy's entry in ``zoo/manifest.yaml``: file, task, object, training command, commit,
-card, training minutes, env steps, and the evaluation figure with the command that produced it.
+card, training minutes, env steps, the file's SHA-256, and the evaluation figure with the command that produced it.
+``add`` refuses an object not in the catalog, a commit that is not one of this repository's (a hash, not a ref
+name such as ``HEAD``), a card that is not a GPU's name, and a checkpoint that does not load.
 
     python tools/zoo.py add teacher_sphere_0.5 results/ab/recipe/model_350.pt --object sphere_0.5 \
         --commit d0ef2e2 --card "NVIDIA H100 80GB HBM3" --ab-row results/ab/rows.jsonl:recipe
@@ -21,6 +23,10 @@ which ``tacbpm-eval --runs teachers=<dir>``, ``tacbpm-pipeline --teachers <dir>`
 a CPU check that the zoo still works, next to each entry's GPU figure in the manifest):
 
     python tools/zoo.py eval --episodes 32 --num-envs 32 --out runs/zoo
+
+``eval`` and ``add`` first check every entry's file against the SHA-256 its entry records (entries from before
+the manifest held them go unchecked), and refuse a file that does not match; a malformed manifest, a file that
+does not load or a bad argument is one line, ``zoo.py: error: ...``, and exit 2.
 """
 
 from __future__ import annotations
@@ -28,23 +34,120 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
+import subprocess
 import sys
+from collections.abc import Collection
 from pathlib import Path
 
-import torch
 import yaml
 
 from tacbpm.cli._run import load_yaml
+from tacbpm.files import atomic_save, atomic_write, describe_os_error, file_sha256, read_checkpoint, yaml_problem
 
 REPO = Path(__file__).resolve().parents[1]
 ZOO = REPO / "zoo"
 KEEP = ("kind", "teacher", "iter", "env_steps", "config", "signature", "obs_groups", "actor_cfg", "env_state")
+COMMIT_RE = re.compile(r"[0-9a-f]{7,40}")
+"""A commit as ``git rev-parse --short`` writes it: 7 to 40 lowercase hex digits."""
+SHA256_RE = re.compile(r"[0-9a-f]{64}")
+SUMMARY_KEYS = ("attempts", "success", "success_ci", "success_wilson_low", "success_wilson_high", "steps", "drop")
+"""The protocol summary's figures an ``eval`` entry holds."""
+HEADER = "# The zoo's policies (tools/zoo.py add): where each came from and how it scored.\n"
 
 
-def slim(payload: dict) -> dict:
-    """The actor of a PPO checkpoint, MLP weights in float16 (normalizer statistics stay float32)."""
-    if payload.get("kind") != "ppo":
-        raise SystemExit(f"not a single-policy PPO checkpoint (kind {payload.get('kind')!r})")
+class ZooError(Exception):
+    """A zoo file, entry or argument that is refused; main() prints it as one line and exits 2."""
+
+
+# ------------------------------------------------------------------------------------------------ checks
+
+
+def commit_problem(commit: object, repo: Path) -> str | None:
+    """Why ``commit`` is not a commit of the git repository ``repo`` (as a hash, not a ref name), or ``None``."""
+    if not isinstance(commit, str) or not COMMIT_RE.fullmatch(commit):
+        return f"{commit!r} is not a commit hash (7 to 40 hex digits, not a ref name such as HEAD or a branch)"
+    done = subprocess.run(
+        ["git", "rev-parse", "--verify", "--quiet", f"{commit}^{{commit}}"], cwd=repo, capture_output=True, text=True
+    )
+    if done.returncode or not done.stdout.strip().startswith(commit):  # a branch named like a hash resolves elsewhere
+        return f"{commit!r} is not a commit in this repository ({repo})"
+    return None
+
+
+def card_problem(card: object) -> str | None:
+    """Why ``card`` is not a GPU's name as ``torch.cuda.get_device_name`` gives it (``NVIDIA ...``), or ``None``."""
+    if isinstance(card, str) and card.startswith("NVIDIA "):
+        return None
+    return f"card {card!r} is not a GPU's name (torch.cuda.get_device_name(), e.g. 'NVIDIA H100 80GB HBM3')"
+
+
+def load_checkpoint(path: str | Path) -> dict:
+    """A checkpoint, read whole; one that is missing, truncated or corrupt is a ZooError naming it."""
+    try:
+        return read_checkpoint(path)
+    except (FileNotFoundError, ValueError) as e:
+        raise ZooError(str(e)) from None
+
+
+# ---------------------------------------------------------------------------------------------- the manifest
+
+
+def read_manifest(zoo: Path | None = None) -> dict[str, dict]:
+    """``<zoo>/manifest.yaml`` (``{}`` when there is none), checked: entries by name, each naming its file."""
+    path = (zoo or ZOO) / "manifest.yaml"
+    if not path.is_file():
+        return {}
+    try:
+        manifest = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as e:
+        raise ZooError(f"{path}: not YAML ({yaml_problem(e)})") from None
+    except UnicodeDecodeError as e:
+        raise ZooError(f"{path}: not text ({e})") from None
+    if manifest is None:
+        return {}
+    if not isinstance(manifest, dict):
+        raise ZooError(f"{path}: not a mapping of policy names to entries (it holds a {type(manifest).__name__})")
+    for name, entry in manifest.items():
+        if not isinstance(name, str):
+            raise ZooError(f"{path}: entry name {name!r} is not a string")
+        if not isinstance(entry, dict) or not isinstance(entry.get("file"), str):
+            raise ZooError(f"{path}: entry {name!r} is not a mapping that names its file")
+        if "sha256" in entry and not SHA256_RE.fullmatch(str(entry["sha256"])):
+            raise ZooError(f"{path}: entry {name!r} has sha256 {entry['sha256']!r}, not 64 hex digits")
+    return manifest
+
+
+def verify_files(manifest: dict[str, dict], zoo: Path | None = None, *, skip: Collection[str] = ()) -> None:
+    """Every entry's file (but ``skip``'s) is there and, where its entry records one, has that SHA-256."""
+    zoo = zoo or ZOO
+    for name, entry in sorted(manifest.items()):
+        if name in skip:
+            continue
+        path = zoo / entry["file"]
+        if not path.is_file():
+            raise ZooError(f"{path}: missing (the file of manifest entry {name!r})")
+        if "sha256" in entry and file_sha256(path) != entry["sha256"]:
+            raise ZooError(f"{path}: its SHA-256 is not the one manifest entry {name!r} records (the file changed)")
+
+
+def manifest_with(entries: dict[str, dict], zoo: Path | None = None) -> str:
+    """The text of ``<zoo>/manifest.yaml`` with ``entries`` added (or replacing theirs).
+
+    An entry without ``sha256`` gets its file's, read from the zoo (a lander that has not copied the file yet
+    gives it).
+    """
+    zoo = zoo or ZOO
+    manifest = read_manifest(zoo)
+    for name, entry in entries.items():
+        manifest[name] = entry if "sha256" in entry else {**entry, "sha256": file_sha256(zoo / entry["file"])}
+    return HEADER + yaml.safe_dump(manifest, sort_keys=True)
+
+
+def slim(payload: dict, *, source: str | Path = "checkpoint") -> dict:
+    """The actor of a PPO checkpoint (read from ``source``), MLP weights in float16 (normalizers stay float32)."""
+    if payload.get("kind") != "ppo" or not isinstance(payload.get("actor_state_dict"), dict):
+        raise ZooError(f"{source}: not a single-policy PPO checkpoint (kind {payload.get('kind')!r})")
     actor = {
         k: v.half() if k.startswith("mlp.") and v.is_floating_point() else v
         for k, v in payload["actor_state_dict"].items()
@@ -55,23 +158,42 @@ def slim(payload: dict) -> dict:
 def ab_row(spec: str) -> dict:
     """``rows.jsonl:variant`` -> that A/B row."""
     path, _, variant = spec.rpartition(":")
-    for line in Path(path).read_text().splitlines():
-        row = json.loads(line) if line.strip() else {}
-        if row.get("variant") == variant:
+    try:
+        lines = Path(path).read_text().splitlines()
+    except OSError as e:
+        raise ZooError(f"--ab-row {spec}: {describe_os_error(e)}") from None
+    for number, line in enumerate(lines, start=1):
+        try:
+            row = json.loads(line) if line.strip() else {}
+        except json.JSONDecodeError as e:
+            raise ZooError(f"{path}: line {number} is not JSON ({e})") from None
+        if isinstance(row, dict) and row.get("variant") == variant:
+            missing = [k for k in ("train_seconds", "eval_card", "summary") if k not in row]
+            missing += [k for k in SUMMARY_KEYS if k not in row.get("summary", {})]
+            if missing:
+                raise ZooError(f"{path}: row {variant!r} lacks {missing}")
             return row
-    raise SystemExit(f"{path} has no row '{variant}'")
+    raise ZooError(f"{path} has no row {variant!r}")
 
 
 def add(args: argparse.Namespace) -> None:
-    payload = torch.load(args.checkpoint, map_location="cpu", weights_only=False)
-    ZOO.mkdir(exist_ok=True)
+    """Check the entry's object, commit, card and checkpoint and the zoo's files, then write the slim file."""
+    from tacbpm_tasks import list_objects
+
+    if args.object not in list_objects():
+        raise ZooError(f"--object {args.object!r} is not in the catalog (tacbpm_tasks.list_objects())")
+    for option, problem in (("--commit", commit_problem(args.commit, REPO)), ("--card", card_problem(args.card))):
+        if problem:
+            raise ZooError(f"{option}: {problem}")
+    verify_files(read_manifest(), skip={args.name})
+    payload = load_checkpoint(args.checkpoint)
+    slimmed = slim(payload, source=args.checkpoint)
     out = ZOO / f"{args.name}.pt"
-    torch.save(slim(payload), out)
     config = payload.get("config", {})
     first = Path(args.checkpoint).parent / "config.yaml"  # the run's first segment: how it was started
     command = load_yaml(first).get("command") if first.is_file() else config.get("command")
     entry = {
-        "file": out.name,
+        "file": out.relative_to(ZOO).as_posix(),
         "task": config.get("task"),
         "object": args.object,
         "kind": "teacher" if not config.get("variant") else config["variant"],
@@ -82,10 +204,11 @@ def add(args: argparse.Namespace) -> None:
     }
     if args.ab_row:
         row = ab_row(args.ab_row)
-        s = row["summary"]
         entry["train_minutes"] = round(row["train_seconds"] / 60, 1)
         command = f"tools/ab_teacher.py (cfg/ab/teachers.yaml variant {row['variant']}), seed 0"
-        entry["eval"] = eval_entry(s, on=row["eval_card"], command=command)
+        entry["eval"] = eval_entry(row["summary"], on=row["eval_card"], command=command)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    atomic_save(slimmed, out)
     manifest_path = update_manifest({args.name: entry})
     print(f"wrote {out} ({out.stat().st_size / 1e6:.2f} MB) and its entry in {manifest_path}")
 
@@ -105,14 +228,11 @@ def eval_entry(summary: dict, *, on: str, command: str) -> dict:
     }
 
 
-def update_manifest(entries: dict[str, dict], zoo: Path = ZOO) -> Path:
-    """Add (or replace) ``entries`` in ``<zoo>/manifest.yaml``; returns its path."""
-    path = zoo / "manifest.yaml"
-    manifest = (yaml.safe_load(path.read_text()) if path.is_file() else None) or {}
-    manifest.update(entries)
-    header = "# The zoo's policies (tools/zoo.py add): where each came from and how it scored.\n"
-    path.write_text(header + yaml.safe_dump(manifest, sort_keys=True))
-    return path
+def update_manifest(entries: dict[str, dict], zoo: Path | None = None) -> Path:
+    """Add (or replace) ``entries`` in ``<zoo>/manifest.yaml``, each with its file's SHA-256; returns its path."""
+    zoo = zoo or ZOO
+    text = manifest_with(entries, zoo)
+    return atomic_write(zoo / "manifest.yaml", text)
 
 
 def teachers(args: argparse.Namespace) -> None:
@@ -122,29 +242,34 @@ def teachers(args: argparse.Namespace) -> None:
     if source.is_dir():  # a folder of teacher_<object>.pt files (a run's, full size)
         files = sorted(source.glob("teacher_*.pt"))
         if not files:
-            raise SystemExit(f"{source}: no teacher_<object>.pt files")
-        split = {f.stem.removeprefix("teacher_"): torch.load(f, map_location="cpu", weights_only=False) for f in files}
+            raise ZooError(f"{source}: no teacher_<object>.pt files")
+        split = {f.stem.removeprefix("teacher_"): load_checkpoint(f) for f in files}
         payload = next(iter(split.values()))
     else:
-        payload = torch.load(source, map_location="cpu", weights_only=False)
+        payload = load_checkpoint(source)
         try:
             split = split_checkpoint(payload, optimizer=False)
         except ValueError as e:
-            raise SystemExit(f"{args.checkpoint}: {e}") from None
+            raise ZooError(f"{args.checkpoint}: {e}") from None
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    for name, teacher in split.items():
-        torch.save(slim(teacher), out / f"teacher_{name}.pt")
-    print(f"wrote {len(split)} teachers of iteration {payload['iter']} to {out}")
+    slimmed = {name: slim(teacher, source=f"{source} (teacher {name})") for name, teacher in split.items()}
+    for name, teacher in slimmed.items():
+        atomic_save(teacher, out / f"teacher_{name}.pt")
+    print(f"wrote {len(split)} teachers of iteration {payload.get('iter')} to {out}")
 
 
 def evaluate_zoo(args: argparse.Namespace) -> int:
     from tacbpm.cli import eval as eval_cli
 
-    manifest = yaml.safe_load((ZOO / "manifest.yaml").read_text()) or {}
+    manifest = read_manifest()
+    verify_files(manifest)
     in_hand = {n: e for n, e in sorted(manifest.items()) if e.get("task") == "InHandAnyPose"}
     if not in_hand:
-        raise SystemExit("zoo/manifest.yaml holds no InHandAnyPose policy")
+        raise ZooError(f"{ZOO / 'manifest.yaml'} holds no InHandAnyPose policy")
+    unnamed = [n for n, e in in_hand.items() if not isinstance(e.get("object"), str)]
+    if unnamed:
+        raise ZooError(f"{ZOO / 'manifest.yaml'}: entries {unnamed} name no object")
     runs = ",".join(f"{n}={e['object']}:{os.path.relpath(ZOO / e['file'])}" for n, e in in_hand.items())
     objects = ",".join(dict.fromkeys(e["object"] for e in in_hand.values()))
     argv = ["--table", "transfer", "--runs", runs, "--objects", objects, "--episodes", str(args.episodes),
@@ -152,7 +277,7 @@ def evaluate_zoo(args: argparse.Namespace) -> int:
     return eval_cli.main(argv)
 
 
-def main() -> int:
+def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="cmd", required=True)
     p = sub.add_parser("add", help="add a PPO checkpoint to zoo/")
@@ -173,13 +298,20 @@ def main() -> int:
     p.add_argument("--num-envs", type=int, default=32)
     p.add_argument("--device", default="cpu")
     p.add_argument("--out", default="runs/zoo")
-    args = parser.parse_args()
-    if args.cmd == "eval":
-        return evaluate_zoo(args)
-    if args.cmd == "slim":
-        torch.save(slim(torch.load(args.checkpoint, map_location="cpu", weights_only=False)), args.out)
-        return 0
-    {"add": add, "teachers": teachers}[args.cmd](args)
+    args = parser.parse_args(argv)
+    try:
+        if args.cmd == "eval":
+            return evaluate_zoo(args)
+        if args.cmd == "slim":
+            atomic_save(slim(load_checkpoint(args.checkpoint), source=args.checkpoint), args.out)
+            return 0
+        {"add": add, "teachers": teachers}[args.cmd](args)
+    except ZooError as e:
+        print(f"zoo.py: error: {e}", file=sys.stderr)
+        return 2
+    except OSError as e:  # a file that cannot be written (disk full) or read
+        print(f"zoo.py: error: {describe_os_error(e)}", file=sys.stderr)
+        return 2
     return 0
 
 

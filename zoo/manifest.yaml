@@ -17,6 +17,7 @@ teacher_sphere_0.5:
   file: teacher_sphere_0.5.pt
   kind: teacher
   object: sphere_0.5
+  sha256: e77eca217882eb8c63e407cb043b66fb55f711ea01aaf8fd99301e7b0bdff5b0
   task: InHandAnyPose
   train_command: train.py --preset /tmp/runs/ab/recipe/preset.yaml --object sphere_0.5
     --device cuda:0 --log-root /tmp/runs/ab/recipe --name recipe --seed 0 --agent.max-env-steps

@@ -70,7 +70,7 @@ def test_teachers_unit_runs_lands_and_next_moves_on(repo_root, landing_repo, tmp
     assert refused.returncode == 2 and "campaign results come from a GPU" in refused.stderr
     as_gpu_record(out, "0123456")
     refused = campaign(repo_root, root, "land", "teachers-tiny", str(out), ok=False)
-    assert refused.returncode == 2 and "not in this repository" in refused.stderr
+    assert refused.returncode == 2 and "not a commit in this repository" in refused.stderr
 
     as_gpu_record(out, commit)
     campaign(repo_root, root, "land", "teachers-tiny", str(shared))  # the unit's folder is found in it
@@ -208,3 +208,188 @@ def test_baseline_units_pass_their_one_teacher_and_their_pretrained_actor(repo_r
     assert single[single.index("--only") + 1] == "sphere_1.0" and "--no-tactile" not in single
     assert pretrained[pretrained.index("--variant") + 1] == "pretrained-actor" and "--prior" not in pretrained
     assert pretrained[pretrained.index("--pretrained") + 1].endswith("zoo/teachers_spheres/teacher_sphere_1.0.pt")
+
+
+# ------------------------------------------------------------------------- landing: checked before written
+
+SUMMARY = {"attempts": 4, "success": 0.5, "success_ci": 0.1, "success_wilson_low": 0.2, "success_wilson_high": 0.8,
+           "steps": 10.0, "drop": 0.0}  # fmt: skip
+
+
+def fake_unit_output(out, unit, commit, *, status="landed"):
+    """What a GPU call of ``unit`` (teachers-tiny, ab-tiny or prior-tiny) brings back, made without running it."""
+    import tarfile
+
+    import torch
+
+    out.mkdir(parents=True)
+    kind = unit.split("-")[0]
+    record = {"unit": unit, "kind": kind, "commit": commit, "card": "NVIDIA test card", "device": "cuda:0",
+              "started": "2025-01-01T00:00:00+00:00", "command": f"python tools/campaign.py run {unit}",
+              "status": status, "headline": "a fake result", "result": {"env_steps": 4},
+              "gpu_minutes": 1.5}  # fmt: skip
+    (out / "unit.json").write_text(json.dumps(record))
+    (out / "log.txt").write_text("+ the commands\n")
+    if status != "landed":
+        return out
+    (out / "config.yaml").write_text("command: x\n")
+    with tarfile.open(out / "run.tar", "w") as tar:
+        tar.add(out / "config.yaml", arcname="config.yaml")
+    (out / "config.yaml").unlink()
+    (out / "curve.csv").write_text(",".join(c.CURVE_FIELDS) + "\n")
+    if kind == "teachers":
+        rows = [{"object": o, "env_steps": 128, "iteration": 0, "train_min": 0.1, "summary": SUMMARY, "substeps": 10}
+                for o in ("sphere_0.3", "sphere_0.7")]  # fmt: skip
+        (out / "rows.json").write_text(json.dumps(rows))
+        for r in rows:
+            torch.save({"kind": "ppo", "actor_state_dict": {"mlp.0.weight": torch.zeros(2, 2)}},
+                       out / f"teacher_{r['object']}.pt")  # fmt: skip
+    elif kind == "ab":
+        row = {"variant": "substeps6", "commit": commit, "card": "NVIDIA test card", "eval_card": "NVIDIA test card",
+               "env_steps": 256, "train_seconds": 6.0, "overrides": {}, "summary": SUMMARY}  # fmt: skip
+        (out / "row.json").write_text(json.dumps(row))
+    else:
+        (out / "curve.csv").unlink()
+        torch.save({"meta": {"iteration": 0, "env_steps": 4}}, out / "prior.pt")
+        (out / "table.md").write_text("| method | x |\n")
+        (out / "table.csv").write_text("method,x\n")
+    return out
+
+
+def snapshot(root):
+    """Every path under ``root`` but .git, with each file's SHA-256: what a refused landing must leave alone."""
+    import hashlib
+
+    return {
+        str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest() if p.is_file() else "dir"
+        for p in sorted(root.rglob("*"))
+        if ".git" not in p.relative_to(root).parts
+    }
+
+
+def set_record(out, **fields):
+    record = json.loads((out / "unit.json").read_text())
+    (out / "unit.json").write_text(json.dumps(record | fields))
+
+
+def truncate(path):
+    path.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
+
+
+def without(path, key):
+    path.write_text(json.dumps({k: v for k, v in json.loads(path.read_text()).items() if k != key}))
+
+
+def damage(case, out, root):
+    """Break a unit's output folder (or the repo it lands in) as ``case`` says."""
+    if case == "a teacher file missing":
+        (out / "teacher_sphere_0.7.pt").unlink()
+    elif case == "a truncated teacher":
+        truncate(out / "teacher_sphere_0.3.pt")
+    elif case == "rows.json not JSON":
+        (out / "rows.json").write_text("[{")
+    elif case == "a row without its summary":
+        (out / "rows.json").write_text(json.dumps([{"object": "sphere_0.3"}, {"object": "sphere_0.7"}]))
+    elif case == "a teacher missing from rows.json":
+        (out / "rows.json").write_text(json.dumps(json.loads((out / "rows.json").read_text())[:1]))
+    elif case == "run.tar not a tar":
+        (out / "run.tar").write_bytes(b"x" * 700)
+    elif case == "commit HEAD":
+        set_record(out, commit="HEAD")
+    elif case == "commit a branch":
+        git(root, "branch", "trunk")
+        set_record(out, commit="trunk")
+    elif case == "commit a branch named like a hash":
+        git(root, "branch", "deadbee")
+        set_record(out, commit="deadbee")
+    elif case == "commit a tree":
+        set_record(out, commit=git(root, "rev-parse", "HEAD^{tree}"))
+    elif case == "card CPU":
+        set_record(out, card="CPU")
+    elif case == "unit.json not JSON":
+        (out / "unit.json").write_text("{")
+    elif case == "unit.json without its commit":
+        without(out / "unit.json", "commit")
+    elif case == "a malformed manifest":
+        (root / "zoo" / "manifest.yaml").write_text("a: [\n")
+    elif case == "an ab row missing":
+        (out / "row.json").unlink()
+    elif case == "a truncated prior":
+        truncate(out / "prior.pt")
+    elif case == "a prior's table missing":
+        (out / "table.csv").unlink()
+    else:
+        raise AssertionError(case)
+
+
+BREAKS = {  # case: (the unit, what the one-line refusal names)
+    "a teacher file missing": ("teachers-tiny", "teacher_sphere_0.7.pt: missing"),
+    "a truncated teacher": ("teachers-tiny", "teacher_sphere_0.3.pt is not a readable checkpoint"),
+    "rows.json not JSON": ("teachers-tiny", "rows.json"),
+    "a row without its summary": ("teachers-tiny", "rows.json"),
+    "a teacher missing from rows.json": ("teachers-tiny", "sphere_0.7"),
+    "run.tar not a tar": ("teachers-tiny", "run.tar"),
+    "commit HEAD": ("teachers-tiny", "'HEAD'"),
+    "commit a branch": ("teachers-tiny", "'trunk'"),
+    "commit a branch named like a hash": ("teachers-tiny", "'deadbee' is not a commit in this repository"),
+    "commit a tree": ("teachers-tiny", "not a commit in this repository"),
+    "card CPU": ("teachers-tiny", "'CPU'"),
+    "unit.json not JSON": ("teachers-tiny", "unit.json"),
+    "unit.json without its commit": ("teachers-tiny", "commit"),
+    "a malformed manifest": ("teachers-tiny", "manifest.yaml"),
+    "an ab row missing": ("ab-tiny", "row.json: missing"),
+    "a truncated prior": ("prior-tiny", "prior.pt"),
+    "a prior's table missing": ("prior-tiny", "table.csv: missing"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BREAKS))
+def test_land_refuses_a_broken_unit_in_one_line_and_changes_nothing(repo_root, landing_repo, tmp_path, case):
+    root, commit = landing_repo
+    unit, named = BREAKS[case]
+    out = fake_unit_output(tmp_path / "out", unit, commit)
+    damage(case, out, root)
+    before = snapshot(root)
+    refused = campaign(repo_root, root, "land", unit, str(out), ok=False)
+    assert refused.returncode == 2, refused.stdout + refused.stderr
+    assert refused.stderr.startswith("campaign.py: error: ") and refused.stderr.count("\n") == 1, refused.stderr
+    assert named in refused.stderr
+    assert snapshot(root) == before
+
+
+@pytest.mark.parametrize(("unit", "status"), [("teachers-tiny", "landed"), ("ab-tiny", "landed"),
+                                              ("prior-tiny", "landed"), ("teachers-tiny", "failed")])  # fmt: skip
+def test_land_lists_every_path_it_touched(repo_root, landing_repo, tmp_path, unit, status):
+    root, commit = landing_repo
+    out = fake_unit_output(tmp_path / "out", unit, commit, status=status)
+    done = campaign(repo_root, root, "land", unit, str(out))
+    listed = done.stdout.split("commit these:", 1)[1].split()
+    changed = git(root, "status", "--porcelain", "--untracked-files=all").splitlines()
+    assert sorted(listed) == sorted(line.split(maxsplit=1)[1] for line in changed)
+    assert {"results/campaign/attempts.jsonl", "results/campaign.md", "README.md",
+            f"results/campaign/logs/{unit}_{commit}.txt"} <= set(listed)  # fmt: skip
+    if status == "landed":
+        assert f"results/campaign/{unit}.json" in listed
+
+
+def test_land_writes_the_attempt_last(repo_root, landing_repo, tmp_path):
+    """A landing stopped before its end leaves no attempt: the ledger never shows a unit without its result."""
+    root, commit = landing_repo
+    out = fake_unit_output(tmp_path / "out", "teachers-tiny", commit)
+    (root / "results" / "campaign.md").mkdir(parents=True)  # the ledger cannot be written
+    stopped = campaign(repo_root, root, "land", "teachers-tiny", str(out), ok=False)
+    assert stopped.returncode == 2 and stopped.stderr.startswith("campaign.py: error: "), stopped.stderr
+    assert "Traceback" not in stopped.stderr and "campaign.md" in stopped.stderr
+    assert not (root / "results" / "campaign" / "attempts.jsonl").exists()
+
+
+def test_landed_teachers_have_their_sha256_in_the_manifest(repo_root, landing_repo, tmp_path):
+    import hashlib
+
+    root, commit = landing_repo
+    out = fake_unit_output(tmp_path / "out", "teachers-tiny", commit)
+    campaign(repo_root, root, "land", "teachers-tiny", str(out))
+    manifest = yaml.safe_load((root / "zoo" / "manifest.yaml").read_text())
+    for obj in ("sphere_0.3", "sphere_0.7"):
+        entry = manifest[f"teachers_spheres/teacher_{obj}"]
+        assert entry["sha256"] == hashlib.sha256((out / f"teacher_{obj}.pt").read_bytes()).hexdigest()
