@@ -2,12 +2,16 @@
 
 One folder per run even when two start in the same second; a resume on a full disk leaves no empty config
 segment; ``--resume`` refuses the flags it would have ignored; SIGTERM and Ctrl-C save the iteration in
-flight and say where to resume; malformed YAML/XML and failed writes are one line; every command checks its
-inputs before any work; mesh-object properties are validated by name and key.
+flight and say where to resume, also as a pipeline stage (whose rerun continues it), and keep an evaluation's
+finished rows; malformed YAML/XML and failed writes are one line; every command checks its inputs before any
+work; mesh-object properties are validated by name and key.
 """
 
+import csv
 import errno
 import json
+import os
+import re
 import resource
 import shutil
 import signal
@@ -352,3 +356,137 @@ def test_teacher_errors_name_the_whole_path(run_dir, tmp_path, capsys):
     assert distill_cli.main(["--teachers", teachers, "--num-envs", "4", "--device", "cpu", "--log-root",
                              str(tmp_path / "d"), "--max-iterations", "1", "--no-progress"]) == 2  # fmt: skip
     assert str(axis_ckpt) in capsys.readouterr().err
+
+
+# 9 ------------------------------------------------------------------------------------------------------------
+PIPELINE = [sys.executable, "-m", "tacbpm.cli.pipeline", "--preset", "tiny", "--stop-after", "teachers"]
+
+
+def _start_pipeline(repo_root, out, log):
+    """``tacbpm-pipeline`` in its own process group; returns it once its teachers stage trains iteration 0."""
+    with open(log / "out.txt", "w") as stdout, open(log / "err.txt", "w") as stderr:
+        proc = subprocess.Popen([*PIPELINE, "--out", str(out)], cwd=repo_root, stdout=stdout, stderr=stderr,
+                                start_new_session=True)  # fmt: skip
+    deadline = time.time() + 300
+    while time.time() < deadline and proc.poll() is None:  # config.yaml: built, the first iteration starts
+        if list(out.glob("runs/InHandAnyPose/*_teachers/config.yaml")):
+            time.sleep(0.2)  # inside the training loop (iteration 0 takes seconds here)
+            return proc
+        time.sleep(0.1)
+    proc.kill()
+    raise AssertionError(f"the teachers stage did not start: {(log / 'err.txt').read_text()[-2000:]}")
+
+
+def _orphans(out):
+    """Processes still working for the pipeline in ``out`` (its stages name it on their command line)."""
+    found = []
+    for cmdline in Path("/proc").glob("[0-9]*/cmdline"):
+        try:
+            if str(out).encode() in cmdline.read_bytes():
+                found.append(cmdline.parent.name)
+        except OSError:  # ended meanwhile
+            pass
+    return found
+
+
+COUNTING_CHILD = """
+import signal, sys, time
+got = []
+signal.signal(signal.SIGINT, lambda s, f: got.append(s))
+print("ready", flush=True)
+time.sleep(1.5)
+sys.exit(len(got))
+"""
+FORWARDING_PARENT = """
+import sys
+from tacbpm.runners.stop import ForwardedSignals
+with ForwardedSignals() as signals:
+    sys.exit(signals.run([sys.executable, "-c", sys.argv[1]]))
+"""
+
+
+def test_a_ctrl_c_to_the_group_reaches_a_forwarded_child_once(repo_root):
+    """A child that got the terminal's Ctrl-C itself and again from its parent would stop at once, unsaved."""
+    proc = subprocess.Popen([sys.executable, "-c", FORWARDING_PARENT, COUNTING_CHILD], cwd=repo_root,
+                            stdout=subprocess.PIPE, text=True, start_new_session=True)  # fmt: skip
+    assert proc.stdout.readline() == "ready\n"
+    os.killpg(proc.pid, signal.SIGINT)  # the parent's group, as the terminal sends it
+    assert proc.wait(timeout=30) == 1  # the child's count of SIGINTs, passed on as the parent's exit code
+
+
+def test_sigterm_to_the_pipeline_saves_its_stage_and_a_rerun_continues_it(repo_root, tmp_path):
+    """Was: the pipeline died in 0.1 s without a line (rc -15), its stage trained on as an orphan, and
+    pipeline.yaml named no run folder, so the rerun started the stage over."""
+    out = tmp_path / "p"
+    proc = _start_pipeline(repo_root, out, tmp_path)
+    os.killpg(proc.pid, signal.SIGTERM)  # to its process group, as `timeout` and a terminal send it
+    proc.wait(timeout=300)
+    err = (tmp_path / "err.txt").read_text()
+    assert proc.returncode == 143, err[-2000:]
+    assert "Traceback" not in err and [ln for ln in err.splitlines() if ln.startswith("tacbpm-pipeline")] == [
+        "tacbpm-pipeline: stopped by SIGTERM during stage 'teachers'; its checkpoint is saved; "
+        "rerun the same command to continue"
+    ]
+    assert not _orphans(out)
+    (run,) = (out / "runs" / "InHandAnyPose").iterdir()
+    assert _run.load_yaml(out / "pipeline.yaml")["runs"]["teachers"] == str(run)
+    assert read_checkpoint(run / "model_0.pt")["iter"] == 0  # the iteration in flight, saved
+    again = subprocess.run([*PIPELINE, "--out", str(out)], cwd=repo_root, capture_output=True, text=True)
+    assert again.returncode == 0, again.stderr[-2000:]
+    assert f"resuming {run} from model_0.pt" in again.stdout
+    assert list((out / "runs" / "InHandAnyPose").iterdir()) == [run]  # the same folder, continued
+    assert _run.load_yaml(out / "pipeline.yaml")["runs"]["teachers"] == str(run)
+    assert read_checkpoint(latest_checkpoint(run))["iter"] == 1
+
+
+# ~15 s on 2 idle cores, ~35 s busy (SIGTERM to the group, its save, the resume and no orphan are in the default suite)
+@pytest.mark.slow
+def test_ctrl_c_to_the_pipelines_group_lets_its_stage_save_and_leaves_no_orphan(repo_root, tmp_path):
+    """Was: the child got Ctrl-C and was SIGKILLed 0.25 s later, in its save: no checkpoint, or a .tmp."""
+    out = tmp_path / "p"
+    proc = _start_pipeline(repo_root, out, tmp_path)
+    os.killpg(proc.pid, signal.SIGINT)  # as the terminal sends it: to the whole foreground group
+    proc.wait(timeout=300)
+    err = (tmp_path / "err.txt").read_text()
+    assert proc.returncode == 130, err[-2000:]
+    assert "Traceback" not in err and err.strip().splitlines()[-1].startswith("tacbpm-pipeline: stopped by SIGINT")
+    assert not _orphans(out)
+    run = Path(_run.load_yaml(out / "pipeline.yaml")["runs"]["teachers"])
+    assert read_checkpoint(latest_checkpoint(run))["iter"] == 0 and not list(run.glob("*.tmp"))
+
+
+def test_sigterm_during_eval_writes_the_finished_rows_marked_partial(run_dir, repo_root, tmp_path):
+    """Was: a silent death (rc -15) that lost every finished row of the table."""
+    rows = ["sphere_0.5", "sphere_0.6", "sphere_0.7", "sphere_0.8"]
+    cmd = [sys.executable, "-m", "tacbpm.cli.eval", "--checkpoint", str(run_dir / "model_1.pt"), "--name", "t"]
+    cmd += ["--objects", ",".join(rows), "--episodes", "2", "--num-envs", "2", "--out", str(tmp_path / "res")]
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    with open(tmp_path / "out.txt", "w") as stdout:
+        proc = subprocess.Popen(cmd, cwd=repo_root, env=env, stdout=stdout, stderr=subprocess.PIPE, text=True)
+        deadline = time.time() + 300
+        while "sphere_0.5: success" not in (tmp_path / "out.txt").read_text() and time.time() < deadline:
+            time.sleep(0.1)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 143, err[-2000:]
+    md, csv_path = tmp_path / "res" / "t.md", tmp_path / "res" / "t.csv"
+    (line,) = err.strip().splitlines()[-1:]
+    assert "Traceback" not in err and str(md) in line and str(csv_path) in line and "partial" in line
+    done = int(re.search(r"\*\*Partial\*\*: stopped by SIGTERM after (\d) of 4 rows", md.read_text())[1])
+    table = list(csv.DictReader(csv_path.open()))
+    assert done in (1, 2) and [r["object"] for r in table] == rows[:done]
+    assert all(r["partial"] == f"stopped by SIGTERM after {done} of 4 rows" for r in table)
+    assert f"| {rows[0]} |" in md.read_text() and f"| {rows[-1]} |" not in md.read_text()
+
+
+def test_a_sigterm_repeated_at_once_is_one_stop_request():
+    """SLURM/systemd signal every process of a job while tacbpm-pipeline forwards its own: one request, not two."""
+    from tacbpm.runners.stop import RunInterrupted, StopRequest
+
+    with StopRequest() as stop:
+        os.kill(os.getpid(), signal.SIGTERM)
+        os.kill(os.getpid(), signal.SIGTERM)  # was: RunInterrupted, the iteration in flight lost
+        assert stop.signum == signal.SIGTERM
+        with pytest.raises(RunInterrupted):  # Ctrl-C after it still stops at once
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.1)

@@ -8,7 +8,8 @@
     tacbpm-eval --table grasp --runs scratch=A.pt,ours=B.pt --episodes 1024                     # Table V (arm-hand)
 
 Each row is ``--episodes`` attempts from a fixed seed (row k uses seed ``--seed + k``), deterministic
-policy, goals uniform on SO(3), success within 0.2 rad. Writes ``<out>/<name>.md`` and ``.csv``.
+policy, goals uniform on SO(3), success within 0.2 rad. Writes ``<out>/<name>.md`` and ``.csv``; stopped by
+SIGINT/SIGTERM, it writes the rows finished so far there, marked partial, and exits 130/143.
 For ``--table transfer`` and ``--table grasp`` the runs may be per-object checkpoints:
 ``main=block_03:A.pt|multi:B.pt``. Grasp-to-AnyPose rows (the task is read from the checkpoint) are one
 goal per episode: success (%), position error (cm) and rotation error (deg), failures counted as 20 cm / 20°.
@@ -16,8 +17,11 @@ goal per episode: success (%), position error (cm) and rotation error (deg), fai
 
 from __future__ import annotations
 
+import signal
 import sys
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Literal
 
@@ -148,8 +152,57 @@ def _rows(spec: str | None, default: tuple[str, ...]) -> list[str]:
     return list(SEEN_SPHERES) if rows == ["spheres"] else rows
 
 
-def _tables(args: EvalArgs) -> tuple[str, str, str, str]:
-    """(markdown, csv, file stem, title) for the requested evaluation."""
+@dataclass(kw_only=True)
+class TablePlan:
+    """The rows of one evaluation, each evaluated on its own, and how their results make the table."""
+
+    name: str
+    """Output file stem."""
+    title: str
+    """The Markdown table's heading."""
+    rows: list[tuple[tuple[str, ...], Callable[[], dict]]]
+    """Where each row's summary goes in the nested results (e.g. method, object, command), and what evaluates it."""
+    render: Callable[[dict], tuple[str, str]]
+    """(Markdown, CSV) of the nested results, whole or with rows missing."""
+    results: dict = field(default_factory=dict)
+    """The finished rows' summaries, nested as ``rows`` says (and the empty methods a full table shows)."""
+    say: Callable[[tuple[str, ...], dict], str] | None = None
+    """The line printed when a row is done."""
+    finished: int = 0
+    """How many of ``rows`` are done (they run in order)."""
+
+    def run(self) -> None:
+        """Evaluate the rows not done yet, in order, each stored as soon as it is done."""
+        for key, evaluate in self.rows[self.finished :]:
+            summary = evaluate()
+            node = self.results
+            for k in key[:-1]:
+                node = node.setdefault(k, {})
+            node[key[-1]] = summary
+            self.finished += 1
+            if self.say is not None:
+                print(self.say(key, summary), flush=True)
+
+
+def _success_line(key: tuple[str, ...], summary: dict, episodes: int | None = None) -> str:
+    if episodes is not None:
+        return f"{key[-1]}: success {100 * summary['success']:.2f}% over {episodes} attempts"
+    return f"{' / '.join(key)}: success {100 * summary['success']:.2f}%"
+
+
+def _axis_rows(method: str, path: str, objects: list[str], args: EvalArgs) -> list:
+    """Six command rows per object (object k's command c uses seed ``--seed + 10 k + c``)."""
+    from tacbpm_tasks import AXIS_COMMANDS
+
+    return [
+        ((method, o, c), partial(evaluate_row, path, o, args, args.seed + 10 * k + j, command=j))
+        for k, o in enumerate(objects)
+        for j, c in enumerate(AXIS_COMMANDS)
+    ]
+
+
+def plan_table(args: EvalArgs) -> TablePlan:
+    """The rows and layout of the requested evaluation; every checkpoint is checked first (:func:`check_tasks`)."""
     from tacbpm.eval.tables import axis_table, generalist_table, grasp_table, object_table, transfer_table
     from tacbpm_tasks import AXIS_COMMANDS
 
@@ -157,59 +210,48 @@ def _tables(args: EvalArgs) -> tuple[str, str, str, str]:
     if args.table is None:
         if not args.checkpoint or not args.objects:
             raise ValueError("give --checkpoint and --objects (or --table with --runs)")
-        rows = _rows(args.objects, ())
-        name = args.name or f"{Path(args.checkpoint).parent.name}_{Path(args.checkpoint).stem}"
-        title = f"{args.checkpoint} ({args.episodes} attempts per row)"
-        task = check_tasks([args.checkpoint], args.task, why="--task")
+        ckpt, rows = args.checkpoint, _rows(args.objects, ())
+        name = args.name or f"{Path(ckpt).parent.name}_{Path(ckpt).stem}"
+        title = f"{ckpt} ({args.episodes} attempts per row)"
+        task = check_tasks([ckpt], args.task, why="--task")
         if task == "AxisRotation":
-            per_obj = {
-                o: evaluate_axis_object(args.checkpoint, o, args, args.seed + 10 * k) for k, o in enumerate(rows)
-            }
-            return (*axis_table({"policy": per_obj}, commands), name, title)
-        if task == "GraspAnyPose":
-            per_obj = {o: evaluate_row(args.checkpoint, o, args, args.seed + k) for k, o in enumerate(rows)}
-            return (*grasp_table({"policy": per_obj}, rows), name, title)
-        summaries = {}
-        for k, obj in enumerate(rows):
-            summaries[obj] = evaluate_row(args.checkpoint, obj, args, args.seed + k)
-            print(f"{obj}: success {100 * summaries[obj]['success']:.2f}% over {args.episodes} attempts")
-        return (*object_table(summaries), name, title)
+            return TablePlan(name=name, title=title, rows=_axis_rows("policy", ckpt, rows, args),
+                             render=partial(axis_table, commands=commands))  # fmt: skip
+        grasp = task == "GraspAnyPose"
+        plan_rows = [(("policy", o) if grasp else (o,), partial(evaluate_row, ckpt, o, args, args.seed + k))
+                     for k, o in enumerate(rows)]  # fmt: skip
+        if grasp:
+            return TablePlan(name=name, title=title, rows=plan_rows, render=partial(grasp_table, objects=rows))
+        return TablePlan(name=name, title=title, rows=plan_rows, render=object_table,
+                         say=partial(_success_line, episodes=args.episodes))  # fmt: skip
     if not args.runs:
         raise ValueError("--table needs --runs name=checkpoint,...")
     runs = _parse_runs(args.runs)
     paths = [p for t in runs.values() for p in (t.values() if isinstance(t, dict) else [t])]
     check_tasks(paths, args.task or TABLE_TASKS[args.table], why=f"--table {args.table}")
-    name = args.name or args.table
+    name, title = args.name or args.table, f"{args.table} ({args.episodes} attempts per row)"
     if args.table == "axis":
         objects = _rows(args.objects, ("block_03",))
-        results = {
-            m: {o: evaluate_axis_object(t, o, args, args.seed + 10 * k) for k, o in enumerate(objects)}
-            for m, t in runs.items()
-        }
         title = f"axis-conditioned rotation: signed angle [deg] ({args.episodes} attempts per command)"
-        return (*axis_table(results, commands), name, title)
+        plan_rows = [row for m, t in runs.items() for row in _axis_rows(m, t, objects, args)]
+        return TablePlan(name=name, title=title, rows=plan_rows, render=partial(axis_table, commands=commands),
+                         results={m: {} for m in runs})  # fmt: skip
     if args.table == "sphere-generalist":
         rows = _rows(args.objects, SEEN_SPHERES + UNSEEN)
         seen, unseen = [o for o in rows if o in SEEN_SPHERES], [o for o in rows if o not in SEEN_SPHERES]
         objects = seen + unseen
-    elif args.table == "grasp":
-        objects = _rows(args.objects, GRASP_OBJECTS)
+        render = partial(generalist_table, seen=seen, unseen=unseen)
     else:
-        objects = _rows(args.objects, TRANSFER_OBJECTS)
-    results: dict[str, dict] = {}
+        objects = _rows(args.objects, GRASP_OBJECTS if args.table == "grasp" else TRANSFER_OBJECTS)
+        render = partial(grasp_table if args.table == "grasp" else transfer_table, objects=objects)
+    plan_rows = []
     for method, target in runs.items():
-        results[method] = {}
         for k, obj in enumerate(objects):
             path = target.get(obj) if isinstance(target, dict) else target
             if path is not None:
-                results[method][obj] = evaluate_row(path, obj, args, args.seed + k)
-                print(f"{method} / {obj}: success {100 * results[method][obj]['success']:.2f}%")
-    title = f"{args.table} ({args.episodes} attempts per row)"
-    if args.table == "grasp":
-        return (*grasp_table(results, objects), name, title)
-    if args.table == "sphere-generalist":
-        return (*generalist_table(results, seen, unseen), name, title)
-    return (*transfer_table(results, objects), name, title)
+                plan_rows.append(((method, obj), partial(evaluate_row, path, obj, args, args.seed + k)))
+    return TablePlan(name=name, title=title, rows=plan_rows, render=render, results={m: {} for m in runs},
+                     say=_success_line)  # fmt: skip
 
 
 def check_inputs(args: EvalArgs) -> None:
@@ -233,21 +275,58 @@ def check_inputs(args: EvalArgs) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of ``tacbpm-eval``."""
+    """Entry point of ``tacbpm-eval``.
+
+    SIGINT and SIGTERM stop it at once; the rows finished by then are written as the table (marked partial) and
+    it exits with one line naming the files and 128 + the signal (130, 143).
+    """
     from tacbpm.eval.tables import write_table
+    from tacbpm.runners.stop import RunInterrupted, interrupting_signals
 
     argv = sys.argv[1:] if argv is None else argv
     args = tyro.cli(EvalArgs, args=argv, description=__doc__)
-    try:
-        check_inputs(args)
-        md, csv_text, name, title = _tables(args)
-        command = " ".join(["tacbpm-eval", *argv])
-        md_path, csv_path = write_table(args.out, name, md, csv_text, title=title, note=f"Command: `{command}`")
-    except USER_ERRORS as err:
-        print(f"tacbpm-eval: error: {error_line(err)}", file=sys.stderr)
-        return 2
+    note, plan = f"Command: `{' '.join(['tacbpm-eval', *argv])}`", None
+    with interrupting_signals():
+        try:
+            check_inputs(args)
+            plan = plan_table(args)
+            plan.run()
+            md, csv_text = plan.render(plan.results)
+            md_path, csv_path = write_table(args.out, plan.name, md, csv_text, title=plan.title, note=note)
+        except USER_ERRORS as err:
+            print(f"tacbpm-eval: error: {error_line(err)}", file=sys.stderr)
+            return 2
+        except (RunInterrupted, KeyboardInterrupt) as err:
+            signum = err.signum if isinstance(err, RunInterrupted) else signal.SIGINT
+            return _write_partial(args, plan, signum, note)
     print(f"wrote {md_path} and {csv_path}")
     return 0
+
+
+def _write_partial(args: EvalArgs, plan: TablePlan | None, signum: int, note: str) -> int:
+    """The table of the rows ``plan`` finished before signal ``signum``, marked partial; returns 128 + signum."""
+    from tacbpm.eval.tables import mark_partial, write_table
+    from tacbpm.runners.stop import RunInterrupted
+
+    stopped = f"stopped by {signal.Signals(signum).name}"
+    if plan is None or plan.finished == 0:
+        print(f"tacbpm-eval: {stopped} before the first row finished; nothing was written", file=sys.stderr)
+        return 128 + signum
+    why = f"{stopped} after {plan.finished} of {len(plan.rows)} rows"
+    partial = plan.finished < len(plan.rows)  # else it came as the whole table was written: it is whole
+    try:
+        md, csv_text = plan.render(plan.results)
+        if partial:
+            md, csv_text = f"**Partial**: {why}\n\n{md}", mark_partial(csv_text, why)
+        md_path, csv_path = write_table(args.out, plan.name, md, csv_text, title=plan.title, note=note)
+    except USER_ERRORS as err:
+        print(f"tacbpm-eval: {why}; error: {error_line(err)}", file=sys.stderr)
+        return 2
+    except (RunInterrupted, KeyboardInterrupt):  # a second signal while writing: the files are whole or old
+        print(f"tacbpm-eval: {why}; stopped again while writing {args.out}", file=sys.stderr)
+        return 128 + signum
+    print(f"tacbpm-eval: {why}; wrote {md_path} and {csv_path}{' (partial)' if partial else ''}", file=sys.stderr)
+    return 128 + signum
 
 
 if __name__ == "__main__":

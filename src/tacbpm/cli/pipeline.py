@@ -11,13 +11,20 @@ Stages: eight sphere teachers → the tactile prior and the no-tactile prior →
 unfinished one from its checkpoint, so a user with a time budget runs it piecewise
 (``--max-stage-seconds`` bounds each stage's training time per call; rerun to continue). A stage is finished
 when its newest checkpoint reached the run's budget (iterations, or env steps for the teacher preset).
+
+A stage's run folder is recorded as soon as its child process claims it, and SIGINT/SIGTERM (Ctrl-C, a
+scheduler's preemption) are forwarded to the child, which saves its iteration in flight; the pipeline waits
+for it, records the state and exits with one line and 130/143, so a preemption never costs a stage.
 """
 
 from __future__ import annotations
 
+import re
+import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
@@ -28,6 +35,7 @@ import yaml
 from tacbpm.cli._run import load_yaml
 from tacbpm.files import atomic_write
 from tacbpm.runners.checkpoint import latest_checkpoint, newest_readable_checkpoint
+from tacbpm.runners.stop import ForwardedSignals, RunInterrupted
 
 PRESETS = {
     #          teacher envs/its, distill envs/its, downstream envs/its, eval attempts/envs
@@ -76,10 +84,30 @@ class PipelineArgs:
     ``teacher_<object>.pt`` files (``tools/zoo.py teachers``)."""
 
 
-def _cli(module: str, *args: str) -> None:
-    cmd = [sys.executable, "-m", f"tacbpm.cli.{module}", *args]
-    print("$ tacbpm-" + module + " " + " ".join(args), flush=True)
-    subprocess.run(cmd, check=True)
+class PipelineStopped(Exception):  # noqa: N818 (it is what happened, not an error)
+    """The pipeline stopped on a signal, during ``stage`` (before it started: ``before``; ``None``: between stages)."""
+
+    def __init__(self, signum: int, stage: str | None, *, before: bool = False, saved: bool = True) -> None:
+        self.signum, self.stage, self.before, self.saved = signum, stage, before, saved
+        super().__init__(f"stopped by {signal.Signals(signum).name}")
+
+    @property
+    def exit_code(self) -> int:
+        """128 + the signal's number, as a shell reports a process the signal ended (130, 143)."""
+        return 128 + self.signum
+
+    def line(self) -> str:
+        """What the pipeline says last: where it stopped and how to continue."""
+        if self.stage is None:
+            return f"{self} between stages; rerun the same command to continue"
+        if self.before:
+            return f"{self} before stage '{self.stage}'; rerun the same command to continue"
+        if self.stage == "eval":
+            return f"{self} during the evaluation; rerun the same command to evaluate again"
+        during = f"{self} during stage '{self.stage}'"
+        if not self.saved:
+            return f"{during} before its first checkpoint; rerun the same command to start it again"
+        return f"{during}; its checkpoint is saved; rerun the same command to continue"
 
 
 def run_finished(run_dir: Path) -> bool:
@@ -102,8 +130,9 @@ def run_finished(run_dir: Path) -> bool:
 class Pipeline:
     """Stage bookkeeping in ``<out>/pipeline.yaml``."""
 
-    def __init__(self, args: PipelineArgs) -> None:
+    def __init__(self, args: PipelineArgs, signals: ForwardedSignals | None = None) -> None:
         self.args, self.p = args, PRESETS[args.preset]
+        self.signals = signals or ForwardedSignals()
         self.out = Path(args.out)
         self.out.mkdir(parents=True, exist_ok=True)
         self.state_path = self.out / "pipeline.yaml"
@@ -128,7 +157,11 @@ class Pipeline:
         return self.args.max_seconds - (time.time() - self.started)
 
     def stage(self, name: str, module: str, args: list[str], budget_flag: str) -> Path:
-        """Run or resume one training stage; returns its run folder."""
+        """Run or resume one training stage; returns its run folder.
+
+        A new stage's run folder is recorded in ``pipeline.yaml`` as soon as its child claims it, so a rerun
+        after a signal (or a crash) resumes that folder when it holds a checkpoint; one without starts over.
+        """
         runs = self.state.setdefault("runs", {})
         if name in runs and run_finished(Path(runs[name])):
             print(f"[{name}] done: {runs[name]}")
@@ -137,19 +170,69 @@ class Pipeline:
         if seconds < 60:
             raise StagePausedError(name)
         limit = [budget_flag, f"{seconds:.0f}"] if seconds < float("inf") else []
+        self._check(name)
         start = time.time()
         if name in runs and list(Path(runs[name]).glob("model_*.pt")):
-            _cli(module, "--resume", runs[name], *limit, "--no-progress")
+            code = self._run(module, ["--resume", runs[name], *limit, "--no-progress"])
         else:
+            runs.pop(name, None)  # its folder went with its child (no checkpoint): the stage starts over
             before = set((self.out / "runs").glob("*/*"))
-            _cli(module, *args, *self._common(), "--name", name, *limit)
-            (run,) = set((self.out / "runs").glob("*/*")) - before
-            runs[name] = str(run)
+            code = self._run(
+                module, [*args, *self._common(), "--name", name, *limit], poll=lambda: self._claimed(name, before)
+            )
+            if not self._claimed(name, before) and code == 0:
+                raise ValueError(f"stage '{name}' finished, but no new run folder named *_{name} is in {self.out}/runs")
         self.timings[name] = self.timings.get(name, 0.0) + time.time() - start
         self._save()
+        self._stopped(name, module, code, Path(runs[name]) if name in runs else None)
         if not run_finished(Path(runs[name])):
             raise StagePausedError(name)
         return Path(runs[name])
+
+    def _run(self, module: str, args: list[str], *, poll: Callable[[], object] | None = None) -> int:
+        """``tacbpm-<module> args`` as a child the signals are forwarded to, until it exits; its exit code."""
+        print("$ tacbpm-" + module + " " + " ".join(args), flush=True)
+        return self.signals.run([sys.executable, "-m", f"tacbpm.cli.{module}", *args], poll=poll)
+
+    def _check(self, stage: str) -> None:
+        """Stop before ``stage`` if a signal came since the last stage.
+
+        Raises:
+            PipelineStopped: If one did.
+        """
+        if self.signals.signum is not None:
+            raise PipelineStopped(self.signals.signum, stage, before=True)
+
+    def _claimed(self, name: str, before: set[Path]) -> bool:
+        """Record the run folder a new stage's child claimed (``<stamp>_<name>[-k]``); whether one is recorded."""
+        runs = self.state["runs"]
+        if name in runs:
+            if Path(runs[name]).is_dir():
+                return True
+            del runs[name]  # removed by its run, which stopped before its first checkpoint
+            self._save()
+            return False
+        pattern = re.compile(rf".*_{re.escape(name)}(-\d+)?")
+        new = [p for p in set((self.out / "runs").glob("*/*")) - before if pattern.fullmatch(p.name) and p.is_dir()]
+        if len(new) != 1:  # not yet claimed (or, with another pipeline in this folder, not clear which)
+            return False
+        runs[name] = str(new[0])
+        self._save()
+        return True
+
+    def _stopped(self, stage: str, module: str, code: int, run: Path | None) -> None:
+        """Raise if stage's child stopped on a signal (forwarded, or sent to it alone) or failed.
+
+        Raises:
+            PipelineStopped: If a signal stopped the child or came while it ran.
+            subprocess.CalledProcessError: If it failed.
+        """
+        signum = self.signals.signum or (code - 128 if code in (130, 143) else -code if -code in (2, 15) else None)
+        if signum is not None:
+            saved = run is not None and any(run.glob("model_*.pt"))
+            raise PipelineStopped(signum, stage, saved=saved)
+        if code != 0:
+            raise subprocess.CalledProcessError(code, f"tacbpm-{module} (stage '{stage}')")
 
     def given_teachers(self) -> Path:
         """``--teachers``: trained teachers instead of the teachers stage (recorded, and checked once)."""
@@ -230,11 +313,13 @@ class Pipeline:
             return
         if self.seconds_left() < 120:
             raise StagePausedError("eval")
-        _cli(
-            "eval", "--table", "transfer", "--runs", runs, "--objects", ",".join(DOWNSTREAM_OBJECTS),
+        self._check("eval")
+        code = self._run("eval", [
+            "--table", "transfer", "--runs", runs, "--objects", ",".join(DOWNSTREAM_OBJECTS),
             "--episodes", str(attempts), "--num-envs", str(envs), "--device", self.args.device,
             "--out", str(self.out / "results"), "--name", "transfer",
-        )  # fmt: skip
+        ])  # fmt: skip
+        self._stopped("eval", "eval", code, None)
         self.timings["eval"] = time.time() - start
         self.state["evaluated"] = runs  # these checkpoints: a rerun does not evaluate them again
         self._save()
@@ -254,7 +339,14 @@ def main(argv: list[str] | None = None) -> int:
     try:
         tacbpm_tasks.resolve_device(args.device)  # checked before any folder or stage
         check_writable_dir(args.out, "--out")
-        Pipeline(args).run()
+        with ForwardedSignals() as signals:
+            Pipeline(args, signals).run()
+    except PipelineStopped as stop:
+        print(f"tacbpm-pipeline: {stop.line()}", file=sys.stderr)
+        return stop.exit_code
+    except RunInterrupted as stop:  # a second signal between stages
+        print(f"tacbpm-pipeline: {PipelineStopped(stop.signum, None).line()}", file=sys.stderr)
+        return stop.exit_code
     except StagePausedError as stage:
         print(f"stage '{stage}' paused at its time limit; rerun the same command to continue")
     except subprocess.CalledProcessError as err:

@@ -252,6 +252,15 @@ def grasp_table(results: dict[str, dict[str, dict]], objects: list[str]) -> tupl
     return _markdown(header, md_rows), _csv(csv_header, csv_rows)
 
 
+def mark_partial(csv_text: str, why: str) -> str:
+    """A table's CSV with a last column ``partial`` saying ``why`` on every row (a full table has no such column).
+
+    Readers that take columns by name (``csv.DictReader``, pandas) read the rows as before.
+    """
+    rows = list(csv.reader(io.StringIO(csv_text)))
+    return _csv([*rows[0], "partial"], [[*r, why] for r in rows[1:]])
+
+
 def write_table(
     out_dir: str | Path, name: str, markdown: str, csv_text: str, *, title: str = "", note: str = ""
 ) -> tuple[Path, Path]:

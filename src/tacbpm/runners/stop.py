@@ -3,17 +3,21 @@
 During :meth:`RolloutLoop.learn <tacbpm.runners.loop.RolloutLoop.learn>` the first signal only asks the loop to
 stop: it finishes the iteration in flight, saves a checkpoint of it, closes the MCAP log and raises
 :class:`RunInterrupted`, which the CLIs turn into one line saying where to resume and exit code 128 + signal
-(130, 143). A second signal stops at once (a save in progress removes its ``.tmp``). Outside the loop (while
-the environment is built) :func:`interrupting_signals` makes SIGTERM act like Ctrl-C, so a run that had not
-started cleans up its folder either way.
+(130, 143). A second signal stops at once (a save in progress removes its ``.tmp``); a SIGTERM within a second
+of the first is the same request (a scheduler signalling the whole job while a parent forwards its own).
+Outside the loop (while the environment is built) :func:`interrupting_signals` makes SIGTERM act like Ctrl-C,
+so a run that had not started cleans up its folder either way. A process that runs such a run as its child
+(``tacbpm-pipeline``) forwards the signals to it and waits for its save with :class:`ForwardedSignals`.
 """
 
 from __future__ import annotations
 
 import signal
+import subprocess
 import sys
 import threading
-from collections.abc import Iterator
+import time
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from types import FrameType
@@ -69,14 +73,22 @@ def interrupting_signals() -> Iterator[None]:
 class StopRequest:
     """Inside ``with StopRequest() as stop:`` the first SIGINT/SIGTERM sets ``stop.signum``; a second raises."""
 
+    REPEAT_WINDOW_S = 1.0
+    """A SIGTERM this soon after the first is the same stop request: a scheduler that signals every process of
+    the job (SLURM, systemd) while a parent (``tacbpm-pipeline``) forwards its own reaches the run twice at once."""
+
     def __init__(self) -> None:
         self.signum: int | None = None
+        self._first = 0.0
         self._previous: dict[int, object] | None = None
 
     def _handle(self, signum: int, _frame: FrameType | None) -> None:
         if self.signum is not None:
+            repeat = signum == self.signum == signal.SIGTERM and time.monotonic() - self._first < self.REPEAT_WINDOW_S
+            if repeat:
+                return
             raise RunInterrupted(signum)
-        self.signum = signum
+        self.signum, self._first = signum, time.monotonic()
         print(
             f"{signal.Signals(signum).name}: stopping after the iteration in flight, with a checkpoint "
             "(again to stop at once)",
@@ -102,3 +114,73 @@ class StopRequest:
 
     def __exit__(self, *exc: object) -> None:
         _restore(self._previous)
+
+
+class ForwardedSignals:
+    """Inside ``with ForwardedSignals() as signals:`` SIGINT, SIGTERM and SIGHUP go to the child :meth:`run` runs.
+
+    The child runs in a session of its own, so a Ctrl-C at the terminal (sent to the caller's process group)
+    reaches it once, through the caller: the first signal lets it save its iteration in flight and exit (the
+    caller goes on waiting for it), a second stops it at once, a third kills it. SIGHUP (the terminal closed) is
+    forwarded as SIGTERM. ``signum`` keeps the first signal, for the caller to stop before its next child; a
+    second signal while no child runs raises :class:`RunInterrupted` at once, and a child started after a signal
+    gets it as it starts.
+    """
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+    """The signals forwarded."""
+
+    def __init__(self) -> None:
+        self.signum: int | None = None
+        """The first signal received (``None``: none yet)."""
+        self.child: subprocess.Popen | None = None
+        """The child while it runs."""
+        self._count = 0
+        self._previous: dict[int, object] = {}
+
+    def _handle(self, signum: int, _frame: FrameType | None) -> None:
+        self.signum = self.signum or signum
+        self._count += 1
+        child = self.child
+        if child is None or child.returncode is not None:
+            if self._count > 1:
+                raise RunInterrupted(self.signum)
+        elif self._count >= 3:
+            child.kill()
+        else:
+            self._forward(child, signum)
+
+    @staticmethod
+    def _forward(child: subprocess.Popen, signum: int) -> None:
+        child.send_signal(signal.SIGTERM if signum == signal.SIGHUP else signum)  # a hangup: save and stop
+
+    def run(self, cmd: list[str], *, poll: Callable[[], object] | None = None) -> int:
+        """Run ``cmd`` until it exits, calling ``poll()`` every 0.2 s meanwhile; returns its exit code.
+
+        If the caller fails meanwhile (``poll`` raises), the child gets SIGTERM and is waited for: it saves
+        and stops, never left behind as an orphan.
+        """
+        self.child = subprocess.Popen(cmd, start_new_session=True)  # no terminal's signal reaches it directly
+        if self.signum is not None:  # came while it started
+            self._forward(self.child, self.signum)
+        try:
+            while True:
+                try:
+                    return self.child.wait(timeout=0.2)
+                except subprocess.TimeoutExpired:
+                    if poll is not None:
+                        poll()
+        finally:
+            if self.child.poll() is None:
+                self.child.terminate()
+                self.child.wait()
+            self.child = None
+
+    def __enter__(self) -> ForwardedSignals:
+        if threading.current_thread() is threading.main_thread():
+            self._previous = {s: signal.signal(s, self._handle) for s in self.SIGNALS}
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for s, handler in self._previous.items():
+            signal.signal(s, handler)
