@@ -118,9 +118,9 @@ def train(variant: str, spec: dict, overrides: dict, vroot: Path, args: argparse
     if run is not None:
         cmd += ["--resume", str(run)]
     else:
-        from tacbpm.cli._run import deep_merge, preset_path, to_yaml
+        from tacbpm.cli._run import deep_merge, read_preset, to_yaml
 
-        preset = deep_merge(load_yaml(preset_path(spec["preset"])), overrides)
+        preset = deep_merge(read_preset(spec["preset"]), overrides)
         preset_file = vroot / "preset.yaml"
         vroot.mkdir(parents=True, exist_ok=True)
         preset_file.write_text(to_yaml(preset, sort_keys=False))

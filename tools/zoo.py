@@ -42,22 +42,19 @@ from pathlib import Path
 
 import yaml
 
+from tacbpm import zoo as zoo_lib
 from tacbpm.cli._run import load_yaml
-from tacbpm.files import atomic_save, atomic_write, describe_os_error, file_sha256, read_checkpoint, yaml_problem
+from tacbpm.files import atomic_save, atomic_write, describe_os_error, file_sha256, read_checkpoint
+from tacbpm.zoo import ZooError  # refused input; main() prints it as one line and exits 2
 
 REPO = Path(__file__).resolve().parents[1]
 ZOO = REPO / "zoo"
 KEEP = ("kind", "teacher", "iter", "env_steps", "config", "signature", "obs_groups", "actor_cfg", "env_state")
 COMMIT_RE = re.compile(r"[0-9a-f]{7,40}")
 """A commit as ``git rev-parse --short`` writes it: 7 to 40 lowercase hex digits."""
-SHA256_RE = re.compile(r"[0-9a-f]{64}")
 SUMMARY_KEYS = ("attempts", "success", "success_ci", "success_wilson_low", "success_wilson_high", "steps", "drop")
 """The protocol summary's figures an ``eval`` entry holds."""
 HEADER = "# The zoo's policies (tools/zoo.py add): where each came from and how it scored.\n"
-
-
-class ZooError(Exception):
-    """A zoo file, entry or argument that is refused; main() prints it as one line and exits 2."""
 
 
 # ------------------------------------------------------------------------------------------------ checks
@@ -94,41 +91,13 @@ def load_checkpoint(path: str | Path) -> dict:
 
 
 def read_manifest(zoo: Path | None = None) -> dict[str, dict]:
-    """``<zoo>/manifest.yaml`` (``{}`` when there is none), checked: entries by name, each naming its file."""
-    path = (zoo or ZOO) / "manifest.yaml"
-    if not path.is_file():
-        return {}
-    try:
-        manifest = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as e:
-        raise ZooError(f"{path}: not YAML ({yaml_problem(e)})") from None
-    except UnicodeDecodeError as e:
-        raise ZooError(f"{path}: not text ({e})") from None
-    if manifest is None:
-        return {}
-    if not isinstance(manifest, dict):
-        raise ZooError(f"{path}: not a mapping of policy names to entries (it holds a {type(manifest).__name__})")
-    for name, entry in manifest.items():
-        if not isinstance(name, str):
-            raise ZooError(f"{path}: entry name {name!r} is not a string")
-        if not isinstance(entry, dict) or not isinstance(entry.get("file"), str):
-            raise ZooError(f"{path}: entry {name!r} is not a mapping that names its file")
-        if "sha256" in entry and not SHA256_RE.fullmatch(str(entry["sha256"])):
-            raise ZooError(f"{path}: entry {name!r} has sha256 {entry['sha256']!r}, not 64 hex digits")
-    return manifest
+    """The checkout's manifest (:func:`tacbpm.zoo.read_manifest`), by default that of ``ZOO``."""
+    return zoo_lib.read_manifest(zoo or ZOO)
 
 
 def verify_files(manifest: dict[str, dict], zoo: Path | None = None, *, skip: Collection[str] = ()) -> None:
-    """Every entry's file (but ``skip``'s) is there and, where its entry records one, has that SHA-256."""
-    zoo = zoo or ZOO
-    for name, entry in sorted(manifest.items()):
-        if name in skip:
-            continue
-        path = zoo / entry["file"]
-        if not path.is_file():
-            raise ZooError(f"{path}: missing (the file of manifest entry {name!r})")
-        if "sha256" in entry and file_sha256(path) != entry["sha256"]:
-            raise ZooError(f"{path}: its SHA-256 is not the one manifest entry {name!r} records (the file changed)")
+    """:func:`tacbpm.zoo.verify_files` on the checkout's zoo by default."""
+    zoo_lib.verify_files(manifest, zoo or ZOO, skip=skip)
 
 
 def manifest_with(entries: dict[str, dict], zoo: Path | None = None) -> str:

@@ -45,23 +45,40 @@ def test_train_dict_passes_classes_not_strings():
     assert "offset_slice" not in ppo_train_dict(AgentCfg(actor_class="mlp"), FAKE_ENV)["actor"]
 
 
-def test_every_preset_in_cfg_parses(repo_root):
+def test_every_shipped_preset_parses():
     from tacbpm.algorithms.distillation import DistillCfg
-    from tacbpm.cli._run import apply_overrides, load_yaml
+    from tacbpm.cli._run import PRESETS, apply_overrides, read_preset
     from tacbpm.cli.train import parse_args
 
-    presets = sorted((repo_root / "cfg").glob("*.yaml"))
-    assert len(presets) >= 4
+    presets = sorted(PRESETS.glob("*.yaml"))
+    assert len(presets) >= 7
     for preset in presets:
         if preset.name.startswith("distill"):  # tacbpm-distill presets (need teachers to build the env)
-            distill = apply_overrides(DistillCfg(), load_yaml(preset)["distill"], what=str(preset))
+            distill = apply_overrides(DistillCfg(), read_preset(preset.stem)["distill"], what=str(preset))
             distill.validate(8192)
             assert distill.mini_batch_size == 32768
             continue
-        args = parse_args(["--preset", str(preset)])
+        args = parse_args(["--preset", preset.stem])  # by name, as a user of the installed package types it
         assert args.env.scene.num_envs >= 8192, preset  # GPU-scale presets
         if preset.stem == "axis_rotation":
             assert args.task == "AxisRotation" and args.env.randomization.object_mass == (0.8, 1.2)
+
+
+def test_a_preset_on_a_base_gets_the_base_blocks_and_null_removes_a_key(tmp_path):
+    from tacbpm.cli._run import read_preset
+    from tacbpm.cli.train import parse_args
+
+    axis, downstream = read_preset("axis_rotation"), read_preset("downstream_paper")
+    assert axis["agent"] == downstream["agent"] and axis["task"] == "AxisRotation"  # the agent block, not copied
+    teachers = read_preset("teachers_spheres")
+    assert "object" not in teachers and teachers["agent"]["reward_scale"] == 0.01  # the recipe's, from the base
+    assert teachers["agent"]["max_env_steps"] == 262144000 and teachers["env"]["sim"]["njmax"] == 256
+    args = parse_args(["--preset", "teachers_spheres"])
+    assert len(args.env.scene.objects) == 8 and args.env.scene.num_envs == 32768
+    (tmp_path / "a.yaml").write_text("base: " + str(tmp_path / "b.yaml") + "\n")
+    (tmp_path / "b.yaml").write_text("base: " + str(tmp_path / "a.yaml") + "\n")
+    with pytest.raises(ValueError, match="cycle"):
+        read_preset(str(tmp_path / "a.yaml"))
 
 
 def _check_overrides(obj, tree, path):
@@ -77,11 +94,11 @@ def test_every_teacher_ab_variant_parses(repo_root, tmp_path):
     """tools/ab_teacher.py merges each variant into its base preset: every one must be a valid run config."""
     import yaml
 
-    from tacbpm.cli._run import deep_merge, load_yaml, preset_path
+    from tacbpm.cli._run import deep_merge, read_preset
     from tacbpm.cli.train import parse_args
 
     spec = yaml.safe_load((repo_root / "cfg" / "ab" / "teachers.yaml").read_text())
-    base = load_yaml(preset_path(spec["preset"]))
+    base = read_preset(spec["preset"])
     for name, overrides in spec["variants"].items():
         merged = tmp_path / f"{name}.yaml"
         merged.write_text(yaml.safe_dump(deep_merge(base, overrides or {})))

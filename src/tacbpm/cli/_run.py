@@ -226,17 +226,49 @@ def dump_yaml(path: str | Path, data: dict) -> None:
     atomic_write(path, to_yaml(to_plain(data), sort_keys=False))
 
 
+PRESETS = Path(__file__).resolve().parents[1] / "presets"
+"""The presets shipped with the package (``tacbpm/presets/<name>.yaml``)."""
+
+
 def preset_path(name: str) -> Path:
-    """A preset by file path or by name in the repository's ``cfg/`` folder."""
+    """A preset by file path or by name among the package's presets (:data:`PRESETS`).
+
+    Raises:
+        FileNotFoundError: If there is no such file or preset (the message lists the presets).
+    """
     path = Path(name)
     if path.is_file():
         return path
-    root = Path(__file__).resolve().parents[3] / "cfg"
-    candidate = root / (name if name.endswith(".yaml") else f"{name}.yaml")
+    candidate = PRESETS / (name if name.endswith(".yaml") else f"{name}.yaml")
     if candidate.is_file():
         return candidate
-    known = sorted(p.stem for p in root.glob("*.yaml")) if root.is_dir() else []
+    known = sorted(p.stem for p in PRESETS.glob("*.yaml"))
     raise FileNotFoundError(f"preset '{name}' not found (file path, or one of: {', '.join(known)})")
+
+
+def read_preset(name: str) -> dict:
+    """A preset's data with its ``base:`` chain merged in (the base first, each preset's keys over it).
+
+    A key set to ``null`` removes the base's (``object: null`` in a preset of several teachers).
+
+    Raises:
+        FileNotFoundError: If the preset or a base is not found.
+        ValueError: If the YAML is invalid or the bases form a cycle.
+    """
+    chain, data = [], {}
+    while name is not None:
+        path = preset_path(name)
+        if path.resolve() in chain:
+            raise ValueError(f"preset {name}: its base: chain is a cycle ({' -> '.join(p.stem for p in chain)})")
+        chain.append(path.resolve())
+        layer = load_yaml(path)
+        name = layer.pop("base", None)
+        data = deep_merge(layer, data) if data else layer
+    return _drop_nulls(data)
+
+
+def _drop_nulls(tree: dict) -> dict:
+    return {k: _drop_nulls(v) if isinstance(v, dict) else v for k, v in tree.items() if v is not None}
 
 
 def command_line(prog: str | None = None, argv: list[str] | None = None) -> str:
@@ -317,7 +349,7 @@ def load_preset(name: str | None, keys: set[str]) -> dict:
         FileNotFoundError: If there is no such preset.
         ValueError: If it has other top-level keys, or is not valid YAML.
     """
-    preset = load_yaml(preset_path(name)) if name else {}
+    preset = read_preset(name) if name else {}
     unknown = set(preset) - keys
     if unknown:
         raise ValueError(f"preset {name}: unknown top-level key(s) {sorted(unknown)}")

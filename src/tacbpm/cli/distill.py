@@ -28,6 +28,7 @@ from typing import Literal
 
 import tyro
 
+from tacbpm import zoo
 from tacbpm.algorithms.distillation import DistillCfg
 from tacbpm.cli import _run
 from tacbpm.cli._run import RunArgs, run_cli
@@ -146,7 +147,7 @@ def _defaults(argv: list[str]) -> tuple[DistillArgs, dict]:
         return args, {}
     if not known.teachers:
         raise ValueError("--teachers is required (run folders or checkpoint files of the PPO teachers)")
-    teachers = _select(find_teacher_checkpoints(known.teachers), known.only)
+    teachers = _select(find_teacher_checkpoints(zoo.resolve_list(known.teachers)), known.only)
     env, env_state = _teacher_env_default(teachers)
     _check_task(known.task, env.task)
     preset = _run.load_preset(known.preset, {"task", "env", "distill"})
@@ -166,8 +167,8 @@ def parse_args(argv: list[str] | None = None) -> tuple[DistillArgs, dict]:
     argv = sys.argv[1:] if argv is None else argv
     default, env_state = _defaults(argv)
     args = tyro.cli(DistillArgs, default=default, args=argv, description=__doc__)
-    if args.only and not args.resume:
-        args.teachers = default.teachers  # already narrowed to --only
+    if not args.resume:
+        args.teachers = default.teachers  # zoo names resolved, and narrowed to --only
     args.apply_shortcuts(args.env, args.distill)
     if args.no_tactile:
         args.distill.no_tactile = True

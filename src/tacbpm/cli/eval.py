@@ -27,6 +27,7 @@ from typing import Literal
 
 import tyro
 
+from tacbpm import zoo
 from tacbpm.cli._run import USER_ERRORS, env_cfg_from_dict, error_line
 
 SEEN_SPHERES = tuple(f"sphere_{s / 10:.1f}" for s in range(3, 11))
@@ -140,8 +141,11 @@ def _parse_runs(spec: str) -> dict[str, dict[str, str] | str]:
         if "=" not in item:
             raise ValueError(f"--runs entries are name=checkpoint, got '{item}'")
         name, target = item.split("=", 1)
-        if "|" in target or (":" in target and not Path(target).exists()):
-            runs[name] = dict(part.split(":", 1) for part in target.split("|"))
+        if target.startswith(zoo.PREFIX):
+            runs[name] = zoo.resolve(target)
+        elif "|" in target or (":" in target and not Path(target).exists()):
+            parts = (part.split(":", 1) for part in target.split("|"))
+            runs[name] = {obj: zoo.resolve(path) for obj, path in parts}
         else:
             runs[name] = target
     return runs
@@ -288,6 +292,8 @@ def main(argv: list[str] | None = None) -> int:
     note, plan = f"Command: `{' '.join(['tacbpm-eval', *argv])}`", None
     with interrupting_signals():
         try:
+            if args.checkpoint:
+                args.checkpoint = zoo.resolve(args.checkpoint)
             check_inputs(args)
             plan = plan_table(args)
             plan.run()

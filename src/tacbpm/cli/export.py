@@ -18,6 +18,7 @@ from typing import Literal
 
 import tyro
 
+from tacbpm import zoo
 from tacbpm.cli._run import USER_ERRORS, env_cfg_from_dict, to_plain
 
 
@@ -99,6 +100,7 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of ``tacbpm-export``."""
     args = tyro.cli(ExportArgs, args=sys.argv[1:] if argv is None else argv, description=__doc__)
     try:
+        args.checkpoint = zoo.resolve(args.checkpoint)
         export(args)
     except USER_ERRORS as err:
         print(f"tacbpm-export: error: {err}", file=sys.stderr)

@@ -32,6 +32,7 @@ from typing import Literal
 import tyro
 import yaml
 
+from tacbpm import zoo
 from tacbpm.cli._run import load_yaml
 from tacbpm.files import atomic_write
 from tacbpm.runners.checkpoint import latest_checkpoint, newest_readable_checkpoint
@@ -238,7 +239,7 @@ class Pipeline:
         """``--teachers``: trained teachers instead of the teachers stage (recorded, and checked once)."""
         from tacbpm.runners.teachers import find_teacher_checkpoints
 
-        path = Path(self.args.teachers).resolve()
+        path = Path(zoo.resolve(self.args.teachers)).resolve()
         try:
             found = [obj for obj, _ in find_teacher_checkpoints(str(path))]
         except FileNotFoundError as err:

@@ -26,6 +26,7 @@ from typing import TYPE_CHECKING, Literal
 
 import tyro
 
+from tacbpm import zoo
 from tacbpm.cli._run import USER_ERRORS, env_cfg_from_dict
 
 if TYPE_CHECKING:
@@ -345,6 +346,8 @@ def main(argv: list[str] | None = None) -> int:
 
         os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen OpenGL, read when mujoco is first imported
     try:
+        if args.checkpoint:
+            args.checkpoint = zoo.resolve(args.checkpoint)
         if args.replay:
             replay(args)
         else:

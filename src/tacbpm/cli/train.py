@@ -28,6 +28,7 @@ from pathlib import Path
 
 import tyro
 
+from tacbpm import zoo
 from tacbpm.cli import _run
 from tacbpm.cli._run import RunArgs, run_cli
 from tacbpm.config import AgentCfg, Variant, ppo_train_dict
@@ -64,6 +65,9 @@ def _defaults(argv: list[str]) -> TrainArgs:
         pre.add_argument(flag)
     pre.add_argument("--pretrained")
     known, _ = pre.parse_known_args(argv)
+    for key in ("prior", "pretrained"):  # zoo:<name> -> the zoo's file
+        if getattr(known, key):
+            setattr(known, key, zoo.resolve(getattr(known, key)))
     if known.resume:
         run_dir, saved = _run.saved_run(known.resume)
         objects = list(saved["env"]["scene"]["objects"])
@@ -147,6 +151,7 @@ def parse_args(argv: list[str] | None = None) -> TrainArgs:
 
     argv = sys.argv[1:] if argv is None else argv
     args = tyro.cli(TrainArgs, default=_defaults(argv), args=argv, description=__doc__)
+    args.prior, args.pretrained = (zoo.resolve(p) if p else p for p in (args.prior, args.pretrained))
     env = args.env
     if env.task != args.task:
         env = dataclasses.replace(env, task=args.task)

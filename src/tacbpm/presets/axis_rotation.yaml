@@ -1,9 +1,10 @@
-# Axis-Conditioned Rotation downstream training with the paper's randomization: object (scale), contact
-# (friction), mass, actuation (servo gains), observation noise (joints, tactile), pushes and gravity.
+# Axis-Conditioned Rotation downstream training (the paper's downstream PPO settings, downstream_paper) with
+# the paper's randomization: object (scale), contact (friction), mass, actuation (servo gains), observation
+# noise (joints, tactile), pushes and gravity.
 #   tacbpm-train --preset axis_rotation --object block_03 --prior runs/.../prior.pt --device cuda:0
+base: downstream_paper
 task: AxisRotation
 env:
-  scene: {num_envs: 8192}
   randomization:
     object_scale: [0.9, 1.1]
     object_mass: [0.8, 1.2]
@@ -15,11 +16,3 @@ env:
     push_velocity: 0.1
   observation: {joint_noise: 0.01}
   tactile: {force_noise_rel: 0.05, position_noise: 0.001, dropout: 0.01, gain_range: [0.9, 1.1]}
-agent:
-  num_steps_per_env: 8
-  learning_rate: 3.0e-4
-  schedule: fixed
-  mini_batch_size: 32768
-  num_learning_epochs: 5
-  max_iterations: 3000
-  save_interval: 50

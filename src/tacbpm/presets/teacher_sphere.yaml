@@ -3,10 +3,9 @@
 # Goals continue past success in training (the task default), one curriculum decides per attempt, and the
 # learner sees rewards x 0.01 (value targets ~1 instead of ~100 under rsl_rl's value clip of 0.2).
 # njmax 256: MuJoCo-Warp's constraint rows per world (Newton sizes 1320; the busiest world of a sphere_1.0 hand
-# under random targets used 114), +10 % bare physics on an H100 with the same teacher (A/B rows recipe/njmax256);
-# a world that needs more is counted in the log (Physics/constraint_overflow) and warned about.
-# H100, commit d0ef2e2: 95.3 % (1000 attempts, SO(3), 0.2 rad) after 45.9 M env steps, 8.1 min of training.
-# Results per variant: results/ab/teachers.md (tools/ab_teacher.py).
+# under random targets used 114); a world that needs more is counted in the log (Physics/constraint_overflow).
+# The budget is where the A/B rows were measured (350 iterations); what it reaches: results/ab/teachers.md and
+# the zoo's teacher_sphere_0.5 (zoo/manifest.yaml).
 task: InHandAnyPose
 object: sphere_0.5
 env:
@@ -21,5 +20,5 @@ agent:
   desired_kl: 0.016
   reward_scale: 0.01
   max_iterations: 3000
-  max_env_steps: 45875200    # 350 iterations: where the A/B rows were measured
+  max_env_steps: 45875200
   save_interval: 50
