@@ -16,10 +16,12 @@ from tacbpm_tasks.assets.hand import HandSpec, default_hand, load_hand_spec, pro
 from tacbpm_tasks.assets.mesh_objects import mesh_object
 from tacbpm_tasks.assets.objects import ObjectSpec, get_object, list_objects
 from tacbpm_tasks.config import (
+    CONSECUTIVE_CAP,
     EnvCfg,
     RewardTermCfg,
     TaxelCfg,
     check_finite,
+    consecutive_goals_setting,
     evaluation_setting,
     resolve_device,
     upgrade_env_dict,
@@ -35,6 +37,7 @@ if TYPE_CHECKING:
 __version__ = "0.1.0"
 __all__ = [
     "AXIS_COMMANDS",
+    "CONSECUTIVE_CAP",
     "MULTI_OBJECTS",
     "SPHERE_TEACHER_OBJECTS",
     "EnvCfg",
@@ -47,6 +50,7 @@ __all__ = [
     "VideoRenderer",
     "__version__",
     "check_finite",
+    "consecutive_goals_setting",
     "default_hand",
     "evaluation_setting",
     "get_object",

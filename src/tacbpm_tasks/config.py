@@ -513,6 +513,37 @@ def evaluation_setting(cfg: EnvCfg) -> EnvCfg:
     return cfg
 
 
+CONSECUTIVE_TOLERANCE = 0.1
+"""Success tolerance [rad] of the consecutive-goals protocol (OpenAI's Dactyl, DexPBT, Isaac Lab's in-hand task)."""
+CONSECUTIVE_CAP = 50
+"""Goals after which a consecutive-goals episode ends as a full success (OpenAI, DexPBT)."""
+
+
+def consecutive_goals_setting(
+    cfg: EnvCfg, *, tolerance: float = CONSECUTIVE_TOLERANCE, cap: int = CONSECUTIVE_CAP
+) -> int:
+    """Turn ``cfg`` into the consecutive-goals protocol's setting (in place); returns the per-goal time-out.
+
+    Goals on all of SO(3) (no curriculum) at ``tolerance``; a reached goal is followed by the next one in the
+    same episode. The episode ends at a drop, at a goal not reached within the time-out (the protocol ends
+    it: the env's own time-out would draw the next goal instead), or after ``cap`` goals (the env's episode
+    is sized so its time-out never comes first).
+
+    Raises:
+        ValueError: For a task whose goals have no time-out (``termination.goal_timeout`` 0: not a reorientation
+            to goals, e.g. Axis-Conditioned Rotation).
+    """
+    timeout = cfg.termination.goal_timeout
+    if timeout <= 0:
+        raise ValueError(f"the consecutive-goals protocol needs goals with a time-out; task {cfg.task} has none")
+    cfg.curriculum.enabled = False
+    cfg.termination.continue_after_success = True
+    cfg.termination.success_tolerance = tolerance
+    cfg.termination.goal_timeout = 0
+    cfg.termination.episode_length = cap * timeout + 1
+    return timeout
+
+
 def upgrade_env_dict(data: dict) -> dict:
     """A saved environment config (plain dict) of an earlier version, in the current schema (a copy).
 

@@ -58,6 +58,10 @@ class EvalArgs:
     """cpu or cuda:N."""
     seed: int = 0
     """Seed of the first row (row k uses seed + k)."""
+    protocol: Literal["attempts", "consecutive"] = "attempts"
+    """'attempts': the paper's (one goal per episode, success within 0.2 rad, the rate per attempt);
+    'consecutive': goals in a row within 0.1 rad, cap 50, as OpenAI and DexPBT count them, with the share of
+    episodes that reached a goal (Isaac Lab's rate); --episodes is then the number of episodes. In-hand only."""
     bundle_mode: Literal["encoder", "prior"] = "encoder"
     """Prior bundles: decode the goal-conditioned posterior mean, or the goal-free prior mean."""
     out: str = "results"
@@ -67,6 +71,7 @@ class EvalArgs:
 
 
 def _env_cfg(path: str, objects: tuple[str, ...], args: EvalArgs) -> object:
+    """The checkpoint's environment config on ``objects``, sized by ``args``, in the attempts protocol's setting."""
     from tacbpm.eval.policy import checkpoint_config
     from tacbpm_tasks import evaluation_setting
 
@@ -91,8 +96,14 @@ def evaluate_row(path: str, obj: str, args: EvalArgs, seed: int, command: int = 
     cfg = _env_cfg(path, resolve_objects(obj), args)
     cfg.scene.seed = seed
     cfg.command.fixed_command = command
+    timeout = tacbpm_tasks.consecutive_goals_setting(cfg) if args.protocol == "consecutive" else 0
     env = tacbpm_tasks.make_from_cfg(cfg)
     policy, _ = load_policy(path, env.get_observations(), env_signature(env), env.device, bundle_mode=args.bundle_mode)
+    if args.protocol == "consecutive":
+        from tacbpm.eval.protocol import evaluate_consecutive
+
+        runs = evaluate_consecutive(env, policy, args.episodes, goal_timeout=timeout, cap=tacbpm_tasks.CONSECUTIVE_CAP)
+        return runs.summary()
     if cfg.task == "AxisRotation":
         return evaluate_axis(env, policy, args.episodes)
     if cfg.task == "GraspAnyPose":
@@ -194,6 +205,11 @@ def _success_line(key: tuple[str, ...], summary: dict, episodes: int | None = No
     return f"{' / '.join(key)}: success {100 * summary['success']:.2f}%"
 
 
+def _consecutive_line(key: tuple[str, ...], s: dict) -> str:
+    return (f"{key[-1]}: {s['consecutive']:.2f} consecutive goals (median {s['goals_median']:g}) over {s['episodes']} "
+            f"episodes; {100 * s['any_goal']:.1f}% reached one")  # fmt: skip
+
+
 def _axis_rows(method: str, path: str, objects: list[str], args: EvalArgs) -> list:
     """Six command rows per object (object k's command c uses seed ``--seed + 10 k + c``)."""
     from tacbpm_tasks import AXIS_COMMANDS
@@ -207,7 +223,14 @@ def _axis_rows(method: str, path: str, objects: list[str], args: EvalArgs) -> li
 
 def plan_table(args: EvalArgs) -> TablePlan:
     """The rows and layout of the requested evaluation; every checkpoint is checked first (:func:`check_tasks`)."""
-    from tacbpm.eval.tables import axis_table, generalist_table, grasp_table, object_table, transfer_table
+    from tacbpm.eval.tables import (
+        axis_table,
+        consecutive_table,
+        generalist_table,
+        grasp_table,
+        object_table,
+        transfer_table,
+    )
     from tacbpm_tasks import AXIS_COMMANDS
 
     commands = list(AXIS_COMMANDS)
@@ -218,6 +241,13 @@ def plan_table(args: EvalArgs) -> TablePlan:
         name = args.name or f"{Path(ckpt).parent.name}_{Path(ckpt).stem}"
         title = f"{ckpt} ({args.episodes} attempts per row)"
         task = check_tasks([ckpt], args.task, why="--task")
+        if args.protocol == "consecutive":
+            if task != "InHandAnyPose":
+                raise ValueError(f"--protocol consecutive counts goals of InHandAnyPose; {ckpt} is a {task} policy")
+            title = f"{ckpt}: consecutive goals within 0.1 rad, cap 50 ({args.episodes} episodes per row)"
+            plan_rows = [((o,), partial(evaluate_row, ckpt, o, args, args.seed + k)) for k, o in enumerate(rows)]
+            return TablePlan(name=f"{name}_consecutive" if not args.name else name, title=title, rows=plan_rows,
+                             render=consecutive_table, say=_consecutive_line)  # fmt: skip
         if task == "AxisRotation":
             return TablePlan(name=name, title=title, rows=_axis_rows("policy", ckpt, rows, args),
                              render=partial(axis_table, commands=commands))  # fmt: skip
@@ -230,6 +260,9 @@ def plan_table(args: EvalArgs) -> TablePlan:
                          say=partial(_success_line, episodes=args.episodes))  # fmt: skip
     if not args.runs:
         raise ValueError("--table needs --runs name=checkpoint,...")
+    if args.protocol != "attempts":
+        raise ValueError(f"--table {args.table} is the paper's layout (the attempts protocol); --protocol "
+                         f"{args.protocol} writes the per-object table of one --checkpoint")  # fmt: skip
     runs = _parse_runs(args.runs)
     paths = [p for t in runs.values() for p in (t.values() if isinstance(t, dict) else [t])]
     check_tasks(paths, args.task or TABLE_TASKS[args.table], why=f"--table {args.table}")

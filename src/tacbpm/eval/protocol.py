@@ -113,6 +113,86 @@ def evaluate(env: VecEnv, policy: Callable[[TensorDict], torch.Tensor], attempts
     )
 
 
+@dataclass
+class GoalRuns:
+    """Per-episode outcomes of the consecutive-goals protocol (:func:`evaluate_consecutive`)."""
+
+    goals: np.ndarray
+    """Goals reached in a row in each episode, (episodes,), 0 … ``cap``."""
+    end: np.ndarray
+    """Why each episode ended: ``drop``, ``goal_timeout`` or ``cap``, (episodes,)."""
+    cap: int
+    """Goals after which an episode ends as a full success."""
+
+    def summary(self) -> dict[str, float | str]:
+        """Mean consecutive goals with 1.96·s/√n, their distribution, and the share of episodes with a goal.
+
+        ``any_goal`` is Isaac Lab's rate (episodes that reached at least one goal); ``goals_p10`` … ``p90`` and
+        ``at_cap`` describe the distribution, ``goals`` lists every episode's count (for the CSV).
+        """
+        n = len(self.goals)
+        mean, ci = mean_ci(self.goals)
+        k_any = int((self.goals > 0).sum())
+        p10, median, p90 = np.percentile(self.goals, [10, 50, 90])
+        ends = {reason: float((self.end == reason).mean()) for reason in ("drop", "goal_timeout", "cap")}
+        return {
+            "episodes": n,
+            "consecutive": mean,
+            "consecutive_ci": ci,
+            "goals_p10": float(p10),
+            "goals_median": float(median),
+            "goals_p90": float(p90),
+            "at_cap": ends["cap"],
+            "any_goal": k_any / n,
+            "any_goal_ci": rate_ci(k_any, n),
+            "end_drop": ends["drop"],
+            "end_goal_timeout": ends["goal_timeout"],
+            "cap": self.cap,
+            "goals": " ".join(str(int(g)) for g in self.goals),
+        }
+
+
+def evaluate_consecutive(
+    env: VecEnv, policy: Callable[[TensorDict], torch.Tensor], episodes: int, *, goal_timeout: int, cap: int
+) -> GoalRuns:
+    """Consecutive goals as OpenAI (Dactyl) and DexPBT count them, batched over worlds like :func:`evaluate`.
+
+    ``env`` is in :func:`tacbpm_tasks.consecutive_goals_setting` (goals continue past success, no time-out of
+    its own) and freshly reset. Each episode counts the goals reached in a row until the object drops (or its
+    physics blows up), a goal is not reached within ``goal_timeout`` control steps, or ``cap`` goals are
+    reached; the protocol then resets the world itself (:meth:`TaskEnv.reset_worlds`). Each world runs
+    ``ceil(episodes / num_envs)`` episodes; the first ``episodes`` (world-major within a round) are counted.
+    """
+    n = env.num_envs
+    rounds = math.ceil(episodes / n)
+    goals = torch.zeros(n, dtype=torch.long, device=env.device)
+    since = torch.zeros_like(goals)  # control steps into the current goal
+    counted = torch.zeros_like(goals)
+    records: list[list[tuple[int, str]]] = [[] for _ in range(n)]
+    obs = env.get_observations()
+    with torch.inference_mode():
+        while int(counted.min()) < rounds:
+            obs, _, dones, extras = env.step(policy(obs))
+            success, dones = extras["success"].bool(), dones.bool()
+            goals += success.long()
+            since = torch.where(success, 0, since + 1)
+            timed_out = (since >= goal_timeout) & ~dones
+            capped = (goals >= cap) & ~dones
+            ended = dones | timed_out | capped
+            if bool(ended.any()):
+                for w in (ended & (counted < rounds)).nonzero().squeeze(-1).tolist():
+                    why = "cap" if bool(goals[w] >= cap) else ("drop" if bool(dones[w]) else "goal_timeout")
+                    records[w].append((int(goals[w]), why))
+                counted += ended.long()
+                restart = timed_out | capped  # a drop was reset by the env's own step
+                if bool(restart.any()):
+                    obs = env.reset_worlds(restart)
+                goals.masked_fill_(ended, 0)
+                since.masked_fill_(ended, 0)
+    order = [records[w][r] for r in range(rounds) for w in range(n)][:episodes]
+    return GoalRuns(goals=np.array([g for g, _ in order]), end=np.array([e for _, e in order]), cap=cap)
+
+
 def evaluate_axis(env: VecEnv, policy: Callable[[TensorDict], torch.Tensor], attempts: int) -> dict[str, float]:
     """Axis-rotation row (one object, one command) with 95 % CIs.
 

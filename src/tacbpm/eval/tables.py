@@ -1,6 +1,8 @@
 """The paper's table layouts as Markdown and CSV.
 
 - :func:`object_table`: one policy, one row per object (success, Wilson interval, Steps†, drop, progress).
+- :func:`consecutive_table`: one policy under the consecutive-goals protocol (goals in a row at 0.1 rad, cap 50;
+  the share of episodes with a goal).
 - :func:`generalist_table`: Table II — methods as column pairs (Succ., Steps†), seen rows, Seen Avg.,
   unseen rows, Unseen Avg.; Avg. rows are means over objects with 1.96·s/√n.
 - :func:`transfer_table`: Table III — methods as rows, objects (and Multi) as column pairs.
@@ -83,6 +85,33 @@ def object_table(summaries: dict[str, dict]) -> tuple[str, str]:
         )
         csv_rows.append([obj] + [s[k] for k in csv_header[1:]])
     return _markdown(header, md_rows), _csv(csv_header, csv_rows)
+
+
+def consecutive_table(summaries: dict[str, dict]) -> tuple[str, str]:
+    """(Markdown, CSV) of one policy under the consecutive-goals protocol, one row per object.
+
+    Consecutive goals (mean ±1.96·s/√n, median, 10th–90th percentile, share at the cap), Isaac Lab's rate
+    (episodes with at least one goal) and how episodes ended; the CSV also lists every episode's count.
+    """
+    header = ["Object", "Episodes", "Consecutive goals", "Median", "p10–p90", "At cap", "≥1 goal", "Drop"]
+    keys = ["episodes", "consecutive", "consecutive_ci", "goals_median", "goals_p10", "goals_p90", "at_cap", "cap",
+            "any_goal", "any_goal_ci", "end_drop", "end_goal_timeout", "goals"]  # fmt: skip
+    md_rows, csv_rows = [], []
+    for obj, s in summaries.items():
+        md_rows.append(
+            [
+                obj,
+                str(s["episodes"]),
+                fmt_mean(s["consecutive"], s["consecutive_ci"]),
+                f"{s['goals_median']:g}",
+                f"{s['goals_p10']:g}–{s['goals_p90']:g}",
+                f"{100 * s['at_cap']:.1f}% (of {s['cap']})",
+                fmt_rate(s["any_goal"], s["any_goal_ci"]),
+                f"{100 * s['end_drop']:.1f}%",
+            ]
+        )
+        csv_rows.append([obj] + [s[k] for k in keys])
+    return _markdown(header, md_rows), _csv(["object", *keys], csv_rows)
 
 
 def _avg_row(label: str, methods: list[str], results: dict, objects: list[str]) -> tuple[list[str], list]:
