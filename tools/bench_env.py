@@ -31,7 +31,7 @@ worlds reset for non-finite physics during the run, and the torch ops per ``env.
 ``--variants`` repeats every row with other physics settings (``SimCfg`` fields), named, e.g.
 ``--variants "base:;iters10:solver_iterations=10,ls_iterations=10;noground:ground_plane=false"``: the
 numbers of one run on one card are then comparable (a setting is kept only if the hold test, the
-non-finite count and a teacher A/B agree, see the README).
+non-finite count and a teacher A/B agree, see docs/benchmarks.md).
 
 ``--taxels`` repeats every row with the fingertip taxel grids on (``tactile.taxels``, the default 10 × 7 grid per
 pad; variant ``<name>+taxels``): the cost of the grids in the same run, with the memory their buffers take

@@ -1,5 +1,5 @@
 #!/bin/bash
-# The GPU runs behind the README's GPU numbers, one stage per call of a time-limited GPU job
+# The GPU runs behind the GPU numbers of docs/results.md, one stage per call of a time-limited GPU job
 # (each stage ends well inside 10 minutes; a stage that stops is continued by running it again).
 #
 #   bash tools/gpu_runs.sh bench 1024,8192 [STEPS]   # tools/bench_env.py -> $OUT/bench.json; with .base/ (an
@@ -9,7 +9,7 @@
 #                                                   # goes on from .resume/ab_state.tar (carry .resume) when a
 #                                                   # lease ended mid-variant: copy $OUT/ab_state.tar there
 #   bash tools/gpu_runs.sh train SECONDS             # sphere_0.5 teacher, resumes if a run exists
-#   bash tools/gpu_runs.sh teachers SECONDS          # the eight-teacher preset (cfg/teachers_spheres.yaml), resumable
+#   bash tools/gpu_runs.sh teachers SECONDS          # the eight-teacher preset (preset teachers_spheres), resumable
 #                                                   # across machines: the newest checkpoint (~57 MB), config and
 #                                                   # logs come back as $OUT/teachers_state.tar.part-* (15 MiB
 #                                                   # pieces); copy them into .resume/teachers/ and carry that

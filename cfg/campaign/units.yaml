@@ -118,7 +118,7 @@ units:
     name: prior-single-scale
     what: a tactile prior distilled from the sphere_1.0 teacher alone (the single-scale baseline's), same budget
     only: sphere_1.0
-  # Table III's other rows on block_03 and Multi: the no-tactile ablation and the baselines (README's variants).
+  # Table III's other rows on block_03 and Multi: the no-tactile ablation and the baselines (docs/training.md's variants).
   - <<: *downstream
     name: block_03-no-tactile
     what: the no-tactile ablation (residual latent on the no-tactile prior, tactile zeroed for the critic too)

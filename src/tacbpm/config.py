@@ -26,9 +26,9 @@ Variant = Literal[VARIANTS]
 class AgentCfg:
     """PPO agent: rollout, optimization and network settings.
 
-    The defaults are the teacher settings (documented in the README): horizon 16, adaptive learning rate
+    The defaults are the teacher settings (docs/training.md): horizon 16, adaptive learning rate
     around 5e-4, five epochs, four minibatches. The paper's distillation/downstream settings (horizon 8,
-    Adam 3e-4 fixed, minibatches of 32768 samples, five epochs) are the ``cfg/*paper*.yaml`` presets.
+    Adam 3e-4 fixed, minibatches of 32768 samples, five epochs) are the ``*_paper`` presets (``tacbpm/presets``).
     """
 
     num_steps_per_env: int = 16

@@ -387,7 +387,7 @@ class EnvCfg:
     grasp: GraspCfg = field(default_factory=GraspCfg)
     """GraspAnyPose's goals, placements and errors (the other built-in tasks refuse non-default values)."""
     calibration: str | None = None
-    """Calibration YAML (``tacbpm-calibrate servo``): its fitted servo gains replace the hand file's."""
+    """Calibration YAML (``tacbpm-calibrate --kind servo``): its fitted servo gains replace the hand file's."""
     use_grasp_cache: bool = True
     """Start episodes from the committed stable-grasp cache (objects/grasps/); off: from a palm drop."""
 

@@ -18,7 +18,7 @@ import signal
 import sys
 from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, TypeVar
+from typing import TYPE_CHECKING, Any, Literal, TypeVar
 
 import dacite
 import yaml
@@ -488,12 +488,16 @@ def run_cli(prog: str, prepare: Callable[[], Callable[[], object]]) -> int:
         except USER_ERRORS as err:
             print(f"{prog}: error: {error_line(err)}", file=sys.stderr)
             return 2
+        except RuntimeError as err:  # the environment's buffers on a small GPU
+            return _out_of_memory(prog, err)
         except (RunInterrupted, KeyboardInterrupt) as err:
             signum = err.signum if isinstance(err, RunInterrupted) else signal.SIGINT
             print(f"{prog}: {signal.Signals(signum).name} before the run started; nothing was saved", file=sys.stderr)
             return 128 + signum
         try:
             start()
+        except RuntimeError as err:
+            return _out_of_memory(prog, err)
         except (RunInterrupted, KeyboardInterrupt) as err:
             err = err if isinstance(err, RunInterrupted) else RunInterrupted(signal.SIGINT)
             print(f"{prog}: {interrupted_line(prog, err)}", file=sys.stderr)
@@ -502,6 +506,16 @@ def run_cli(prog: str, prepare: Callable[[], Callable[[], object]]) -> int:
             print(f"{prog}: error: {error_line(err)}", file=sys.stderr)
             return 2
     return 0
+
+
+def _out_of_memory(prog: str, err: RuntimeError) -> int:
+    """One line and exit 2 for torch's or Warp's out-of-device-memory error (what fits instead); re-raise others."""
+    from tacbpm.memory import is_out_of_memory, out_of_memory_line
+
+    if not is_out_of_memory(err):
+        raise err
+    print(f"{prog}: error: {out_of_memory_line(err)}", file=sys.stderr)
+    return 2
 
 
 def interrupted_line(prog: str, err: RunInterrupted) -> str:
@@ -620,8 +634,8 @@ class RunArgs:
 
     task: str = "InHandAnyPose"
     """Registered task id."""
-    num_envs: int | None = None
-    """Shortcut for --env.scene.num-envs."""
+    num_envs: int | Literal["auto"] | None = None
+    """Shortcut for --env.scene.num-envs; 'auto': the most worlds, up to the config's, that fit the free GPU memory."""
     device: str | None = None
     """Shortcut for --env.scene.device (also the training device): cpu or cuda:N."""
     seed: int | None = None
@@ -631,7 +645,7 @@ class RunArgs:
     resume: str | None = None
     """Run folder (or checkpoint file) to continue from."""
     preset: str | None = None
-    """YAML preset in cfg/ (name or path) applied before the flags."""
+    """Preset applied before the flags: a name among the package's presets (tacbpm/presets) or a YAML path."""
     name: str = ""
     """Suffix of the run folder name."""
     log_root: str = "runs"
@@ -647,7 +661,7 @@ class RunArgs:
         ``--num-envs``/``--device``/``--seed`` go to the env, torchrun's per-rank settings too, and
         ``--max-iterations`` to the budget; ``seed`` becomes the env's.
         """
-        if self.num_envs is not None:
+        if isinstance(self.num_envs, int):
             env.scene.num_envs = self.num_envs
         if self.device is not None:
             env.scene.device = self.device
@@ -670,6 +684,27 @@ class RunArgs:
             distributed=self.distributed, seed=self.seed, config=config, build=build,
             budget=(budget.max_iterations, budget.max_env_steps, budget.max_wall_time),
         )  # fmt: skip
+
+
+def apply_auto_num_envs(args: RunArgs, env: Any, *, num_steps: int, step: int, valid: Callable[[int], None]) -> None:
+    """``--num-envs auto``: the env's world count becomes the most that fit (:func:`tacbpm.memory.fit_num_envs`).
+
+    ``valid(n)`` raises ``ValueError`` for a count the rest of the config refuses (batch sizes).
+    """
+    if args.num_envs != "auto":
+        return
+    from tacbpm.memory import fit_num_envs
+
+    def ok(n: int) -> bool:
+        try:
+            valid(n)
+        except ValueError:
+            return False
+        return True
+
+    env.scene.num_envs, line = fit_num_envs(env.scene.device, env.scene.num_envs, num_steps=num_steps, step=step,
+                                            valid=ok)  # fmt: skip
+    print(line, flush=True)
 
 
 def apply_distributed(env: Any) -> int:

@@ -178,6 +178,8 @@ def parse_args(argv: list[str] | None = None) -> tuple[DistillArgs, dict]:
         args.env.tactile.taxels = TaxelCfg()
     args.env.validate()
     k = len(dict.fromkeys(args.env.scene.objects))
+    _run.apply_auto_num_envs(args, args.env, num_steps=args.distill.num_steps_per_env, step=k,
+                             valid=args.distill.validate)  # fmt: skip
     if args.env.scene.num_envs % k:
         raise ValueError(f"num_envs ({args.env.scene.num_envs}) must be a multiple of the {k} teachers")
     _check_budget(args.distill)

@@ -1,7 +1,7 @@
 """``tacbpm-export`` and ``tacbpm-calibrate``: a deployable ONNX policy, and sim-to-real calibration files.
 
     tacbpm-export --checkpoint runs/.../model_999.pt --out policy.onnx
-    tacbpm-calibrate servo --csv sinusoids.csv --out calibration.yaml
+    tacbpm-calibrate --kind servo --csv sinusoids.csv --out calibration.yaml
     tacbpm-calibrate tactile --csv presses.csv --out calibration.yaml      # adds to an existing file
 
 The exported graph takes the raw frame history (see ``tacbpm.deploy.export``) and returns the 22 joint

@@ -12,7 +12,7 @@ Variants (``--variant``, see ``tacbpm.runners.variants``): main (default with --
 no-tactile, single-scale, action-residual, pretrained-actor (--pretrained <teacher.pt>), scratch (the teachers'
 action head, no prior), scratch-plain (raw absolute targets).
 
-Precedence: task defaults < ``--preset`` (a YAML in ``cfg/``) < ``--env.*``/``--agent.*`` flags < the
+Precedence: task defaults < ``--preset`` (a shipped preset by name, or a YAML) < ``--env.*``/``--agent.*`` flags < the
 shortcuts (``--num-envs``, ``--device``, ``--seed``, ``--max-iterations``). ``--resume`` starts from the
 run's saved config instead of the task defaults; flags still override it (e.g. a larger budget).
 """
@@ -185,6 +185,8 @@ def parse_args(argv: list[str] | None = None) -> TrainArgs:
         # a taxel prior reads the grids it was distilled with: the env gets them, the actor reads them
         groups = _fit_env_to_prior(args.prior, env) if args.prior else ("student",)
         args.agent = resolve_agent(args.variant, args.agent, teacher, groups)
+    _run.apply_auto_num_envs(args, env, num_steps=args.agent.num_steps_per_env, step=partitions,
+                             valid=lambda n: args.agent.validate(n // partitions))  # fmt: skip
     args.agent.validate(env.scene.num_envs // partitions)
     for key in ("prior", "pretrained"):  # recorded absolute: a resume from another folder finds them
         if getattr(args, key):

@@ -4,7 +4,7 @@
     rt.run(read_sensors=my_read, write_targets=my_write, goal=lambda: goal_quat, rate_hz=20)
 
 ``read_sensors()`` returns ``(joint_pos [rad] (J,), pad_force (P,), pad_position (P, 3))`` in the frame
-layout of the README's "Real hand" section: joints in the policy's order, pads thumb first, raw sensor
+layout of docs/deploy.md: joints in the policy's order, pads thumb first, raw sensor
 readings (the calibration maps them to newtons and metres in each pad's frame); a graph of a taxel policy
 also takes ``taxels=`` (P, rows, cols, 3) [N] each step, zeroed where the processed pad reads no contact (the
 simulation's dead-band). The runtime keeps the

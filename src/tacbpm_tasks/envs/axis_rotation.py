@@ -58,7 +58,7 @@ def make_axis_env_cfg(
     """Axis-rotation config (episodes of 20 s = 400 control steps, the evaluation horizon).
 
     Randomization of object, contact, mass, actuation, observation noise, pushes and gravity is off by
-    default (CPU tests) and switched on by the presets in ``cfg/``; ``play`` has no effect on goals here.
+    default (CPU tests) and switched on by the presets (``axis_rotation``); ``play`` has no effect on goals here.
     """
     del play
     return EnvCfg(

@@ -41,7 +41,7 @@ from tacbpm_tasks.mdp.quat import (
 )
 
 GRASP_TEACHER_OBJECTS = ("rubber_hammer",)
-"""The teacher family (trained with object scales 0.9 … 1.1, ``cfg/grasp_teacher.yaml``)."""
+"""The teacher family (trained with object scales 0.9 … 1.1, the ``grasp_teacher`` preset)."""
 GRASP_HELD_OUT_OBJECTS = ("small_hammer", "blue_brush", "staples_marker", "mallet_hammer")
 """The paper's Table V tools, never seen by the teachers."""
 

@@ -1,0 +1,99 @@
+"""World counts that fit a GPU: ``--num-envs auto``, and what to do when a run runs out of device memory.
+
+The estimate per 1000 worlds is the environment's device memory measured by ``tools/bench_env.py`` on an
+H100 (520 MiB per 1k worlds at 1024 worlds, ``results/bench_h100_3691091.json``: the largest per-world figure
+measured, fixed costs included) plus the training's rollout storage, counted from the run's horizon with
+:data:`STORAGE_FLOATS` observation, action and return values per world and step, twice (the storage and the
+minibatch being read). :data:`MARGIN` of the free memory is kept back for the CUDA context, the networks,
+the optimizer and allocator fragmentation. Not yet checked on a small card: the out-of-memory line says which
+count would fit by the same estimate, so a run that does not fit says what to try.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+ENV_MIB_PER_1K = 520.0
+"""Device memory of the environment per 1000 worlds [MiB] (H100 bench, 1024 worlds, commit 3691091)."""
+STORAGE_FLOATS = 1024
+"""Float32 values a rollout stores per world and step (student, goal, cue, privileged and critic groups,
+actions, log-probabilities, values, returns: ~700 for the default hand), rounded up."""
+MARGIN = 0.15
+"""Share of the free device memory not planned for."""
+
+
+def mib_per_1k_worlds(num_steps: int) -> float:
+    """Estimated device memory of a training run per 1000 worlds [MiB] with a rollout of ``num_steps``."""
+    return ENV_MIB_PER_1K + 2 * num_steps * STORAGE_FLOATS * 4 * 1000 / 2**20
+
+
+def free_device_mib(device: str) -> tuple[float, float]:
+    """(free, total) device memory [MiB] of ``device`` (a CUDA device)."""
+    import torch
+
+    free, total = torch.cuda.mem_get_info(torch.device(device))
+    return free / 2**20, total / 2**20
+
+
+def fit_num_envs(
+    device: str, configured: int, *, num_steps: int, step: int, valid: Callable[[int], bool]
+) -> tuple[int, str]:
+    """The largest world count up to ``configured`` that fits ``device``'s free memory and ``valid`` accepts.
+
+    Args:
+        device: ``cpu`` (the configured count is kept: host memory is not planned) or ``cuda:N``.
+        configured: The preset's or the flag's count, the most ``auto`` picks (presets are tuned at it).
+        num_steps: The rollout's horizon (its storage grows with it).
+        step: Counts are multiples of this (the teachers' partitions).
+        valid: Whether a count suits the rest of the config (batch and minibatch sizes).
+
+    Returns:
+        The count and the line that says why.
+
+    Raises:
+        ValueError: If not even ``step`` worlds fit, or no count is valid.
+    """
+    if not device.startswith("cuda"):
+        return configured, f"--num-envs auto: {configured} worlds (the config's; on {device} no device memory to plan)"
+    free, total = free_device_mib(device)
+    per_1k = mib_per_1k_worlds(num_steps)
+    fits = int(free * (1 - MARGIN) / per_1k * 1000)
+    for n in range(min(configured, fits) // step * step, 0, -step):
+        if valid(n):
+            return n, (
+                f"--num-envs auto: {n} worlds ({free / 1024:.1f} of {total / 1024:.1f} GiB free on {device}; about "
+                f"{per_1k:.0f} MiB per 1k worlds, {100 * MARGIN:.0f} % kept back; the config asks for {configured})"
+            )
+    raise ValueError(
+        f"--num-envs auto: {free / 1024:.1f} GiB free on {device} fit about {fits} worlds (at {per_1k:.0f} MiB per "
+        f"1k), and no count up to {min(configured, fits)} suits the config's batch sizes; free the device or lower "
+        "--agent.mini-batch-size"
+    )
+
+
+def out_of_memory_line(err: BaseException, *, num_steps: int = 16) -> str:
+    """What to do after the device ran out of memory: the world count its free memory fits, by the estimate.
+
+    The free memory is read once this process has given its cached blocks back (what another run would get).
+    """
+    import torch
+
+    torch.cuda.empty_cache()
+    device = f"cuda:{torch.cuda.current_device()}"
+    free, total = free_device_mib(device)
+    fits = int(free * (1 - MARGIN) / mib_per_1k_worlds(num_steps) * 1000)
+    first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+    return (
+        f"out of device memory ({first[:120]}); {free / 1024:.1f} of {total / 1024:.1f} GiB of {device} are free now, "
+        f"about {fits} worlds by the estimate: rerun with --num-envs auto (or fewer worlds)"
+    )
+
+
+def is_out_of_memory(err: BaseException) -> bool:
+    """Whether ``err`` is torch's or Warp's out-of-device-memory error."""
+    import torch
+
+    text = str(err)
+    return isinstance(err, torch.cuda.OutOfMemoryError) or (
+        isinstance(err, RuntimeError) and ("out of memory" in text or "Failed to allocate" in text)
+    )
