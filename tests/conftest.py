@@ -20,3 +20,17 @@ wp.config.quiet = True
 @pytest.fixture(scope="session")
 def repo_root() -> Path:
     return ROOT
+
+
+@pytest.fixture(scope="session")
+def tiny_run(tmp_path_factory) -> Path:
+    """One tiny sphere_0.5 teacher run (4 worlds, 2 iterations of 4 steps, a checkpoint per iteration), trained
+    once per test session and shared: tests copy it before changing anything in it."""
+    from tacbpm.cli import train as train_cli
+
+    root = tmp_path_factory.mktemp("tiny_run")
+    argv = ["--task", "InHandAnyPose", "--object", "sphere_0.5", "--device", "cpu", "--no-progress"]
+    argv += ["--num-envs", "4", "--agent.num-steps-per-env", "4", "--agent.save-interval", "1"]
+    assert train_cli.main([*argv, "--max-iterations", "2", "--log-root", str(root)]) == 0
+    (run,) = (root / "InHandAnyPose").iterdir()
+    return run

@@ -74,7 +74,11 @@ def test_distillation_writes_a_reloadable_bundle_and_its_metrics(pipeline):
         assert sorted(scalars[tag]) == [0, 1], tag
 
 
-@pytest.mark.parametrize("variant", ["main", "frozen-decoder", "scratch"])
+@pytest.mark.parametrize(
+    "variant",
+    # main in the default suite; the other variants' configs are unit-tested (test_residual_latent, test_config)
+    ["main", pytest.param("frozen-decoder", marks=pytest.mark.slow), pytest.param("scratch", marks=pytest.mark.slow)],
+)
 def test_downstream_variants_train_and_evaluate(pipeline, variant):
     root, _, distill = pipeline
     runs = str(root / f"runs_{variant}")
@@ -197,6 +201,7 @@ def test_pipeline_tool_records_stages_and_skips_finished_ones(tmp_path):
     assert forgot.returncode != 0 and "pass --teachers" in forgot.stderr
 
 
+@pytest.mark.slow  # 47 s; the taxel controller, bundle, actor and export pieces are unit-tested (test_taxel_controller)
 def test_a_taxel_prior_distils_trains_evaluates_and_exports_with_the_grids(pipeline):
     """``--model.tactile taxels`` end to end: distil, one downstream run, evaluation, ONNX with a ``taxels`` input."""
     import numpy as np

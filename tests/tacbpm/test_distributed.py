@@ -7,6 +7,8 @@ import re
 import subprocess
 import sys
 
+import pytest
+
 TORCHRUN = [sys.executable, "-m", "torch.distributed.run", "--nproc-per-node", "2", "-m"]
 
 
@@ -58,6 +60,7 @@ def test_distributed_needs_torchrun(tmp_path):
     assert run.returncode != 0 and "needs torchrun" in run.stderr
 
 
+@pytest.mark.slow  # 30 s; two PPO ranks ending identical stay in the default suite (test_two_ranks_on_gloo_...)
 def test_teachers_and_distillation_on_two_ranks_end_identical(tmp_path):
     common = ["--num-envs", "4", "--max-iterations", "2", "--device", "cpu", "--distributed", "--no-progress"]
     teachers = subprocess.run(

@@ -152,24 +152,8 @@ def test_grasp_table_layout_and_best_marks():
     assert csv_text.splitlines()[1].startswith("small_hammer,0.7773,0.01,8.73,0.1,11.09,0.2,0.9756")
 
 
-def test_eval_cli_on_a_tiny_checkpoint_writes_both_files(tmp_path):
-    runs = tmp_path / "runs"
-    train = [
-        sys.executable,
-        "-m",
-        "tacbpm.cli.train",
-        "--object",
-        "sphere_0.5",
-        "--num-envs",
-        "8",
-        "--max-iterations",
-        "1",
-        "--no-progress",
-        "--log-root",
-        str(runs),
-    ]
-    assert subprocess.run(train, capture_output=True).returncode == 0
-    (ckpt,) = runs.glob("InHandAnyPose/*/model_0.pt")
+def test_eval_cli_on_the_zoo_teacher_writes_both_files(tmp_path):
+    ckpt = "zoo:teacher_sphere_0.5"  # a real policy without training one first (the zoo ships it)
     cmd = [
         sys.executable,
         "-m",

@@ -10,7 +10,20 @@ import pytest
 
 SRC = Path(__file__).resolve().parents[2] / "src"
 SIMULATOR = ("newton", "warp", "mujoco", "mujoco_warp")
-LAYERS = ["files", "zoo", "memory", "distributed", "wrappers", "logging", "models", "config", "algorithms", "runners", "eval", "deploy"]
+LAYERS = [
+    "files",
+    "zoo",
+    "memory",
+    "distributed",
+    "wrappers",
+    "logging",
+    "models",
+    "config",
+    "algorithms",
+    "runners",
+    "eval",
+    "deploy",
+]
 LAYERS += ["cli"]
 """tacbpm's layers (folders and top-level modules), bottom to top: a module may import its own and those below."""
 

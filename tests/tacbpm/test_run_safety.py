@@ -41,11 +41,8 @@ def train(*argv):
 
 
 @pytest.fixture(scope="module")
-def run_dir(tmp_path_factory):
-    root = tmp_path_factory.mktemp("runs")
-    assert train(*TINY, "--max-iterations", "2", "--agent.save-interval", "1", "--log-root", str(root)) == 0
-    (run,) = (root / "InHandAnyPose").iterdir()
-    return run
+def run_dir(tiny_run):
+    return tiny_run  # tests/conftest.py: trained once per session
 
 
 def copy_run(run_dir, tmp_path):
