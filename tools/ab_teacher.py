@@ -69,12 +69,10 @@ def train_seconds(scalars: dict[str, dict[int, float]]) -> float:
 
 def run_progress(run: Path) -> tuple[int, float]:
     """(env steps of the newest checkpoint, training seconds: collection + update time summed over iterations)."""
-    import torch
-
+    from tacbpm.checkpoints import latest_checkpoint, read_checkpoint
     from tacbpm.logging.mcap_log import read_run_scalars
-    from tacbpm.runners.checkpoint import latest_checkpoint
 
-    steps = int(torch.load(latest_checkpoint(run), map_location="cpu", weights_only=False).get("env_steps", 0))
+    steps = int(read_checkpoint(latest_checkpoint(run)).get("env_steps", 0))
     return steps, train_seconds(read_run_scalars(run))
 
 
@@ -91,11 +89,10 @@ def checkpoint_row(name: str, path: Path, spec: dict, args: argparse.Namespace, 
 
     Training seconds come from the MCAP log beside it (``<stem>.mcap``) when there is one.
     """
-    import torch
-
+    from tacbpm.checkpoints import read_checkpoint
     from tacbpm.logging.mcap_log import read_scalars
 
-    payload = torch.load(path, map_location="cpu", weights_only=False)
+    payload = read_checkpoint(path)
     log = path.with_suffix(".mcap")
     seconds = train_seconds(read_scalars(log)) if log.is_file() else 0.0
     return {
@@ -199,7 +196,7 @@ def save_state(root: Path, path: Path) -> None:
     Finished variants travel as their rows (and ``<variant>.tar``), so the tar stays at one full checkpoint
     (~8 MB for a teacher) per variant in progress. Written atomically.
     """
-    from tacbpm.runners.checkpoint import latest_checkpoint
+    from tacbpm.checkpoints import latest_checkpoint
 
     finished = {r["variant"] for r in load_rows(root)}
     files = list(root.glob("rows.jsonl")) + list(root.glob("*/preset.yaml"))
@@ -287,7 +284,7 @@ def main() -> int:
         if steps < int(spec["env_steps"]):
             print(f"{name}: {steps:,} of {int(spec['env_steps']):,} env steps; run again to continue")
             break
-        from tacbpm.runners.checkpoint import latest_checkpoint
+        from tacbpm.checkpoints import latest_checkpoint
 
         steps, seconds = run_progress(run)
         summary = evaluate(latest_checkpoint(run), spec, args.device)

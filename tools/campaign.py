@@ -173,9 +173,10 @@ def eval_protocol(checkpoint: Path, obj: str, device: str, attempts: int = 1000)
 
 
 def run_ab(unit: dict, out: Path, ctx: dict) -> dict:
-    import torch
+
     from ab_teacher import latest_run, train_seconds
 
+    from tacbpm.checkpoints import read_checkpoint
     from tacbpm.logging.mcap_log import read_run_scalars
 
     work = ctx["work"] / "ab"
@@ -202,7 +203,7 @@ def run_ab(unit: dict, out: Path, ctx: dict) -> dict:
             print(f"curve point {it}: {'no checkpoint' if not ckpt.is_file() else 'no time left'}")
             continue
         s = eval_protocol(ckpt, obj, ctx["device"], attempts)
-        steps = int(torch.load(ckpt, map_location="cpu", weights_only=False).get("env_steps", 0))
+        steps = int(read_checkpoint(ckpt).get("env_steps", 0))
         points.append(curve_point(unit["name"], obj, it, steps, scalars, s))
     write_curve(out / "curve.csv", points)
     pack_run(run, out / "run.tar", logs=True)
@@ -286,8 +287,8 @@ def teacher_substeps(unit: dict, ctx: dict) -> int:
 def run_teachers(unit: dict, out: Path, ctx: dict) -> dict:
     from teacher_curve import minutes_at
 
+    from tacbpm.checkpoints import latest_checkpoint
     from tacbpm.logging.mcap_log import read_run_scalars
-    from tacbpm.runners.checkpoint import latest_checkpoint
 
     objects, attempts = unit["objects"], int(unit.get("eval_attempts", 1000))
     substeps = teacher_substeps(unit, ctx)
@@ -335,10 +336,10 @@ def run_teachers(unit: dict, out: Path, ctx: dict) -> dict:
 
 def split_teachers(ckpt: Path, out: Path, ctx: dict) -> dict:
     """``tools/zoo.py teachers``: the run checkpoint's teachers as slim ``teacher_<object>.pt`` files in ``out``."""
-    import torch
+    from tacbpm.checkpoints import read_checkpoint
 
     sh([sys.executable, "tools/zoo.py", "teachers", str(ckpt), str(out)], ctx["log"])
-    payload = torch.load(ckpt, map_location="cpu", weights_only=False)
+    payload = read_checkpoint(ckpt)
     return {"iter": int(payload["iter"]), "env_steps": int(payload.get("env_steps", 0))}
 
 
@@ -381,7 +382,7 @@ def avg_rows(rows: list[dict], method: str) -> str:
 
 def run_prior(unit: dict, out: Path, ctx: dict) -> dict:
     """A latent prior distilled from the zoo's teachers (``tacbpm-distill``), evaluated with the protocol."""
-    from tacbpm.files import read_checkpoint
+    from tacbpm.checkpoints import read_checkpoint
 
     runs = ctx["work"] / "runs"
     wall = int(ctx["deadline"].left() - float(unit.get("eval_seconds", 240)) - 60)
@@ -405,7 +406,7 @@ def run_prior(unit: dict, out: Path, ctx: dict) -> dict:
 
 def run_downstream(unit: dict, out: Path, ctx: dict) -> dict:
     """A downstream policy (``tacbpm-train --variant``, on the zoo's prior unless scratch), evaluated on its object."""
-    from tacbpm.runners.checkpoint import latest_checkpoint
+    from tacbpm.checkpoints import latest_checkpoint
 
     runs = ctx["work"] / "runs"
     wall = int(ctx["deadline"].left() - float(unit.get("eval_seconds", 60)) - 60)
@@ -588,7 +589,7 @@ def check_file(path: Path) -> None:
     if not path.is_file():
         raise CampaignError(f"{path}: missing")
     if path.suffix == ".pt":
-        from tacbpm.files import read_checkpoint
+        from tacbpm.checkpoints import read_checkpoint
 
         try:
             read_checkpoint(path)

@@ -15,6 +15,7 @@ import numpy as np
 import torch
 
 import tacbpm_tasks
+from tacbpm.checkpoints import read_checkpoint
 from tacbpm.cli._run import env_cfg_from_dict
 from tacbpm.eval.plots import plot_latent_tsne
 from tacbpm.eval.policy import checkpoint_config
@@ -39,7 +40,7 @@ def prior_samples(prior: str, steps: int, num_envs: int, device: str) -> np.ndar
 
 
 def executed_latents(checkpoint: str, steps: int, num_envs: int, device: str) -> np.ndarray:
-    payload = torch.load(checkpoint, weights_only=False, map_location=device)
+    payload = read_checkpoint(checkpoint, map_location=device)
     if payload.get("config", {}).get("variant") not in ("main", "frozen-decoder", "no-tactile", "single-scale"):
         raise SystemExit(f"{checkpoint} is not a residual-latent policy")
     cfg = env_cfg_from_dict(payload["config"]["env"], what=checkpoint)

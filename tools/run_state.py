@@ -20,8 +20,8 @@ from pathlib import Path
 
 import torch
 
+from tacbpm.checkpoints import latest_checkpoint, read_checkpoint, without_optimizer
 from tacbpm.cli.pipeline import run_finished
-from tacbpm.runners.checkpoint import latest_checkpoint
 
 SMALL = ("*.yaml", "*.md", "*.csv", "*.json", "teacher_*.pt")
 """Taken wherever they are under the root (teacher_<object>.pt: the teachers a pipeline distills)."""
@@ -37,12 +37,8 @@ def run_files(run: Path) -> list[Path]:
 
 def add_without_optimizer(tar: tarfile.TarFile, path: Path, arcname: str) -> None:
     """A checkpoint into ``tar`` without its optimizer state (about a third of the size)."""
-    payload = torch.load(path, map_location="cpu", weights_only=False)
-    payload.pop("optimizer_state_dict", None)
-    if isinstance(payload.get("batched"), dict):  # an eight-teacher run's Adam state
-        payload["batched"].pop("optimizer", None)
     data = io.BytesIO()
-    torch.save(payload, data)
+    torch.save(without_optimizer(read_checkpoint(path)), data)
     info = tarfile.TarInfo(arcname)
     info.size, info.mtime = data.tell(), int(path.stat().st_mtime)
     data.seek(0)

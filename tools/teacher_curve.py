@@ -101,8 +101,7 @@ def main() -> int:
     parser.add_argument("--out", default="results/ab/curve", help="<out>.csv and <out>.png")
     args = parser.parse_args()
 
-    import torch
-
+    from tacbpm.checkpoints import read_checkpoint
     from tacbpm.logging.mcap_log import read_run_scalars
 
     out = Path(args.out)
@@ -111,7 +110,7 @@ def main() -> int:
     if not scalars:
         raise SystemExit(f"--log {args.log}: no log*.mcap with scalars there")
     for path in (Path(p) for p in args.checkpoints.split(",") if p):
-        payload = torch.load(path, map_location="cpu", weights_only=False)
+        payload = read_checkpoint(path)
         iteration, obj = int(payload["iter"]), payload.get("teacher", args.object)
         label = args.label.replace("{object}", obj)
         if any(r["label"] == label and int(r["iteration"]) == iteration for r in rows):

@@ -43,13 +43,13 @@ from pathlib import Path
 import yaml
 
 from tacbpm import zoo as zoo_lib
+from tacbpm.checkpoints import read_checkpoint, slim_policy
 from tacbpm.cli._run import load_yaml
-from tacbpm.files import atomic_save, atomic_write, describe_os_error, file_sha256, read_checkpoint
+from tacbpm.files import atomic_save, atomic_write, describe_os_error, file_sha256
 from tacbpm.zoo import ZooError  # refused input; main() prints it as one line and exits 2
 
 REPO = Path(__file__).resolve().parents[1]
 ZOO = REPO / "zoo"
-KEEP = ("kind", "teacher", "iter", "env_steps", "config", "signature", "obs_groups", "actor_cfg", "env_state")
 COMMIT_RE = re.compile(r"[0-9a-f]{7,40}")
 """A commit as ``git rev-parse --short`` writes it: 7 to 40 lowercase hex digits."""
 SUMMARY_KEYS = ("attempts", "success", "success_ci", "success_wilson_low", "success_wilson_high", "steps", "drop")
@@ -114,14 +114,11 @@ def manifest_with(entries: dict[str, dict], zoo: Path | None = None) -> str:
 
 
 def slim(payload: dict, *, source: str | Path = "checkpoint") -> dict:
-    """The actor of a PPO checkpoint (read from ``source``), MLP weights in float16 (normalizers stay float32)."""
-    if payload.get("kind") != "ppo" or not isinstance(payload.get("actor_state_dict"), dict):
-        raise ZooError(f"{source}: not a single-policy PPO checkpoint (kind {payload.get('kind')!r})")
-    actor = {
-        k: v.half() if k.startswith("mlp.") and v.is_floating_point() else v
-        for k, v in payload["actor_state_dict"].items()
-    }
-    return {**{k: payload[k] for k in KEEP if k in payload}, "actor_state_dict": actor, "zoo": True}
+    """:func:`tacbpm.checkpoints.slim_policy`, its refusal a ZooError."""
+    try:
+        return slim_policy(payload, source=source)
+    except ValueError as e:
+        raise ZooError(str(e)) from None
 
 
 def ab_row(spec: str) -> dict:

@@ -1,7 +1,7 @@
-"""Checkpoint files that survive crashes and full disks, and reads that name the problem.
+"""Files of a run that survive crashes and full disks: atomic writes, named write errors, the run lock.
 
-The bottom layer of the package (no other ``tacbpm`` imports): models, runners and the CLIs all save and
-load through these functions.
+The bottom layer of the package (no other ``tacbpm`` imports). Reading checkpoints (kinds, integrity, the
+newest readable one) is :mod:`tacbpm.checkpoints`.
 """
 
 from __future__ import annotations
@@ -9,9 +9,7 @@ from __future__ import annotations
 import errno
 import hashlib
 import os
-import pickle
 import shutil
-import zipfile
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -206,102 +204,3 @@ def file_sha256(path: str | Path) -> str:
         for block in iter(lambda: f.read(1 << 20), b""):
             digest.update(block)
     return digest.hexdigest()
-
-
-def _archive_problem(path: Path) -> str | None:
-    """Why ``path`` is not an intact ``torch.save`` archive (a member failing its CRC: bit rot), or ``None``."""
-    try:
-        with zipfile.ZipFile(path) as archive:
-            bad = archive.testzip()
-    except zipfile.BadZipFile as err:
-        return f"not a complete archive (truncated or not a checkpoint?): {err}"
-    except (OSError, RuntimeError, ValueError, EOFError) as err:  # an unreadable or damaged member header
-        return f"damaged archive: {str(err).splitlines()[0] if str(err) else type(err).__name__}"
-    if bad is not None:
-        return f"member {bad} fails its CRC check (bit rot or a damaged copy)"
-    return None
-
-
-def non_finite_tensors(payload: object, prefix: str = "") -> list[str]:
-    """Dotted keys of the floating-point tensors in ``payload`` (nested dicts/lists) holding NaN or inf."""
-    found = []
-    if isinstance(payload, torch.Tensor):
-        if payload.is_floating_point() and not bool(torch.isfinite(payload).all()):
-            found.append(f"{prefix} ({int((~torch.isfinite(payload)).sum())} of {payload.numel()} values)")
-    elif isinstance(payload, dict):
-        for key, value in payload.items():
-            found += non_finite_tensors(value, f"{prefix}.{key}" if prefix else str(key))
-    elif isinstance(payload, (list, tuple)):
-        for k, value in enumerate(payload):
-            found += non_finite_tensors(value, f"{prefix}[{k}]")
-    return found
-
-
-BUNDLE_FORMAT = "tacbpm.prior_bundle/1"
-"""``format`` of a prior bundle (``prior.pt``, :meth:`tacbpm.models.latent_controller.LatentController.save_bundle`)."""
-
-CHECKPOINT_KEYS = {
-    "ppo": ("iter", "config", "signature", "obs_groups", "actor_cfg", "actor_state_dict"),
-    "multi_teacher": ("iter", "config", "signature", "teachers", "batched"),
-    "distillation": ("iter", "config", "signature"),
-    "prior_bundle": ("state_dict", "latent_cfg", "dims", "meta"),
-}
-"""What each kind of tacbpm checkpoint holds at least: a PPO policy (a teacher, a downstream policy, a zoo
-entry), eight batched teachers, a distillation run's state, a prior bundle."""
-
-
-def checkpoint_kind(payload: dict, path: str | Path = "checkpoint") -> str:
-    """The kind of a loaded checkpoint (a key of :data:`CHECKPOINT_KEYS`), its header checked.
-
-    Raises:
-        ValueError: If ``payload`` is no tacbpm checkpoint, or one that lacks what its kind holds.
-    """
-    kind = "prior_bundle" if payload.get("format") == BUNDLE_FORMAT else payload.get("kind")
-    if kind not in CHECKPOINT_KEYS:
-        keys = ", ".join(sorted(map(str, payload))[:6]) or "none"
-        raise ValueError(
-            f"{path} is not a tacbpm checkpoint (no known kind; its keys: {keys}); give a run's model_<it>.pt, "
-            "a teacher_<object>.pt or a prior.pt"
-        )
-    missing = [key for key in CHECKPOINT_KEYS[kind] if key not in payload]
-    if missing:
-        raise ValueError(f"{path} is an incomplete tacbpm {kind} checkpoint: it has no {', '.join(missing)}")
-    return kind
-
-
-def read_checkpoint(path: str | Path, map_location: str = "cpu", *, kinds: tuple[str, ...] | None = None) -> dict:
-    """Load a tacbpm checkpoint or bundle, checked: intact archive, a dict, finite tensors.
-
-    The archive's CRCs are checked before it is unpickled (``torch.load`` itself reads a flipped byte of a
-    weight as a different weight), and every floating-point tensor must be finite (a diverged run's
-    checkpoint is refused rather than evaluated, exported or resumed from). So a run folder's fallback to its
-    previous checkpoint (:func:`tacbpm.runners.checkpoint.newest_readable_checkpoint`) covers bit rot and
-    divergence as it covers a save cut short.
-
-    Raises:
-        FileNotFoundError: If there is no such file.
-        ValueError: If the file is truncated, corrupt, not a checkpoint (a dict) or holds non-finite values; with
-            ``kinds``, also if it is not a complete checkpoint of one of those kinds (:func:`checkpoint_kind`).
-    """
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"checkpoint not found: {path}")
-    problem = _archive_problem(path)
-    if problem is not None:
-        raise ValueError(f"{path} is not a readable checkpoint: {problem}")
-    try:
-        payload = torch.load(path, weights_only=False, map_location=map_location)
-    except (RuntimeError, EOFError, pickle.UnpicklingError, zipfile.BadZipFile, ValueError, OSError) as err:
-        reason = str(err).splitlines()[0] if str(err) else type(err).__name__
-        raise ValueError(f"{path} is not a readable checkpoint (truncated or corrupt?): {reason}") from None
-    if not isinstance(payload, dict):
-        raise ValueError(f"{path} is not a tacbpm checkpoint (it holds a {type(payload).__name__})")
-    if kinds is not None:
-        kind = checkpoint_kind(payload, path)
-        if kind not in kinds:
-            raise ValueError(f"{path} is a tacbpm {kind} checkpoint; this needs a {' or '.join(kinds)} checkpoint")
-    bad = non_finite_tensors(payload)
-    if bad:
-        more = f" and {len(bad) - 1} more" if len(bad) > 1 else ""
-        raise ValueError(f"{path} holds non-finite values in {bad[0]}{more} (a diverged run?)")
-    return payload

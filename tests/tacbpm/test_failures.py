@@ -12,10 +12,10 @@ import shutil
 import pytest
 import torch
 
+from tacbpm.checkpoints import latest_checkpoint, read_checkpoint
 from tacbpm.cli import eval as eval_cli
 from tacbpm.cli import train as train_cli
-from tacbpm.files import CheckpointWriteError, atomic_save, read_checkpoint, remove_stale_tmp
-from tacbpm.runners.checkpoint import latest_checkpoint
+from tacbpm.files import CheckpointWriteError, atomic_save, remove_stale_tmp
 
 TINY = ["--task", "InHandAnyPose", "--object", "sphere_0.5", "--device", "cpu", "--no-progress", "--num-envs", "4"]
 TINY += ["--agent.num-steps-per-env", "4", "--agent.save-interval", "1"]

@@ -17,9 +17,10 @@ import zipfile
 import pytest
 import torch
 
+from tacbpm.checkpoints import read_checkpoint
 from tacbpm.cli import eval as eval_cli
 from tacbpm.cli import train as train_cli
-from tacbpm.files import LOCK_INFO, RunBusyError, RunLock, atomic_save, read_checkpoint
+from tacbpm.files import LOCK_INFO, RunBusyError, RunLock, atomic_save
 
 TINY = ["--task", "InHandAnyPose", "--object", "sphere_0.5", "--device", "cpu", "--no-progress", "--num-envs", "4"]
 TINY += ["--agent.num-steps-per-env", "4", "--agent.save-interval", "1"]

@@ -12,6 +12,7 @@ SRC = Path(__file__).resolve().parents[2] / "src"
 SIMULATOR = ("newton", "warp", "mujoco", "mujoco_warp")
 LAYERS = [
     "files",
+    "checkpoints",
     "zoo",
     "memory",
     "distributed",

@@ -24,13 +24,12 @@ import pytest
 from test_failures import one_line_error, snapshot  # beside this file
 
 import tacbpm_tasks
+from tacbpm.checkpoints import latest_checkpoint, read_checkpoint
 from tacbpm.cli import _run
 from tacbpm.cli import eval as eval_cli
 from tacbpm.cli import pipeline as pipeline_cli
 from tacbpm.cli import train as train_cli
-from tacbpm.files import read_checkpoint
 from tacbpm.logging.mcap_log import read_messages, read_scalars
-from tacbpm.runners.checkpoint import latest_checkpoint
 
 TINY = ["--task", "InHandAnyPose", "--object", "sphere_0.5", "--device", "cpu", "--no-progress", "--num-envs", "4"]
 TINY += ["--agent.num-steps-per-env", "4"]

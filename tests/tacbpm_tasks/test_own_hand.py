@@ -60,8 +60,8 @@ def test_it_holds_a_sphere_from_its_own_grasp_cache_and_its_pads_feel_it(spec, c
 
 
 def test_a_teacher_trains_on_it_on_cpu(repo_root, tmp_path):
+    from tacbpm.checkpoints import latest_checkpoint
     from tacbpm.cli import train
-    from tacbpm.runners.checkpoint import latest_checkpoint
 
     argv = ["--robot", str(repo_root / SPEC_FILE), "--object", "sphere_0.6", "--num-envs", "4", "--device", "cpu"]
     argv += ["--max-iterations", "2", "--agent.num-steps-per-env", "4", "--no-progress", "--log-root", str(tmp_path)]

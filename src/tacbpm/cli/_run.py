@@ -287,8 +287,7 @@ def resolve_resume(path: str, *, quiet: bool = False) -> tuple[Path, Path]:
         FileNotFoundError: If there is no such folder/file or the folder holds no checkpoint.
         ValueError: If the checkpoint (or every checkpoint of the folder) is unreadable.
     """
-    from tacbpm.files import read_checkpoint
-    from tacbpm.runners.checkpoint import newest_readable_checkpoint
+    from tacbpm.checkpoints import newest_readable_checkpoint, read_checkpoint
 
     p = Path(path)
     if p.is_file():
@@ -312,8 +311,7 @@ def refuse_older_checkpoint(checkpoint: Path) -> None:
     Raises:
         ValueError: If a newer readable checkpoint exists in the checkpoint's folder.
     """
-    from tacbpm.files import read_checkpoint
-    from tacbpm.runners.checkpoint import CHECKPOINT_RE
+    from tacbpm.checkpoints import CHECKPOINT_RE, read_checkpoint
 
     match = CHECKPOINT_RE.search(checkpoint.name)
     if match is None:
@@ -520,7 +518,7 @@ def _out_of_memory(prog: str, err: RuntimeError) -> int:
 
 def interrupted_line(prog: str, err: RunInterrupted) -> str:
     """``stopped by SIGTERM; saved <run>/model_12.pt; continue with: <prog> --resume <run>``."""
-    from tacbpm.runners.checkpoint import latest_checkpoint
+    from tacbpm.checkpoints import latest_checkpoint
 
     if err.checkpoint is not None:
         return f"{err}; saved {err.checkpoint}; continue with: {prog} --resume {err.checkpoint.parent}"

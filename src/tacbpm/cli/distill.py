@@ -30,9 +30,9 @@ import tyro
 
 from tacbpm import zoo
 from tacbpm.algorithms.distillation import DistillCfg
+from tacbpm.checkpoints import read_checkpoint
 from tacbpm.cli import _run
 from tacbpm.cli._run import RunArgs, run_cli
-from tacbpm.files import read_checkpoint
 from tacbpm_tasks import EnvCfg, TaxelCfg
 
 

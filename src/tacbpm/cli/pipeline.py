@@ -33,9 +33,9 @@ import tyro
 import yaml
 
 from tacbpm import zoo
+from tacbpm.checkpoints import latest_checkpoint, newest_readable_checkpoint
 from tacbpm.cli._run import load_yaml
 from tacbpm.files import atomic_write
-from tacbpm.runners.checkpoint import latest_checkpoint, newest_readable_checkpoint
 from tacbpm.runners.stop import ForwardedSignals, RunInterrupted
 
 PRESETS = {

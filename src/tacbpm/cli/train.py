@@ -125,7 +125,7 @@ def _fit_env_to_prior(path: str, env: object) -> tuple[str, ...]:
     Raises:
         ValueError: If the config already has other grids than the prior's.
     """
-    from tacbpm.files import read_checkpoint
+    from tacbpm.checkpoints import read_checkpoint
     from tacbpm.runners.variants import prior_groups
     from tacbpm_tasks import TaxelCfg
 
@@ -177,7 +177,7 @@ def parse_args(argv: list[str] | None = None) -> TrainArgs:
     if args.teachers and env.scene.num_envs % partitions:
         raise ValueError(f"--teachers: num_envs ({env.scene.num_envs}) must be a multiple of the {partitions} teachers")
     if args.variant and not args.resume:  # resolved before config.yaml is written; a resume keeps what it saved
-        from tacbpm.files import read_checkpoint
+        from tacbpm.checkpoints import read_checkpoint
         from tacbpm.runners.variants import resolve_agent
 
         teacher = read_checkpoint(args.pretrained, map_location="cpu") if args.pretrained else None

@@ -29,8 +29,8 @@ from pathlib import Path
 import torch
 import torch.nn as nn
 
-from tacbpm.files import read_checkpoint
-from tacbpm.models.latent_controller import BUNDLE_FORMAT, LatentController
+from tacbpm.checkpoints import BUNDLE_FORMAT, read_checkpoint
+from tacbpm.models.latent_controller import LatentController
 from tacbpm.models.model_cfg import build_model
 
 DEPLOYABLE_GROUPS = {"student", "student_taxels", "goal"}
@@ -116,7 +116,7 @@ def build_exported(
     Raises:
         ValueError: For teachers (they read privileged simulator state), other non-deployable checkpoints, and
             weights or normalizer statistics with NaN or inf (a diverged run: the graph would send NaN targets;
-            :func:`tacbpm.files.read_checkpoint` refuses them).
+            :func:`tacbpm.checkpoints.read_checkpoint` refuses them).
     """
     payload = read_checkpoint(checkpoint)
     if payload.get("format") == BUNDLE_FORMAT:

@@ -8,8 +8,8 @@ from pathlib import Path
 import torch
 from tensordict import TensorDict
 
-from tacbpm.files import CHECKPOINT_KEYS, read_checkpoint
-from tacbpm.models.latent_controller import BUNDLE_FORMAT, LatentController, check_bundle_fits
+from tacbpm.checkpoints import BUNDLE_FORMAT, CHECKPOINT_KEYS, read_checkpoint
+from tacbpm.models.latent_controller import LatentController, check_bundle_fits
 from tacbpm.models.model_cfg import build_model
 from tacbpm.runners.checkpoint import check_signature
 

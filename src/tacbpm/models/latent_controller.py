@@ -26,7 +26,7 @@ import torch.nn as nn
 from rsl_rl.modules import MLP, EmpiricalNormalization
 from rsl_rl.utils import resolve_nn_activation
 
-from tacbpm.files import BUNDLE_FORMAT
+from tacbpm.checkpoints import BUNDLE_FORMAT
 
 
 @dataclass(kw_only=True)
@@ -271,7 +271,7 @@ class LatentController(nn.Module):
         Raises:
             ValueError: If the file is not a prior bundle.
         """
-        from tacbpm.files import read_checkpoint
+        from tacbpm.checkpoints import read_checkpoint
 
         payload = read_checkpoint(path, map_location=map_location)
         if payload.get("format") != BUNDLE_FORMAT:

@@ -1,59 +1,16 @@
-"""Checkpoints in run folders: the newest readable one, RNG state, and compatibility checks against the environment.
+"""What a runner's checkpoint holds besides the networks: the environment's signature and its checks, RNG state.
 
-Writing and reading single files (atomic saves, clear errors for corrupt files) is :mod:`tacbpm.files`.
+The checkpoint format itself (kinds, integrity, the newest readable one of a run) is :mod:`tacbpm.checkpoints`;
+atomic writes are :mod:`tacbpm.files`.
 """
 
 from __future__ import annotations
 
 import random
-import re
-from pathlib import Path
 
 import numpy as np
 import torch
 from rsl_rl.env import VecEnv
-
-CHECKPOINT_RE = re.compile(r"model_(\d+)\.pt$")
-
-
-def latest_checkpoint(run_dir: str | Path) -> Path:
-    """The ``model_<it>.pt`` with the highest iteration in a run folder.
-
-    Raises:
-        FileNotFoundError: If the folder holds no checkpoint.
-    """
-    run_dir = Path(run_dir)
-    found = [(int(m.group(1)), p) for p in run_dir.glob("model_*.pt") if (m := CHECKPOINT_RE.search(p.name))]
-    if not found:
-        raise FileNotFoundError(f"no checkpoint (model_<iteration>.pt) in {run_dir}")
-    return max(found)[1]
-
-
-def newest_readable_checkpoint(run_dir: str | Path) -> tuple[Path, dict, list[str]]:
-    """The newest ``model_<it>.pt`` of a run folder that loads, its payload, and why each newer one was skipped.
-
-    Raises:
-        FileNotFoundError: If the folder holds no checkpoint.
-        ValueError: If none of them can be read.
-    """
-    from tacbpm.files import read_checkpoint
-
-    run_dir = Path(run_dir)
-    found = sorted(
-        ((int(m.group(1)), p) for p in run_dir.glob("model_*.pt") if (m := CHECKPOINT_RE.search(p.name))),
-        reverse=True,
-    )
-    if not found:
-        raise FileNotFoundError(f"no checkpoint (model_<iteration>.pt) in {run_dir}")
-    skipped = []
-    for _, path in found:
-        try:
-            payload = read_checkpoint(path)
-        except ValueError as err:
-            skipped.append(str(err))
-            continue
-        return path, payload, skipped
-    raise ValueError(f"no readable checkpoint in {run_dir}: " + "; ".join(skipped))
 
 
 def env_signature(env: VecEnv) -> dict:

@@ -15,8 +15,9 @@ from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
 from tacbpm.algorithms.distillation import DistillCfg, LatentDistillation
+from tacbpm.checkpoints import read_checkpoint
 from tacbpm.distributed import broadcast_module, init_distributed, report_checksum
-from tacbpm.files import atomic_save, read_checkpoint
+from tacbpm.files import atomic_save
 from tacbpm.models.latent_controller import LatentController
 from tacbpm.runners.checkpoint import check_signature, env_signature
 from tacbpm.runners.loop import RolloutLoop

@@ -17,9 +17,10 @@ from rsl_rl.utils import resolve_class
 from tensordict import TensorDict
 
 from tacbpm.algorithms.batched_ppo import BatchedActorCritic, BatchedPPO, teacher_optimizer_state, teacher_state
+from tacbpm.checkpoints import read_checkpoint
 from tacbpm.config import AgentCfg, ppo_train_dict
 from tacbpm.distributed import broadcast_module, init_distributed, report_checksum
-from tacbpm.files import atomic_save, read_checkpoint
+from tacbpm.files import atomic_save
 from tacbpm.models.model_cfg import serialize_model_cfg
 from tacbpm.runners.checkpoint import check_signature, env_signature
 from tacbpm.runners.loop import RolloutLoop

@@ -9,8 +9,9 @@ from rsl_rl.env import VecEnv
 from rsl_rl.runners import OnPolicyRunner
 from tensordict import TensorDict
 
+from tacbpm.checkpoints import read_checkpoint
 from tacbpm.distributed import init_distributed, report_checksum
-from tacbpm.files import atomic_save, read_checkpoint
+from tacbpm.files import atomic_save
 from tacbpm.models.model_cfg import serialize_model_cfg
 from tacbpm.runners.checkpoint import check_signature, env_signature
 from tacbpm.runners.loop import RolloutLoop

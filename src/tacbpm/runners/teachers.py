@@ -7,9 +7,9 @@ from pathlib import Path
 import torch
 from tensordict import TensorDict
 
-from tacbpm.files import read_checkpoint
+from tacbpm.checkpoints import latest_checkpoint, read_checkpoint
 from tacbpm.models.model_cfg import build_model
-from tacbpm.runners.checkpoint import check_signature, latest_checkpoint
+from tacbpm.runners.checkpoint import check_signature
 
 
 def find_teacher_checkpoints(spec: str) -> list[tuple[str, Path]]:

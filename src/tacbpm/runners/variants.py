@@ -28,8 +28,8 @@ import torch
 from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
+from tacbpm.checkpoints import read_checkpoint
 from tacbpm.config import VARIANTS, AgentCfg, ppo_train_dict
-from tacbpm.files import read_checkpoint
 from tacbpm.models.action_residual_actor import ActionResidualActor
 from tacbpm.models.latent_controller import LatentController, check_bundle_fits
 from tacbpm.models.residual_latent_actor import LatentActionEnv, ResidualLatentActor

@@ -1,0 +1,192 @@
+"""The checkpoint format's one home: kinds, header, integrity, the newest readable checkpoint of a run, slimming.
+
+Every tacbpm checkpoint is a ``torch.save`` dict of a kind (:data:`CHECKPOINT_KEYS`): a PPO policy (a teacher,
+a downstream policy, a zoo entry), eight batched teachers, a distillation run's state or a prior bundle.
+:func:`read_checkpoint` is the only reader: it checks the archive's CRCs before unpickling, that every tensor
+is finite and (with ``kinds``) the header, so bit rot, a diverged run and a foreign file are named errors,
+and a run folder's fallback to its previous checkpoint (:func:`newest_readable_checkpoint`) covers them as it
+covers a save cut short. Writing is :func:`tacbpm.files.atomic_save`; splitting eight teachers into one file
+each is :func:`tacbpm.runners.multi_teacher_runner.split_checkpoint` (it knows the batched layout).
+"""
+
+from __future__ import annotations
+
+import pickle
+import re
+import zipfile
+from pathlib import Path
+
+import torch
+
+
+def _archive_problem(path: Path) -> str | None:
+    """Why ``path`` is not an intact ``torch.save`` archive (a member failing its CRC: bit rot), or ``None``."""
+    try:
+        with zipfile.ZipFile(path) as archive:
+            bad = archive.testzip()
+    except zipfile.BadZipFile as err:
+        return f"not a complete archive (truncated or not a checkpoint?): {err}"
+    except (OSError, RuntimeError, ValueError, EOFError) as err:  # an unreadable or damaged member header
+        return f"damaged archive: {str(err).splitlines()[0] if str(err) else type(err).__name__}"
+    if bad is not None:
+        return f"member {bad} fails its CRC check (bit rot or a damaged copy)"
+    return None
+
+
+def non_finite_tensors(payload: object, prefix: str = "") -> list[str]:
+    """Dotted keys of the floating-point tensors in ``payload`` (nested dicts/lists) holding NaN or inf."""
+    found = []
+    if isinstance(payload, torch.Tensor):
+        if payload.is_floating_point() and not bool(torch.isfinite(payload).all()):
+            found.append(f"{prefix} ({int((~torch.isfinite(payload)).sum())} of {payload.numel()} values)")
+    elif isinstance(payload, dict):
+        for key, value in payload.items():
+            found += non_finite_tensors(value, f"{prefix}.{key}" if prefix else str(key))
+    elif isinstance(payload, (list, tuple)):
+        for k, value in enumerate(payload):
+            found += non_finite_tensors(value, f"{prefix}[{k}]")
+    return found
+
+
+BUNDLE_FORMAT = "tacbpm.prior_bundle/1"
+"""``format`` of a prior bundle (``prior.pt``, :meth:`tacbpm.models.latent_controller.LatentController.save_bundle`)."""
+
+CHECKPOINT_KEYS = {
+    "ppo": ("iter", "config", "signature", "obs_groups", "actor_cfg", "actor_state_dict"),
+    "multi_teacher": ("iter", "config", "signature", "teachers", "batched"),
+    "distillation": ("iter", "config", "signature"),
+    "prior_bundle": ("state_dict", "latent_cfg", "dims", "meta"),
+}
+"""What each kind of tacbpm checkpoint holds at least: a PPO policy (a teacher, a downstream policy, a zoo
+entry), eight batched teachers, a distillation run's state, a prior bundle."""
+
+
+def checkpoint_kind(payload: dict, path: str | Path = "checkpoint") -> str:
+    """The kind of a loaded checkpoint (a key of :data:`CHECKPOINT_KEYS`), its header checked.
+
+    Raises:
+        ValueError: If ``payload`` is no tacbpm checkpoint, or one that lacks what its kind holds.
+    """
+    kind = "prior_bundle" if payload.get("format") == BUNDLE_FORMAT else payload.get("kind")
+    if kind not in CHECKPOINT_KEYS:
+        keys = ", ".join(sorted(map(str, payload))[:6]) or "none"
+        raise ValueError(
+            f"{path} is not a tacbpm checkpoint (no known kind; its keys: {keys}); give a run's model_<it>.pt, "
+            "a teacher_<object>.pt or a prior.pt"
+        )
+    missing = [key for key in CHECKPOINT_KEYS[kind] if key not in payload]
+    if missing:
+        raise ValueError(f"{path} is an incomplete tacbpm {kind} checkpoint: it has no {', '.join(missing)}")
+    return kind
+
+
+def read_checkpoint(path: str | Path, map_location: str = "cpu", *, kinds: tuple[str, ...] | None = None) -> dict:
+    """Load a tacbpm checkpoint or bundle, checked: intact archive, a dict, finite tensors.
+
+    The archive's CRCs are checked before it is unpickled (``torch.load`` itself reads a flipped byte of a
+    weight as a different weight), and every floating-point tensor must be finite (a diverged run's
+    checkpoint is refused rather than evaluated, exported or resumed from). So a run folder's fallback to its
+    previous checkpoint (:func:`newest_readable_checkpoint`) covers bit rot and
+    divergence as it covers a save cut short.
+
+    Raises:
+        FileNotFoundError: If there is no such file.
+        ValueError: If the file is truncated, corrupt, not a checkpoint (a dict) or holds non-finite values; with
+            ``kinds``, also if it is not a complete checkpoint of one of those kinds (:func:`checkpoint_kind`).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"checkpoint not found: {path}")
+    problem = _archive_problem(path)
+    if problem is not None:
+        raise ValueError(f"{path} is not a readable checkpoint: {problem}")
+    try:
+        payload = torch.load(path, weights_only=False, map_location=map_location)
+    except (RuntimeError, EOFError, pickle.UnpicklingError, zipfile.BadZipFile, ValueError, OSError) as err:
+        reason = str(err).splitlines()[0] if str(err) else type(err).__name__
+        raise ValueError(f"{path} is not a readable checkpoint (truncated or corrupt?): {reason}") from None
+    if not isinstance(payload, dict):
+        raise ValueError(f"{path} is not a tacbpm checkpoint (it holds a {type(payload).__name__})")
+    if kinds is not None:
+        kind = checkpoint_kind(payload, path)
+        if kind not in kinds:
+            raise ValueError(f"{path} is a tacbpm {kind} checkpoint; this needs a {' or '.join(kinds)} checkpoint")
+    bad = non_finite_tensors(payload)
+    if bad:
+        more = f" and {len(bad) - 1} more" if len(bad) > 1 else ""
+        raise ValueError(f"{path} holds non-finite values in {bad[0]}{more} (a diverged run?)")
+    return payload
+
+
+CHECKPOINT_RE = re.compile(r"model_(\d+)\.pt$")
+
+
+def latest_checkpoint(run_dir: str | Path) -> Path:
+    """The ``model_<it>.pt`` with the highest iteration in a run folder.
+
+    Raises:
+        FileNotFoundError: If the folder holds no checkpoint.
+    """
+    run_dir = Path(run_dir)
+    found = [(int(m.group(1)), p) for p in run_dir.glob("model_*.pt") if (m := CHECKPOINT_RE.search(p.name))]
+    if not found:
+        raise FileNotFoundError(f"no checkpoint (model_<iteration>.pt) in {run_dir}")
+    return max(found)[1]
+
+
+def newest_readable_checkpoint(run_dir: str | Path) -> tuple[Path, dict, list[str]]:
+    """The newest ``model_<it>.pt`` of a run folder that loads, its payload, and why each newer one was skipped.
+
+    Raises:
+        FileNotFoundError: If the folder holds no checkpoint.
+        ValueError: If none of them can be read.
+    """
+    run_dir = Path(run_dir)
+    found = sorted(
+        ((int(m.group(1)), p) for p in run_dir.glob("model_*.pt") if (m := CHECKPOINT_RE.search(p.name))),
+        reverse=True,
+    )
+    if not found:
+        raise FileNotFoundError(f"no checkpoint (model_<iteration>.pt) in {run_dir}")
+    skipped = []
+    for _, path in found:
+        try:
+            payload = read_checkpoint(path)
+        except ValueError as err:
+            skipped.append(str(err))
+            continue
+        return path, payload, skipped
+    raise ValueError(f"no readable checkpoint in {run_dir}: " + "; ".join(skipped))
+
+
+def checkpoint_iteration(path: str | Path) -> int | None:
+    """The iteration of a ``model_<it>.pt`` name, or ``None`` for another name."""
+    match = CHECKPOINT_RE.search(Path(path).name)
+    return int(match.group(1)) if match else None
+
+
+SLIM_KEYS = ("kind", "teacher", "iter", "env_steps", "config", "signature", "obs_groups", "actor_cfg", "env_state")
+"""What a slim policy (a zoo entry) keeps of a PPO checkpoint besides the actor's weights."""
+
+
+def slim_policy(payload: dict, *, source: str | Path = "checkpoint") -> dict:
+    """The actor of a PPO checkpoint, MLP weights in float16 (normalizers stay float32): a zoo entry.
+
+    Raises:
+        ValueError: If ``payload`` (read from ``source``) is not a single-policy PPO checkpoint.
+    """
+    if payload.get("kind") != "ppo" or not isinstance(payload.get("actor_state_dict"), dict):
+        raise ValueError(f"{source}: not a single-policy PPO checkpoint (kind {payload.get('kind')!r})")
+    actor = {
+        k: v.half() if k.startswith("mlp.") and v.is_floating_point() else v
+        for k, v in payload["actor_state_dict"].items()
+    }
+    return {**{k: payload[k] for k in SLIM_KEYS if k in payload}, "actor_state_dict": actor, "zoo": True}
+
+
+def without_optimizer(payload: dict) -> dict:
+    """``payload`` without its optimizer state (a finished run's checkpoint for evaluation: about a third)."""
+    out = {k: v for k, v in payload.items() if k != "optimizer_state_dict"}
+    if isinstance(out.get("batched"), dict):  # an eight-teacher run's Adam state
+        out["batched"] = {k: v for k, v in out["batched"].items() if k != "optimizer"}
+    return out
