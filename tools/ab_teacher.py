@@ -29,7 +29,7 @@ import tarfile
 import time
 from pathlib import Path
 
-from tacbpm.cli._run import load_yaml
+from tacbpm.config_io import load_yaml
 
 REPO = Path(__file__).resolve().parents[1]
 COLUMNS = (
@@ -115,7 +115,7 @@ def train(variant: str, spec: dict, overrides: dict, vroot: Path, args: argparse
     if run is not None:
         cmd += ["--resume", str(run)]
     else:
-        from tacbpm.cli._run import deep_merge, read_preset, to_yaml
+        from tacbpm.config_io import deep_merge, read_preset, to_yaml
 
         preset = deep_merge(read_preset(spec["preset"]), overrides)
         preset_file = vroot / "preset.yaml"

@@ -119,7 +119,7 @@ def device_name(device: str) -> str:
 
 def parse_variants(spec: str) -> list[tuple[str, dict]]:
     """``name:key=value,key=value;name2:...`` -> [(name, {SimCfg field: value})] (values parsed as YAML)."""
-    from tacbpm.cli._run import parse_yaml
+    from tacbpm.config_io import parse_yaml
 
     out = []
     for item in (v.strip() for v in spec.split(";") if v.strip()):

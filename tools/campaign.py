@@ -217,7 +217,7 @@ def run_ab(unit: dict, out: Path, ctx: dict) -> dict:
 
 def ab_spec(variants: str) -> tuple[str, int]:
     """The A/B file's object and evaluation attempts."""
-    from tacbpm.cli._run import load_yaml
+    from tacbpm.config_io import load_yaml
 
     spec = load_yaml(variants)
     return spec["object"], int(spec["eval_episodes"])
@@ -652,7 +652,7 @@ def sha256(data: bytes) -> str:
 def land_ab(unit: dict, src: Path, record: dict, landing: Landing) -> None:
     from ab_teacher import write_table
 
-    from tacbpm.cli._run import load_yaml
+    from tacbpm.config_io import load_yaml
 
     row = fields(src / "row.json", read_json(src / "row.json"), AB_ROW_FIELDS, "the row")
     fields(src / "row.json", row["summary"], SUMMARY_FIELDS, "the row's summary")

@@ -16,7 +16,7 @@ import torch
 
 import tacbpm_tasks
 from tacbpm.checkpoints import read_checkpoint
-from tacbpm.cli._run import env_cfg_from_dict
+from tacbpm.config_io import env_cfg_from_dict
 from tacbpm.eval.plots import plot_latent_tsne
 from tacbpm.eval.policy import checkpoint_config
 from tacbpm.models.latent_controller import LatentController

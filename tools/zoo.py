@@ -44,7 +44,7 @@ import yaml
 
 from tacbpm import zoo as zoo_lib
 from tacbpm.checkpoints import read_checkpoint, slim_policy
-from tacbpm.cli._run import load_yaml
+from tacbpm.config_io import load_yaml
 from tacbpm.files import atomic_save, atomic_write, describe_os_error, file_sha256
 from tacbpm.zoo import ZooError  # refused input; main() prints it as one line and exits 2
 

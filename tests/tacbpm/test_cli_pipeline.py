@@ -8,8 +8,8 @@ import pytest
 import torch
 import yaml
 
-from tacbpm.cli._run import from_plain
 from tacbpm.config import AgentCfg
+from tacbpm.config_io import from_plain
 from tacbpm.logging import read_scalars
 from tacbpm.models.latent_controller import LatentController
 from tacbpm.runners.variants import resolve_agent
@@ -209,7 +209,7 @@ def test_a_taxel_prior_distils_trains_evaluates_and_exports_with_the_grids(pipel
 
     import tacbpm_tasks
     from tacbpm.cli import export
-    from tacbpm.cli._run import env_cfg_from_dict
+    from tacbpm.config_io import env_cfg_from_dict
     from tacbpm.eval.policy import load_policy
     from tacbpm.runners.checkpoint import env_signature
 

@@ -47,8 +47,8 @@ def test_train_dict_passes_classes_not_strings():
 
 def test_every_shipped_preset_parses():
     from tacbpm.algorithms.distillation import DistillCfg
-    from tacbpm.cli._run import PRESETS, apply_overrides, read_preset
     from tacbpm.cli.train import parse_args
+    from tacbpm.config_io import PRESETS, apply_overrides, read_preset
 
     presets = sorted(PRESETS.glob("*.yaml"))
     assert len(presets) >= 7
@@ -65,8 +65,8 @@ def test_every_shipped_preset_parses():
 
 
 def test_a_preset_on_a_base_gets_the_base_blocks_and_null_removes_a_key(tmp_path):
-    from tacbpm.cli._run import read_preset
     from tacbpm.cli.train import parse_args
+    from tacbpm.config_io import read_preset
 
     axis, downstream = read_preset("axis_rotation"), read_preset("downstream_paper")
     assert axis["agent"] == downstream["agent"] and axis["task"] == "AxisRotation"  # the agent block, not copied
@@ -94,8 +94,8 @@ def test_every_teacher_ab_variant_parses(repo_root, tmp_path):
     """tools/ab_teacher.py merges each variant into its base preset: every one must be a valid run config."""
     import yaml
 
-    from tacbpm.cli._run import deep_merge, read_preset
     from tacbpm.cli.train import parse_args
+    from tacbpm.config_io import deep_merge, read_preset
 
     spec = yaml.safe_load((repo_root / "cfg" / "ab" / "teachers.yaml").read_text())
     base = read_preset(spec["preset"])
@@ -119,7 +119,7 @@ def test_preset_with_unknown_key_is_rejected(tmp_path):
 def test_yaml_numbers_in_exponent_form_are_floats(tmp_path):
     """PyYAML reads ``1e-6`` as a string (YAML 1.1); presets and bench variants read it as the number it is."""
     import tacbpm_tasks
-    from tacbpm.cli._run import apply_overrides, load_yaml, parse_yaml, to_yaml
+    from tacbpm.config_io import apply_overrides, load_yaml, parse_yaml, to_yaml
 
     assert parse_yaml("a: 1e-6\nb: 1.5\nc: 3\nd: '1e-6'\ne: -2E+3\nf: .inf\ng: 1_000") == {
         "a": 1e-6,
@@ -146,7 +146,7 @@ def test_a_variant_saved_config_builds_the_runner_config_it_trained_with(variant
     """config.yaml holds the resolved agent; loaded back (a resume, a reader) it builds the same train dict."""
     import yaml
 
-    from tacbpm.cli._run import from_plain, to_plain
+    from tacbpm.config_io import from_plain, to_plain
     from tacbpm.runners.variants import resolve_agent
 
     teacher = {
@@ -182,7 +182,7 @@ def test_a_resume_keeps_the_agent_its_run_saved(tmp_path):
 
     import tacbpm_tasks
     from tacbpm.cli import train as train_cli
-    from tacbpm.cli._run import dump_yaml
+    from tacbpm.config_io import dump_yaml
 
     env = tacbpm_tasks.load_env_cfg("InHandAnyPose", objects=("block_03",), num_envs=4, device="cpu")
     agent = dataclasses.replace(AgentCfg(), actor_class="mlp", actor_obs=("student", "goal"))
@@ -197,7 +197,7 @@ def test_a_resume_keeps_the_agent_its_run_saved(tmp_path):
 
 
 def test_saved_reward_configs_load_as_weights_or_terms_with_params():
-    from tacbpm.cli._run import env_cfg_from_dict, parse_yaml, to_plain, to_yaml
+    from tacbpm.config_io import env_cfg_from_dict, parse_yaml, to_plain, to_yaml
     from tacbpm_tasks import RewardTermCfg
 
     old = {"task": "InHandAnyPose", "reward": {"goal_reached": 50.0, "object_drop": -50.0}}

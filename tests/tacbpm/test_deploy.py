@@ -10,8 +10,8 @@ import torch
 import warp as wp
 
 import tacbpm_tasks
-from tacbpm.cli._run import to_plain
 from tacbpm.config import AgentCfg
+from tacbpm.config_io import to_plain
 from tacbpm.deploy import Calibration, DeployRuntime, FrameError, TactileFilter, fit_servo_gains, fit_tactile
 from tacbpm.deploy.calibration import simulate_servo
 from tacbpm.eval.policy import load_policy

@@ -15,8 +15,8 @@ import tacbpm_tasks
 from tacbpm.algorithms.distillation import DistillCfg
 from tacbpm.cli import distill as distill_cli
 from tacbpm.cli import train as train_cli
-from tacbpm.cli._run import to_plain
 from tacbpm.config import AgentCfg
+from tacbpm.config_io import to_plain
 from tacbpm_tasks import RewardTermCfg, TaxelCfg
 
 

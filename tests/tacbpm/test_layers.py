@@ -20,6 +20,7 @@ LAYERS = [
     "logging",
     "models",
     "config",
+    "config_io",
     "algorithms",
     "runners",
     "eval",

@@ -14,7 +14,7 @@ import torch
 
 import tacbpm_tasks
 from tacbpm.checkpoints import latest_checkpoint
-from tacbpm.cli._run import env_cfg_from_dict
+from tacbpm.config_io import env_cfg_from_dict
 from tacbpm.eval.policy import checkpoint_config, load_policy
 from tacbpm.eval.protocol import evaluate
 from tacbpm.runners.checkpoint import env_signature

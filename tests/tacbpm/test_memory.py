@@ -24,7 +24,7 @@ def valid_for(agent, partitions=1):
 
 
 def test_auto_keeps_the_config_where_it_fits_and_shrinks_it_where_not(monkeypatch):
-    from tacbpm.cli._run import read_preset
+    from tacbpm.config_io import read_preset
 
     teacher = AgentCfg(**{k: v for k, v in read_preset("teacher_sphere")["agent"].items()})
     per_1k = memory.mib_per_1k_worlds(teacher.num_steps_per_env)

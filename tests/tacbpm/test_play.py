@@ -161,7 +161,7 @@ def test_record_then_replay_reproduces_the_poses(tmp_path):
     assert len(steps) == 26 and np.asarray(steps[0]["joint_q"]).shape == (2, 29)  # the initial state + 25 steps
     assert np.asarray(steps[0]["tactile_position"]).shape == (2, 5, 3)
     # replay path: joint coordinates -> forward kinematics -> the recorded object poses
-    from tacbpm.cli._run import env_cfg_from_dict
+    from tacbpm.config_io import env_cfg_from_dict
 
     env = tacbpm_tasks.make_from_cfg(env_cfg_from_dict(config["env"], what="rollout"))
     for frame in (steps[0], steps[12], steps[-1]):

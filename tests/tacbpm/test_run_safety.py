@@ -24,8 +24,8 @@ import pytest
 from test_failures import one_line_error, snapshot  # beside this file
 
 import tacbpm_tasks
+from tacbpm import config_io
 from tacbpm.checkpoints import latest_checkpoint, read_checkpoint
-from tacbpm.cli import _run
 from tacbpm.cli import eval as eval_cli
 from tacbpm.cli import pipeline as pipeline_cli
 from tacbpm.cli import train as train_cli
@@ -62,7 +62,7 @@ class _FrozenClock:
 
 def test_two_runs_with_one_name_in_one_second_get_two_folders(tmp_path, monkeypatch):
     """Was: one shared folder (planned early, created late with exist_ok): config of one, checkpoints of both."""
-    monkeypatch.setattr(_run, "datetime", _FrozenClock)
+    monkeypatch.setattr(config_io, "datetime", _FrozenClock)
     root = tmp_path / "runs"
     argv = [*TINY, "--max-iterations", "1", "--log-root", str(root), "--name", "same"]
     real_make = tacbpm_tasks.make_from_cfg
@@ -79,7 +79,7 @@ def test_two_runs_with_one_name_in_one_second_get_two_folders(tmp_path, monkeypa
     runs = {first(), second[0]()}
     assert sorted(p.name for p in runs) == ["2026-01-02_03-04-05_same", "2026-01-02_03-04-05_same-1"]
     for run in runs:
-        seed = _run.load_yaml(run / "config.yaml")["seed"]
+        seed = config_io.load_yaml(run / "config.yaml")["seed"]
         assert read_checkpoint(latest_checkpoint(run))["config"]["seed"] == seed
         assert [p.name for p in run.glob("config*.yaml")] == ["config.yaml"] and (run / "log.mcap").is_file()
 
@@ -119,7 +119,7 @@ def test_an_empty_config_segment_of_an_earlier_version_is_passed_over(run_dir, t
     (run / "config.1.yaml").write_text("")
     assert train("--resume", str(run), "--max-iterations", "3") == 0
     assert "config.1.yaml is empty or unreadable" in capsys.readouterr().err
-    assert _run.load_yaml(run / "config.2.yaml")["task"] == "InHandAnyPose"
+    assert config_io.load_yaml(run / "config.2.yaml")["task"] == "InHandAnyPose"
 
 
 # 3 ------------------------------------------------------------------------------------------------------------
@@ -425,13 +425,13 @@ def test_sigterm_to_the_pipeline_saves_its_stage_and_a_rerun_continues_it(repo_r
     ]
     assert not _orphans(out)
     (run,) = (out / "runs" / "InHandAnyPose").iterdir()
-    assert _run.load_yaml(out / "pipeline.yaml")["runs"]["teachers"] == str(run)
+    assert config_io.load_yaml(out / "pipeline.yaml")["runs"]["teachers"] == str(run)
     assert read_checkpoint(run / "model_0.pt")["iter"] == 0  # the iteration in flight, saved
     again = subprocess.run([*PIPELINE, "--out", str(out)], cwd=repo_root, capture_output=True, text=True)
     assert again.returncode == 0, again.stderr[-2000:]
     assert f"resuming {run} from model_0.pt" in again.stdout
     assert list((out / "runs" / "InHandAnyPose").iterdir()) == [run]  # the same folder, continued
-    assert _run.load_yaml(out / "pipeline.yaml")["runs"]["teachers"] == str(run)
+    assert config_io.load_yaml(out / "pipeline.yaml")["runs"]["teachers"] == str(run)
     assert read_checkpoint(latest_checkpoint(run))["iter"] == 1
 
 
@@ -447,7 +447,7 @@ def test_ctrl_c_to_the_pipelines_group_lets_its_stage_save_and_leaves_no_orphan(
     assert proc.returncode == 130, err[-2000:]
     assert "Traceback" not in err and err.strip().splitlines()[-1].startswith("tacbpm-pipeline: stopped by SIGINT")
     assert not _orphans(out)
-    run = Path(_run.load_yaml(out / "pipeline.yaml")["runs"]["teachers"])
+    run = Path(config_io.load_yaml(out / "pipeline.yaml")["runs"]["teachers"])
     assert read_checkpoint(latest_checkpoint(run))["iter"] == 0 and not list(run.glob("*.tmp"))
 
 

@@ -28,7 +28,7 @@ from typing import Literal
 
 import tyro
 
-from tacbpm import zoo
+from tacbpm import config_io, zoo
 from tacbpm.algorithms.distillation import DistillCfg
 from tacbpm.checkpoints import read_checkpoint
 from tacbpm.cli import _run
@@ -63,7 +63,7 @@ class DistillArgs(RunArgs):
 def _teacher_env_default(teachers: list[tuple[str, Path]]) -> tuple[EnvCfg, dict]:
     """The teachers' environment config (objects = teacher objects, in order) and curriculum state."""
     payload = read_checkpoint(teachers[0][1])
-    env = _run.env_cfg_from_dict(payload["config"]["env"], what=f"{teachers[0][1]} env config")
+    env = config_io.env_cfg_from_dict(payload["config"]["env"], what=f"{teachers[0][1]} env config")
     env.scene.objects = tuple(name for name, _ in teachers)
     return env, payload.get("env_state", {})
 
@@ -127,7 +127,7 @@ def _defaults(argv: list[str]) -> tuple[DistillArgs, dict]:
     known, _ = pre.parse_known_args(argv)
     _check_task(known.task)
     if known.resume:
-        run_dir, saved = _run.saved_run(known.resume)
+        run_dir, saved = config_io.saved_run(known.resume)
         _run.refuse_resume_changes(
             run_dir,
             {"--preset": known.preset, "--teachers": known.teachers, "--only": known.only, "--task": known.task,
@@ -141,8 +141,8 @@ def _defaults(argv: list[str]) -> tuple[DistillArgs, dict]:
             teachers=saved["teachers"],
             seed=saved.get("seed"),
             name=saved.get("name", ""),
-            env=_run.env_cfg_from_dict(saved["env"], what=f"{run_dir}/config.yaml env"),
-            distill=_run.from_plain(DistillCfg, saved["distill"], what=f"{run_dir}/config.yaml distill"),
+            env=config_io.env_cfg_from_dict(saved["env"], what=f"{run_dir}/config.yaml env"),
+            distill=config_io.from_plain(DistillCfg, saved["distill"], what=f"{run_dir}/config.yaml distill"),
         )
         return args, {}
     if not known.teachers:
@@ -150,10 +150,10 @@ def _defaults(argv: list[str]) -> tuple[DistillArgs, dict]:
     teachers = _select(find_teacher_checkpoints(zoo.resolve_list(known.teachers)), known.only)
     env, env_state = _teacher_env_default(teachers)
     _check_task(known.task, env.task)
-    preset = _run.load_preset(known.preset, {"task", "env", "distill"})
+    preset = config_io.load_preset(known.preset, {"task", "env", "distill"})
     _check_task(preset.get("task"), env.task)
-    env = _run.apply_overrides(env, preset.get("env", {}), what=f"preset {known.preset} env")
-    distill = _run.apply_overrides(DistillCfg(), preset.get("distill", {}), what=f"preset {known.preset} distill")
+    env = config_io.apply_overrides(env, preset.get("env", {}), what=f"preset {known.preset} env")
+    distill = config_io.apply_overrides(DistillCfg(), preset.get("distill", {}), what=f"preset {known.preset} distill")
     teacher_spec = ",".join(str(p) for _, p in teachers)
     return DistillArgs(task=env.task, teachers=teacher_spec, env=env, distill=distill), env_state
 
@@ -214,7 +214,7 @@ def prepare(args: DistillArgs, env_state: dict, *, command: str | None = None) -
         actors = [FrozenActor(path, obs, signature, env.device) for _, path in teachers]
         return DistillationRunner(
             env, args.distill, actors, [n for n, _ in teachers], log_dir=str(run_dir) if run_dir else None,
-            device=env.device, run_config=_run.to_plain(config), progress=args.progress,
+            device=env.device, run_config=config_io.to_plain(config), progress=args.progress,
         )  # fmt: skip
 
     name = "distill_no_tactile" if args.distill.no_tactile else "distill"

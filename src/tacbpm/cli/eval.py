@@ -28,7 +28,8 @@ from typing import Literal
 import tyro
 
 from tacbpm import zoo
-from tacbpm.cli._run import USER_ERRORS, env_cfg_from_dict, error_line
+from tacbpm.cli._run import USER_ERRORS, error_line
+from tacbpm.config_io import env_cfg_from_dict
 
 SEEN_SPHERES = tuple(f"sphere_{s / 10:.1f}" for s in range(3, 11))
 UNSEEN = ("sphere_1.1", "sphere_1.2", "block_01", "trash_can_01", "switch_01", "box_01", "bottle_03", "strawberry")
@@ -301,7 +302,7 @@ def check_inputs(args: EvalArgs) -> None:
         ValueError, OSError: Naming the first problem found.
     """
     import tacbpm_tasks
-    from tacbpm.cli._run import check_writable_dir
+    from tacbpm.config_io import check_writable_dir
 
     if args.episodes < 1 or args.num_envs < 1:
         raise ValueError("--episodes and --num-envs must be >= 1")

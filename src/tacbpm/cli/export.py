@@ -19,7 +19,8 @@ from typing import Literal
 import tyro
 
 from tacbpm import zoo
-from tacbpm.cli._run import USER_ERRORS, env_cfg_from_dict, to_plain
+from tacbpm.cli._run import USER_ERRORS
+from tacbpm.config_io import env_cfg_from_dict, to_plain
 
 
 @dataclass(kw_only=True)

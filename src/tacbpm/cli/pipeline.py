@@ -34,7 +34,7 @@ import yaml
 
 from tacbpm import zoo
 from tacbpm.checkpoints import latest_checkpoint, newest_readable_checkpoint
-from tacbpm.cli._run import load_yaml
+from tacbpm.config_io import load_yaml
 from tacbpm.files import atomic_write
 from tacbpm.runners.stop import ForwardedSignals, RunInterrupted
 
@@ -113,7 +113,7 @@ class PipelineStopped(Exception):  # noqa: N818 (it is what happened, not an err
 
 def run_finished(run_dir: Path) -> bool:
     """Whether the run's newest checkpoint reached its saved budget (iterations or env steps)."""
-    from tacbpm.cli._run import config_path, load_yaml
+    from tacbpm.config_io import config_path, load_yaml
 
     config = config_path(run_dir, new=False)  # the newest segment's: a resume's flags (e.g. a larger budget)
     if not config.is_file():
@@ -334,7 +334,8 @@ class StagePausedError(Exception):
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``tacbpm-pipeline``."""
     import tacbpm_tasks
-    from tacbpm.cli._run import USER_ERRORS, check_writable_dir, error_line
+    from tacbpm.cli._run import USER_ERRORS, error_line
+    from tacbpm.config_io import check_writable_dir
 
     args = tyro.cli(PipelineArgs, args=sys.argv[1:] if argv is None else argv, description=__doc__)
     try:

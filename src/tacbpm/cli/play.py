@@ -27,7 +27,8 @@ from typing import TYPE_CHECKING, Literal
 import tyro
 
 from tacbpm import zoo
-from tacbpm.cli._run import USER_ERRORS, env_cfg_from_dict
+from tacbpm.cli._run import USER_ERRORS
+from tacbpm.config_io import env_cfg_from_dict
 
 if TYPE_CHECKING:
     from tensordict import TensorDict
@@ -170,7 +171,7 @@ def play(args: PlayArgs) -> int:
     import torch
 
     import tacbpm_tasks
-    from tacbpm.cli._run import to_plain
+    from tacbpm.config_io import to_plain
     from tacbpm.eval.policy import load_policy
     from tacbpm.logging.rollout import RolloutWriter
     from tacbpm.runners.checkpoint import env_signature

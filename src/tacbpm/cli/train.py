@@ -28,7 +28,7 @@ from pathlib import Path
 
 import tyro
 
-from tacbpm import zoo
+from tacbpm import config_io, zoo
 from tacbpm.cli import _run
 from tacbpm.cli._run import RunArgs, run_cli
 from tacbpm.config import AgentCfg, Variant, ppo_train_dict
@@ -69,7 +69,7 @@ def _defaults(argv: list[str]) -> TrainArgs:
         if getattr(known, key):
             setattr(known, key, zoo.resolve(getattr(known, key)))
     if known.resume:
-        run_dir, saved = _run.saved_run(known.resume)
+        run_dir, saved = config_io.saved_run(known.resume)
         objects = list(saved["env"]["scene"]["objects"])
         _run.refuse_resume_changes(
             run_dir,
@@ -101,18 +101,18 @@ def _defaults(argv: list[str]) -> TrainArgs:
             pretrained=inputs.get("pretrained"),
             seed=saved.get("seed"),
             name=saved.get("name", ""),
-            env=_run.env_cfg_from_dict(saved["env"], what=f"{run_dir}/config.yaml env"),
-            agent=_run.from_plain(AgentCfg, saved["agent"], what=f"{run_dir}/config.yaml agent"),
+            env=config_io.env_cfg_from_dict(saved["env"], what=f"{run_dir}/config.yaml env"),
+            agent=config_io.from_plain(AgentCfg, saved["agent"], what=f"{run_dir}/config.yaml agent"),
         )
-    preset = _run.load_preset(known.preset, {"task", "teachers", "object", "env", "agent"})
+    preset = config_io.load_preset(known.preset, {"task", "teachers", "object", "env", "agent"})
     task = known.task or preset.get("task", "InHandAnyPose")
     teachers = known.teachers or preset.get("teachers")
     obj = known.object or preset.get("object")
     objects = resolve_objects(teachers) if teachers else (resolve_objects(obj) if obj else None)
     kwargs = {"objects": objects} if objects else {}
     env = tacbpm_tasks.load_env_cfg(task, **kwargs)
-    env = _run.apply_overrides(env, preset.get("env", {}), what=f"preset {known.preset} env")
-    agent = _run.apply_overrides(AgentCfg(), preset.get("agent", {}), what=f"preset {known.preset} agent")
+    env = config_io.apply_overrides(env, preset.get("env", {}), what=f"preset {known.preset} env")
+    agent = config_io.apply_overrides(AgentCfg(), preset.get("agent", {}), what=f"preset {known.preset} agent")
     return TrainArgs(task=task, teachers=teachers, object=obj, env=env, agent=agent)
 
 
@@ -134,7 +134,7 @@ def _fit_env_to_prior(path: str, env: object) -> tuple[str, ...]:
     if groups == ("student",):
         return groups
     saved = bundle["meta"]["config"]["env"]["tactile"]["taxels"]
-    want = _run.from_plain(TaxelCfg, saved, what=f"{path} taxel grid")
+    want = config_io.from_plain(TaxelCfg, saved, what=f"{path} taxel grid")
     if env.tactile.taxels is not None and env.tactile.taxels != want:
         raise ValueError(f"{path} reads taxel grids {want}; the env config has {env.tactile.taxels}")
     env.tactile.taxels = want
@@ -192,8 +192,8 @@ def parse_args(argv: list[str] | None = None) -> TrainArgs:
         if getattr(args, key):
             setattr(args, key, str(Path(getattr(args, key)).resolve()))
     if args.resume:
-        run_dir, saved = _run.saved_run(args.resume)
-        resolved = {"task": args.task, "variant": args.variant, "env": _run.to_plain(env)}
+        run_dir, saved = config_io.saved_run(args.resume)
+        resolved = {"task": args.task, "variant": args.variant, "env": config_io.to_plain(env)}
         _run.refuse_resolved_changes(run_dir, saved, resolved, RESUME_FIXED)
     return args
 
@@ -231,7 +231,7 @@ def prepare(args: TrainArgs, *, command: str | None = None) -> Callable[[], Path
     def build(run_dir: Path | None, checkpoint: Path | None) -> object:
         env = tacbpm_tasks.make_from_cfg(args.env)
         log_dir, run_name = (str(run_dir), run_dir.name) if run_dir is not None else (None, "")
-        run_config = _run.to_plain(config)
+        run_config = config_io.to_plain(config)
         common = {"log_dir": log_dir, "device": env.device, "run_config": run_config, "progress": args.progress}
         if args.teachers:
             return MultiTeacherRunner(env, args.agent, **common)
