@@ -26,7 +26,7 @@ from tacbpm_tasks.config import (
     resolve_device,
     upgrade_env_dict,
 )
-from tacbpm_tasks.contract import TaskEnv
+from tacbpm_tasks.contract import CommandEnv, TaskEnv
 from tacbpm_tasks.names import AXIS_COMMANDS, MULTI_OBJECTS, SPHERE_TEACHER_OBJECTS, resolve_objects
 from tacbpm_tasks.registry import get_task, list_tasks, load_env_cfg
 from tacbpm_tasks.taxel_image import taxel_panel
@@ -40,6 +40,7 @@ __all__ = [
     "CONSECUTIVE_CAP",
     "MULTI_OBJECTS",
     "SPHERE_TEACHER_OBJECTS",
+    "CommandEnv",
     "EnvCfg",
     "HandSpec",
     "ObjectSpec",

@@ -1,9 +1,10 @@
 """What the method (``tacbpm``) may read of an environment: rsl_rl's ``VecEnv`` plus the members named here.
 
 Every task of the registry satisfies :class:`TaskEnv` (``tests/tacbpm_tasks/test_env.py`` checks it), and
-``tacbpm`` reads nothing else of an environment: ``tests/tacbpm/test_layers.py`` fails on a private attribute
-(``env._x``). A new task, or your own environment class, that provides these members works with every runner and
-CLI of ``tacbpm``: training, distillation, evaluation, the viewer and the export for the real hand.
+``tacbpm`` reads nothing else of an environment: ``tests/tacbpm/test_layers.py`` fails on any other attribute
+it reads. Tasks with a command add :class:`CommandEnv`. A new task, or your own environment class, that
+provides these members works with every runner and CLI of ``tacbpm``: training, distillation, evaluation, the
+viewer and the export for the real hand.
 """
 
 from __future__ import annotations
@@ -11,7 +12,6 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 if TYPE_CHECKING:
-    import numpy as np
     import torch
     from tensordict import TensorDict
 
@@ -65,16 +65,26 @@ class TaskEnv(Protocol):
     rot_err: torch.Tensor
     """Task progress the evaluation protocol reads [rad], shape (num_envs,): the rotation error to the goal
     (AxisRotation, which has none, reports zeros)."""
-    rng: np.random.Generator
+    rng: torch.Generator
     """The environment's own random stream (checkpointed with the run)."""
+    tactile: tuple[torch.Tensor, torch.Tensor]
+    """(pad forces [N] (num_envs, pads), contact positions [m] in each pad's frame (num_envs, pads, 3))."""
+    tactile_taxels: torch.Tensor | None
+    """Taxel grids [N], (num_envs, pads, rows, cols, 3); ``None`` without ``tactile.taxels``."""
+    taxel_grid: tuple[int, int, int] | None
+    """(pads, rows, cols) of :attr:`tactile_taxels`; ``None`` without grids."""
+
+    def snapshot(self) -> dict[str, torch.Tensor]:
+        """The current step as a recording keeps it (joints, targets, object pose, tactile, goal, grids)."""
+
+    def show_snapshot(self, frame: dict) -> None:
+        """Put a recorded step's goal orientation, pad forces and grids back, for drawing a replay."""
 
     def normalize_joint(self, q: torch.Tensor) -> torch.Tensor:
         """Joint positions [rad] -> normalized targets in [-1, 1]."""
 
     def reset_worlds(self, mask: torch.Tensor) -> TensorDict:
         """Reset the worlds of ``mask`` (N,) now, outside a step; returns the observations afterwards."""
-
-    # optional: ``set_command(mask, command)`` for tasks with commands (AxisRotation), which the viewer calls
 
     def state_dict(self) -> dict:
         """What a checkpoint keeps of the environment (curricula)."""
@@ -84,3 +94,11 @@ class TaskEnv(Protocol):
 
     def pop_episode_log(self, partitions: int = 1) -> tuple[dict[str, float], list[dict[str, float]]]:
         """Episode statistics since the last call (overall, and per strided partition)."""
+
+
+@runtime_checkable
+class CommandEnv(TaskEnv, Protocol):
+    """A task that takes a command (AxisRotation's signed axis): the viewer's command buttons call it."""
+
+    def set_command(self, mask: torch.Tensor, command: int) -> None:
+        """Give the worlds of ``mask`` (num_envs,) command ``command`` (an index into the task's commands)."""

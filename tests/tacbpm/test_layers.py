@@ -78,6 +78,42 @@ def private_env_reads(source: str) -> list[str]:
     return bad
 
 
+def env_reads(source: str) -> list[tuple[int, str]]:
+    """(line, attribute) of every read of an environment (``env.x``, ``run_env.x``, ``self.env.x``)."""
+    out = []
+    for node in ast.walk(ast.parse(source)):
+        if not isinstance(node, ast.Attribute):
+            continue
+        base = node.value
+        named = isinstance(base, ast.Name) and base.id in ("env", "run_env")
+        own = isinstance(base, ast.Attribute) and base.attr == "env" and isinstance(base.value, ast.Name)
+        if named or (own and base.value.id == "self"):
+            out.append((node.lineno, node.attr))
+    return out
+
+
+def contract_members() -> set[str]:
+    """What :class:`tacbpm_tasks.TaskEnv` and :class:`tacbpm_tasks.CommandEnv` name."""
+    from tacbpm_tasks import CommandEnv, TaskEnv
+
+    names = set()
+    for proto in (TaskEnv, CommandEnv):
+        names |= set(getattr(proto, "__annotations__", {})) | {n for n in vars(proto) if not n.startswith("_")}
+    return names
+
+
+def reads_past_the_contract(source: str, members: set[str]) -> list[str]:
+    return [f"{line}: env.{attr}" for line, attr in env_reads(source) if attr not in members]
+
+
+def test_the_method_reads_only_what_the_task_env_contract_names():
+    members = contract_members()
+    bad = [
+        f"{p.relative_to(SRC)}:{b}" for p in method_modules() for b in reads_past_the_contract(p.read_text(), members)
+    ]
+    assert bad == [], "tacbpm reads environments through TaskEnv (tacbpm_tasks/contract.py) only:\n" + "\n".join(bad)
+
+
 def test_the_checks_catch_what_they_are_for():
     import tacbpm_tasks
 
@@ -89,6 +125,10 @@ def test_the_checks_catch_what_they_are_for():
     assert private_env_reads("env._reset_envs(mask)") == ["1: env._reset_envs"]
     assert private_env_reads("x = self.env._obs") == ["1: env._obs"]
     assert private_env_reads("env.reset(mask); env.__class__; other._x") == []
+    members = contract_members()
+    assert {"snapshot", "taxel_grid", "set_command", "rng", "get_observations", "num_envs"} <= members
+    planted = "def f(env):\n    q = env.scene.joint_q\n    return self.env.object_pos, run_env.step, args.env.scene"
+    assert reads_past_the_contract(planted, members) == ["2: env.scene", "3: env.object_pos"]
 
 
 def test_the_method_never_imports_the_simulator_or_tacbpm_tasks_internals():

@@ -332,23 +332,23 @@ class RunArgs:
     distributed: bool = False
     """One simulation per process under torchrun (NCCL on GPU, gloo on CPU); rank 0 logs and checkpoints."""
 
-    def apply_shortcuts(self, env: Any, budget: Any) -> None:
+    def apply_shortcuts(self, env_cfg: Any, budget: Any) -> None:
         """Apply the shortcut flags to an ``EnvCfg`` and a budget (an ``AgentCfg`` or ``DistillCfg``).
 
         ``--num-envs``/``--device``/``--seed`` go to the env, torchrun's per-rank settings too, and
         ``--max-iterations`` to the budget; ``seed`` becomes the env's.
         """
         if isinstance(self.num_envs, int):
-            env.scene.num_envs = self.num_envs
+            env_cfg.scene.num_envs = self.num_envs
         if self.device is not None:
-            env.scene.device = self.device
+            env_cfg.scene.device = self.device
         if self.seed is not None:
-            env.scene.seed = self.seed
+            env_cfg.scene.seed = self.seed
         if self.distributed:
-            apply_distributed(env)
+            apply_distributed(env_cfg)
         if self.max_iterations is not None:
             budget.max_iterations = self.max_iterations
-        self.seed = env.scene.seed
+        self.seed = env_cfg.scene.seed
 
     def run_config(self, command: str | None, **fields: Any) -> dict:
         """The config a run records: task, seed, name and command line (default: this process's), then ``fields``."""
@@ -363,7 +363,9 @@ class RunArgs:
         )  # fmt: skip
 
 
-def apply_auto_num_envs(args: RunArgs, env: Any, *, num_steps: int, step: int, valid: Callable[[int], None]) -> None:
+def apply_auto_num_envs(
+    args: RunArgs, env_cfg: Any, *, num_steps: int, step: int, valid: Callable[[int], None]
+) -> None:
     """``--num-envs auto``: the env's world count becomes the most that fit (:func:`tacbpm.memory.fit_num_envs`).
 
     ``valid(n)`` raises ``ValueError`` for a count the rest of the config refuses (batch sizes).
@@ -379,12 +381,12 @@ def apply_auto_num_envs(args: RunArgs, env: Any, *, num_steps: int, step: int, v
             return False
         return True
 
-    env.scene.num_envs, line = fit_num_envs(env.scene.device, env.scene.num_envs, num_steps=num_steps, step=step,
-                                            valid=ok)  # fmt: skip
+    scene = env_cfg.scene
+    scene.num_envs, line = fit_num_envs(scene.device, scene.num_envs, num_steps=num_steps, step=step, valid=ok)
     print(line, flush=True)
 
 
-def apply_distributed(env: Any) -> int:
+def apply_distributed(env_cfg: Any) -> int:
     """Per-rank settings of a ``--distributed`` run under torchrun (on an ``EnvCfg``); returns the rank.
 
     Each rank simulates its own worlds on ``cuda:{LOCAL_RANK}`` (GPU) with seed + rank; the networks are
@@ -398,7 +400,7 @@ def apply_distributed(env: Any) -> int:
     rank, local = int(os.getenv("RANK", "0")), int(os.getenv("LOCAL_RANK", "0"))
     if int(os.getenv("WORLD_SIZE", "1")) < 2:
         raise ValueError("--distributed needs torchrun (WORLD_SIZE >= 2)")
-    if env.scene.device.startswith("cuda"):
-        env.scene.device = f"cuda:{local}"
-    env.scene.seed += rank
+    if env_cfg.scene.device.startswith("cuda"):
+        env_cfg.scene.device = f"cuda:{local}"
+    env_cfg.scene.seed += rank
     return rank

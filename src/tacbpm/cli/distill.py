@@ -63,9 +63,9 @@ class DistillArgs(RunArgs):
 def _teacher_env_default(teachers: list[tuple[str, Path]]) -> tuple[EnvCfg, dict]:
     """The teachers' environment config (objects = teacher objects, in order) and curriculum state."""
     payload = read_checkpoint(teachers[0][1])
-    env = config_io.env_cfg_from_dict(payload["config"]["env"], what=f"{teachers[0][1]} env config")
-    env.scene.objects = tuple(name for name, _ in teachers)
-    return env, payload.get("env_state", {})
+    env_cfg = config_io.env_cfg_from_dict(payload["config"]["env"], what=f"{teachers[0][1]} env config")
+    env_cfg.scene.objects = tuple(name for name, _ in teachers)
+    return env_cfg, payload.get("env_state", {})
 
 
 def _select(teachers: list[tuple[str, Path]], only: str | None) -> list[tuple[str, Path]]:
@@ -148,14 +148,14 @@ def _defaults(argv: list[str]) -> tuple[DistillArgs, dict]:
     if not known.teachers:
         raise ValueError("--teachers is required (run folders or checkpoint files of the PPO teachers)")
     teachers = _select(find_teacher_checkpoints(zoo.resolve_list(known.teachers)), known.only)
-    env, env_state = _teacher_env_default(teachers)
-    _check_task(known.task, env.task)
+    env_cfg, env_state = _teacher_env_default(teachers)
+    _check_task(known.task, env_cfg.task)
     preset = config_io.load_preset(known.preset, {"task", "env", "distill"})
-    _check_task(preset.get("task"), env.task)
-    env = config_io.apply_overrides(env, preset.get("env", {}), what=f"preset {known.preset} env")
+    _check_task(preset.get("task"), env_cfg.task)
+    env_cfg = config_io.apply_overrides(env_cfg, preset.get("env", {}), what=f"preset {known.preset} env")
     distill = config_io.apply_overrides(DistillCfg(), preset.get("distill", {}), what=f"preset {known.preset} distill")
     teacher_spec = ",".join(str(p) for _, p in teachers)
-    return DistillArgs(task=env.task, teachers=teacher_spec, env=env, distill=distill), env_state
+    return DistillArgs(task=env_cfg.task, teachers=teacher_spec, env=env_cfg, distill=distill), env_state
 
 
 def parse_args(argv: list[str] | None = None) -> tuple[DistillArgs, dict]:

@@ -79,11 +79,11 @@ def _env_cfg(path: str, objects: tuple[str, ...], args: EvalArgs) -> object:
     config = checkpoint_config(path)
     if "env" not in config:
         raise ValueError(f"{path} stores no environment config; evaluate a checkpoint written by tacbpm")
-    env = env_cfg_from_dict(config["env"], what=f"{path} env config")
-    env.scene.objects = objects
-    env.scene.num_envs = args.num_envs
-    env.scene.device = args.device
-    return evaluation_setting(env)  # SO(3) goals at the final tolerance, one goal per episode
+    env_cfg = env_cfg_from_dict(config["env"], what=f"{path} env config")
+    env_cfg.scene.objects = objects
+    env_cfg.scene.num_envs = args.num_envs
+    env_cfg.scene.device = args.device
+    return evaluation_setting(env_cfg)  # SO(3) goals at the final tolerance, one goal per episode
 
 
 def evaluate_row(path: str, obj: str, args: EvalArgs, seed: int, command: int = -1) -> dict:

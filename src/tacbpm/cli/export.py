@@ -54,11 +54,9 @@ def export(args: ExportArgs) -> Path:
     cfg.scene.num_envs, cfg.scene.device = 1, "cpu"
     env = tacbpm_tasks.make_from_cfg(cfg)
     obs = env.get_observations()
-    taxels = cfg.tactile.taxels
-    grid = (env.num_pads, taxels.rows, taxels.cols) if taxels is not None else None
     module = build_exported(
         args.checkpoint, obs, env_signature(env), lower=env.lower, upper=env.upper, ema=cfg.action.ema,
-        taxel_grid=grid,
+        taxel_grid=env.taxel_grid,
     )  # fmt: skip
     meta = {
         "task": cfg.task,
@@ -79,7 +77,7 @@ def export(args: ExportArgs) -> Path:
         "units": {"joint_pos": "rad", "pad_force": "N", "pad_position": "m, pad frame"},
     }
     if module.taxel_grid is not None:
-        meta["taxels"] = {"grid": list(module.taxel_grid), **to_plain(taxels)}
+        meta["taxels"] = {"grid": list(module.taxel_grid), **to_plain(cfg.tactile.taxels)}
         meta["units"]["taxels"] = "N per taxel: pressure, shear along the grid's rows and columns (pad frame)"
     path = export_onnx(
         module,

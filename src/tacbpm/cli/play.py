@@ -104,20 +104,9 @@ def _env_cfg(args: PlayArgs) -> object:
     return tacbpm_tasks.evaluation_setting(cfg)
 
 
-def _frame(env: object) -> dict:
-    out = {
-        "joint_q": env.scene.joint_q,
-        "joint_targets": env.joint_target,
-        "object_pose": __import__("torch").cat((env.object_pos, env.object_quat), -1),
-        "tactile_force": env.scene.tactile_force,
-        "tactile_position": env.scene.tactile_position,
-    }
-    out["goal"] = env.get_observations()["goal"]  # what the policy reads (relative rotation or axis command)
-    if getattr(env, "goal_quat", None) is not None:
-        out["goal_orientation"] = env.goal_quat
-    if env.tactile_taxels is not None:
-        out["taxels"] = env.tactile_taxels
-    return {k: v.detach().cpu().numpy() for k, v in out.items()}
+def _frame(env: TaskEnv) -> dict:
+    """The current step as numpy arrays (:meth:`TaskEnv.snapshot`)."""
+    return {k: v.detach().cpu().numpy() for k, v in env.snapshot().items()}
 
 
 def _record(recorder: object, step: int, sim_time: float, env: object) -> None:
@@ -243,11 +232,13 @@ def _viewer_requests(viewer: PlayViewer, env: TaskEnv, obs: TensorDict) -> Tenso
     """The viewer's reset and command buttons, applied to its shown world; returns the observations after them."""
     import torch
 
+    from tacbpm_tasks import CommandEnv
+
     world = torch.arange(env.num_envs, device=env.device) == viewer.world
     if viewer.reset_requested:
         obs = env.reset_worlds(world)
         viewer.reset_requested = False
-    if viewer.command is not None and hasattr(env, "set_command"):
+    if viewer.command is not None and isinstance(env, CommandEnv):
         env.set_command(world, viewer.command)
         viewer.command = None
     return obs
@@ -312,7 +303,7 @@ def replay(args: PlayArgs) -> int:
                 time.sleep(0.02)
             viewer.show_joint_q(np.asarray(frame["joint_q"], dtype=np.float32), frame["time"])
             if video is not None:
-                _restore_recorded(env, frame)
+                env.show_snapshot(frame)
                 video.frame(live=False)
             shown += 1
             if args.realtime:
@@ -324,19 +315,6 @@ def replay(args: PlayArgs) -> int:
             video.close()
         viewer.close()
     return shown
-
-
-def _restore_recorded(env: object, frame: dict) -> None:
-    """Put a recording's goal and pad forces back into the environment, for the video's ghost and bars."""
-    import torch
-
-    if "goal_orientation" in frame and getattr(env, "goal_quat", None) is not None:
-        env.goal_quat.copy_(torch.as_tensor(frame["goal_orientation"], dtype=torch.float32, device=env.device))
-    force = torch.as_tensor(frame["tactile_force"], dtype=torch.float32, device=env.device)
-    if force.shape == env.scene.tactile_force.shape:
-        env.scene.tactile_force.copy_(force)
-    if "taxels" in frame and env.tactile_taxels is not None:
-        env.tactile_taxels.copy_(torch.as_tensor(frame["taxels"], dtype=torch.float32, device=env.device))
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -110,13 +110,13 @@ def _defaults(argv: list[str]) -> TrainArgs:
     obj = known.object or preset.get("object")
     objects = resolve_objects(teachers) if teachers else (resolve_objects(obj) if obj else None)
     kwargs = {"objects": objects} if objects else {}
-    env = tacbpm_tasks.load_env_cfg(task, **kwargs)
-    env = config_io.apply_overrides(env, preset.get("env", {}), what=f"preset {known.preset} env")
+    env_cfg = tacbpm_tasks.load_env_cfg(task, **kwargs)
+    env_cfg = config_io.apply_overrides(env_cfg, preset.get("env", {}), what=f"preset {known.preset} env")
     agent = config_io.apply_overrides(AgentCfg(), preset.get("agent", {}), what=f"preset {known.preset} agent")
-    return TrainArgs(task=task, teachers=teachers, object=obj, env=env, agent=agent)
+    return TrainArgs(task=task, teachers=teachers, object=obj, env=env_cfg, agent=agent)
 
 
-def _fit_env_to_prior(path: str, env: object) -> tuple[str, ...]:
+def _fit_env_to_prior(path: str, env_cfg: object) -> tuple[str, ...]:
     """Give an ``EnvCfg`` the taxel grids a taxel prior was distilled with (no change for a pads prior).
 
     Returns:
@@ -135,9 +135,9 @@ def _fit_env_to_prior(path: str, env: object) -> tuple[str, ...]:
         return groups
     saved = bundle["meta"]["config"]["env"]["tactile"]["taxels"]
     want = config_io.from_plain(TaxelCfg, saved, what=f"{path} taxel grid")
-    if env.tactile.taxels is not None and env.tactile.taxels != want:
-        raise ValueError(f"{path} reads taxel grids {want}; the env config has {env.tactile.taxels}")
-    env.tactile.taxels = want
+    if env_cfg.tactile.taxels is not None and env_cfg.tactile.taxels != want:
+        raise ValueError(f"{path} reads taxel grids {want}; the env config has {env_cfg.tactile.taxels}")
+    env_cfg.tactile.taxels = want
     return groups
 
 
@@ -152,30 +152,32 @@ def parse_args(argv: list[str] | None = None) -> TrainArgs:
     argv = sys.argv[1:] if argv is None else argv
     args = tyro.cli(TrainArgs, default=_defaults(argv), args=argv, description=__doc__)
     args.prior, args.pretrained = (zoo.resolve(p) if p else p for p in (args.prior, args.pretrained))
-    env = args.env
-    if env.task != args.task:
-        env = dataclasses.replace(env, task=args.task)
-    args.apply_shortcuts(env, args.agent)
+    env_cfg = args.env
+    if env_cfg.task != args.task:
+        env_cfg = dataclasses.replace(env_cfg, task=args.task)
+    args.apply_shortcuts(env_cfg, args.agent)
     if args.robot is not None:
         import tacbpm_tasks
 
-        env.scene.robot = tacbpm_tasks.load_hand_spec(args.robot)
+        env_cfg.scene.robot = tacbpm_tasks.load_hand_spec(args.robot)
     if args.teachers and not args.resume:
-        env.scene.objects = resolve_objects(args.teachers)
-        env.curriculum.per_object = True  # one goal curriculum per teacher partition
+        env_cfg.scene.objects = resolve_objects(args.teachers)
+        env_cfg.curriculum.per_object = True  # one goal curriculum per teacher partition
     if args.prior and args.variant is None:
         args.variant = "main"
     if args.variant and args.teachers:
         raise ValueError("--teachers trains sphere specialists; it does not combine with --variant/--prior")
-    args.env = env
+    args.env = env_cfg
     import tacbpm_tasks
 
-    for name in env.scene.objects:
+    for name in env_cfg.scene.objects:
         tacbpm_tasks.get_object(name)
-    env.validate()
-    partitions = len(env.scene.objects) if args.teachers else 1
-    if args.teachers and env.scene.num_envs % partitions:
-        raise ValueError(f"--teachers: num_envs ({env.scene.num_envs}) must be a multiple of the {partitions} teachers")
+    env_cfg.validate()
+    partitions = len(env_cfg.scene.objects) if args.teachers else 1
+    if args.teachers and env_cfg.scene.num_envs % partitions:
+        raise ValueError(
+            f"--teachers: num_envs ({env_cfg.scene.num_envs}) must be a multiple of the {partitions} teachers"
+        )
     if args.variant and not args.resume:  # resolved before config.yaml is written; a resume keeps what it saved
         from tacbpm.checkpoints import read_checkpoint
         from tacbpm.runners.variants import resolve_agent
@@ -183,17 +185,17 @@ def parse_args(argv: list[str] | None = None) -> TrainArgs:
         teacher = read_checkpoint(args.pretrained, map_location="cpu") if args.pretrained else None
         teacher = teacher if args.variant == "pretrained-actor" else None
         # a taxel prior reads the grids it was distilled with: the env gets them, the actor reads them
-        groups = _fit_env_to_prior(args.prior, env) if args.prior else ("student",)
+        groups = _fit_env_to_prior(args.prior, env_cfg) if args.prior else ("student",)
         args.agent = resolve_agent(args.variant, args.agent, teacher, groups)
-    _run.apply_auto_num_envs(args, env, num_steps=args.agent.num_steps_per_env, step=partitions,
+    _run.apply_auto_num_envs(args, env_cfg, num_steps=args.agent.num_steps_per_env, step=partitions,
                              valid=lambda n: args.agent.validate(n // partitions))  # fmt: skip
-    args.agent.validate(env.scene.num_envs // partitions)
+    args.agent.validate(env_cfg.scene.num_envs // partitions)
     for key in ("prior", "pretrained"):  # recorded absolute: a resume from another folder finds them
         if getattr(args, key):
             setattr(args, key, str(Path(getattr(args, key)).resolve()))
     if args.resume:
         run_dir, saved = config_io.saved_run(args.resume)
-        resolved = {"task": args.task, "variant": args.variant, "env": config_io.to_plain(env)}
+        resolved = {"task": args.task, "variant": args.variant, "env": config_io.to_plain(env_cfg)}
         _run.refuse_resolved_changes(run_dir, saved, resolved, RESUME_FIXED)
     return args
 

@@ -54,7 +54,7 @@ def rng_state(env: VecEnv | None = None) -> dict:
     state = {"torch": torch.get_rng_state(), "numpy": np.random.get_state(), "python": random.getstate()}
     if torch.cuda.is_available():
         state["cuda"] = torch.cuda.get_rng_state_all()
-    if env is not None and hasattr(env, "rng"):
+    if env is not None:
         state["env"] = env.rng.get_state()
     return state
 
@@ -72,7 +72,7 @@ def set_rng_state(state: dict, env: VecEnv | None = None) -> None:
     random.setstate(state["python"])
     if "cuda" in state and torch.cuda.is_available():
         torch.cuda.set_rng_state_all(state["cuda"])
-    if env is not None and "env" in state and hasattr(env, "rng"):
+    if env is not None and "env" in state:
         env.rng.set_state(state["env"])
 
 

@@ -43,14 +43,12 @@ def taxel_grid(env: VecEnv) -> tuple[int, int, int]:
     Raises:
         ValueError: If the environment has no taxel grids (``env.tactile.taxels`` unset).
     """
-    taxels = env.cfg.tactile.taxels
-    if taxels is None or "student_taxels" not in env.obs_layout:
+    if env.taxel_grid is None:
         raise ValueError(
             "--model.tactile taxels needs the environment's taxel grids: set env.tactile.taxels "
             "(tacbpm-distill turns them on with the default grid)"
         )
-    size = env.obs_layout["student_taxels"]["taxels"].stop
-    return size // (taxels.rows * taxels.cols * 3), taxels.rows, taxels.cols
+    return env.taxel_grid
 
 
 class DistillationRunner(RolloutLoop):

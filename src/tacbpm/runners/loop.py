@@ -118,7 +118,7 @@ class RolloutLoop(ABC):
             "env_steps": self.env_steps,
             "config": self.run_config,
             "signature": env_signature(self.env),
-            "env_state": self.env.state_dict() if hasattr(self.env, "state_dict") else {},
+            "env_state": self.env.state_dict(),
             "rng": rng_state(self.env),
         }
 
@@ -126,8 +126,7 @@ class RolloutLoop(ABC):
         """Go on where ``payload`` stopped: the next iteration, its env steps, the env's state and RNG streams."""
         self.current_learning_iteration = int(payload["iter"]) + 1
         self.env_steps = int(payload.get("env_steps", 0))
-        if hasattr(self.env, "load_state_dict"):
-            self.env.load_state_dict(payload.get("env_state", {}))
+        self.env.load_state_dict(payload.get("env_state", {}))
         if "rng" in payload:
             set_rng_state(payload["rng"], self.env)
 

@@ -404,6 +404,48 @@ class TactileHandEnv(VecEnv):
         return self.scene.tactile_taxels
 
     @property
+    def taxel_grid(self) -> tuple[int, int, int] | None:
+        """(pads, rows, cols) of the taxel grids (:attr:`tactile_taxels`); ``None`` without ``tactile.taxels``."""
+        taxels = self.cfg.tactile.taxels
+        return None if taxels is None else (self.num_pads, taxels.rows, taxels.cols)
+
+    def snapshot(self) -> dict[str, torch.Tensor]:
+        """What a recording (``tacbpm-play --record``) and the viewer keep of the current step, live tensors.
+
+        ``joint_q`` (N, coords) [rad], ``joint_targets`` (N, J) [rad], ``object_pose`` (N, 7) position [m] and
+        quaternion (xyzw) in the world, ``tactile_force`` (N, pads) [N], ``tactile_position`` (N, pads, 3) [m],
+        ``goal`` (N, goal_dim) as the policy reads it, ``goal_orientation`` (N, 4) where the task has a goal
+        orientation, ``taxels`` (N, pads, rows, cols, 3) [N] with taxel grids.
+        """
+        out = {
+            "joint_q": self.scene.joint_q,
+            "joint_targets": self.joint_target,
+            "object_pose": torch.cat((self.object_pos, self.object_quat), -1),
+            "tactile_force": self.scene.tactile_force,
+            "tactile_position": self.scene.tactile_position,
+            "goal": self.get_observations()["goal"],
+        }
+        if getattr(self, "goal_quat", None) is not None:
+            out["goal_orientation"] = self.goal_quat
+        if self.tactile_taxels is not None:
+            out["taxels"] = self.tactile_taxels
+        return out
+
+    def show_snapshot(self, frame: dict) -> None:
+        """Put a recorded step's goal orientation, pad forces and grids back (what a replay's video draws).
+
+        ``frame`` holds :meth:`snapshot`'s arrays (numpy or torch); entries this environment has no place for
+        (another grid, no goal orientation) are left out.
+        """
+        places = {"tactile_force": self.scene.tactile_force, "goal_orientation": getattr(self, "goal_quat", None),
+                  "taxels": self.tactile_taxels}  # fmt: skip
+        for key, place in places.items():
+            if key in frame and place is not None:
+                value = torch.as_tensor(frame[key], dtype=torch.float32, device=self.device)
+                if value.shape == place.shape:
+                    place.copy_(value)
+
+    @property
     def joint_armature(self) -> torch.Tensor:
         """Rotor armature [kg·m²] of each actuated joint (the dominant inertia of a geared servo), (J,)."""
         return events.model_view(self, "joint_armature")[0, self.hand_dofs]
