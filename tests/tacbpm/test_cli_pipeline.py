@@ -166,7 +166,7 @@ def test_axis_rotation_trains_on_the_in_hand_prior_and_evaluates(pipeline):
     assert len(rows) == 1 + 6  # one row per signed command
 
 
-def test_pipeline_tool_records_stages_and_skips_finished_ones(tmp_path):
+def test_pipeline_tool_records_stages_and_skips_finished_ones(tmp_path, capsys):
     out = tmp_path / "pipe"
     cmd = [
         sys.executable,
@@ -185,20 +185,27 @@ def test_pipeline_tool_records_stages_and_skips_finished_ones(tmp_path):
 
     state = yaml.safe_load((out / "pipeline.yaml").read_text())
     assert state["preset"] == "tiny" and (Path(state["runs"]["teachers"]) / "model_1.pt").exists()
-    second = subprocess.run(cmd, capture_output=True, text=True)
-    assert second.returncode == 0 and "[teachers] done" in second.stdout
-    other = subprocess.run([*cmd[:4], "fast", *cmd[5:]], capture_output=True, text=True)
-    assert other.returncode != 0 and "started with preset 'tiny'" in other.stderr
+    from tacbpm.cli import pipeline as pipeline_cli
+
+    def pipeline(argv):  # the calls that train nothing run in this process (a subprocess each cost seconds)
+        code = pipeline_cli.main(argv[3:])
+        out = capsys.readouterr()
+        return code, out.out, out.err
+
+    code, stdout, _ = pipeline(cmd)
+    assert code == 0 and "[teachers] done" in stdout
+    code, _, stderr = pipeline([*cmd[:4], "fast", *cmd[5:]])
+    assert code != 0 and "started with preset 'tiny'" in stderr
     # trained teachers instead of the teachers stage; a folder without the eight teachers is refused
     given = [*cmd[:6], str(tmp_path / "given"), "--stop-after", "teachers", "--teachers", state["runs"]["teachers"]]
-    third = subprocess.run(given, capture_output=True, text=True)
-    assert third.returncode == 0 and "[teachers] given" in third.stdout, third.stderr[-2000:]
+    code, stdout, stderr = pipeline(given)
+    assert code == 0 and "[teachers] given" in stdout, stderr[-2000:]
     assert yaml.safe_load((tmp_path / "given" / "pipeline.yaml").read_text())["teachers_given"] is True
     assert not (tmp_path / "given" / "runs").exists()  # nothing trained
-    wrong = subprocess.run([*given[:-1], str(tmp_path)], capture_output=True, text=True)
-    assert wrong.returncode != 0 and "--teachers" in wrong.stderr
-    forgot = subprocess.run(given[:-2], capture_output=True, text=True)  # a rerun must not train teachers
-    assert forgot.returncode != 0 and "pass --teachers" in forgot.stderr
+    code, _, stderr = pipeline([*given[:-1], str(tmp_path)])
+    assert code != 0 and "--teachers" in stderr
+    code, _, stderr = pipeline(given[:-2])  # a rerun must not train teachers
+    assert code != 0 and "pass --teachers" in stderr
 
 
 @pytest.mark.slow  # 47 s; the taxel controller, bundle, actor and export pieces are unit-tested (test_taxel_controller)
