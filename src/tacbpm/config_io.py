@@ -62,6 +62,26 @@ def claim_run_dir(log_root: str, task: str, name: str) -> tuple[Path, Path]:
     raise FileExistsError(f"{parent}: 10000 runs named {base} already")
 
 
+def claim_exact_run_dir(path: str | Path) -> tuple[Path, Path]:
+    """Create the run folder ``path`` itself (``--run-dir``); returns it and the topmost folder made.
+
+    For a caller that records where a run goes before the run starts (``tacbpm-pipeline``). A folder that is
+    there without a checkpoint (its run was killed before its first save) is taken again; the run lock
+    (:class:`tacbpm.files.RunLock`) then refuses it while another process still writes there.
+
+    Raises:
+        FileExistsError: If the folder holds checkpoints (``--resume`` it instead).
+        PermissionError, NotADirectoryError: If it cannot be made.
+    """
+    p = Path(path)
+    check_writable_dir(p, "--run-dir")
+    missing = [q for q in (p, *p.parents) if not q.exists()]
+    if any(p.glob("model_*.pt")):
+        raise FileExistsError(f"--run-dir {p} holds a run's checkpoints: --resume it, or choose another folder")
+    p.mkdir(parents=True, exist_ok=True)
+    return p, missing[-1] if missing else p
+
+
 def check_writable_dir(path: str | Path, flag: str) -> Path:
     """Check, before any work, that files can be written in folder ``path`` (created later, when needed).
 

@@ -219,3 +219,14 @@ def test_a_run_name_with_a_slash_is_refused_before_any_folder(tmp_path, capsys):
     assert train(*TINY, "--max-iterations", "1", "--log-root", tmp_path / "runs", "--name", "a/b") == 2
     one_line_error(capsys, "--name 'a/b'")
     assert not (tmp_path / "runs").exists()  # was: empty folders runs/InHandAnyPose/<stamp>_a/
+
+
+def test_a_run_dir_given_is_the_run_folder_and_one_with_checkpoints_is_refused(tmp_path, capsys):
+    run = tmp_path / "planned" / "teachers"
+    assert train(*TINY, "--max-iterations", "1", "--run-dir", run) == 0  # where a pipeline recorded it would go
+    assert (run / "model_0.pt").is_file() and (run / "config.yaml").is_file()
+    capsys.readouterr()
+    assert train(*TINY, "--max-iterations", "1", "--run-dir", run) == 2
+    one_line_error(capsys, "holds a run's checkpoints: --resume it")
+    assert train("--resume", run, "--run-dir", tmp_path / "x", "--max-iterations", "2") == 2
+    one_line_error(capsys, "--run-dir names a new run's folder")

@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 
 from tacbpm.config_io import (
+    claim_exact_run_dir,
     claim_run_dir,
     config_path,
     discard_unstarted,
@@ -232,10 +233,12 @@ def start_run(
     config: dict,
     build: Callable[[Path | None, Path | None], Any],
     budget: tuple[int, int, float],
+    run_dir: str | None = None,
 ) -> Callable[[], Path | None]:
     """The lifecycle every training CLI shares, up to the training itself; returns ``start`` (trains).
 
-    Rank 0 claims a new run folder (:func:`claim_run_dir`) or takes the resumed one, ``build(run_dir,
+    Rank 0 claims a new run folder (:func:`claim_run_dir`, or ``run_dir`` itself: :func:`claim_exact_run_dir`)
+    or takes the resumed one, ``build(run_dir,
     checkpoint)`` makes the environment and the runner, a resumed checkpoint is loaded, stale ``*.tmp`` files
     of a killed save are removed, and only then is the config segment written (``config.yaml``; a resume adds
     ``config.<k>.yaml``). A new run that fails or is interrupted before its first checkpoint removes its
@@ -248,14 +251,16 @@ def start_run(
     from tacbpm.runners.checkpoint import seed_everything
     from tacbpm.runners.stop import RunInterrupted
 
+    if resume and run_dir:
+        raise ValueError("--run-dir names a new run's folder; --resume continues an existing one (give one of them)")
     rank = int(os.getenv("RANK", "0")) if distributed else 0
-    checkpoint, claimed, lock = None, None, None
+    checkpoint, claimed, lock, run_dir_given = None, None, None, run_dir
     if resume:
         run_dir, checkpoint = resolve_resume(resume)
     elif rank > 0:
         run_dir = None  # only rank 0 writes a run folder
     else:
-        run_dir, top = claim_run_dir(log_root, task, name)
+        run_dir, top = claim_exact_run_dir(run_dir) if run_dir else claim_run_dir(log_root, task, name)
         claimed = run_dir
     try:
         if run_dir is not None and rank == 0:
@@ -272,10 +277,10 @@ def start_run(
                 print(f"removed {stale.name}, left by an interrupted save", file=sys.stderr)
             dump_yaml(config_path(run_dir, new=True), config)
     except BaseException:
+        if claimed is not None and (lock is not None or not run_dir_given):  # never a folder another run holds
+            discard_unstarted(claimed, top)
         if lock is not None:
             lock.release()
-        if claimed is not None:
-            discard_unstarted(claimed, top)
         raise
     if done:
         if lock is not None:
@@ -327,6 +332,9 @@ class RunArgs:
     """Suffix of the run folder name."""
     log_root: str = "runs"
     """Parent folder of runs/<task>/<timestamp>_<name>/."""
+    run_dir: str | None = None
+    """The new run's exact folder instead of <log-root>/<task>/<stamp>_<name>/ (for a tool that records where a run
+    goes before it starts, as tacbpm-pipeline does); one holding checkpoints is refused: --resume it."""
     progress: bool = True
     """Show the progress bar."""
     distributed: bool = False
@@ -359,7 +367,7 @@ class RunArgs:
         return start_run(
             resume=self.resume, log_root=self.log_root, task=self.task, name=self.name or name,
             distributed=self.distributed, seed=self.seed, config=config, build=build,
-            budget=(budget.max_iterations, budget.max_env_steps, budget.max_wall_time),
+            budget=(budget.max_iterations, budget.max_env_steps, budget.max_wall_time), run_dir=self.run_dir,
         )  # fmt: skip
 
 

@@ -19,12 +19,10 @@ for it, records the state and exits with one line and 130/143, so a preemption n
 
 from __future__ import annotations
 
-import re
 import signal
 import subprocess
 import sys
 import time
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
@@ -57,6 +55,8 @@ PRESETS = {
         "paper_cfg": True,
     },
 }
+TASK = "InHandAnyPose"
+"""The task of every stage (the run folders are ``<out>/runs/InHandAnyPose/<stamp>_<stage>``)."""
 DOWNSTREAM = ("main", "frozen-decoder", "scratch")
 DOWNSTREAM_OBJECTS = ("block_03", "multi")
 
@@ -160,8 +160,9 @@ class Pipeline:
     def stage(self, name: str, module: str, args: list[str], budget_flag: str) -> Path:
         """Run or resume one training stage; returns its run folder.
 
-        A new stage's run folder is recorded in ``pipeline.yaml`` as soon as its child claims it, so a rerun
-        after a signal (or a crash) resumes that folder when it holds a checkpoint; one without starts over.
+        A new stage's run folder is recorded in ``pipeline.yaml`` before the stage starts (``--run-dir``), so a
+        rerun after a signal (or a crash) resumes that folder when it holds a checkpoint, and starts the stage over
+        in it when it holds none.
         """
         runs = self.state.setdefault("runs", {})
         if name in runs and run_finished(Path(runs[name])):
@@ -175,14 +176,10 @@ class Pipeline:
         start = time.time()
         if name in runs and list(Path(runs[name]).glob("model_*.pt")):
             code = self._run(module, ["--resume", runs[name], *limit, "--no-progress"])
-        else:
-            runs.pop(name, None)  # its folder went with its child (no checkpoint): the stage starts over
-            before = set((self.out / "runs").glob("*/*"))
-            code = self._run(
-                module, [*args, *self._common(), "--name", name, *limit], poll=lambda: self._claimed(name, before)
-            )
-            if not self._claimed(name, before) and code == 0:
-                raise ValueError(f"stage '{name}' finished, but no new run folder named *_{name} is in {self.out}/runs")
+        else:  # recorded before it starts; a stage stopped before its first checkpoint starts over in it
+            run = runs.setdefault(name, str(self.out / "runs" / TASK / f"{time.strftime('%Y-%m-%d_%H-%M-%S')}_{name}"))
+            self._save()
+            code = self._run(module, [*args, *self._common(), "--name", name, "--run-dir", run, *limit])
         self.timings[name] = self.timings.get(name, 0.0) + time.time() - start
         self._save()
         self._stopped(name, module, code, Path(runs[name]) if name in runs else None)
@@ -190,10 +187,10 @@ class Pipeline:
             raise StagePausedError(name)
         return Path(runs[name])
 
-    def _run(self, module: str, args: list[str], *, poll: Callable[[], object] | None = None) -> int:
+    def _run(self, module: str, args: list[str]) -> int:
         """``tacbpm-<module> args`` as a child the signals are forwarded to, until it exits; its exit code."""
         print("$ tacbpm-" + module + " " + " ".join(args), flush=True)
-        return self.signals.run([sys.executable, "-m", f"tacbpm.cli.{module}", *args], poll=poll)
+        return self.signals.run([sys.executable, "-m", f"tacbpm.cli.{module}", *args])
 
     def _check(self, stage: str) -> None:
         """Stop before ``stage`` if a signal came since the last stage.
@@ -203,23 +200,6 @@ class Pipeline:
         """
         if self.signals.signum is not None:
             raise PipelineStopped(self.signals.signum, stage, before=True)
-
-    def _claimed(self, name: str, before: set[Path]) -> bool:
-        """Record the run folder a new stage's child claimed (``<stamp>_<name>[-k]``); whether one is recorded."""
-        runs = self.state["runs"]
-        if name in runs:
-            if Path(runs[name]).is_dir():
-                return True
-            del runs[name]  # removed by its run, which stopped before its first checkpoint
-            self._save()
-            return False
-        pattern = re.compile(rf".*_{re.escape(name)}(-\d+)?")
-        new = [p for p in set((self.out / "runs").glob("*/*")) - before if pattern.fullmatch(p.name) and p.is_dir()]
-        if len(new) != 1:  # not yet claimed (or, with another pipeline in this folder, not clear which)
-            return False
-        runs[name] = str(new[0])
-        self._save()
-        return True
 
     def _stopped(self, stage: str, module: str, code: int, run: Path | None) -> None:
         """Raise if stage's child stopped on a signal (forwarded, or sent to it alone) or failed.

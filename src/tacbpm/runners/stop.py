@@ -17,7 +17,7 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from types import FrameType
@@ -154,22 +154,17 @@ class ForwardedSignals:
     def _forward(child: subprocess.Popen, signum: int) -> None:
         child.send_signal(signal.SIGTERM if signum == signal.SIGHUP else signum)  # a hangup: save and stop
 
-    def run(self, cmd: list[str], *, poll: Callable[[], object] | None = None) -> int:
-        """Run ``cmd`` until it exits, calling ``poll()`` every 0.2 s meanwhile; returns its exit code.
+    def run(self, cmd: list[str]) -> int:
+        """Run ``cmd`` until it exits; returns its exit code.
 
-        If the caller fails meanwhile (``poll`` raises), the child gets SIGTERM and is waited for: it saves
-        and stops, never left behind as an orphan.
+        If the caller fails meanwhile (a third signal, an error), the child gets SIGTERM and is waited for: it
+        saves and stops, never left behind as an orphan.
         """
         self.child = subprocess.Popen(cmd, start_new_session=True)  # no terminal's signal reaches it directly
         if self.signum is not None:  # came while it started
             self._forward(self.child, self.signum)
         try:
-            while True:
-                try:
-                    return self.child.wait(timeout=0.2)
-                except subprocess.TimeoutExpired:
-                    if poll is not None:
-                        poll()
+            return self.child.wait()
         finally:
             if self.child.poll() is None:
                 self.child.terminate()
