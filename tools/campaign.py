@@ -118,8 +118,24 @@ def landed(unit: dict) -> bool:
     return tracked(RECORDS / f"{unit['name']}.json")
 
 
-def next_unit(spec: dict) -> dict | None:
-    return next((u for u in spec["units"] if not landed(u)), None)
+def missing_inputs(unit: dict) -> list[str]:
+    """The unit's inputs (its teachers, prior, pretrained actor) that have not landed yet, repo-relative."""
+    inputs = [ROOT / unit[k] for k in ("teachers", "prior", "pretrained") if unit.get(k)]
+    return [str(p.relative_to(ROOT)) for p in inputs if not p.exists()]
+
+
+def next_unit(spec: dict, minutes_left: float | None = None) -> dict | None:
+    """The first unit not landed yet whose inputs have landed and, with ``minutes_left``, whose estimate fits.
+
+    The queue's order is its dependency order, so a lease's tail runs a later short unit (a bench) rather than
+    nothing, and a unit whose inputs are still queued is never picked.
+    """
+    for unit in spec["units"]:
+        if landed(unit) or missing_inputs(unit):
+            continue
+        if minutes_left is None or unit["minutes"] <= minutes_left:
+            return unit
+    return None
 
 
 # ------------------------------------------------------------------------------------------- on the GPU
@@ -441,8 +457,7 @@ def run(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     if any(out.iterdir()):
         raise CampaignError(f"--out {out} is not empty: a unit's output folder holds only what it lands")
-    inputs = [ROOT / unit[k] for k in ("teachers", "prior", "pretrained") if unit.get(k)]
-    missing = [str(p.relative_to(ROOT)) for p in inputs if not p.exists()]
+    missing = missing_inputs(unit)
     if missing:
         raise CampaignError(f"{unit['name']} needs {missing}: land the units that make them first (`next` says which)")
     if args.device.startswith("cuda") and device_card() == "CPU":
@@ -948,7 +963,8 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="cmd", required=True)
     sub.add_parser("list", help="every unit and whether it has landed")
-    sub.add_parser("next", help="the first unit not yet landed")
+    p = sub.add_parser("next", help="the first unit not yet landed (whose inputs have landed and that fits M minutes)")
+    p.add_argument("--minutes-left", type=float, default=None, help="GPU minutes the caller has left")
     p = sub.add_parser("run", help="run a unit (on the GPU machine)")
     p.add_argument("unit")
     p.add_argument("--out", default=os.environ.get("OUT", "campaign_out"), help="the call's output folder ($OUT)")
@@ -973,9 +989,10 @@ def main() -> int:
             for u in load_queue()["units"]:
                 print(f"{'landed' if landed(u) else 'queued':7s} {u['name']:16s} ~{u['minutes']:4.1f} min  {u['what']}")
         elif args.cmd == "next":
-            unit = next_unit(load_queue())
+            unit = next_unit(load_queue(), args.minutes_left)
             if unit is None:
-                print("every unit has landed")
+                within = "" if args.minutes_left is None else f" within {args.minutes_left:g} minutes"
+                print(f"no unit to run{within}: every unit has landed, waits for inputs or needs longer")
                 return 1
             print(unit["name"])
         elif args.cmd == "ledger":

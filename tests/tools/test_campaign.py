@@ -178,6 +178,25 @@ def test_the_real_queue_is_well_formed(repo_root, tmp_path):
         c.load_queue(path)
 
 
+def test_next_fills_the_lease_with_the_first_unit_that_fits_and_never_one_that_waits(repo_root, monkeypatch):
+    spec = c.load_queue(repo_root / "cfg" / "campaign" / "units.yaml")
+    monkeypatch.setattr(c, "landed", lambda u: False)  # nothing landed, whatever this checkout holds
+    assert c.next_unit(spec)["name"] == "substeps6"
+    assert c.next_unit(spec, 6.5)["name"] == "bench"  # the lease's tail: a later short unit, not nothing
+    assert c.next_unit(spec, 3.5)["name"] == "bench-taxels"
+    assert c.next_unit(spec, 2.0) is None
+    monkeypatch.setattr(c, "landed", lambda u: u["kind"] in ("ab", "bench"))
+    monkeypatch.setattr(c, "missing_inputs", lambda u: ["zoo/teachers_spheres"] if u.get("teachers") else [])
+    picked = c.next_unit(spec, 60)
+    assert picked["name"] == "teachers-03-07"
+    # with every teacher landed but the priors missing, a downstream unit (it reads a prior) is never picked
+    monkeypatch.setattr(c, "landed", lambda u: u["kind"] in ("ab", "bench", "teachers"))
+    monkeypatch.setattr(c, "missing_inputs", lambda u: [u["prior"]] if u.get("prior") else [])
+    tail = c.next_unit(spec, 6.5)  # the priors need 9 minutes: a downstream unit that reads no prior fits
+    assert tail["name"] == "block_03-scratch" and tail["prior"] is None
+    assert c.next_unit(spec, 9.0)["kind"] == "prior"
+
+
 def test_every_input_a_unit_reads_is_landed_by_an_earlier_unit(repo_root):
     """The queue's order is its dependency order: no unit waits on a file that only a later unit makes."""
     made = set()
