@@ -190,10 +190,16 @@ def test_bad_flags_are_rejected_naming_the_problem(tmp_path, capsys, flags, mess
 
 
 def test_same_seed_same_first_iteration(tmp_path):
+    from tacbpm.cli import train as train_cli
+
     losses = []
     for k, seed in enumerate(("3", "3", "4")):
         out = tmp_path / str(k)
-        train(out, *SMALL, "--num-envs", "8", "--max-iterations", "1", "--seed", seed)
+        if k == 0:  # a fresh process, then two more runs in this one: seeding covers every stream either way
+            train(out, *SMALL, "--num-envs", "8", "--max-iterations", "1", "--seed", seed)
+        else:
+            argv = [*SMALL, "--num-envs", "8", "--max-iterations", "1", "--seed", seed, "--log-root", str(out / "runs")]
+            assert train_cli.main(argv) == 0
         s = read_scalars(only_run(out) / "log.mcap")
         losses.append((s["Loss/surrogate"][0], s["Loss/value"][0]))
     assert losses[0] == losses[1]
