@@ -10,6 +10,7 @@ import re
 
 import pytest
 import torch
+from test_failures import one_line_error  # beside this file
 
 import tacbpm_tasks
 from tacbpm.algorithms.distillation import DistillCfg
@@ -38,14 +39,6 @@ def teacher(tmp_path):
     header = {"iter": 1, "signature": {}, "obs_groups": {}, "actor_cfg": {}, "actor_state_dict": {}}
     torch.save({"kind": "ppo", "config": {"env": to_plain(env)}, **header}, path)
     return path
-
-
-def one_line_error(capsys, *needles):
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "Traceback" not in err[0], err
-    for needle in needles:
-        assert needle in err[0], err[0]
-    return err[0]
 
 
 @pytest.mark.parametrize(

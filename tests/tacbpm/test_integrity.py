@@ -16,6 +16,7 @@ import zipfile
 
 import pytest
 import torch
+from test_failures import one_line_error, snapshot  # beside this file
 
 from tacbpm.checkpoints import read_checkpoint
 from tacbpm.cli import eval as eval_cli
@@ -40,18 +41,6 @@ def run(run_dir, tmp_path):
     copy = tmp_path / "run"
     shutil.copytree(run_dir, copy)
     return copy
-
-
-def snapshot(folder):
-    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
-
-
-def one_line_error(capsys, *needles):
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "Traceback" not in err[0], err
-    for needle in needles:
-        assert needle in err[0], err[0]
-    return err[0]
 
 
 def flip_a_weight_byte(path):
