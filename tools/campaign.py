@@ -205,7 +205,7 @@ def run_ab(unit: dict, out: Path, ctx: dict) -> dict:
          "--max-seconds", str(int(ctx["deadline"].left() - reserve + 90)), "--eval-reserve", "90"],
         ctx["log"], timeout=ctx["deadline"].left(),
     )  # fmt: skip
-    rows = [json.loads(x) for x in (work / "rows.jsonl").read_text().splitlines() if x.strip()]
+    rows = read_jsonl(work / "rows.jsonl")
     row = next((r for r in rows if r["variant"] == unit["variant"]), None)
     if row is None:
         raise CampaignError(f"{unit['variant']} did not reach its env-step budget in this call")
@@ -289,8 +289,7 @@ def teacher_substeps(unit: dict, ctx: dict) -> int:
         return int(rule or 10)
     rows = {}
     for path in (AB_ROWS, ctx["root"] / rule["from"] / "ab" / "rows.jsonl"):
-        if path.is_file():
-            rows |= {r["variant"]: r for r in map(json.loads, filter(str.strip, path.read_text().splitlines()))}
+        rows |= {r["variant"]: r for r in read_jsonl(path)}
     if rule["from"] not in rows or rule["base"] not in rows:
         print(f"substeps: no {rule['from']} row yet, so {rule['otherwise']}")
         return int(rule["otherwise"])

@@ -121,17 +121,22 @@ def read_checkpoint(path: str | Path, map_location: str = "cpu", *, kinds: tuple
 CHECKPOINT_RE = re.compile(r"model_(\d+)\.pt$")
 
 
+def run_checkpoints(run_dir: str | Path) -> list[tuple[int, Path]]:
+    """Every ``model_<it>.pt`` of a run folder with its iteration, oldest first."""
+    found = ((int(m.group(1)), p) for p in Path(run_dir).glob("model_*.pt") if (m := CHECKPOINT_RE.search(p.name)))
+    return sorted(found)
+
+
 def latest_checkpoint(run_dir: str | Path) -> Path:
     """The ``model_<it>.pt`` with the highest iteration in a run folder.
 
     Raises:
         FileNotFoundError: If the folder holds no checkpoint.
     """
-    run_dir = Path(run_dir)
-    found = [(int(m.group(1)), p) for p in run_dir.glob("model_*.pt") if (m := CHECKPOINT_RE.search(p.name))]
+    found = run_checkpoints(run_dir)
     if not found:
         raise FileNotFoundError(f"no checkpoint (model_<iteration>.pt) in {run_dir}")
-    return max(found)[1]
+    return found[-1][1]
 
 
 def newest_readable_checkpoint(run_dir: str | Path) -> tuple[Path, dict, list[str]]:
@@ -141,11 +146,7 @@ def newest_readable_checkpoint(run_dir: str | Path) -> tuple[Path, dict, list[st
         FileNotFoundError: If the folder holds no checkpoint.
         ValueError: If none of them can be read.
     """
-    run_dir = Path(run_dir)
-    found = sorted(
-        ((int(m.group(1)), p) for p in run_dir.glob("model_*.pt") if (m := CHECKPOINT_RE.search(p.name))),
-        reverse=True,
-    )
+    found = run_checkpoints(run_dir)[::-1]  # newest first
     if not found:
         raise FileNotFoundError(f"no checkpoint (model_<iteration>.pt) in {run_dir}")
     skipped = []
@@ -157,12 +158,6 @@ def newest_readable_checkpoint(run_dir: str | Path) -> tuple[Path, dict, list[st
             continue
         return path, payload, skipped
     raise ValueError(f"no readable checkpoint in {run_dir}: " + "; ".join(skipped))
-
-
-def checkpoint_iteration(path: str | Path) -> int | None:
-    """The iteration of a ``model_<it>.pt`` name, or ``None`` for another name."""
-    match = CHECKPOINT_RE.search(Path(path).name)
-    return int(match.group(1)) if match else None
 
 
 SLIM_KEYS = ("kind", "teacher", "iter", "env_steps", "config", "signature", "obs_groups", "actor_cfg", "env_state")

@@ -31,6 +31,12 @@ T = TypeVar("T")
 _DACITE = dacite.Config(strict=True, cast=[tuple])
 
 
+def run_dir_name(name: str) -> str:
+    """A new run folder's name: ``<stamp>_<name>`` (``2026-12-20_15-02-44_teachers``), the stamp alone without one."""
+    stamp = datetime.datetime.now().strftime("%Y-%m-%d_%H-%M-%S")
+    return f"{stamp}_{name}" if name else stamp
+
+
 def claim_run_dir(log_root: str, task: str, name: str) -> tuple[Path, Path]:
     """Create ``<log_root>/<task>/<timestamp>_<name>/`` exclusively; returns it and the topmost folder made.
 
@@ -47,8 +53,7 @@ def claim_run_dir(log_root: str, task: str, name: str) -> tuple[Path, Path]:
         raise ValueError(
             f"--name {name!r}: a run name is one folder name (no '/', '\\' or '..'); use --log-root for where"
         )
-    stamp = datetime.datetime.now().strftime("%Y-%m-%d_%H-%M-%S")
-    base = f"{stamp}_{name}" if name else stamp
+    base = run_dir_name(name)
     parent = check_writable_dir(Path(log_root) / task, "--log-root")
     missing = [q for q in (parent, *parent.parents) if not q.exists()]  # made here, the topmost last
     parent.mkdir(parents=True, exist_ok=True)
@@ -325,22 +330,21 @@ def refuse_older_checkpoint(checkpoint: Path) -> None:
     Raises:
         ValueError: If a newer readable checkpoint exists in the checkpoint's folder.
     """
-    from tacbpm.checkpoints import CHECKPOINT_RE, read_checkpoint
+    from tacbpm.checkpoints import CHECKPOINT_RE, read_checkpoint, run_checkpoints
 
     match = CHECKPOINT_RE.search(checkpoint.name)
     if match is None:
         return
     newer = []
-    for other in checkpoint.parent.glob("model_*.pt"):
-        m = CHECKPOINT_RE.search(other.name)
-        if m and int(m.group(1)) > int(match.group(1)):
+    for it, other in run_checkpoints(checkpoint.parent):
+        if it > int(match.group(1)):
             try:
                 read_checkpoint(other)
             except ValueError:
                 continue
-            newer.append((int(m.group(1)), other.name))
+            newer.append(other.name)
     if newer:
-        names = ", ".join(name for _, name in sorted(newer))
+        names = ", ".join(newer)
         raise ValueError(
             f"--resume {checkpoint}: the run has newer checkpoints ({names}) that training on from "
             f"{checkpoint.name} would overwrite; resume the run folder to continue from the newest, or copy "

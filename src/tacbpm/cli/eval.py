@@ -112,13 +112,6 @@ def evaluate_row(path: str, obj: str, args: EvalArgs, seed: int, command: int = 
     return evaluate(env, policy, args.episodes).summary()
 
 
-def evaluate_axis_object(path: str, obj: str, args: EvalArgs, seed: int) -> dict[str, dict]:
-    """The six command rows of one object (row seeds seed, seed + 1, ...)."""
-    from tacbpm_tasks import AXIS_COMMANDS
-
-    return {c: evaluate_row(path, obj, args, seed + k, command=k) for k, c in enumerate(AXIS_COMMANDS)}
-
-
 TABLE_TASKS = {
     "sphere-generalist": "InHandAnyPose",
     "transfer": "InHandAnyPose",

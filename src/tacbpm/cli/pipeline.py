@@ -12,7 +12,7 @@ unfinished one from its checkpoint, so a user with a time budget runs it piecewi
 (``--max-stage-seconds`` bounds each stage's training time per call; rerun to continue). A stage is finished
 when its newest checkpoint reached the run's budget (iterations, or env steps for the teacher preset).
 
-A stage's run folder is recorded as soon as its child process claims it, and SIGINT/SIGTERM (Ctrl-C, a
+A stage's run folder is recorded before its child process starts (``--run-dir``), and SIGINT/SIGTERM (Ctrl-C, a
 scheduler's preemption) are forwarded to the child, which saves its iteration in flight; the pipeline waits
 for it, records the state and exits with one line and 130/143, so a preemption never costs a stage.
 """
@@ -32,7 +32,7 @@ import yaml
 
 from tacbpm import zoo
 from tacbpm.checkpoints import latest_checkpoint, newest_readable_checkpoint
-from tacbpm.config_io import load_yaml
+from tacbpm.config_io import load_yaml, run_dir_name
 from tacbpm.files import atomic_write
 from tacbpm.runners.stop import ForwardedSignals, RunInterrupted
 
@@ -177,12 +177,12 @@ class Pipeline:
         if name in runs and list(Path(runs[name]).glob("model_*.pt")):
             code = self._run(module, ["--resume", runs[name], *limit, "--no-progress"])
         else:  # recorded before it starts; a stage stopped before its first checkpoint starts over in it
-            run = runs.setdefault(name, str(self.out / "runs" / TASK / f"{time.strftime('%Y-%m-%d_%H-%M-%S')}_{name}"))
+            run = runs.setdefault(name, str(self.out / "runs" / TASK / run_dir_name(name)))
             self._save()
             code = self._run(module, [*args, *self._common(), "--name", name, "--run-dir", run, *limit])
         self.timings[name] = self.timings.get(name, 0.0) + time.time() - start
         self._save()
-        self._stopped(name, module, code, Path(runs[name]) if name in runs else None)
+        self._stopped(name, module, code, Path(runs[name]))
         if not run_finished(Path(runs[name])):
             raise StagePausedError(name)
         return Path(runs[name])

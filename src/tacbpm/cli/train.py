@@ -55,8 +55,12 @@ class TrainArgs(RunArgs):
     agent: AgentCfg = field(default_factory=AgentCfg)
 
 
-def _defaults(argv: list[str]) -> TrainArgs:
-    """Defaults before the flags: the saved config of a resumed run, or task defaults plus the preset."""
+def _defaults(argv: list[str]) -> tuple[TrainArgs, tuple[Path, dict] | None]:
+    """Defaults before the flags: the saved config of a resumed run, or task defaults plus the preset.
+
+    Returns:
+        The defaults, and the resumed run's folder and newest config segment (``None`` for a new run).
+    """
     import tacbpm_tasks
     from tacbpm_tasks import resolve_objects
 
@@ -93,7 +97,7 @@ def _defaults(argv: list[str]) -> TrainArgs:
             for key in ("prior", "pretrained")
             if saved.get(key)
         }
-        return TrainArgs(
+        defaults = TrainArgs(
             task=saved["task"],
             teachers=saved.get("teachers"),
             variant=saved.get("variant"),
@@ -104,6 +108,7 @@ def _defaults(argv: list[str]) -> TrainArgs:
             env=config_io.env_cfg_from_dict(saved["env"], what=f"{run_dir}/config.yaml env"),
             agent=config_io.from_plain(AgentCfg, saved["agent"], what=f"{run_dir}/config.yaml agent"),
         )
+        return defaults, (run_dir, saved)
     preset = config_io.load_preset(known.preset, {"task", "teachers", "object", "env", "agent"})
     task = known.task or preset.get("task", "InHandAnyPose")
     teachers = known.teachers or preset.get("teachers")
@@ -113,7 +118,7 @@ def _defaults(argv: list[str]) -> TrainArgs:
     env_cfg = tacbpm_tasks.load_env_cfg(task, **kwargs)
     env_cfg = config_io.apply_overrides(env_cfg, preset.get("env", {}), what=f"preset {known.preset} env")
     agent = config_io.apply_overrides(AgentCfg(), preset.get("agent", {}), what=f"preset {known.preset} agent")
-    return TrainArgs(task=task, teachers=teachers, object=obj, env=env_cfg, agent=agent)
+    return TrainArgs(task=task, teachers=teachers, object=obj, env=env_cfg, agent=agent), None
 
 
 def _fit_env_to_prior(path: str, env_cfg: object) -> tuple[str, ...]:
@@ -150,7 +155,8 @@ def parse_args(argv: list[str] | None = None) -> TrainArgs:
     from tacbpm_tasks import resolve_objects
 
     argv = sys.argv[1:] if argv is None else argv
-    args = tyro.cli(TrainArgs, default=_defaults(argv), args=argv, description=__doc__)
+    default, resumed = _defaults(argv)
+    args = tyro.cli(TrainArgs, default=default, args=argv, description=__doc__)
     args.prior, args.pretrained = (zoo.resolve(p) if p else p for p in (args.prior, args.pretrained))
     env_cfg = args.env
     if env_cfg.task != args.task:
@@ -193,8 +199,8 @@ def parse_args(argv: list[str] | None = None) -> TrainArgs:
     for key in ("prior", "pretrained"):  # recorded absolute: a resume from another folder finds them
         if getattr(args, key):
             setattr(args, key, str(Path(getattr(args, key)).resolve()))
-    if args.resume:
-        run_dir, saved = config_io.saved_run(args.resume)
+    if resumed is not None:
+        run_dir, saved = resumed
         resolved = {"task": args.task, "variant": args.variant, "env": config_io.to_plain(env_cfg)}
         _run.refuse_resolved_changes(run_dir, saved, resolved, RESUME_FIXED)
     return args
@@ -218,12 +224,11 @@ def prepare(args: TrainArgs, *, command: str | None = None) -> Callable[[], Path
         ValueError, KeyError, OSError: Bad input (named in the message).
     """
     import tacbpm_tasks
+    from tacbpm.files import file_sha256
     from tacbpm.runners import PpoRunner
     from tacbpm.runners.multi_teacher_runner import MultiTeacherRunner
 
     teachers = list(args.env.scene.objects) if args.teachers else None
-    from tacbpm.files import file_sha256
-
     hashes = {f"{key}_sha256": file_sha256(path) for key in ("prior", "pretrained") if (path := getattr(args, key))}
     config = args.run_config(
         command, teachers=teachers, variant=args.variant, prior=args.prior, pretrained=args.pretrained, **hashes,
