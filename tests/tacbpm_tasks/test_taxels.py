@@ -17,7 +17,13 @@ import warp as wp
 
 import tacbpm_tasks
 from tacbpm_tasks.config import TaxelCfg
-from tacbpm_tasks.sim.taxels import taxel_clear_kernel, taxel_finish_kernel, taxel_splat_kernel
+from tacbpm_tasks.sim.taxels import (
+    TaxelContacts,
+    TaxelGrid,
+    taxel_clear_kernel,
+    taxel_finish_kernel,
+    taxel_splat_kernel,
+)
 from tacbpm_tasks.testing import forbid_host_reads
 
 BOX_HAND = tacbpm_tasks.HandSpec(  # tests/tacbpm_tasks/test_tactile_physics.py's flat box pads; pad 0 yawed 0.5 rad
@@ -57,39 +63,25 @@ def splat(contacts, *, grid=GRID, pad_pose=(0, 0, 0, 0, 0, 0, 1.0)):
     net = f_lin.sum(0)
     net_friction = (f_lin - (f_lin * n_arr).sum(-1, keepdims=True) * n_arr).sum(0)
     v3 = lambda a: wp.array(np.asarray(a, dtype=np.float32).reshape(-1, 3), dtype=wp.vec3)  # noqa: E731
+    hit = TaxelContacts()
+    hit.count = wp.array([n], dtype=wp.int32)
+    hit.shape0, hit.shape1 = wp.zeros(max(n, 1), dtype=wp.int32), wp.ones(max(n, 1), dtype=wp.int32)
+    hit.point0, hit.point1 = v3(p0 or [0, 0, 0]), v3(p1 or [0, 0, 0])
+    hit.offset0, hit.offset1 = v3(np.zeros((max(n, 1), 3))), v3(np.zeros((max(n, 1), 3)))
+    hit.normal = v3(normal or [0, 0, 1])
+    hit.force = wp.array(np.asarray(force or [[0] * 6], dtype=np.float32), dtype=wp.spatial_vector)
+    hit.pad_force, hit.pad_friction = v3(net).reshape((1, 1)), v3(net_friction).reshape((1, 1))  # the sensor's sums
+    pads = TaxelGrid()  # shape 0 on the pad (body 0, pad row 0), shape 1 on the object (body 1); one world
+    pads.shape_body, pads.shape_pad_row = wp.array([0, 1], dtype=wp.int32), wp.array([0, -1], dtype=wp.int32)
+    pads.pad_body = wp.array([0], dtype=wp.int32)
+    pads.frame = wp.array([[0, 0, 0, 0, 0, 0, 1.0]], dtype=wp.transform)
+    pads.pads_per_world, pads.bodies_per_world, pads.object_body = 1, 2, 1
+    pads.rows, pads.cols, pads.pitch = grid.rows, grid.cols, grid.pitch
+    pads.blur, pads.skin_radius = grid.blur, grid.skin_radius
+    body_q = wp.array([list(pad), [0, 0, 0, 0, 0, 0, 1.0]], dtype=wp.transform)
     raw = wp.zeros((1, grid.rows * grid.cols), dtype=wp.vec3)
     wp.launch(taxel_clear_kernel, dim=raw.shape, outputs=[raw])
-    wp.launch(
-        taxel_splat_kernel,
-        dim=max(n, 1),
-        inputs=[
-            wp.array([n], dtype=wp.int32),
-            wp.zeros(max(n, 1), dtype=wp.int32),
-            wp.ones(max(n, 1), dtype=wp.int32),
-            v3(p0 or [0, 0, 0]),
-            v3(p1 or [0, 0, 0]),
-            v3(np.zeros((max(n, 1), 3))),
-            v3(np.zeros((max(n, 1), 3))),
-            v3(normal or [0, 0, 1]),
-            wp.array(np.asarray(force or [[0] * 6], dtype=np.float32), dtype=wp.spatial_vector),
-            v3(net).reshape((1, 1)),  # the contact sensor's sums for this pad
-            v3(net_friction).reshape((1, 1)),
-            wp.array([0, 1], dtype=wp.int32),
-            wp.array([list(pad), [0, 0, 0, 0, 0, 0, 1.0]], dtype=wp.transform),
-            wp.array([0, -1], dtype=wp.int32),
-            wp.array([0], dtype=wp.int32),
-            wp.array([[0, 0, 0, 0, 0, 0, 1.0]], dtype=wp.transform),
-            1,
-            2,
-            1,
-            grid.rows,
-            grid.cols,
-            grid.pitch,
-            grid.blur,
-            grid.skin_radius,
-        ],
-        outputs=[raw],
-    )
+    wp.launch(taxel_splat_kernel, dim=max(n, 1), inputs=[hit, pads, body_q], outputs=[raw])
     return raw.numpy().reshape(grid.rows, grid.cols, 3)
 
 
@@ -146,22 +138,12 @@ def test_no_contact_gives_an_all_zero_grid():
 
 
 def finish(raw, force_out, *, gain=1.0, dropout=0.0, noise=0.0, step=0):
+    pads = TaxelGrid()  # the pad model alone: the finish kernel reads nothing else of the grid
+    pads.gain, pads.step = wp.array([gain], dtype=float), wp.array([step], dtype=wp.int32)
+    pads.force_noise, pads.force_noise_rel, pads.dropout, pads.seed = noise, 0.0, dropout, 7
     out = wp.zeros((1, R * C), dtype=wp.vec3)
-    wp.launch(
-        taxel_finish_kernel,
-        dim=1,
-        inputs=[
-            wp.array(raw.reshape(1, R * C, 3).astype(np.float32), dtype=wp.vec3),
-            wp.array([force_out], dtype=float),
-            wp.array([gain], dtype=float),
-            wp.array([step], dtype=wp.int32),
-            noise,
-            0.0,
-            dropout,
-            7,
-        ],
-        outputs=[out],
-    )
+    taxels = wp.array(raw.reshape(1, R * C, 3).astype(np.float32), dtype=wp.vec3)
+    wp.launch(taxel_finish_kernel, dim=1, inputs=[taxels, wp.array([force_out], dtype=float), pads], outputs=[out])
     return out.numpy().reshape(R, C, 3)
 
 

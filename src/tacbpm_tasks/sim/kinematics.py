@@ -29,85 +29,138 @@ OBJECT_ANGVEL = wp.constant(17)
 FINGERTIPS = wp.constant(20)
 
 
+@wp.struct
+class BodyMap:
+    """Where the palm, the object and the fingertips sit among a world's bodies."""
+
+    palm_body: int
+    """Index of the palm's body within a world."""
+    palm_frame: wp.transform
+    """The palm frame in that body's frame."""
+    object_body: int
+    """Index of the object's body within a world."""
+    fingertip_body: wp.array[wp.int32]
+    """Index of each fingertip's body within a world, (pads,)."""
+
+
+@wp.struct
+class JointMap:
+    """The actuated joints within a world and their servos."""
+
+    coord: wp.array[wp.int32]
+    """Coordinate of each actuated joint within a world, (J,)."""
+    unit_scale: wp.array[float]
+    """Per-joint scale of the map of that coordinate to [-1, 1] over the limits, (J,)."""
+    unit_offset: wp.array[float]
+    """Its offset, (J,)."""
+    effort_limit: wp.array[float]
+    """Servo torque limit [N·m], (J,)."""
+    ke: wp.array2d[float]
+    """Servo stiffness of every DOF, (N, dofs per world)."""
+    kd: wp.array2d[float]
+    """Servo damping of every DOF, (N, dofs per world)."""
+    dof: wp.array[wp.int32]
+    """DOF of each actuated joint within a world: its column of ``ke``, ``kd`` and the joint velocities, (J,)."""
+
+
+@wp.struct
+class PhysicsBuffers:
+    """The scene's state and pad readings: read, and after a physics step cleaned in place (world-major)."""
+
+    joint_q: wp.array2d[float]
+    """Joint coordinates, (N, coords per world)."""
+    body_q: wp.array2d[wp.transform]
+    """Body poses, world frame, (N, bodies)."""
+    joint_qd: wp.array2d[float]
+    """Joint velocities, (N, dofs per world)."""
+    body_qd: wp.array2d[wp.spatial_vector]
+    """Body twists (v_com, ω), world frame, (N, bodies)."""
+    tactile_position: wp.array2d[wp.vec3]
+    """Reported contact positions [m], (N, pads)."""
+    tactile_force: wp.array2d[float]
+    """Reported pad forces [N], (N, pads)."""
+
+
 @wp.func
 def _finite_or_zero(x: float) -> float:
+    """``x``, or 0 where it is not finite.
+
+    Args:
+        x: The value.
+    """
     if wp.isfinite(x):
         return x
     return 0.0
 
 
 @wp.func
-def _clean_world(
-    i: int,
-    max_speed: float,
-    joint_q: wp.array2d[float],
-    joint_qd: wp.array2d[float],
-    body_q: wp.array3d[float],
-    body_qd: wp.array3d[float],
-    tactile_force: wp.array2d[float],
-    tactile_position: wp.array3d[float],
-) -> int:
-    """Zero world ``i``'s non-finite physics values (and its joint velocities if any); 1 if it blew up."""
+def _clean_world(i: int, max_speed: float, buf: PhysicsBuffers) -> int:
+    """Zero world ``i``'s non-finite physics values (and its joint velocities if any); 1 if it blew up.
+
+    Args:
+        i: The world.
+        max_speed: Joint speed at or above which the world counts as blown up.
+        buf: The buffers to check and clean.
+    """
     broken = int(0)
-    for c in range(joint_q.shape[1]):
-        x = joint_q[i, c]
+    for c in range(buf.joint_q.shape[1]):
+        x = buf.joint_q[i, c]
         if not wp.isfinite(x):
             broken = 1
-            joint_q[i, c] = 0.0
-    for d in range(joint_qd.shape[1]):
-        v = joint_qd[i, d]
+            buf.joint_q[i, c] = 0.0
+    for d in range(buf.joint_qd.shape[1]):
+        v = buf.joint_qd[i, d]
         if not wp.isfinite(v):
             broken = 1
-            joint_qd[i, d] = 0.0
+            buf.joint_qd[i, d] = 0.0
         elif wp.abs(v) >= max_speed:
             broken = 1
-    for b in range(body_q.shape[1]):
+    for b in range(buf.body_q.shape[1]):
+        X = buf.body_q[i, b]
         for k in range(7):
-            x = body_q[i, b, k]
-            if not wp.isfinite(x):
+            if not wp.isfinite(X[k]):
                 broken = 1
-                body_q[i, b, k] = 0.0
+                X[k] = 0.0
+        buf.body_q[i, b] = X
+        twist = buf.body_qd[i, b]
         for k in range(6):
-            body_qd[i, b, k] = _finite_or_zero(body_qd[i, b, k])
-    for p in range(tactile_force.shape[1]):
-        f = tactile_force[i, p]
+            twist[k] = _finite_or_zero(twist[k])
+        buf.body_qd[i, b] = twist
+    for p in range(buf.tactile_force.shape[1]):
+        f = buf.tactile_force[i, p]
         if not wp.isfinite(f):
             broken = 1
-            tactile_force[i, p] = 0.0
+            buf.tactile_force[i, p] = 0.0
+        point = buf.tactile_position[i, p]
         for k in range(3):
-            tactile_position[i, p, k] = _finite_or_zero(tactile_position[i, p, k])
+            point[k] = _finite_or_zero(point[k])
+        buf.tactile_position[i, p] = point
     if broken != 0:
-        for d in range(joint_qd.shape[1]):
-            joint_qd[i, d] = 0.0
+        for d in range(buf.joint_qd.shape[1]):
+            buf.joint_qd[i, d] = 0.0
     return broken
 
 
 @wp.func
-def _write_poses(
-    i: int,
-    palm_body: int,
-    palm_frame: wp.transform,
-    object_body: int,
-    fingertip_body: wp.array[wp.int32],
-    body_q: wp.array3d[float],
-    body_qd: wp.array3d[float],
-    out: wp.array2d[float],
-):
-    """World ``i``'s palm pose, object pose and twist and fingertip poses (palm frame) into ``out``."""
-    pb = palm_body
-    body = wp.transform(
-        wp.vec3(body_q[i, pb, 0], body_q[i, pb, 1], body_q[i, pb, 2]),
-        wp.quat(body_q[i, pb, 3], body_q[i, pb, 4], body_q[i, pb, 5], body_q[i, pb, 6]),
-    )
-    palm = body * palm_frame
+def _write_poses(i: int, bodies: BodyMap, buf: PhysicsBuffers, out: wp.array2d[float]):
+    """World ``i``'s palm pose, object pose and twist and fingertip poses (palm frame) into ``out``.
+
+    Args:
+        i: The world.
+        bodies: The palm's, object's and fingertips' bodies.
+        buf: The body poses and twists.
+        out: The packed state (columns up to the joints').
+    """
+    palm = buf.body_q[i, bodies.palm_body] * bodies.palm_frame
     palm_pos = wp.transform_get_translation(palm)
     palm_quat = wp.transform_get_rotation(palm)
     inv = wp.quat_inverse(palm_quat)
-    ob = object_body
-    obj_pos = wp.quat_rotate(inv, wp.vec3(body_q[i, ob, 0], body_q[i, ob, 1], body_q[i, ob, 2]) - palm_pos)
-    obj_quat = inv * wp.quat(body_q[i, ob, 3], body_q[i, ob, 4], body_q[i, ob, 5], body_q[i, ob, 6])
-    linvel = wp.quat_rotate(inv, wp.vec3(body_qd[i, ob, 0], body_qd[i, ob, 1], body_qd[i, ob, 2]))
-    angvel = wp.quat_rotate(inv, wp.vec3(body_qd[i, ob, 3], body_qd[i, ob, 4], body_qd[i, ob, 5]))
+    obj = buf.body_q[i, bodies.object_body]
+    twist = buf.body_qd[i, bodies.object_body]
+    obj_pos = wp.quat_rotate(inv, wp.transform_get_translation(obj) - palm_pos)
+    obj_quat = inv * wp.transform_get_rotation(obj)
+    linvel = wp.quat_rotate(inv, wp.spatial_top(twist))
+    angvel = wp.quat_rotate(inv, wp.spatial_bottom(twist))
     for k in range(3):
         out[i, PALM_POS + k] = palm_pos[k]
         out[i, OBJECT_POS + k] = obj_pos[k]
@@ -116,12 +169,12 @@ def _write_poses(
     for k in range(4):
         out[i, PALM_QUAT + k] = palm_quat[k]
         out[i, OBJECT_QUAT + k] = obj_quat[k]
-    n_pad = fingertip_body.shape[0]
+    n_pad = bodies.fingertip_body.shape[0]
     col = FINGERTIPS
     for p in range(n_pad):
-        tb = fingertip_body[p]
-        tip_pos = wp.quat_rotate(inv, wp.vec3(body_q[i, tb, 0], body_q[i, tb, 1], body_q[i, tb, 2]) - palm_pos)
-        tip_quat = inv * wp.quat(body_q[i, tb, 3], body_q[i, tb, 4], body_q[i, tb, 5], body_q[i, tb, 6])
+        tip = buf.body_q[i, bodies.fingertip_body[p]]
+        tip_pos = wp.quat_rotate(inv, wp.transform_get_translation(tip) - palm_pos)
+        tip_quat = inv * wp.transform_get_rotation(tip)
         for k in range(3):
             out[i, col + 3 * p + k] = tip_pos[k]
         for k in range(4):
@@ -130,56 +183,39 @@ def _write_poses(
 
 @wp.func
 def _write_joints(
-    i: int,
-    joint_coord: wp.array[wp.int32],
-    joint_dof: wp.array[wp.int32],
-    unit_scale: wp.array[float],
-    unit_offset: wp.array[float],
-    effort_limit: wp.array[float],
-    joint_target: wp.array2d[float],
-    ke: wp.array2d[float],
-    kd: wp.array2d[float],
-    joint_q: wp.array2d[float],
-    joint_qd: wp.array2d[float],
-    col: int,
-    out: wp.array2d[float],
+    i: int, joints: JointMap, joint_target: wp.array2d[float], buf: PhysicsBuffers, col: int, out: wp.array2d[float]
 ):
-    """World ``i``'s joint positions, normalized positions, velocities and clamped servo torques from ``col``."""
-    n_joint = joint_coord.shape[0]
+    """World ``i``'s joint positions, normalized positions, velocities and clamped servo torques from ``col``.
+
+    Args:
+        i: The world.
+        joints: The actuated joints and their servos.
+        joint_target: Servo targets [rad] sent this step, (N, J).
+        buf: The joint coordinates and velocities.
+        col: The first joint column of ``out``.
+        out: The packed state.
+    """
+    n_joint = joints.coord.shape[0]
     for j in range(n_joint):
-        q = joint_q[i, joint_coord[j]]
-        dof = joint_dof[j]
-        qd = joint_qd[i, dof]
-        torque = ke[i, dof] * (joint_target[i, j] - q) - kd[i, dof] * qd
+        q = buf.joint_q[i, joints.coord[j]]
+        dof = joints.dof[j]
+        qd = buf.joint_qd[i, dof]
+        torque = joints.ke[i, dof] * (joint_target[i, j] - q) - joints.kd[i, dof] * qd
         out[i, col + j] = q
-        out[i, col + n_joint + j] = unit_scale[j] * q + unit_offset[j]
+        out[i, col + n_joint + j] = joints.unit_scale[j] * q + joints.unit_offset[j]
         out[i, col + 2 * n_joint + j] = qd
-        out[i, col + 3 * n_joint + j] = wp.clamp(torque, -effort_limit[j], effort_limit[j])
+        out[i, col + 3 * n_joint + j] = wp.clamp(torque, -joints.effort_limit[j], joints.effort_limit[j])
 
 
 @wp.kernel(enable_backward=False)
 def palm_frame_kernel(
-    palm_body: int,
-    palm_frame: wp.transform,
-    object_body: int,
-    fingertip_body: wp.array[wp.int32],
-    joint_coord: wp.array[wp.int32],
-    joint_dof: wp.array[wp.int32],
-    unit_scale: wp.array[float],
-    unit_offset: wp.array[float],
-    effort_limit: wp.array[float],
+    bodies: BodyMap,
+    joints: JointMap,
     joint_target: wp.array2d[float],
-    ke: wp.array2d[float],
-    kd: wp.array2d[float],
     detect: int,
     max_speed: float,
     # buffers cleaned in place (with ``detect``)
-    joint_q: wp.array2d[float],
-    joint_qd: wp.array2d[float],
-    body_q: wp.array3d[float],
-    body_qd: wp.array3d[float],
-    tactile_force: wp.array2d[float],
-    tactile_position: wp.array3d[float],
+    buf: PhysicsBuffers,
     # outputs
     bad: wp.array[wp.int32],
     out: wp.array2d[float],
@@ -187,50 +223,21 @@ def palm_frame_kernel(
     """One world per thread: blow-up check and cleaning (with ``detect``), then the palm-frame state.
 
     Args:
-        palm_body: Index of the palm's body within a world.
-        palm_frame: The palm frame in that body's frame.
-        object_body: Index of the object's body within a world.
-        fingertip_body: Index of each fingertip's body within a world, (pads,).
-        joint_coord: Coordinate of each actuated joint within a world, (J,).
-        joint_dof: DOF of each actuated joint within a world, (J,).
-        unit_scale: Per-joint scale of the map to [-1, 1] over the limits, (J,).
-        unit_offset: Its offset, (J,).
-        effort_limit: Servo torque limit [N·m], (J,).
+        bodies: The palm's, object's and fingertips' bodies within a world.
+        joints: The actuated joints within a world and their servos.
         joint_target: Servo targets [rad] sent this step, (N, J).
-        ke: Servo stiffness of every DOF, (N, dofs per world).
-        kd: Servo damping of every DOF, (N, dofs per world).
         detect: 1: check and clean the physics buffers first (after a physics step); 0: read them as they are.
         max_speed: Joint speed above which a world counts as blown up.
-        joint_q: Joint coordinates, (N, coords per world).
-        joint_qd: Joint velocities, (N, dofs per world).
-        body_q: Body poses (x, y, z, qx, qy, qz, qw), world frame, (N, bodies, 7).
-        body_qd: Body twists (v_com, ω), world frame, (N, bodies, 6).
-        tactile_force: Reported pad forces, (N, pads).
-        tactile_position: Reported contact positions, (N, pads, 3).
+        buf: The scene's joint and body state and reported pad readings.
         bad: 1 where the physics produced non-finite values or a joint speed at or above ``max_speed`` (with
             ``detect``; left alone otherwise), (N,).
         out: The state, (N, 20 + 7 pads + 4 J), in the columns named at the top of this module.
     """
     i = wp.tid()
     if detect != 0:
-        bad[i] = _clean_world(i, max_speed, joint_q, joint_qd, body_q, body_qd, tactile_force, tactile_position)
-    _write_poses(i, palm_body, palm_frame, object_body, fingertip_body, body_q, body_qd, out)
-    col = FINGERTIPS + 7 * fingertip_body.shape[0]
-    _write_joints(
-        i,
-        joint_coord,
-        joint_dof,
-        unit_scale,
-        unit_offset,
-        effort_limit,
-        joint_target,
-        ke,
-        kd,
-        joint_q,
-        joint_qd,
-        col,
-        out,
-    )
+        bad[i] = _clean_world(i, max_speed, buf)
+    _write_poses(i, bodies, buf, out)
+    _write_joints(i, joints, joint_target, buf, FINGERTIPS + 7 * bodies.fingertip_body.shape[0], out)
 
 
 @dataclass(frozen=True)
@@ -263,6 +270,11 @@ class PalmFrameState:
     """Servo torques [N·m] of the PD law with its torque limit, (N, J)."""
 
 
+def _device_array(t: torch.Tensor, dtype: torch.dtype, device: str) -> wp.array:
+    """A Warp array over a contiguous copy of ``t`` as ``dtype`` on ``device`` (it keeps that copy alive)."""
+    return wp.from_torch(t.to(device, dtype).contiguous())
+
+
 class PalmFrame:
     """Runs :func:`palm_frame_kernel` over a scene's state buffers (Warp arrays over the scene's torch views).
 
@@ -290,29 +302,30 @@ class PalmFrame:
         self.device = scene.device
         n, layout = scene.layout.num_envs, scene.layout
         self.num_envs, self.num_pads, self.num_joints = n, len(fingertip_bodies), len(joint_coords)
-        self.palm_body, self.object_body = scene.hand_layout.palm_body, layout.object_body
+        dev, dofs = self.device, layout.dofs_per_world
         f = [float(x) for x in palm_frame.tolist()]
-        self.palm_frame = wp.transform(wp.vec3(*f[:3]), wp.quat(*f[3:]))
-
-        dev = self.device
-        self._const_tensors = [
-            *(t.to(dev, torch.int32).contiguous() for t in (fingertip_bodies, joint_coords, joint_dofs)),
-            *(t.to(dev, torch.float32).contiguous() for t in (unit[0], unit[1], effort_limit)),
-        ]
-        """The per-pad and per-joint constants, kept alive for the Warp arrays over them."""
-        self._consts = [wp.from_torch(t) for t in self._const_tensors]
-        dofs = layout.dofs_per_world
-        self._ke = scene.model.joint_target_ke.reshape((n, dofs))
-        self._kd = scene.model.joint_target_kd.reshape((n, dofs))
+        # the structs hold their Warp arrays, and each array the torch tensor under it
+        self._bodies = BodyMap()
+        self._bodies.palm_body = scene.hand_layout.palm_body
+        self._bodies.palm_frame = wp.transform(wp.vec3(*f[:3]), wp.quat(*f[3:]))
+        self._bodies.object_body = layout.object_body
+        self._bodies.fingertip_body = _device_array(fingertip_bodies, torch.int32, dev)
+        self._joints = JointMap()
+        self._joints.coord = _device_array(joint_coords, torch.int32, dev)
+        self._joints.unit_scale = _device_array(unit[0], torch.float32, dev)
+        self._joints.unit_offset = _device_array(unit[1], torch.float32, dev)
+        self._joints.effort_limit = _device_array(effort_limit, torch.float32, dev)
+        self._joints.ke = scene.model.joint_target_ke.reshape((n, dofs))
+        self._joints.kd = scene.model.joint_target_kd.reshape((n, dofs))
+        self._joints.dof = _device_array(joint_dofs, torch.int32, dev)
         # the kernel cleans these in place: Warp arrays over the very memory of the scene's torch views
-        self._buffers = [
-            wp.from_torch(scene.joint_q),
-            wp.from_torch(scene.joint_qd),
-            wp.from_torch(scene.body_q),
-            wp.from_torch(scene.body_qd),
-            wp.from_torch(scene.tactile_force),
-            wp.from_torch(scene.tactile_position),
-        ]
+        self._buffers = PhysicsBuffers()
+        self._buffers.joint_q = wp.from_torch(scene.joint_q)
+        self._buffers.body_q = wp.from_torch(scene.body_q, dtype=wp.transform)
+        self._buffers.joint_qd = wp.from_torch(scene.joint_qd)
+        self._buffers.body_qd = wp.from_torch(scene.body_qd, dtype=wp.spatial_vector)
+        self._buffers.tactile_position = wp.from_torch(scene.tactile_position, dtype=wp.vec3)
+        self._buffers.tactile_force = wp.from_torch(scene.tactile_force)
         self.width = FINGERTIPS + 7 * self.num_pads + 4 * self.num_joints
         self._bad = torch.zeros(n, dtype=torch.int32, device=self.device)
         self._bad_wp = wp.from_torch(self._bad)
@@ -330,18 +343,8 @@ class PalmFrame:
         wp.launch(
             palm_frame_kernel,
             dim=n,
-            inputs=[
-                self.palm_body,
-                self.palm_frame,
-                self.object_body,
-                *self._consts,
-                wp.from_torch(target),
-                self._ke,
-                self._kd,
-                int(detect),
-                MAX_SANE_VELOCITY,
-            ],
-            outputs=[*self._buffers, self._bad_wp, wp.from_torch(out)],
+            inputs=[self._bodies, self._joints, wp.from_torch(target), int(detect), MAX_SANE_VELOCITY],
+            outputs=[self._buffers, self._bad_wp, wp.from_torch(out)],
             device=self.device,
         )
         tips, joint = FINGERTIPS + 3 * pads, FINGERTIPS + 7 * pads

@@ -21,7 +21,13 @@ from tacbpm_tasks.assets.hand import HandLayout, HandSpec, add_hand
 from tacbpm_tasks.assets.objects import ObjectSpec, add_object_shapes
 from tacbpm_tasks.config import SimCfg, TableCfg, TactileCfg, resolve_device
 from tacbpm_tasks.sim.tactile import accumulate_overflow_kernel, advance_counter_kernel, tactile_update_kernel
-from tacbpm_tasks.sim.taxels import taxel_clear_kernel, taxel_finish_kernel, taxel_splat_kernel
+from tacbpm_tasks.sim.taxels import (
+    TaxelContacts,
+    TaxelGrid,
+    taxel_clear_kernel,
+    taxel_finish_kernel,
+    taxel_splat_kernel,
+)
 
 OBJECT_LABEL = "object"
 TABLE_LABEL = "table"
@@ -272,6 +278,32 @@ class Scene:
         n_rows = self.layout.num_envs * n_pad
         self.taxel_raw = wp.zeros((n_rows, t.rows * t.cols), dtype=wp.vec3, device=dev)
         self.taxel_out = wp.zeros((n_rows, t.rows * t.cols), dtype=wp.vec3, device=dev)
+        self._make_taxel_structs()
+
+    def _make_taxel_structs(self) -> None:
+        """The taxel kernels' structs over the scene's arrays, built once.
+
+        The arrays stay put, and the config's values are read here once, as the captured graph holds them anyway.
+        """
+        c, t = self.contacts, self.tactile_cfg.taxels
+        self.taxel_contacts = TaxelContacts()
+        """The contacts the splat kernel reads: Newton's, the solver's forces on them and the pads' sensor sums."""
+        hit = self.taxel_contacts
+        hit.count, hit.normal, hit.force = c.rigid_contact_count, c.rigid_contact_normal, self.observables.contact_f
+        hit.shape0, hit.shape1 = c.rigid_contact_shape0, c.rigid_contact_shape1
+        hit.point0, hit.point1 = c.rigid_contact_point0, c.rigid_contact_point1
+        hit.offset0, hit.offset1 = c.rigid_contact_offset0, c.rigid_contact_offset1
+        hit.pad_force, hit.pad_friction = self.sensor.force_matrix, self.sensor.force_matrix_friction
+        self.taxel_grid = TaxelGrid()
+        """The taxel grids, the shapes on each pad and the pad model they report through (``tactile.taxels``)."""
+        grid, pad = self.taxel_grid, self.tactile_cfg
+        grid.rows, grid.cols, grid.pitch, grid.blur, grid.skin_radius = t.rows, t.cols, t.pitch, t.blur, t.skin_radius
+        grid.pad_body, grid.frame = self.pad_body, self.taxel_frame
+        grid.shape_body, grid.shape_pad_row = self.model.shape_body, self.shape_pad_row
+        grid.pads_per_world = len(self.hand_layout.fingertip_bodies)
+        grid.bodies_per_world, grid.object_body = self.layout.bodies_per_world, self.layout.object_body
+        grid.gain, grid.step, grid.seed = self.pad_gain, self.tactile_step, self.seed
+        grid.force_noise, grid.force_noise_rel, grid.dropout = pad.force_noise, pad.force_noise_rel, pad.dropout
 
     # ------------------------------------------------------------------ torch views
     def _make_views(self, n_pad: int) -> None:
@@ -371,54 +403,19 @@ class Scene:
 
     def simulate_taxels(self) -> None:
         """The taxel grids from the current contacts (after the pad kernel, before the step counter advances)."""
-        t, c, dev = self.tactile_cfg, self.contacts, self.device
-        g = t.taxels
+        c, dev = self.contacts, self.device
         wp.launch(taxel_clear_kernel, dim=self.taxel_raw.shape, outputs=[self.taxel_raw], device=dev)
         wp.launch(
             taxel_splat_kernel,
             dim=c.rigid_contact_max,
-            inputs=[
-                c.rigid_contact_count,
-                c.rigid_contact_shape0,
-                c.rigid_contact_shape1,
-                c.rigid_contact_point0,
-                c.rigid_contact_point1,
-                c.rigid_contact_offset0,
-                c.rigid_contact_offset1,
-                c.rigid_contact_normal,
-                self.observables.contact_f,
-                self.sensor.force_matrix,
-                self.sensor.force_matrix_friction,
-                self.model.shape_body,
-                self.state_0.body_q,
-                self.shape_pad_row,
-                self.pad_body,
-                self.taxel_frame,
-                len(self.hand_layout.fingertip_bodies),
-                self.layout.bodies_per_world,
-                self.layout.object_body,
-                g.rows,
-                g.cols,
-                g.pitch,
-                g.blur,
-                g.skin_radius,
-            ],
+            inputs=[self.taxel_contacts, self.taxel_grid, self.state_0.body_q],
             outputs=[self.taxel_raw],
             device=dev,
         )
         wp.launch(
             taxel_finish_kernel,
             dim=self.taxel_out.shape[0],
-            inputs=[
-                self.taxel_raw,
-                self.tactile_force_out,
-                self.pad_gain,
-                self.tactile_step,
-                t.force_noise,
-                t.force_noise_rel,
-                t.dropout,
-                self.seed,
-            ],
+            inputs=[self.taxel_raw, self.tactile_force_out, self.taxel_grid],
             outputs=[self.taxel_out],
             device=dev,
         )

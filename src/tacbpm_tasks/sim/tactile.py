@@ -95,12 +95,21 @@ def tactile_update_kernel(
 
 @wp.kernel(enable_backward=False)
 def advance_counter_kernel(counter: wp.array[wp.int32]):
-    """Increment a one-element step counter (inside the captured graph)."""
+    """Increment a one-element step counter (inside the captured graph).
+
+    Args:
+        counter: The counter (one element).
+    """
     counter[0] = counter[0] + 1
 
 
 @wp.kernel(enable_backward=False)
 def accumulate_overflow_kernel(step_bits: wp.array[wp.int32], bits: wp.array[wp.int32]):
-    """OR one physics step's per-world overflow bitmask into the control step's (inside the captured graph)."""
+    """OR one physics step's per-world overflow bitmask into the control step's (inside the captured graph).
+
+    Args:
+        step_bits: The physics step's overflow bits per world.
+        bits: The control step's, accumulated.
+    """
     w = wp.tid()
     bits[w] = bits[w] | step_bits[w]

@@ -48,9 +48,93 @@ from __future__ import annotations
 import warp as wp
 
 
+@wp.struct
+class TaxelContacts:
+    """What the splat reads of one physics step's contacts: Newton's, the solver's forces and the sensor's sums."""
+
+    count: wp.array[wp.int32]
+    """Number of contacts (one element)."""
+    shape0: wp.array[wp.int32]
+    """First shape of each contact slot."""
+    shape1: wp.array[wp.int32]
+    """Second shape of each contact slot."""
+    point0: wp.array[wp.vec3]
+    """Contact point on shape 0 [m], its body's frame."""
+    point1: wp.array[wp.vec3]
+    """Contact point on shape 1 [m], its body's frame."""
+    offset0: wp.array[wp.vec3]
+    """Surface offset of ``point0`` [m], its body's frame."""
+    offset1: wp.array[wp.vec3]
+    """Surface offset of ``point1`` [m], its body's frame."""
+    normal: wp.array[wp.vec3]
+    """Contact normal from shape 0 to shape 1, world frame."""
+    force: wp.array[wp.spatial_vector]
+    """The solver's force on shape 0, linear part first [N], world frame."""
+    pad_force: wp.array2d[wp.vec3]
+    """The contact sensor's net force [N] on each pad row (world * pads + pad) from the object, column 0."""
+    pad_friction: wp.array2d[wp.vec3]
+    """Its tangential part [N] (the difference is the pad's net normal force)."""
+
+
+@wp.struct
+class TaxelGrid:
+    """The pads' taxel grids: their size and footprint, the shapes on each pad and the pad model they report through.
+
+    The pad model's fields are :func:`~tacbpm_tasks.sim.tactile.tactile_update_kernel`'s: the grids repeat its
+    gain, noise and dropout draws.
+    """
+
+    # the grid and the footprint
+    rows: int
+    """Taxels along the grid's x axis."""
+    cols: int
+    """Taxels along its y axis."""
+    pitch: float
+    """Taxel spacing [m]."""
+    blur: float
+    """Footprint std [m] of a point contact."""
+    skin_radius: float
+    """Curvature radius [m] of the footprint's Hertz widening (0: none)."""
+    pad_body: wp.array[wp.int32]
+    """Body of each pad row (world * pads + pad)."""
+    frame: wp.array[wp.transform]
+    """Each pad row's grid frame in its body's frame (z: outward normal, x: row axis)."""
+    # which pad row a contact presses
+    shape_body: wp.array[wp.int32]
+    """Body of each shape (-1: static)."""
+    shape_pad_row: wp.array[wp.int32]
+    """Pad row of each shape on a fingertip body, -1 for the others."""
+    pads_per_world: int
+    """Pads of each world."""
+    bodies_per_world: int
+    """Bodies of each world."""
+    object_body: int
+    """The object's template-local body."""
+    # the pad model
+    gain: wp.array[float]
+    """Per-pad sensitivity, per pad row."""
+    step: wp.array[wp.int32]
+    """Step counter (one element), the pad kernel's noise stream position."""
+    force_noise: float
+    """The pad's additive force noise std [N] (spread over the taxels)."""
+    force_noise_rel: float
+    """Multiplicative noise std per taxel reading."""
+    dropout: float
+    """Probability that a pad reads zero this step (the pad's draw)."""
+    seed: int
+    """Noise seed (the pad kernel's)."""
+
+
 @wp.func
 def _surface_point(shape_body: wp.array[wp.int32], body_q: wp.array[wp.transform], shape: int, point: wp.vec3):
-    """World position of a contact point given in its shape's body frame (the ground has no body)."""
+    """World position of a contact point given in its shape's body frame (the ground has no body).
+
+    Args:
+        shape_body: Body of each shape (-1: static).
+        body_q: Body poses.
+        shape: The contact's shape.
+        point: The point [m] in that shape's body frame.
+    """
     b = shape_body[shape]
     if b < 0:
         return point
@@ -62,46 +146,55 @@ def taxel_clear_kernel(
     # outputs
     taxel_raw: wp.array2d[wp.vec3],
 ):
-    """Zero the accumulator (one thread per pad × taxel)."""
+    """Zero the accumulator (one thread per pad × taxel).
+
+    Args:
+        taxel_raw: The accumulator, (pad rows, taxels).
+    """
     i, k = wp.tid()
     taxel_raw[i, k] = wp.vec3(0.0, 0.0, 0.0)
 
 
 @wp.func
-def _pad_of_contact(
-    shape_pad_row: wp.array[wp.int32],
-    shape_body: wp.array[wp.int32],
-    s0: int,
-    s1: int,
-    pads_per_world: int,
-    bodies_per_world: int,
-    object_body: int,
-):
-    """(pad row, sign of the force on the pad) of a contact between a pad's shape and its world's object, else -1."""
-    r0 = shape_pad_row[s0]
-    r1 = shape_pad_row[s1]
-    if r0 >= 0 and shape_body[s1] == (r0 // pads_per_world) * bodies_per_world + object_body:
+def _pad_of_contact(grid: TaxelGrid, s0: int, s1: int):
+    """(pad row, sign of the force on the pad) of a contact between a pad's shape and its world's object, else -1.
+
+    Args:
+        grid: The shape-to-pad map and the world layout.
+        s0: The contact's first shape.
+        s1: Its second shape.
+    """
+    r0 = grid.shape_pad_row[s0]
+    r1 = grid.shape_pad_row[s1]
+    if r0 >= 0 and grid.shape_body[s1] == (r0 // grid.pads_per_world) * grid.bodies_per_world + grid.object_body:
         return r0, 1.0
-    if r1 >= 0 and shape_body[s0] == (r1 // pads_per_world) * bodies_per_world + object_body:
+    if r1 >= 0 and grid.shape_body[s0] == (r1 // grid.pads_per_world) * grid.bodies_per_world + grid.object_body:
         return r1, -1.0
     return -1, 1.0
 
 
 @wp.func
 def _spread(
-    load: wp.vec3,
-    row: int,
-    cx: float,
-    cy: float,
-    hx: float,
-    hy: float,
-    rows: int,
-    cols: int,
-    pitch: float,
-    inv_two_var: float,
-    taxel_raw: wp.array2d[wp.vec3],
+    grid: TaxelGrid, row: int, p_local: wp.vec3, inv_two_var: float, load: wp.vec3, taxel_raw: wp.array2d[wp.vec3]
 ):
-    """Add ``load`` to pad ``row``'s taxels under a Gaussian footprint at (cx, cy), its weights summing to one."""
+    """Add ``load`` to pad ``row``'s taxels under a Gaussian footprint at ``p_local``, its weights summing to one.
+
+    The footprint's centre is ``p_local`` projected onto the grid, within its extent: a contact beyond the edge is
+    felt at the edge.
+
+    Args:
+        grid: The grid's size and pitch.
+        row: The pad row.
+        p_local: The contact point [m] in the pad row's grid frame.
+        inv_two_var: 1 / (2 std²) of the footprint [1/m²].
+        load: (normal, shear x, shear y) [N] to spread.
+        taxel_raw: The accumulator, (pad rows, taxels).
+    """
+    rows, cols, pitch = grid.rows, grid.cols, grid.pitch
+    hx = 0.5 * float(rows - 1) * pitch
+    hy = 0.5 * float(cols - 1) * pitch
+    cx = wp.clamp(p_local[0], -hx, hx)
+    cy = wp.clamp(p_local[1], -hy, hy)
     # weights relative to the nearest taxel's (>= 1 in all), so their sum never underflows
     d2_min = float(1.0e30)
     for k in range(rows * cols):
@@ -122,88 +215,53 @@ def _spread(
 
 @wp.kernel(enable_backward=False)
 def taxel_splat_kernel(
-    num_contacts: wp.array[wp.int32],
-    contact_shape0: wp.array[wp.int32],
-    contact_shape1: wp.array[wp.int32],
-    contact_point0: wp.array[wp.vec3],
-    contact_point1: wp.array[wp.vec3],
-    contact_offset0: wp.array[wp.vec3],
-    contact_offset1: wp.array[wp.vec3],
-    contact_normal: wp.array[wp.vec3],
-    contact_force: wp.array[wp.spatial_vector],
-    force_matrix: wp.array2d[wp.vec3],
-    friction_matrix: wp.array2d[wp.vec3],
-    shape_body: wp.array[wp.int32],
+    contacts: TaxelContacts,
+    grid: TaxelGrid,
     body_q: wp.array[wp.transform],
-    shape_pad_row: wp.array[wp.int32],
-    pad_body: wp.array[wp.int32],
-    grid_frame: wp.array[wp.transform],
-    pads_per_world: int,
-    bodies_per_world: int,
-    object_body: int,
-    rows: int,
-    cols: int,
-    pitch: float,
-    blur: float,
-    skin_radius: float,
     # outputs
     taxel_raw: wp.array2d[wp.vec3],
 ):
     """Spread every pad-object contact's force over its pad's taxels (one thread per contact slot).
 
-    Inputs: Newton's contacts (count; shapes, points and surface offsets in their bodies' frames; world normal from
-    shape 0 to shape 1; the solver's force on shape 0, linear part first [N]); the contact sensor's net force on each
-    pad row (world * pads + pad) from the object and its tangential part [N] (their difference is the pad's net
-    normal force); each shape's body (-1: static) and pad row (-1: not on a fingertip); the body poses; per pad row
-    its body and the grid's frame in it (z: outward normal, x: row axis); the world layout (pads and bodies per
-    world, the object's template-local body); the grid (rows along x, cols along y, pitch [m]) and the footprint
-    (``blur``: std [m] of a point contact; ``skin_radius``: curvature radius [m] of the Hertz widening, 0: none).
-    Output: ``taxel_raw`` accumulates (normal, shear x, shear y) [N] per pad row and taxel (row-major).
+    Args:
+        contacts: The contacts, the solver's force on each and the contact sensor's sums per pad row.
+        grid: The taxel grids, their footprint model and the shape-to-pad map.
+        body_q: Body poses of the current state (not in a struct: the states swap at every physics substep).
+        taxel_raw: Accumulates (normal, shear x, shear y) [N] per pad row and taxel (row-major), (pad rows, taxels).
     """
     tid = wp.tid()
-    if tid >= num_contacts[0]:
+    if tid >= contacts.count[0]:
         return
-    s0 = contact_shape0[tid]
-    s1 = contact_shape1[tid]
+    s0 = contacts.shape0[tid]
+    s1 = contacts.shape1[tid]
     if s0 < 0 or s1 < 0:
         return
-    row, sign = _pad_of_contact(shape_pad_row, shape_body, s0, s1, pads_per_world, bodies_per_world, object_body)
+    row, sign = _pad_of_contact(grid, s0, s1)
     if row < 0:
         return
-    net_normal = force_matrix[row, 0] - friction_matrix[row, 0]
+    net_normal = contacts.pad_force[row, 0] - contacts.pad_friction[row, 0]
     if wp.length(net_normal) <= 0.0:
         return  # the pad reads no normal force (and reports no contact)
-    f = sign * wp.spatial_top(contact_force[tid])  # the force on the pad's body
-    n = wp.normalize(contact_normal[tid])
+    f = sign * wp.spatial_top(contacts.force[tid])  # the force on the pad's body
+    n = wp.normalize(contacts.normal[tid])
     fn = wp.dot(f, n)
     ft = f - fn * n
     pressure = fn * wp.dot(n, wp.normalize(net_normal))  # the part along the pad's net normal: sums to its length
-    p0 = _surface_point(shape_body, body_q, s0, contact_point0[tid] + contact_offset0[tid])
-    p1 = _surface_point(shape_body, body_q, s1, contact_point1[tid] + contact_offset1[tid])
+    p0 = _surface_point(grid.shape_body, body_q, s0, contacts.point0[tid] + contacts.offset0[tid])
+    p1 = _surface_point(grid.shape_body, body_q, s1, contacts.point1[tid] + contacts.offset1[tid])
     depth = wp.max(-wp.dot(p1 - p0, n), 0.0)
-    X = body_q[pad_body[row]] * grid_frame[row]
+    X = body_q[grid.pad_body[row]] * grid.frame[row]
     p_local = wp.transform_point(wp.transform_inverse(X), 0.5 * (p0 + p1))
     ft_local = wp.quat_rotate_inv(wp.transform_get_rotation(X), ft)
-    # the footprint's centre on the grid, within its extent (a contact beyond the edge is felt at the edge)
-    hx = 0.5 * float(rows - 1) * pitch
-    hy = 0.5 * float(cols - 1) * pitch
-    cx = wp.clamp(p_local[0], -hx, hx)
-    cy = wp.clamp(p_local[1], -hy, hy)
-    inv_two_var = 1.0 / (2.0 * (blur * blur + 0.25 * skin_radius * depth))
-    load = wp.vec3(pressure, ft_local[0], ft_local[1])
-    _spread(load, row, cx, cy, hx, hy, rows, cols, pitch, inv_two_var, taxel_raw)
+    inv_two_var = 1.0 / (2.0 * (grid.blur * grid.blur + 0.25 * grid.skin_radius * depth))
+    _spread(grid, row, p_local, inv_two_var, wp.vec3(pressure, ft_local[0], ft_local[1]), taxel_raw)
 
 
 @wp.kernel(enable_backward=False)
 def taxel_finish_kernel(
     taxel_raw: wp.array2d[wp.vec3],
     force_out: wp.array[float],
-    gain: wp.array[float],
-    step: wp.array[wp.int32],
-    force_noise: float,
-    force_noise_rel: float,
-    dropout: float,
-    seed: int,
+    grid: TaxelGrid,
     # outputs
     taxel_out: wp.array2d[wp.vec3],
 ):
@@ -215,38 +273,33 @@ def taxel_finish_kernel(
     Args:
         taxel_raw: Clean (normal, shear x, shear y) [N] per pad row and taxel.
         force_out: The pad's reported force [N] this step (zero: no contact reported).
-        gain: Per-pad sensitivity.
-        step: Step counter (one element), the pad kernel's noise stream position.
-        force_noise: The pad's additive force noise std [N] (spread over the taxels).
-        force_noise_rel: Multiplicative noise std per taxel reading.
-        dropout: Probability that a pad reads zero this step (the pad's draw).
-        seed: Noise seed (the pad kernel's).
+        grid: The pad model (gain, step counter, noise, dropout and seed).
         taxel_out: Reported (pressure >= 0, shear x, shear y) [N] per pad row and taxel.
     """
     i = wp.tid()
     n_taxel = taxel_raw.shape[1]
     # the pad kernel's draws, in its order: two for the force noise, then the dropout
-    rng = wp.rand_init(seed, step[0] * force_out.shape[0] + i)
-    if force_noise > 0.0 or force_noise_rel > 0.0:
+    rng = wp.rand_init(grid.seed, grid.step[0] * force_out.shape[0] + i)
+    if grid.force_noise > 0.0 or grid.force_noise_rel > 0.0:
         wp.randn(rng)
         wp.randn(rng)
     dropped = False
-    if dropout > 0.0:
-        if wp.randf(rng) < dropout:
+    if grid.dropout > 0.0:
+        if wp.randf(rng) < grid.dropout:
             dropped = True
     if dropped or not (force_out[i] > 0.0):
         for k in range(n_taxel):
             taxel_out[i, k] = wp.vec3(0.0, 0.0, 0.0)
         return
-    g = gain[i]
-    noisy = force_noise > 0.0 or force_noise_rel > 0.0
-    add_std = force_noise / wp.sqrt(float(n_taxel))
-    trng = wp.rand_init(seed + 7919, step[0] * force_out.shape[0] + i)  # the taxels' own stream
+    g = grid.gain[i]
+    noisy = grid.force_noise > 0.0 or grid.force_noise_rel > 0.0
+    add_std = grid.force_noise / wp.sqrt(float(n_taxel))
+    trng = wp.rand_init(grid.seed + 7919, grid.step[0] * force_out.shape[0] + i)  # the taxels' own stream
     for k in range(n_taxel):
         v = g * taxel_raw[i, k]
         if noisy:
             for c in range(3):
-                v[c] = v[c] + v[c] * force_noise_rel * wp.randn(trng) + add_std * wp.randn(trng)
+                v[c] = v[c] + v[c] * grid.force_noise_rel * wp.randn(trng) + add_std * wp.randn(trng)
         v[0] = wp.max(v[0], 0.0)
         if not (wp.isfinite(v[0]) and wp.isfinite(v[1]) and wp.isfinite(v[2])):
             v = wp.vec3(0.0, 0.0, 0.0)
