@@ -9,7 +9,6 @@ from dataclasses import dataclass, field, fields, is_dataclass
 import torch
 
 from tacbpm_tasks.assets.hand import HandSpec
-from tacbpm_tasks.mdp.rewards import check_reward_terms
 
 
 def resolve_device(device: str) -> str:
@@ -484,7 +483,10 @@ class EnvCfg:
                 )
 
     def _validate_reward(self) -> None:
-        """Each reward entry is a weight or a :class:`RewardTermCfg` of a known term and its parameters.
+        """Each reward entry is a weight or a :class:`RewardTermCfg` whose parameters are numbers.
+
+        Term and parameter names are checked where the terms are built, at env construction
+        (``tacbpm_tasks.mdp.rewards.make_reward_terms``): the schema knows no reward functions.
 
         Raises:
             ValueError: Naming the entry (``reward.<term>``) or the parameter (``reward.<term>.params.<name>``).
@@ -493,10 +495,10 @@ class EnvCfg:
             weight = term.weight if isinstance(term, RewardTermCfg) else term
             if isinstance(weight, bool) or not isinstance(weight, int | float):
                 raise ValueError(f"invalid env config: reward.{name} must be a weight or RewardTermCfg(weight, params)")
-        try:
-            check_reward_terms({name: term.params for name, term in self.reward_terms().items()})
-        except ValueError as err:
-            raise ValueError(f"invalid env config: {err}") from None
+        for name, term in self.reward_terms().items():
+            for key, value in term.params.items():
+                if isinstance(value, bool) or not isinstance(value, int | float):
+                    raise ValueError(f"invalid env config: reward.{name}.params.{key} must be a number, got {value!r}")
 
 
 def evaluation_setting(cfg: EnvCfg) -> EnvCfg:

@@ -171,6 +171,48 @@ def test_the_tasks_never_import_the_method():
     assert bad == []
 
 
+TASK_RULES = {
+    "tacbpm_tasks/config.py": ("tacbpm_tasks.mdp", "tacbpm_tasks.envs", "tacbpm_tasks.sim", "tacbpm_tasks.registry"),
+    "tacbpm_tasks/assets/mesh_objects.py": ("tacbpm_tasks.assets.objects",),
+}
+"""Modules of tacbpm_tasks and what they must not import: the config is pure schema (reward terms are checked
+where the env builds them), and the catalog imports the mesh-file objects, never the other way."""
+
+
+def reaches(source: str, banned: tuple[str, ...]) -> list[str]:
+    """Every import of ``source`` (at any depth: a function-level import counts) of a banned module or below it."""
+
+    def hit(name: str) -> bool:
+        return any(name == b or name.startswith(f"{b}.") for b in banned)
+
+    bad = []
+    for node in ast.walk(ast.parse(source)):
+        names = [a.name for a in node.names] if isinstance(node, ast.Import) else []
+        if isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            subs = [f"{node.module}.{a.name}" for a in node.names]  # `from pkg import module` reaches pkg.module
+            names = [node.module] if hit(node.module) else subs
+        bad += [f"{node.lineno}: {n}" for n in names if hit(n)]
+    return bad
+
+
+def test_the_import_rules_of_the_tasks_catch_what_they_are_for():
+    banned = ("tacbpm_tasks.assets.objects",)
+    assert reaches("def f():\n    from tacbpm_tasks.assets.objects import ObjectSpec", banned) == [
+        "2: tacbpm_tasks.assets.objects"
+    ]
+    assert reaches("from tacbpm_tasks.assets import objects", banned) == ["1: tacbpm_tasks.assets.objects"]
+    assert reaches("from tacbpm_tasks.mdp.rewards import check_reward_terms", ("tacbpm_tasks.mdp",)) == [
+        "1: tacbpm_tasks.mdp.rewards"
+    ]
+    assert reaches("from tacbpm_tasks.assets import objects_extra, _paths", banned) == []
+
+
+@pytest.mark.parametrize("module", sorted(TASK_RULES))
+def test_low_modules_of_the_tasks_import_nothing_above_them(module):
+    bad = reaches((SRC / module).read_text(), TASK_RULES[module])
+    assert bad == [], f"{module} must not import {TASK_RULES[module]}:\n" + "\n".join(bad)
+
+
 @pytest.mark.parametrize("package", ["tacbpm", "tacbpm_tasks"])
 def test_importing_a_package_loads_no_simulator(package):
     code = f"import sys, {package}; print(sorted(m for m in sys.modules if m.split('.')[0] in {SIMULATOR!r}))"

@@ -28,10 +28,16 @@ def test_invalid_config_values_name_the_field():
     cfg.sim.substeps = 3
     with pytest.raises(ValueError, match="sim.substeps"):
         cfg.validate()
+
+
+@pytest.mark.parametrize("weight", [1.0, 0.0])
+def test_an_unknown_reward_term_is_named_with_the_known_ones_at_env_construction(weight):
     cfg = tacbpm_tasks.load_env_cfg("InHandAnyPose")
-    cfg.reward["joy"] = 1.0
-    with pytest.raises(ValueError, match="reward.joy"):
-        cfg.validate()
+    cfg.reward["joy"] = weight  # a disabled term is checked too: a typo is never silently dropped
+    cfg.validate()  # the config is schema only: it knows no reward functions
+    known = r"object_rot_dist_inv, object_rot_progress, goal_reached, .*, table_contact"
+    with pytest.raises(ValueError, match=rf"invalid env config: reward\.joy is not a reward term \({known}\)"):
+        tacbpm_tasks.make_from_cfg(cfg)  # refused before any simulation work
 
 
 def test_hand_spec_needs_five_fingertips_and_existing_names():

@@ -9,7 +9,8 @@ import pytest
 import torch
 
 import tacbpm_tasks
-from tacbpm_tasks.assets.mesh_objects import load_mesh_object, mesh_object
+from tacbpm_tasks.assets.mesh_objects import mesh_object
+from tacbpm_tasks.assets.objects import load_mesh_object
 
 
 @pytest.fixture(scope="module")

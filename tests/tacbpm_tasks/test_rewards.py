@@ -5,7 +5,7 @@ import torch
 
 import tacbpm_tasks
 from tacbpm_tasks import RewardTermCfg
-from tacbpm_tasks.mdp.rewards import REWARD_TERMS, reward_term_params
+from tacbpm_tasks.mdp.rewards import REWARD_TERMS, make_reward_terms, reward_term_params
 
 
 def test_a_term_parameter_changes_the_term_value():
@@ -27,25 +27,46 @@ def test_plain_weights_and_weights_with_params_mix():
     assert terms["axis_rot_vel"].params == {"clip": 2.0} and terms["object_drop"] == RewardTermCfg(weight=-50.0)
 
 
+def test_a_parameter_that_is_not_a_number_is_refused_by_the_schema():
+    cfg = tacbpm_tasks.load_env_cfg("InHandAnyPose")
+    cfg.reward["object_rot_dist_inv"] = RewardTermCfg(weight=0.5, params={"eps": "big"})
+    with pytest.raises(
+        ValueError, match=r"invalid env config: reward\.object_rot_dist_inv\.params\.eps must be a number"
+    ):
+        cfg.validate()
+
+
 @pytest.mark.parametrize(
-    ("params", "message"),
+    ("term", "params", "message"),
     [
-        ({"epsilon": 1.0}, r"reward\.object_rot_dist_inv\.params\.epsilon is not a parameter .*\(parameters: eps\)"),
-        ({"eps": "big"}, r"reward\.object_rot_dist_inv\.params\.eps must be a number"),
+        (
+            "object_rot_dist_inv",
+            {"epsilon": 1.0},
+            r"object_rot_dist_inv\.params\.epsilon is not a parameter .*\(parameters: eps\)",
+        ),
+        ("goal_reached", {"bonus": 2.0}, r"goal_reached\.params\.bonus .*\(parameters: none\)"),
     ],
 )
-def test_an_unknown_or_bad_parameter_is_refused(params, message):
+def test_an_unknown_parameter_is_refused_at_env_construction(term, params, message):
     cfg = tacbpm_tasks.load_env_cfg("InHandAnyPose")
-    cfg.reward["object_rot_dist_inv"] = RewardTermCfg(weight=0.5, params=params)
-    with pytest.raises(ValueError, match=message):
-        cfg.validate()
+    cfg.reward[term] = RewardTermCfg(weight=0.5, params=params)
+    cfg.validate()  # names are checked where the terms are built
+    with pytest.raises(ValueError, match=rf"invalid env config: reward\.{message}"):
+        tacbpm_tasks.make_from_cfg(cfg)
 
 
-def test_a_parameter_of_a_term_without_parameters_is_refused():
-    cfg = tacbpm_tasks.load_env_cfg("InHandAnyPose")
-    cfg.reward["goal_reached"] = RewardTermCfg(weight=50.0, params={"bonus": 2.0})
-    with pytest.raises(ValueError, match=r"reward\.goal_reached\.params\.bonus .*\(parameters: none\)"):
-        cfg.validate()
+def test_the_built_terms_keep_the_config_order_bind_parameters_and_leave_out_weight_zero():
+    cfg = tacbpm_tasks.load_env_cfg("AxisRotation")
+    cfg.reward = {
+        "axis_rot_vel": RewardTermCfg(weight=1.0, params={"clip": 2.0}),
+        "table_contact": 0.0,
+        "object_drop": -50.0,
+    }
+    funcs = make_reward_terms(cfg.reward_terms())
+    assert list(funcs) == ["axis_rot_vel", "object_drop"]
+    rot, drop = funcs["axis_rot_vel"], funcs["object_drop"]
+    assert rot.func is REWARD_TERMS["axis_rot_vel"] and rot.keywords == {"clip": 2.0}
+    assert drop.func is REWARD_TERMS["object_drop"] and drop.keywords == {}
 
 
 def test_term_parameters_are_the_functions_keyword_arguments():

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import csv
 import io
+from collections.abc import Callable
 from pathlib import Path
 
 from tacbpm.eval.stats import mean_ci
@@ -53,38 +54,36 @@ def _bold_best(cells: list[str], values: list[float], *, higher: bool) -> list[s
     return [f"**{c}**" if v == best else c for c, v in zip(cells, values, strict=True)]
 
 
+def _per_object_table(
+    summaries: dict[str, dict], header: list[str], keys: list[str], cells: Callable[[dict], list[str]]
+) -> tuple[str, str]:
+    """(Markdown, CSV) of one policy, one row per object of ``summaries`` (object -> protocol summary).
+
+    A row is the object, then ``cells(summary)`` in Markdown and the summary's ``keys`` in the CSV (columns
+    ``object, *keys``).
+    """
+    md_rows = [[obj, *cells(s)] for obj, s in summaries.items()]
+    csv_rows = [[obj, *(s[k] for k in keys)] for obj, s in summaries.items()]
+    return _markdown(header, md_rows), _csv(["object", *keys], csv_rows)
+
+
 def object_table(summaries: dict[str, dict]) -> tuple[str, str]:
     """(Markdown, CSV) of one policy on several objects; ``summaries`` maps object -> protocol summary."""
     header = ["Object", "Attempts", "Succ.", "Wilson 95%", "Steps†", "Drop", "Rot. progress"]
-    csv_header = [
-        "object",
-        "attempts",
-        "success",
-        "success_ci",
-        "success_wilson_low",
-        "success_wilson_high",
-        "steps",
-        "steps_ci",
-        "drop",
-        "drop_ci",
-        "rotation_progress",
-        "rotation_progress_ci",
+    keys = ["attempts", "success", "success_ci", "success_wilson_low", "success_wilson_high", "steps", "steps_ci",
+            "drop", "drop_ci", "rotation_progress", "rotation_progress_ci"]  # fmt: skip
+    return _per_object_table(summaries, header, keys, _object_cells)
+
+
+def _object_cells(s: dict) -> list[str]:
+    return [
+        str(s["attempts"]),
+        fmt_rate(s["success"], s["success_ci"]),
+        f"[{100 * s['success_wilson_low']:.2f}, {100 * s['success_wilson_high']:.2f}]%",
+        fmt_mean(s["steps"], s["steps_ci"]),
+        fmt_rate(s["drop"], s["drop_ci"]),
+        fmt_mean(s["rotation_progress"], s["rotation_progress_ci"]),
     ]
-    md_rows, csv_rows = [], []
-    for obj, s in summaries.items():
-        md_rows.append(
-            [
-                obj,
-                str(s["attempts"]),
-                fmt_rate(s["success"], s["success_ci"]),
-                f"[{100 * s['success_wilson_low']:.2f}, {100 * s['success_wilson_high']:.2f}]%",
-                fmt_mean(s["steps"], s["steps_ci"]),
-                fmt_rate(s["drop"], s["drop_ci"]),
-                fmt_mean(s["rotation_progress"], s["rotation_progress_ci"]),
-            ]
-        )
-        csv_rows.append([obj] + [s[k] for k in csv_header[1:]])
-    return _markdown(header, md_rows), _csv(csv_header, csv_rows)
 
 
 def consecutive_table(summaries: dict[str, dict]) -> tuple[str, str]:
@@ -96,22 +95,19 @@ def consecutive_table(summaries: dict[str, dict]) -> tuple[str, str]:
     header = ["Object", "Episodes", "Consecutive goals", "Median", "p10–p90", "At cap", "≥1 goal", "Drop"]
     keys = ["episodes", "consecutive", "consecutive_ci", "goals_median", "goals_p10", "goals_p90", "at_cap", "cap",
             "any_goal", "any_goal_ci", "end_drop", "end_goal_timeout", "goals"]  # fmt: skip
-    md_rows, csv_rows = [], []
-    for obj, s in summaries.items():
-        md_rows.append(
-            [
-                obj,
-                str(s["episodes"]),
-                fmt_mean(s["consecutive"], s["consecutive_ci"]),
-                f"{s['goals_median']:g}",
-                f"{s['goals_p10']:g}–{s['goals_p90']:g}",
-                f"{100 * s['at_cap']:.1f}% (of {s['cap']})",
-                fmt_rate(s["any_goal"], s["any_goal_ci"]),
-                f"{100 * s['end_drop']:.1f}%",
-            ]
-        )
-        csv_rows.append([obj] + [s[k] for k in keys])
-    return _markdown(header, md_rows), _csv(["object", *keys], csv_rows)
+    return _per_object_table(summaries, header, keys, _consecutive_cells)
+
+
+def _consecutive_cells(s: dict) -> list[str]:
+    return [
+        str(s["episodes"]),
+        fmt_mean(s["consecutive"], s["consecutive_ci"]),
+        f"{s['goals_median']:g}",
+        f"{s['goals_p10']:g}–{s['goals_p90']:g}",
+        f"{100 * s['at_cap']:.1f}% (of {s['cap']})",
+        fmt_rate(s["any_goal"], s["any_goal_ci"]),
+        f"{100 * s['end_drop']:.1f}%",
+    ]
 
 
 def _avg_row(label: str, methods: list[str], results: dict, objects: list[str]) -> tuple[list[str], list]:

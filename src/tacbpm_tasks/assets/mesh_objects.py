@@ -7,12 +7,13 @@ scaled, and split into convex parts with CoACD unless it is convex already; the 
 next to the mesh (``<stem>.parts/``, keyed by the file's hash, the scale and the threshold; in the user
 cache, :func:`parts_cache_root`, when the mesh's folder is read-only), so only the first use pays for the
 decomposition. The object then behaves like a catalog entry: longest-side cue, grasp caches
-(``<stem>.grasps/``), strided multi-object worlds, evaluation rows named after the file.
+(``<stem>.grasps/``), strided multi-object worlds, evaluation rows named after the file. This module writes
+that entry (:func:`mesh_object_entry`); the catalog module (``objects``) makes the ``ObjectSpec`` of it and
+imports this one, never the other way.
 """
 
 from __future__ import annotations
 
-import functools
 import hashlib
 import json
 import math
@@ -162,9 +163,12 @@ def _convex_parts(mesh: object, source: Path, scale: float) -> list[Path]:
             ) from None
 
 
-@functools.cache
-def load_mesh_object(name: str) -> object:
-    """The :class:`~tacbpm_tasks.assets.objects.ObjectSpec` of a mesh-file object name.
+def mesh_object_entry(name: str) -> dict:
+    """The catalog entry of a mesh-file object name, with the fields of an ``objects/catalog.yaml`` entry.
+
+    Family, scale, mass, friction, longest side, convex parts and tasks, which :mod:`tacbpm_tasks.assets.objects`
+    turns into an ``ObjectSpec`` as it does the catalog's entries (and caches). Each call loads the mesh and
+    decomposes it, or finds its cached parts.
 
     Raises:
         FileNotFoundError: If the file does not exist.
@@ -173,8 +177,6 @@ def load_mesh_object(name: str) -> object:
     """
     import numpy as np
     import trimesh
-
-    from tacbpm_tasks.assets.objects import ObjectSpec
 
     path, params = _parse(name)
     if not path.is_file():
@@ -206,13 +208,12 @@ def load_mesh_object(name: str) -> object:
     if not (mass > 0 and math.isfinite(mass)):
         raise ValueError(f"object '{name}': mass must be > 0, got {mass}")
     parts = _convex_parts(mesh, path, scale)
-    return ObjectSpec(
-        name=name,
-        family="mesh",
-        scale=scale,
-        mass=float(mass),
-        friction=params.get("friction", 0.8),
-        longest_side=extent,
-        parts=tuple({"type": "mesh", "file": str(p.resolve()), "pos": [0.0, 0.0, 0.0]} for p in parts),
-        tasks=("in_hand", "arm_hand"),
-    )
+    return {
+        "family": "mesh",
+        "scale": scale,
+        "mass": float(mass),
+        "friction": params.get("friction", 0.8),
+        "longest_side": extent,
+        "parts": [{"type": "mesh", "file": str(p.resolve()), "pos": [0.0, 0.0, 0.0]} for p in parts],
+        "tasks": ["in_hand", "arm_hand"],
+    }

@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING
 import yaml
 
 from tacbpm_tasks.assets._paths import asset_root
+from tacbpm_tasks.assets.mesh_objects import is_mesh_object, mesh_object, mesh_object_entry
 
 if TYPE_CHECKING:
     import newton
@@ -49,28 +50,39 @@ class ObjectSpec:
 
         Its ``name`` is the object name configs and ``make(object=...)`` take.
         """
-        from tacbpm_tasks.assets.mesh_objects import load_mesh_object, mesh_object
-
         return load_mesh_object(mesh_object(path, scale=scale, mass=mass, density=density, friction=friction))
+
+
+def _spec_of_entry(name: str, entry: dict) -> ObjectSpec:
+    """The spec of a catalog entry: one of ``objects/catalog.yaml``, or a mesh file's (``mesh_object_entry``)."""
+    return ObjectSpec(
+        name=name,
+        family=entry["family"],
+        scale=float(entry["scale"]),
+        mass=float(entry["mass"]),
+        friction=float(entry["friction"]),
+        longest_side=float(entry["longest_side"]),
+        parts=tuple(entry["parts"]),
+        tasks=tuple(entry["tasks"]),
+    )
 
 
 @functools.cache
 def _catalog() -> dict[str, ObjectSpec]:
     path = asset_root() / "objects" / "catalog.yaml"
     raw = yaml.safe_load(path.read_text())
-    return {
-        name: ObjectSpec(
-            name=name,
-            family=entry["family"],
-            scale=float(entry["scale"]),
-            mass=float(entry["mass"]),
-            friction=float(entry["friction"]),
-            longest_side=float(entry["longest_side"]),
-            parts=tuple(entry["parts"]),
-            tasks=tuple(entry["tasks"]),
-        )
-        for name, entry in raw.items()
-    }
+    return {name: _spec_of_entry(name, entry) for name, entry in raw.items()}
+
+
+@functools.cache
+def load_mesh_object(name: str) -> ObjectSpec:
+    """The spec of a mesh-file object name (``my_mug.obj?scale=0.8``), loaded once per name.
+
+    Raises:
+        FileNotFoundError, ValueError: For a mesh file that is missing or unusable
+            (:func:`~tacbpm_tasks.assets.mesh_objects.mesh_object_entry`).
+    """
+    return _spec_of_entry(name, mesh_object_entry(name))
 
 
 def list_objects(task: str | None = None) -> list[str]:
@@ -85,8 +97,6 @@ def get_object(name: str) -> ObjectSpec:
         KeyError: If ``name`` is not in the catalog (the message lists the known names).
         FileNotFoundError, ValueError: For a mesh file that is missing or unusable.
     """
-    from tacbpm_tasks.assets.mesh_objects import is_mesh_object, load_mesh_object
-
     if is_mesh_object(name):
         return load_mesh_object(name)
     catalog = _catalog()

@@ -15,7 +15,7 @@ import math
 import torch
 
 from tacbpm_tasks.config import EnvCfg, RandomizationCfg, SceneCfg, TerminationCfg
-from tacbpm_tasks.envs.base import TactileHandEnv
+from tacbpm_tasks.envs.base import IN_HAND_PENALTY_WEIGHTS, TactileHandEnv
 from tacbpm_tasks.mdp.quat import quat_conj, quat_mul
 from tacbpm_tasks.names import AXIS_COMMANDS
 
@@ -27,13 +27,7 @@ AXIS_REWARD_WEIGHTS = {
     "axis_rot_vel": 1.0,
     "axis_perp_rot_vel": -0.3,
     "object_lin_vel_l2": -0.5,
-    "object_pos_drift": -10.0,
-    "action_l2": -0.005,
-    "action_rate_l2": -0.02,
-    "posture_l2": -0.005,
-    "torque_l2": -0.05,
-    "work": -0.05,
-    "object_drop": -50.0,
+    **IN_HAND_PENALTY_WEIGHTS,
 }
 """Default reward weights (terms in ``tacbpm_tasks.mdp.rewards``)."""
 

@@ -12,7 +12,6 @@ it once per iteration).
 
 from __future__ import annotations
 
-import functools
 import warnings
 from abc import abstractmethod
 
@@ -28,9 +27,21 @@ from tacbpm_tasks.mdp import observations as obs_terms
 from tacbpm_tasks.mdp.actions import JointTargetAction
 from tacbpm_tasks.mdp.episode_stats import EpisodeStats
 from tacbpm_tasks.mdp.grasps import load_grasps
-from tacbpm_tasks.mdp.rewards import REWARD_TERMS
+from tacbpm_tasks.mdp.rewards import make_reward_terms
 from tacbpm_tasks.sim.kinematics import PalmFrame
 from tacbpm_tasks.sim.scene import Scene
+
+IN_HAND_PENALTY_WEIGHTS = {
+    "object_pos_drift": -10.0,
+    "action_l2": -0.005,
+    "action_rate_l2": -0.02,
+    "posture_l2": -0.005,
+    "torque_l2": -0.05,
+    "work": -0.05,
+    "object_drop": -50.0,
+}
+"""Penalties the in-hand tasks (InHandAnyPose, AxisRotation) add after their own terms: position drift, actions,
+posture, torque, work and drops (terms in ``tacbpm_tasks.mdp.rewards``)."""
 
 
 class TactileHandEnv(VecEnv):
@@ -39,16 +50,18 @@ class TactileHandEnv(VecEnv):
     def __init__(self, cfg: EnvCfg) -> None:
         """Build the scene, apply start-up randomization, capture the step graph and reset every world.
 
-        The order: scene, buffers and terms (:meth:`_build_scene`, :meth:`_make_buffers`, :meth:`_make_terms`),
-        calibration and start-up randomization, the captured step, the task's state (:meth:`_setup_task`),
-        then the first reset of every world.
+        The order: the reward terms (:meth:`_make_rewards`, before any simulation work), scene, buffers and
+        terms (:meth:`_build_scene`, :meth:`_make_buffers`, :meth:`_make_terms`), calibration and start-up
+        randomization, the captured step, the task's state (:meth:`_setup_task`), then the first reset of every
+        world.
 
         Raises:
-            ValueError: For invalid config values, unknown objects or devices.
+            ValueError: For invalid config values, unknown reward terms, objects or devices.
         """
         cfg.validate()
         self.cfg = cfg
         self.device = resolve_device(cfg.scene.device)
+        self._make_rewards()
         self.rng = torch.Generator(device=self.device)
         self.rng.manual_seed(cfg.scene.seed)
         self._build_scene()
@@ -69,6 +82,18 @@ class TactileHandEnv(VecEnv):
         self._obs = self._compute_observations()
 
     # ------------------------------------------------------------------ construction
+    def _make_rewards(self) -> None:
+        """The weighted reward terms of the config (:func:`~tacbpm_tasks.mdp.rewards.make_reward_terms`).
+
+        Raises:
+            ValueError: Naming an unknown term or parameter, and the known ones.
+        """
+        terms = self.cfg.reward_terms()
+        funcs = make_reward_terms(terms)
+        self._reward_names = list(funcs)
+        self._reward_funcs = list(funcs.values())
+        self._reward_weights = torch.tensor([terms[n].weight for n in funcs], device=self.device)
+
     def _build_scene(self) -> None:
         """The robot, the distinct objects, their strided assignment to worlds and the simulated :attr:`scene`."""
         cfg = self.cfg
@@ -140,7 +165,7 @@ class TactileHandEnv(VecEnv):
         self._nonfinite_count = torch.zeros((), dtype=torch.long, device=dev)
 
     def _make_terms(self) -> None:
-        """The palm-frame kinematics, the action term and the weighted reward terms.
+        """The palm-frame kinematics, the action term and the episode sums of the reward terms.
 
         Raises:
             ValueError: If ``action.relative_joints`` names joints the robot does not have.
@@ -165,10 +190,6 @@ class TactileHandEnv(VecEnv):
         self.action_term = JointTargetAction(
             cfg.action, lower=self.lower, upper=self.upper, relative_mask=self.relative_joint_mask
         )
-        terms = {n: t for n, t in cfg.reward_terms().items() if t.weight != 0.0}
-        self._reward_names = list(terms)
-        self._reward_funcs = [functools.partial(REWARD_TERMS[n], **t.params) for n, t in terms.items()]
-        self._reward_weights = torch.tensor([t.weight for t in terms.values()], device=dev)
         self._episode_sums = torch.zeros(self.num_envs, len(self._reward_names), device=dev)
         """Weighted reward terms summed over the current episode, (N, terms)."""
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import torch
 
 from tacbpm_tasks.config import EnvCfg, SceneCfg, evaluation_setting
-from tacbpm_tasks.envs.base import TactileHandEnv
+from tacbpm_tasks.envs.base import IN_HAND_PENALTY_WEIGHTS, TactileHandEnv
 from tacbpm_tasks.mdp import observations as obs_terms
 from tacbpm_tasks.mdp.curriculum import GoalCurriculum
 from tacbpm_tasks.mdp.quat import quat_angle, quat_conj, quat_mul, random_rotation_so3
@@ -20,13 +20,7 @@ IN_HAND_REWARD_WEIGHTS = {
     "object_rot_dist_inv": 0.5,
     "object_rot_progress": 20.0,
     "goal_reached": 50.0,
-    "object_pos_drift": -10.0,
-    "action_l2": -0.005,
-    "action_rate_l2": -0.02,
-    "posture_l2": -0.005,
-    "torque_l2": -0.05,
-    "work": -0.05,
-    "object_drop": -50.0,
+    **IN_HAND_PENALTY_WEIGHTS,
 }
 """Default reward weights (terms documented in ``tacbpm_tasks.mdp.rewards``)."""
 

@@ -3,19 +3,22 @@
 Weights and parameters live in the environment config (``cfg.reward``: name -> weight, or name ->
 ``RewardTermCfg(weight, params)`` whose ``params`` are keyword arguments of the function here, e.g.
 ``object_rot_dist_inv: {weight: 0.5, params: {eps: 0.2}}``); each weighted term is summed into the
-reward and logged per episode as ``Episode_Reward/<name>``. This module imports nothing of the package
-at run time (the config validates against :data:`REWARD_TERMS`).
+reward and logged per episode as ``Episode_Reward/<name>``. The environment builds its terms with
+:func:`make_reward_terms`, which checks every configured name and parameter against :data:`REWARD_TERMS`
+(the config itself is schema only). This module imports nothing of the package at run time.
 """
 
 from __future__ import annotations
 
+import functools
 import inspect
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import TYPE_CHECKING
 
 import torch
 
 if TYPE_CHECKING:
+    from tacbpm_tasks.config import RewardTermCfg
     from tacbpm_tasks.envs.base import TactileHandEnv
 
 
@@ -149,6 +152,8 @@ def reward_term_params(name: str) -> dict[str, float]:
 def check_reward_terms(terms: Mapping[str, Mapping[str, float]]) -> None:
     """Check term names and parameter names against :data:`REWARD_TERMS`.
 
+    That the values are numbers is the config's schema (``EnvCfg.validate``).
+
     Args:
         terms: Term name -> its configured parameters.
 
@@ -159,9 +164,32 @@ def check_reward_terms(terms: Mapping[str, Mapping[str, float]]) -> None:
         if name not in REWARD_TERMS:
             raise ValueError(f"reward.{name} is not a reward term ({', '.join(REWARD_TERMS)})")
         known = reward_term_params(name)
-        for key, value in params.items():
+        for key in params:
             if key not in known:
                 takes = ", ".join(known) or "none"
                 raise ValueError(f"reward.{name}.params.{key} is not a parameter of {name} (parameters: {takes})")
-            if isinstance(value, bool) or not isinstance(value, int | float):
-                raise ValueError(f"reward.{name}.params.{key} must be a number, got {value!r}")
+
+
+def make_reward_terms(terms: Mapping[str, RewardTermCfg]) -> dict[str, Callable[[TactileHandEnv], torch.Tensor]]:
+    """The weighted terms of a config as functions of the env, their parameters bound; weight 0 leaves a term out.
+
+    Every entry is checked first (:func:`check_reward_terms`), a disabled one too: a misspelt term is an error
+    whatever its weight.
+
+    Args:
+        terms: Term name -> weight and parameters (``EnvCfg.reward_terms()``), in the order the terms are summed.
+
+    Returns:
+        Term name -> ``f(env) -> Tensor (num_envs,)``, in the order of ``terms``.
+
+    Raises:
+        ValueError: ``invalid env config: reward.<term> is not a reward term (<the known terms>)``, or naming the
+            parameter (``reward.<term>.params.<p>``).
+    """
+    try:
+        check_reward_terms({name: term.params for name, term in terms.items()})
+    except ValueError as err:
+        raise ValueError(f"invalid env config: {err}") from None
+    return {
+        name: functools.partial(REWARD_TERMS[name], **term.params) for name, term in terms.items() if term.weight != 0.0
+    }
