@@ -31,10 +31,6 @@ CI_SETUP = (
 )
 CI_TESTS = ". .venv/bin/activate && export WARP_CACHE_PATH=$PWD/.cache/warp && python -m pytest\n"
 
-# Extra arguments a command needs before its --help can print (tacbpm-distill builds its defaults from the
-# teachers' environment, so it wants teachers first).
-HELP_ARGS = {"tacbpm-distill": ["--teachers", "zoo:teacher_sphere_0.5"]}
-
 FENCE_RE = re.compile(r"^```[^\n]*\n(.*?)^```[ \t]*$", re.S | re.M)
 INLINE_RE = re.compile(r"`([^`]+)`")
 LINK_RE = re.compile(r"!?\[(?:[^\]]*)\]\(\s*<?([^)\s>]+)>?(?:\s+\"[^\"]*\")?\s*\)")
@@ -71,7 +67,7 @@ def help_text(command: str) -> str:
     os.environ["COLUMNS"] = "120"
     try:
         with contextlib.redirect_stdout(out), contextlib.redirect_stderr(out), pytest.raises(SystemExit) as done:
-            main([*HELP_ARGS.get(command, []), "--help"])
+            main(["--help"])
     finally:
         if saved is None:
             os.environ.pop("COLUMNS", None)

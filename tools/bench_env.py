@@ -305,7 +305,7 @@ def bench_one(
 
 def time_training(runner: object, args: argparse.Namespace) -> tuple[float, float]:
     """(training env-steps/s over ``args.train_iterations`` iterations after a warm-up one, seconds per update)."""
-    updates, update = [], runner.update
+    updates, update = [], runner.alg.update
 
     def timed_update() -> object:
         sync(args.device)
@@ -315,7 +315,7 @@ def time_training(runner: object, args: argparse.Namespace) -> tuple[float, floa
         updates.append(time.perf_counter() - t0)
         return out
 
-    runner.update = timed_update  # shadows the method for this measurement
+    runner.alg.update = timed_update  # shadows the algorithm's method for this measurement
     try:
         runner.learn(1)  # warm-up iteration (allocations, kernels)
         sync(args.device)
@@ -325,7 +325,7 @@ def time_training(runner: object, args: argparse.Namespace) -> tuple[float, floa
         sync(args.device)
         elapsed = time.perf_counter() - t0
     finally:
-        del runner.update
+        del runner.alg.update
     steps = args.train_iterations * runner.num_steps * runner.env.num_envs
     return steps / elapsed, sum(updates) / len(updates)
 

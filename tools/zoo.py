@@ -202,7 +202,7 @@ def update_manifest(entries: dict[str, dict], zoo: Path | None = None) -> Path:
 
 
 def teachers(args: argparse.Namespace) -> None:
-    from tacbpm.runners.multi_teacher_runner import split_checkpoint
+    from tacbpm.checkpoints import split_checkpoint
 
     source = Path(args.checkpoint)
     if source.is_dir():  # a folder of teacher_<object>.pt files (a run's, full size)

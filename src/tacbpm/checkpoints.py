@@ -5,8 +5,9 @@ a downstream policy, a zoo entry), eight batched teachers, a distillation run's 
 :func:`read_checkpoint` is the only reader: it checks the archive's CRCs before unpickling, that every tensor
 is finite and (with ``kinds``) the header, so bit rot, a diverged run and a foreign file are named errors,
 and a run folder's fallback to its previous checkpoint (:func:`newest_readable_checkpoint`) covers them as it
-covers a save cut short. Writing is :func:`tacbpm.files.atomic_save`; splitting eight teachers into one file
-each is :func:`tacbpm.runners.multi_teacher_runner.split_checkpoint` (it knows the batched layout).
+covers a save cut short. Writing is :func:`tacbpm.files.atomic_save`; :func:`split_checkpoint` splits eight
+batched teachers into one rsl_rl PPO checkpoint each (:func:`teacher_state`: the batched state-dict layout of
+:mod:`tacbpm.algorithms.batched_ppo` read without building the networks).
 """
 
 from __future__ import annotations
@@ -184,4 +185,72 @@ def without_optimizer(payload: dict) -> dict:
     out = {k: v for k, v in payload.items() if k != "optimizer_state_dict"}
     if isinstance(out.get("batched"), dict):  # an eight-teacher run's Adam state
         out["batched"] = {k: v for k, v in out["batched"].items() if k != "optimizer"}
+    return out
+
+
+def _mlp_state(state: dict[str, torch.Tensor], name: str, t: int, k: int) -> dict[str, torch.Tensor]:
+    """Teacher ``t`` of the stacked MLP ``name`` in a batched state dict, as an rsl_rl ``MLP`` state dict."""
+    num_layers = sum(key.startswith(f"{name}.weights.") for key in state) // k
+    out = {}
+    for i in range(num_layers):
+        out[f"mlp.{2 * i}.weight"] = state[f"{name}.weights.{t * num_layers + i}"].detach().clone()
+        out[f"mlp.{2 * i}.bias"] = state[f"{name}.biases.{t * num_layers + i}"].detach().clone()
+    return out
+
+
+def teacher_state(state: dict[str, torch.Tensor], t: int, k: int) -> tuple[dict, dict]:
+    """Teacher ``t`` of a state dict of ``k`` batched teachers (``BatchedActorCritic``) as rsl_rl state dicts.
+
+    Returns (actor, critic) in rsl_rl's ``MLPModel`` layout: a saved run checkpoint's teachers, read without
+    building the environment.
+    """
+    actor, critic = _mlp_state(state, "actor", t, k), _mlp_state(state, "critic", t, k)
+    actor["distribution.log_std_param"] = state[f"log_std.{t}"].detach().clone()
+    for out, norm in ((actor, "actor_norm"), (critic, "critic_norm")):
+        out["obs_normalizer._mean"] = state[f"{norm}.mean"][t].clone()
+        out["obs_normalizer._var"] = state[f"{norm}.var"][t].clone()
+        out["obs_normalizer._std"] = state[f"{norm}.std"][t].clone()
+        out["obs_normalizer.count"] = state[f"{norm}.count"][t, 0, 0].clone()
+    return actor, critic
+
+
+def teacher_optimizer_state(full: dict, t: int) -> dict:
+    """Teacher ``t``'s part of a batched PPO optimizer state dict as an rsl_rl ``PPO`` optimizer's.
+
+    One Adam group per teacher becomes one group in rsl_rl's parameter order, with a float learning rate and
+    rsl_rl's own Adam implementation (not the fused one).
+    """
+    group = full["param_groups"][t]
+    ids = group["params"]
+    plain = {key: float(v) if key == "lr" else v for key, v in group.items() if key not in ("fused", "params")}
+
+    def unfused(state: dict) -> dict:  # rsl_rl's (unfused) Adam keeps its step counts on the CPU
+        return {key: v.cpu() if key == "step" else v for key, v in state.items()}
+
+    return {
+        "state": {i: unfused(full["state"][pid]) for i, pid in enumerate(ids) if pid in full["state"]},
+        "param_groups": [{**plain, "params": list(range(len(ids)))}],
+    }
+
+
+def split_checkpoint(payload: dict, *, optimizer: bool = True) -> dict[str, dict]:
+    """A multi-teacher run checkpoint (``model_<it>.pt``) as one rsl_rl PPO checkpoint per teacher.
+
+    These are the ``teacher_<object>.pt`` files every save writes; from an older ``model_<it>.pt`` they give
+    that iteration's teachers (``tools/zoo.py teachers``). ``optimizer=False`` leaves out the Adam state; the
+    RNG streams stay with the run checkpoint.
+
+    Raises:
+        ValueError: If ``payload`` is not a batched multi-teacher checkpoint.
+    """
+    if payload.get("kind") != "multi_teacher" or "batched" not in payload:
+        raise ValueError(f"not a batched multi-teacher checkpoint (kind {payload.get('kind')!r})")
+    common = {key: v for key, v in payload.items() if key not in ("kind", "teachers", "batched", "rng")}
+    names, batched = list(payload["teachers"]), payload["batched"]
+    out = {}
+    for t, name in enumerate(names):
+        actor, critic = teacher_state(batched["model"], t, len(names))
+        out[name] = dict(common, actor_state_dict=actor, critic_state_dict=critic, kind="ppo", teacher=name)
+        if optimizer:
+            out[name]["optimizer_state_dict"] = teacher_optimizer_state(batched["optimizer"], t)
     return out

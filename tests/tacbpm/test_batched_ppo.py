@@ -117,7 +117,7 @@ def test_two_updates_equal_k_independent_rsl_rl_ppo_updates(monkeypatch):
             nxt = fake_obs(gen)
             for p, alg in enumerate(algs):
                 alg.process_env_step(nxt[p::K], rewards[p::K], dones[p::K], {"time_outs": time_outs[p::K]})
-            batched.process_env_step(rewards, dones, time_outs)
+            batched.process_env_step(nxt, rewards, dones, {"time_outs": time_outs})
             obs = nxt
         for alg in algs:
             alg.compute_returns(obs[algs.index(alg) :: K])
@@ -129,8 +129,8 @@ def test_two_updates_equal_k_independent_rsl_rl_ppo_updates(monkeypatch):
         perms.extend(teacher_perms)  # and again by the batched update
         batched_losses = batched.update()
         for p, loss in enumerate(losses):
-            expected = [loss["value"], loss["surrogate"], loss["entropy"]]
-            assert batched_losses[p].tolist() == pytest.approx(expected, abs=1e-5)
+            for key in ("value", "surrogate", "entropy"):  # rsl_rl's names, one (K,) tensor each
+                assert batched_losses[key][p].item() == pytest.approx(loss[key], abs=1e-5), key
     for p, alg in enumerate(algs):
         actor, critic = batched.model.teacher_state(p)
         for key, value in alg.actor.state_dict().items():
@@ -151,22 +151,23 @@ def rollout(batched, gen):
     for _ in range(T):
         batched.act(obs)
         dones = (torch.rand(N, generator=gen) < 0.1).long()
-        batched.process_env_step(torch.randn(N, generator=gen), dones, torch.rand(N, generator=gen) < 0.05)
+        rewards, time_outs = torch.randn(N, generator=gen), torch.rand(N, generator=gen) < 0.05
         obs = fake_obs(gen)
+        batched.process_env_step(obs, rewards, dones, {"time_outs": time_outs})
     batched.compute_returns(obs)
 
 
 def test_a_resumed_update_continues_exactly():
-    """state_dict -> load_state_dict into a fresh BatchedPPO: the next update gives the same parameters and rates."""
+    """save -> load into a fresh BatchedPPO: the next update gives the same parameters and rates."""
     _, first = build()
     rollout(first, torch.Generator().manual_seed(7))
     first.update()
     buf = io.BytesIO()
-    torch.save(first.state_dict(), buf)  # through a file, as a resume
+    torch.save(first.save(), buf)  # through a file, as a resume
     buf.seek(0)
     saved = torch.load(buf, weights_only=False)
     _, second = build(seed=1)  # other initial weights: everything must come from the state
-    second.load_state_dict(saved)
+    assert second.load(saved)  # rsl_rl's contract: True, the iteration is restored too
     assert second.learning_rate == first.learning_rate
     for alg in (first, second):
         torch.manual_seed(11)

@@ -10,9 +10,8 @@ from pathlib import Path
 import pytest
 import torch
 
-from tacbpm.checkpoints import latest_checkpoint
+from tacbpm.checkpoints import latest_checkpoint, split_checkpoint
 from tacbpm.logging import read_run_scalars, read_scalars
-from tacbpm.runners.multi_teacher_runner import split_checkpoint
 
 SMALL = ["--task", "InHandAnyPose", "--object", "sphere_0.5", "--device", "cpu", "--no-progress"]
 

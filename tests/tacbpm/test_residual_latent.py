@@ -8,7 +8,7 @@ from tacbpm.config import AgentCfg
 from tacbpm.models.latent_controller import LatentCfg, LatentController
 from tacbpm.runners import PpoRunner
 from tacbpm.runners.checkpoint import env_signature
-from tacbpm.runners.distillation_runner import tactile_slices
+from tacbpm.runners.layout import tactile_slices
 from tacbpm.runners.variants import build_downstream
 
 SMALL = LatentCfg(hidden_dims=(64, 64), latent_dim=16)

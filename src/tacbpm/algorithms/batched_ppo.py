@@ -21,7 +21,37 @@ import torch
 import torch.nn as nn
 from tensordict import TensorDict
 
-from tacbpm.distributed import average_gradients, world_size
+from tacbpm.checkpoints import teacher_optimizer_state, teacher_state
+from tacbpm.distributed import average_gradients, broadcast_module, world_size
+
+LOSS_NAMES = ("value", "surrogate", "entropy")
+"""The mean losses :meth:`BatchedPPO.update` returns, one (K,) tensor each."""
+PPO_SETTINGS = (
+    "learning_rate",
+    "num_learning_epochs",
+    "num_mini_batches",
+    "clip_param",
+    "gamma",
+    "lam",
+    "value_loss_coef",
+    "entropy_coef",
+    "max_grad_norm",
+    "use_clipped_value_loss",
+    "schedule",
+    "desired_kl",
+)
+"""The rsl_rl PPO settings (``ppo_train_dict``'s ``algorithm`` entries) the batched teachers take."""
+
+
+def check_partitions(num_envs: int, k: int, what: str = "teachers") -> int:
+    """Worlds per strided partition (world ``i`` belongs to partition ``i % k``).
+
+    Raises:
+        ValueError: If ``num_envs`` is not a multiple of ``k``.
+    """
+    if k < 1 or num_envs % k:
+        raise ValueError(f"num_envs ({num_envs}) must be a multiple of the {k} {what}")
+    return num_envs // k
 
 
 def strided(x: torch.Tensor, k: int) -> torch.Tensor:
@@ -32,51 +62,6 @@ def strided(x: torch.Tensor, k: int) -> torch.Tensor:
 def unstrided(x: torch.Tensor) -> torch.Tensor:
     """(K, N // K, ...) -> (N, ...), the inverse of :func:`strided`."""
     return x.transpose(0, 1).reshape(-1, *x.shape[2:])
-
-
-def _mlp_state(state: dict[str, torch.Tensor], name: str, t: int, k: int) -> dict[str, torch.Tensor]:
-    """Teacher ``t`` of the :class:`StackedMLP` ``name`` in a state dict, as an rsl_rl ``MLP`` state dict."""
-    num_layers = sum(key.startswith(f"{name}.weights.") for key in state) // k
-    out = {}
-    for i in range(num_layers):
-        out[f"mlp.{2 * i}.weight"] = state[f"{name}.weights.{t * num_layers + i}"].detach().clone()
-        out[f"mlp.{2 * i}.bias"] = state[f"{name}.biases.{t * num_layers + i}"].detach().clone()
-    return out
-
-
-def teacher_state(state: dict[str, torch.Tensor], t: int, k: int) -> tuple[dict, dict]:
-    """Teacher ``t`` of a :class:`BatchedActorCritic` state dict of ``k`` teachers as rsl_rl state dicts.
-
-    Returns (actor, critic) in rsl_rl's ``MLPModel`` layout: a saved run checkpoint's teachers, read without
-    building the environment.
-    """
-    actor, critic = _mlp_state(state, "actor", t, k), _mlp_state(state, "critic", t, k)
-    actor["distribution.log_std_param"] = state[f"log_std.{t}"].detach().clone()
-    for out, norm in ((actor, "actor_norm"), (critic, "critic_norm")):
-        out["obs_normalizer._mean"] = state[f"{norm}.mean"][t].clone()
-        out["obs_normalizer._var"] = state[f"{norm}.var"][t].clone()
-        out["obs_normalizer._std"] = state[f"{norm}.std"][t].clone()
-        out["obs_normalizer.count"] = state[f"{norm}.count"][t, 0, 0].clone()
-    return actor, critic
-
-
-def teacher_optimizer_state(full: dict, t: int) -> dict:
-    """Teacher ``t``'s part of a :class:`BatchedPPO` optimizer state dict as an rsl_rl ``PPO`` optimizer's.
-
-    One Adam group per teacher becomes one group in rsl_rl's parameter order, with a float learning rate and
-    rsl_rl's own Adam implementation (not the fused one).
-    """
-    group = full["param_groups"][t]
-    ids = group["params"]
-    plain = {key: float(v) if key == "lr" else v for key, v in group.items() if key not in ("fused", "params")}
-
-    def unfused(state: dict) -> dict:  # rsl_rl's (unfused) Adam keeps its step counts on the CPU
-        return {key: v.cpu() if key == "step" else v for key, v in state.items()}
-
-    return {
-        "state": {i: unfused(full["state"][pid]) for i, pid in enumerate(ids) if pid in full["state"]},
-        "param_groups": [{**plain, "params": list(range(len(ids)))}],
-    }
 
 
 class StackedNormalizer(nn.Module):
@@ -302,8 +287,7 @@ class BatchedPPO:
             ValueError: If the worlds do not split into K strided partitions.
         """
         k = model.k
-        if num_envs % k:
-            raise ValueError(f"{num_envs} worlds do not split evenly over {k} teachers")
+        check_partitions(num_envs, k)
         self.model, self.k, self.device = model.to(device), k, device
         self.lr = torch.full((k,), float(learning_rate), device=device)
         """Current learning rate per teacher, on the device: the KL rule updates it there and each Adam group
@@ -344,9 +328,9 @@ class BatchedPPO:
         return actions
 
     @torch.no_grad()
-    def process_env_step(self, rewards: torch.Tensor, dones: torch.Tensor, time_outs: torch.Tensor) -> None:
+    def process_env_step(self, obs: TensorDict, rewards: torch.Tensor, dones: torch.Tensor, extras: dict) -> None:
         """Record the step's rewards (time-outs bootstrapped with the value, as rsl_rl does) and dones."""
-        t = self.step
+        t, time_outs = self.step, extras["time_outs"].to(self.device)
         self.rewards[t] = rewards + self.gamma * self.values[t] * time_outs.float()
         self.dones[t] = dones.float()
         self.step += 1
@@ -374,8 +358,8 @@ class BatchedPPO:
         return y.reshape(self.k, T * (N // self.k), *x.shape[2:])
 
     # ------------------------------------------------------------------ update
-    def update(self) -> torch.Tensor:
-        """PPO epochs over the rollout for all teachers; returns mean (value, surrogate, entropy) losses, (K, 3)."""
+    def update(self) -> dict[str, torch.Tensor]:
+        """PPO epochs over the rollout for all teachers; returns the mean losses (:data:`LOSS_NAMES`), (K,) each."""
         m, k = self.model, self.k
         data = [self._per_teacher(x) for x in (self.actor_x, self.critic_x, self.actions, self.mean, self.std)]
         ax, cx, actions, old_mean, old_std = data
@@ -422,7 +406,7 @@ class BatchedPPO:
             m.actor_norm.update(ax)
             m.critic_norm.update(cx)
         self.step = 0
-        return losses / (self.epochs * self.mini_batches)
+        return dict(zip(LOSS_NAMES, (losses / (self.epochs * self.mini_batches)).unbind(-1), strict=True))
 
     @torch.no_grad()
     def _clip_gradients(self) -> None:
@@ -487,6 +471,81 @@ class BatchedPPO:
             "optimizer": self.optimizer.state_dict(),
             "learning_rate": list(self.learning_rate),
         }
+
+    # ------------------------------------------------------------------ rsl_rl's algorithm interface
+    @staticmethod
+    def construct_algorithm(obs: TensorDict, env: object, cfg: dict, device: str, *, k: int) -> BatchedPPO:
+        """K teachers from one teacher's rsl_rl configuration (``ppo_train_dict`` of one partition).
+
+        Each teacher starts from rsl_rl's own initialization of its ``MLPModel`` actor and critic; with
+        ``cfg["multi_gpu"]`` set (torchrun) gradients and statistics are averaged over the ranks.
+
+        Raises:
+            ValueError: If the actor and critic hidden sizes differ (one stacked layout serves both).
+        """
+        from rsl_rl.utils import resolve_class
+
+        groups, spec = cfg["obs_groups"], cfg["actor"]
+        if list(cfg["critic"]["hidden_dims"]) != list(spec["hidden_dims"]):
+            raise ValueError("the eight-teacher mode needs agent.critic_hidden_dims == agent.actor_hidden_dims")
+        offset = ("student", tuple(spec["offset_slice"]), spec.get("offset_mask")) if "offset_slice" in spec else None
+        model = BatchedActorCritic(
+            k,
+            actor_groups=groups["actor"],
+            critic_groups=groups["critic"],
+            obs=obs,
+            num_actions=env.num_actions,
+            hidden_dims=tuple(spec["hidden_dims"]),
+            init_std=spec["distribution_cfg"]["init_std"],
+            offset=offset,
+        )
+        (actor_class, actor_kw), (critic_class, critic_kw) = resolve_class(spec), resolve_class(cfg["critic"])
+        for t in range(k):
+            actor = actor_class(obs[t::k], groups, "actor", env.num_actions, **actor_kw)
+            critic = critic_class(obs[t::k], groups, "critic", 1, **critic_kw)
+            model.load_teacher(t, actor.state_dict(), critic.state_dict())
+        return BatchedPPO(
+            model,
+            num_envs=env.num_envs,
+            num_steps=cfg["num_steps_per_env"],
+            num_actions=env.num_actions,
+            device=device,
+            distributed=cfg.get("multi_gpu") is not None,
+            **{key: cfg["algorithm"][key] for key in PPO_SETTINGS},
+        )
+
+    def train_mode(self) -> None:
+        """Training mode of the networks."""
+        self.model.train()
+
+    def eval_mode(self) -> None:
+        """Evaluation mode of the networks."""
+        self.model.eval()
+
+    def get_policy(self) -> nn.Module:
+        """The batched actor-critic (all K teachers)."""
+        return self.model
+
+    def broadcast_parameters(self) -> None:
+        """Rank 0's networks and statistics on every torchrun rank."""
+        broadcast_module(self.model)
+
+    def save(self) -> dict:
+        """The checkpoint entries of the algorithm: ``batched`` (:meth:`state_dict`)."""
+        return {"batched": self.state_dict()}
+
+    def load(self, loaded_dict: dict, load_cfg: dict | None = None, strict: bool = True) -> bool:
+        """Restore :meth:`save`; a checkpoint of the earlier one-PPO-per-teacher layout gives its networks.
+
+        ``loaded_dict["teachers"]`` of that layout maps each teacher, in order, to its rsl_rl state dicts;
+        the optimizer then starts fresh. Returns whether the iteration is to be restored (rsl_rl's contract).
+        """
+        if "batched" in loaded_dict:
+            self.load_state_dict(loaded_dict["batched"])
+        else:
+            for t, saved in enumerate(loaded_dict["teachers"].values()):
+                self.model.load_teacher(t, saved["actor_state_dict"], saved["critic_state_dict"])
+        return True if load_cfg is None else bool(load_cfg.get("iteration"))
 
     def load_state_dict(self, state: dict) -> None:
         """Restore :meth:`state_dict`."""

@@ -12,13 +12,15 @@ Minibatches are sets of whole environment columns of the rollout so consecutive 
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Literal
 
 import torch
 import torch.nn as nn
+from tensordict import TensorDict
 
-from tacbpm.distributed import average_gradients
+from tacbpm.distributed import average_gradients, broadcast_module
 from tacbpm.models.latent_controller import LatentCfg, LatentController, diag_gaussian_kl
 
 
@@ -102,12 +104,28 @@ class DistillCfg:
 
 
 class LatentDistillation:
-    """Rollout storage and the update of the latent controller against teacher labels."""
+    """Rollout storage and the update of the latent controller against teacher labels.
+
+    rsl_rl's algorithm interface (``act``, ``process_env_step``, ``compute_returns``, ``update``, ``save``,
+    ``load``), as its ``Distillation`` has it: ``teacher`` labels the states the student acts on. With
+    ``partitions`` K (world ``i`` labelled by teacher ``i % K``) the update also reports each teacher's
+    student-teacher action error over the rollout, ``student_teacher_action_mse`` (a (K,) tensor).
+    """
 
     def __init__(
-        self, student: LatentController, cfg: DistillCfg, *, num_envs: int, device: str, distributed: bool = False
+        self,
+        student: LatentController,
+        cfg: DistillCfg,
+        *,
+        num_envs: int,
+        device: str,
+        teacher: Callable[[TensorDict], torch.Tensor] | None = None,
+        partitions: int = 1,
+        distributed: bool = False,
     ) -> None:
         self.student = student.to(device)
+        self.teacher = teacher
+        """Labels of every world's state, (N, A); ``None``: steps are stored with :meth:`record` directly."""
         self.distributed = distributed
         """Average gradients over torchrun ranks (each rank distils on its own simulation)."""
         self.cfg = cfg
@@ -123,9 +141,65 @@ class LatentDistillation:
         self.step = 0
         self._continues = torch.zeros(num_envs, device=device)
         self.iteration = 0
+        self.partitions = partitions
+        self._gap = torch.zeros(partitions, device=device)
+        """Per-teacher squared action error, mean over the rollout's steps (on the device until update)."""
+        self._pending: tuple[torch.Tensor, ...] | None = None
 
+    # ------------------------------------------------------------------ rsl_rl's algorithm interface
     @torch.no_grad()
-    def act(self, state: torch.Tensor, goal: torch.Tensor, cue: torch.Tensor) -> torch.Tensor:
+    def act(self, obs: TensorDict) -> torch.Tensor:
+        """The student's action for every world (DAgger); the teacher labels the same states for the step."""
+        state, goal, cue = self.student.state_of(obs), obs["goal"], obs["object_cue"]
+        action = self.student_action(state, goal, cue)
+        label = self.teacher(obs)
+        self._gap += (action - label).square().sum(-1).view(-1, self.partitions).mean(0) / self.cfg.num_steps_per_env
+        self._pending = (state, goal, cue, label)
+        return action
+
+    def process_env_step(self, obs: TensorDict, rewards: torch.Tensor, dones: torch.Tensor, extras: dict) -> None:
+        """Store the labelled states of the step :meth:`act` acted on (episode ends cut the smoothness term)."""
+        self.record(*self._pending, dones)
+
+    def compute_returns(self, obs: TensorDict) -> None:
+        """Nothing to bootstrap (rsl_rl's interface)."""
+
+    def train_mode(self) -> None:
+        """Training mode of the student."""
+        self.student.train()
+
+    def eval_mode(self) -> None:
+        """Evaluation mode of the student."""
+        self.student.eval()
+
+    def get_policy(self) -> LatentController:
+        """The student."""
+        return self.student
+
+    def broadcast_parameters(self) -> None:
+        """Rank 0's student and normalizer statistics on every torchrun rank."""
+        broadcast_module(self.student)
+
+    def save(self) -> dict:
+        """The checkpoint entries of the algorithm: the student, the optimizer, the β schedule's iteration."""
+        return {
+            "student_state_dict": self.student.state_dict(),
+            "optimizer_state_dict": self.optimizer.state_dict(),
+            "alg_iteration": self.iteration,
+        }
+
+    def load(self, loaded_dict: dict, load_cfg: dict | None = None, strict: bool = True) -> bool:
+        """Restore :meth:`save`; returns whether the iteration is to be restored (rsl_rl's contract)."""
+        self.student.load_state_dict(loaded_dict["student_state_dict"], strict=strict)
+        self.optimizer.load_state_dict(loaded_dict["optimizer_state_dict"])
+        resume = True if load_cfg is None else bool(load_cfg.get("iteration"))
+        if resume:
+            self.iteration = int(loaded_dict["alg_iteration"])
+        return resume
+
+    # ------------------------------------------------------------------ storage and update
+    @torch.no_grad()
+    def student_action(self, state: torch.Tensor, goal: torch.Tensor, cue: torch.Tensor) -> torch.Tensor:
         """The student's action for the simulation (mean or sample of the posterior, decoded)."""
         h = self.student.normalize(state)
         mu, log_std = self.student.encode(h, goal, cue)
@@ -142,8 +216,8 @@ class LatentDistillation:
         self._continues = 1.0 - dones.float()
         self.step += 1
 
-    def update(self) -> dict[str, float]:
-        """Epochs of minibatch updates on the stored rollout; returns mean losses."""
+    def update(self) -> dict[str, float | torch.Tensor]:
+        """Epochs of minibatch updates on the stored rollout; returns mean losses (and the per-teacher gap)."""
         if self.step != self.cfg.num_steps_per_env:
             raise RuntimeError(f"rollout holds {self.step} steps, expected {self.cfg.num_steps_per_env}")
         cfg, student = self.cfg, self.student
@@ -174,8 +248,9 @@ class LatentDistillation:
                 updates += 1
         self.step = 0
         self.iteration += 1
-        out = {k: v / updates for k, v in totals.items()}
+        out: dict[str, float | torch.Tensor] = {k: v / updates for k, v in totals.items()}
         out["beta"] = beta
+        out["student_teacher_action_mse"], self._gap = self._gap, torch.zeros_like(self._gap)
         return out
 
     def losses(

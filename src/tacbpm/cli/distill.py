@@ -29,6 +29,7 @@ from typing import Literal
 import tyro
 
 from tacbpm import config_io, zoo
+from tacbpm.algorithms.batched_ppo import check_partitions
 from tacbpm.algorithms.distillation import DistillCfg
 from tacbpm.checkpoints import read_checkpoint
 from tacbpm.cli import _run
@@ -146,6 +147,11 @@ def _defaults(argv: list[str]) -> tuple[DistillArgs, dict]:
         )
         return args, {}
     if not known.teachers:
+        if {"-h", "--help"} & set(argv):  # help without teachers: the env defaults of the task they would have
+            import tacbpm_tasks
+
+            env_cfg = tacbpm_tasks.load_env_cfg(known.task or "InHandAnyPose")
+            return DistillArgs(task=env_cfg.task, env=env_cfg), {}
         raise ValueError("--teachers is required (run folders or checkpoint files of the PPO teachers)")
     teachers = _select(find_teacher_checkpoints(zoo.resolve_list(known.teachers)), known.only)
     env_cfg, env_state = _teacher_env_default(teachers)
@@ -180,8 +186,7 @@ def parse_args(argv: list[str] | None = None) -> tuple[DistillArgs, dict]:
     k = len(dict.fromkeys(args.env.scene.objects))
     _run.apply_auto_num_envs(args, args.env, num_steps=args.distill.num_steps_per_env, step=k,
                              valid=args.distill.validate)  # fmt: skip
-    if args.env.scene.num_envs % k:
-        raise ValueError(f"num_envs ({args.env.scene.num_envs}) must be a multiple of the {k} teachers")
+    check_partitions(args.env.scene.num_envs, k)
     _check_budget(args.distill)
     args.distill.validate(args.env.scene.num_envs)
     return args, env_state

@@ -29,6 +29,7 @@ from pathlib import Path
 import tyro
 
 from tacbpm import config_io, zoo
+from tacbpm.algorithms.batched_ppo import check_partitions
 from tacbpm.cli import _run
 from tacbpm.cli._run import RunArgs, run_cli
 from tacbpm.config import AgentCfg, Variant, ppo_train_dict
@@ -99,7 +100,7 @@ def _defaults(argv: list[str]) -> tuple[TrainArgs, tuple[Path, dict] | None]:
         }
         defaults = TrainArgs(
             task=saved["task"],
-            teachers=saved.get("teachers"),
+            teachers=",".join(saved["teachers"]) if saved.get("teachers") else None,  # as --teachers takes them
             variant=saved.get("variant"),
             prior=inputs.get("prior"),
             pretrained=inputs.get("pretrained"),
@@ -180,10 +181,7 @@ def parse_args(argv: list[str] | None = None) -> TrainArgs:
         tacbpm_tasks.get_object(name)
     env_cfg.validate()
     partitions = len(env_cfg.scene.objects) if args.teachers else 1
-    if args.teachers and env_cfg.scene.num_envs % partitions:
-        raise ValueError(
-            f"--teachers: num_envs ({env_cfg.scene.num_envs}) must be a multiple of the {partitions} teachers"
-        )
+    check_partitions(env_cfg.scene.num_envs, partitions, "teachers (--teachers)")
     if args.variant and not args.resume:  # resolved before config.yaml is written; a resume keeps what it saved
         from tacbpm.checkpoints import read_checkpoint
         from tacbpm.runners.variants import resolve_agent

@@ -1,7 +1,7 @@
 """The training iteration every runner shares: rollout, update, budgets, checkpoints, logging.
 
-PPO (one policy), the K batched teachers and the distillation differ only in how they act, what they record
-of a step, how they learn from a rollout and which losses they report; :class:`RolloutLoop` runs the rest.
+PPO (one policy), the K batched teachers and the distillation are algorithms with one interface (rsl_rl's);
+:class:`RolloutLoop` runs them, saves and loads them, and the runners keep only what they build and report.
 One iteration reads the device once (the episode statistics, in :meth:`RolloutLoop.log`), besides what
 the update itself needs.
 """
@@ -16,8 +16,11 @@ from pathlib import Path
 import torch
 from tensordict import TensorDict
 
+from tacbpm.checkpoints import read_checkpoint
+from tacbpm.distributed import report_checksum
+from tacbpm.files import atomic_save
 from tacbpm.logging.mcap_log import McapLogWriter
-from tacbpm.runners.checkpoint import env_signature, rng_state, set_rng_state
+from tacbpm.runners.checkpoint import check_signature, env_signature, rng_state, set_rng_state
 from tacbpm.runners.progress import (
     EpisodeReturns,
     ProgressBar,
@@ -31,34 +34,53 @@ from tacbpm.runners.stop import RunInterrupted, StopRequest
 
 
 class RolloutLoop(ABC):
-    """``learn`` on top of a few hooks.
+    """``learn``, checkpoints and logging on top of an algorithm with rsl_rl's interface.
 
-    Subclasses set ``env``, ``device``, ``log_dir``, ``env_steps``, ``current_learning_iteration``,
-    ``progress`` (show the bar) and ``progress_name``, and implement the hooks below. ``partition_names``
-    (with ``partition_prefix``) adds per-partition scalars (``<prefix>/<name>/...``) for the strided
-    teacher partitions.
+    The algorithm (``alg``) is rsl_rl's PPO, the K batched teachers or the latent distillation; each has
+    ``act``, ``process_env_step``, ``compute_returns``, ``update`` (-> its losses), ``save`` (-> dict),
+    ``load(dict)``, ``train_mode``, ``get_policy`` and ``broadcast_parameters``, as rsl_rl's algorithms do.
+    Subclasses set ``env``, ``alg``, ``device``, ``log_dir``, ``run_config``, ``num_steps``, ``save_interval``,
+    ``progress`` (show the bar) and ``progress_name``, and implement :meth:`loss_scalars`; ``kind`` is their
+    checkpoint kind (:data:`tacbpm.checkpoints.CHECKPOINT_KEYS`). ``partition_names`` (with ``partition_prefix``)
+    adds per-partition scalars (``<prefix>/<name>/...``) for the strided teacher partitions; a checkpoint holds
+    them as ``teachers`` and loads only into a run of the same teachers.
     """
 
+    kind: str
+    """The checkpoint kind this runner writes and loads."""
     partition_names: tuple[str, ...] = ()
     """Names of the strided partitions to report separately (none: all worlds together)."""
     partition_prefix: str = ""
     """Tag prefix of the per-partition scalars."""
+    reward_scale: float = 1.0
+    """Factor on the rewards the algorithm learns from (the logged returns are the environment's)."""
+    distributed: bool = False
+    """A torchrun job: rank 0's networks are broadcast at the start and a checksum printed at the end."""
+    env_steps: int = 0
+    """Environment steps collected so far (over resumes)."""
+    current_learning_iteration: int = 0
+    """Next iteration to run."""
     _warned: frozenset[str] = frozenset()
     """Environment counters already warned about (:func:`warn_env_counts`)."""
-
-    # ------------------------------------------------------------------ hooks
-    @property
-    @abstractmethod
-    def num_steps(self) -> int:
-        """Control steps per world and iteration."""
-
-    @property
-    @abstractmethod
-    def save_interval(self) -> int:
-        """Iterations between checkpoints."""
-
     _writer: McapLogWriter | None = None
 
+    @abstractmethod
+    def loss_scalars(self, losses: object) -> dict[str, float]:
+        """The update's scalars (losses, learning rates, std) for the log."""
+
+    def checkpoint_meta(self) -> dict:
+        """What this runner's checkpoints hold besides the header and the algorithm's state."""
+        return {}
+
+    def signature_groups(self, payload: dict) -> list[str] | None:
+        """Observation groups a loaded checkpoint must agree on with the environment (``None``: all it saved)."""
+        return None
+
+    def after_save(self, path: Path, payload: dict) -> None:
+        """Files written next to a checkpoint (per-teacher files, the prior bundle); none by default."""
+        return None
+
+    # ------------------------------------------------------------------ the log
     @property
     def writer(self) -> object | None:
         """The MCAP log writer (``None`` on ranks > 0 and without a log folder)."""
@@ -70,42 +92,23 @@ class RolloutLoop(ABC):
             self._writer = McapLogWriter(self.log_dir)
             self._writer.store_config(self.env.cfg, self.run_config)
 
-    def close_log(self) -> None:
-        """Finish the MCAP log."""
+    def close_log(self, *, aborted: bool) -> None:
+        """Finish the MCAP log (also when ``aborted``: an exception is on its way)."""
         if self._writer is not None:
             self._writer.stop()
 
-    @abstractmethod
     def begin(self) -> None:
-        """Before the first iteration: open the log, put the networks in training mode, sync the ranks."""
+        """Before the first iteration: open the log, training mode, rank 0's networks on every rank."""
+        self.open_log()
+        self.alg.train_mode()
+        if self.distributed:
+            self.alg.broadcast_parameters()
 
-    @abstractmethod
     def end(self, *, aborted: bool) -> None:
-        """After the last iteration (``aborted``: an exception is on its way): close the log."""
-
-    @abstractmethod
-    def act(self, obs: TensorDict) -> torch.Tensor:
-        """Actions for every world, (N, A)."""
-
-    @abstractmethod
-    def record(self, obs: TensorDict, rewards: torch.Tensor, dones: torch.Tensor, extras: dict) -> None:
-        """Store one step's outcome (``obs``: the observations after it)."""
-
-    @abstractmethod
-    def end_rollout(self, obs: TensorDict) -> None:
-        """After the rollout, still in inference mode: bootstrap values, returns."""
-
-    @abstractmethod
-    def update(self) -> object:
-        """Learn from the rollout; returns whatever :meth:`loss_scalars` turns into scalars."""
-
-    @abstractmethod
-    def loss_scalars(self, losses: object) -> dict[str, float]:
-        """The update's scalars (losses, learning rates, std) for the log."""
-
-    @abstractmethod
-    def save(self, path: str) -> None:
-        """Write a checkpoint: :meth:`checkpoint_header` plus the algorithm's state."""
+        """After the last iteration: close the log; under torchrun print the parameter checksum."""
+        self.close_log(aborted=aborted)
+        if self.distributed and not aborted:
+            report_checksum(self.alg.get_policy())
 
     # ------------------------------------------------------------------ the checkpoint protocol
     def checkpoint_header(self) -> dict:
@@ -129,6 +132,49 @@ class RolloutLoop(ABC):
         self.env.load_state_dict(payload.get("env_state", {}))
         if "rng" in payload:
             set_rng_state(payload["rng"], self.env)
+
+    def save(self, path: str | Path, infos: dict | None = None) -> None:
+        """Atomically write the algorithm's state, :meth:`checkpoint_header` and :meth:`checkpoint_meta`."""
+        payload = {**self.alg.save(), **self.checkpoint_header(), **self.checkpoint_meta(), "kind": self.kind}
+        if self.partition_names:
+            payload["teachers"] = list(self.partition_names)
+        if infos is not None:
+            payload["infos"] = infos
+        atomic_save(payload, path)
+        self.after_save(Path(path), payload)
+        if self.writer is not None:
+            self.writer.save_model(str(path), payload["iter"])
+
+    def load(
+        self,
+        path: str | Path,
+        load_cfg: dict | None = None,
+        strict: bool = True,
+        map_location: str | None = None,
+        *,
+        resume: bool = True,
+    ) -> dict:
+        """Load a checkpoint of this runner's kind; with ``resume`` also the iteration, steps, curriculum and RNG.
+
+        Returns:
+            The checkpoint's ``infos`` (rsl_rl's runner contract), ``{}`` if none.
+
+        Raises:
+            ValueError: If the checkpoint is of another kind, another teacher set, task or dimensions.
+        """
+        payload = read_checkpoint(path, map_location=map_location or self.device)
+        kind = payload.get("kind")
+        if kind != self.kind:
+            raise ValueError(f"{path} is a '{kind}' checkpoint; this run loads '{self.kind}' checkpoints")
+        teachers = list(payload.get("teachers", ()))
+        if teachers != list(self.partition_names):
+            raise ValueError(f"{path} has teachers {teachers}, this run {list(self.partition_names)}")
+        groups = self.signature_groups(payload)
+        check_signature(payload["signature"], env_signature(self.env), groups=groups, path=Path(path).name)
+        self.alg.load(payload, load_cfg, strict)
+        if resume:
+            self.restore_header(payload)
+        return payload.get("infos") or {}
 
     # ------------------------------------------------------------------ the loop
     def learn(self, max_iterations: int, max_env_steps: int = 0, max_wall_time: float = 0.0) -> None:
@@ -187,15 +233,15 @@ class RolloutLoop(ABC):
         start = time.time()
         with torch.inference_mode():
             for _ in range(self.num_steps):
-                actions = self.act(obs)
+                actions = self.alg.act(obs)
                 obs, rewards, dones, extras = env.step(actions.to(env.device))
                 obs, rewards, dones = obs.to(self.device), rewards.to(self.device), dones.to(self.device)
                 returns.step(obs, rewards, dones)
-                self.record(obs, rewards, dones, extras)
+                self.alg.process_env_step(obs, rewards * self.reward_scale, dones, extras)
             collect_time = time.time() - start
             start = time.time()
-            self.end_rollout(obs)
-        losses = self.update()
+            self.alg.compute_returns(obs)
+        losses = self.alg.update()
         learn_time = time.time() - start
         self.env_steps += self.num_steps * env.num_envs
         self.current_learning_iteration = it + 1

@@ -9,6 +9,8 @@ import warnings
 import torch
 from tqdm import tqdm
 
+from tacbpm.algorithms.batched_ppo import check_partitions
+
 
 class EpisodeReturns:
     """Returns and lengths of finishing episodes and a finiteness check, kept on the device.
@@ -18,8 +20,7 @@ class EpisodeReturns:
     """
 
     def __init__(self, num_envs: int, device: str | torch.device, partitions: int = 1) -> None:
-        if partitions < 1 or num_envs % partitions:
-            raise ValueError(f"{num_envs} worlds do not split into {partitions} strided partitions")
+        check_partitions(num_envs, partitions, "strided partitions")
         self.partitions = partitions
         self._ret = torch.zeros(num_envs, device=device)
         self._len = torch.zeros(num_envs, device=device)

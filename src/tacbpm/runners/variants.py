@@ -34,7 +34,7 @@ from tacbpm.models.action_residual_actor import ActionResidualActor
 from tacbpm.models.latent_controller import LatentController, check_bundle_fits
 from tacbpm.models.residual_latent_actor import LatentActionEnv, ResidualLatentActor
 from tacbpm.runners.checkpoint import check_signature, env_signature
-from tacbpm.runners.distillation_runner import tactile_slices
+from tacbpm.runners.layout import tactile_slices
 from tacbpm.wrappers import EnvWrapper
 
 LATENT_VARIANTS = ("main", "frozen-decoder", "no-tactile", "single-scale")
