@@ -134,29 +134,20 @@ def test_browser_renders_the_hand_inside_the_3d_canvas(server, tmp_path):
     assert max(red, green) >= 2, f"{red} red and {green} green axis strokes: both triads are not drawn ({shot})"
 
 
-def test_record_then_replay_reproduces_the_poses(tmp_path):
+def play(capsys, *argv: str) -> str:
+    """``tacbpm-play --headless --no-realtime`` in this process (a fresh port); returns what it printed."""
+    from tacbpm.cli import play as play_cli
+
+    code = play_cli.main(["--headless", "--no-realtime", "--port", str(free_port()), *argv])
+    out = capsys.readouterr()
+    assert code == 0, out.out[-2000:] + out.err[-3000:]
+    return out.out
+
+
+def test_record_then_replay_reproduces_the_poses(tmp_path, capsys):
     path = tmp_path / "rollout.mcap"
-    cmd = [
-        sys.executable,
-        "-m",
-        "tacbpm.cli.play",
-        "--object",
-        "sphere_0.5",
-        "--policy",
-        "random",
-        "--headless",
-        "--num-envs",
-        "2",
-        "--steps",
-        "25",
-        "--record",
-        str(path),
-        "--no-realtime",
-        "--port",
-        str(free_port()),
-    ]
-    run = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
-    assert run.returncode == 0, run.stderr[-3000:]
+    flags = ["--object", "sphere_0.5", "--policy", "random", "--num-envs", "2", "--steps", "25"]
+    play(capsys, *flags, "--record", str(path))
     config, steps, _ = read_rollout(path)
     assert len(steps) == 26 and np.asarray(steps[0]["joint_q"]).shape == (2, 29)  # the initial state + 25 steps
     assert np.asarray(steps[0]["tactile_position"]).shape == (2, 5, 3)
@@ -170,41 +161,25 @@ def test_record_then_replay_reproduces_the_poses(tmp_path):
         env._update_kinematics()
         pose = torch.cat((env.object_pos, env.object_quat), -1).numpy()
         assert np.allclose(pose, np.asarray(frame["object_pose"]), atol=2e-5)
-    replay = [
-        sys.executable,
-        "-m",
-        "tacbpm.cli.play",
-        "--replay",
-        str(path),
-        "--headless",
-        "--no-realtime",
-        "--port",
-        str(free_port()),
-    ]
-    run = subprocess.run(replay, capture_output=True, text=True, timeout=600)
-    assert run.returncode == 0 and "26 frames" in run.stdout, run.stdout[-2000:] + run.stderr[-2000:]
+    assert "26 frames" in play(capsys, "--replay", str(path))
     # the same recording as a video of both worlds side by side
     video = tmp_path / "replay.gif"
     flags = ["--video", str(video), "--video-worlds", "0,1", "--video-size", "96", "72", "--steps", "6"]
-    run = subprocess.run([*replay, *flags], capture_output=True, text=True, timeout=600)
-    assert run.returncode == 0 and "wrote 6 frames" in run.stdout, run.stdout[-2000:] + run.stderr[-2000:]
+    assert "wrote 6 frames" in play(capsys, "--replay", str(path), *flags)
     from PIL import Image
 
     gif = Image.open(video)
     assert gif.size == (192, 72) and gif.n_frames == 6
 
 
-def test_taxel_grids_are_recorded_as_arrays_and_foxglove_images_and_replay_into_the_video(tmp_path):
+def test_taxel_grids_are_recorded_as_arrays_and_foxglove_images_and_replay_into_the_video(tmp_path, capsys):
     import base64
 
     from mcap.reader import make_reader
 
     path = tmp_path / "taxels.mcap"
-    base = [sys.executable, "-m", "tacbpm.cli.play", "--headless", "--no-realtime", "--port", str(free_port())]
-    cmd = [*base, "--object", "sphere_1.0", "--policy", "hold", "--taxels", "--num-envs", "2", "--steps", "4",
-           "--record", str(path)]  # fmt: skip
-    run = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
-    assert run.returncode == 0, run.stderr[-3000:]
+    play(capsys, "--object", "sphere_1.0", "--policy", "hold", "--taxels", "--num-envs", "2", "--steps", "4",
+         "--record", str(path))  # fmt: skip
     _, steps, _ = read_rollout(path)
     grids = np.asarray(steps[-1]["taxels"])
     assert grids.shape == (2, 5, 10, 7, 3) and grids[..., 0].sum() > 0  # the held sphere presses the pads
@@ -218,8 +193,7 @@ def test_taxel_grids_are_recorded_as_arrays_and_foxglove_images_and_replay_into_
     # the replayed video shows the recorded grids beside the world (the config brings the grids back)
     video = tmp_path / "grids.gif"
     flags = ["--replay", str(path), "--video", str(video), "--video-size", "96", "160", "--steps", "3"]
-    run = subprocess.run([*base, *flags], capture_output=True, text=True, timeout=600)
-    assert run.returncode == 0 and "wrote 3 frames" in run.stdout, run.stdout[-2000:] + run.stderr[-2000:]
+    assert "wrote 3 frames" in play(capsys, *flags)
     from PIL import Image
 
     frame = np.asarray(Image.open(video).convert("RGB"))
