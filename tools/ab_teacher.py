@@ -5,10 +5,10 @@ table; the whole thing is resumable.
 
 Variants come from a YAML file (``cfg/ab/teachers.yaml``): a base ``tacbpm-train`` preset, an object, the
 env-step budget and, per variant, the env/agent overrides merged over the preset. Each variant trains in
-``<root>/<variant>/`` and is evaluated once its budget is spent; a call that runs out of ``--max-seconds``
-stops the training at a checkpoint and the next call resumes it (``tacbpm-train --resume``). Finished rows
-live in ``<root>/rows.jsonl``; every call rewrites ``<out>/teachers.md`` from them, and copies each newly
-finished variant's run (config, log, checkpoints) to ``<out>/<variant>.tar``.
+``<root>/<variant>/run/`` (``tacbpm-train --run-dir``) and is evaluated once its budget is spent; a call that
+runs out of ``--max-seconds`` stops the training at a checkpoint and the next call resumes it (``tacbpm-train
+--resume``). Finished rows live in ``<root>/rows.jsonl``; every call rewrites ``<out>/teachers.md`` from them,
+and copies each newly finished variant's run (config, log, checkpoints) to ``<out>/<variant>.tar``.
 
     python tools/ab_teacher.py --device cuda:0 --root /tmp/ab --out $OUT --max-seconds 540 --commit abc1234
     python tools/ab_teacher.py --only recipe,no-dist-inv ...            # a subset, in this order
@@ -32,6 +32,8 @@ from pathlib import Path
 from tacbpm.config_io import load_yaml
 
 REPO = Path(__file__).resolve().parents[1]
+RUN = "run"
+"""Each variant's run folder inside ``<root>/<variant>/``, named by this tool (``tacbpm-train --run-dir``)."""
 COLUMNS = (
     "variant",
     "commit",
@@ -56,10 +58,10 @@ def card(device: str) -> str:
     return "CPU"
 
 
-def latest_run(root: Path) -> Path | None:
-    """The newest run folder (``<root>/<task>/<stamp>_<name>``) that holds a checkpoint."""
-    runs = sorted(p for p in root.glob("*/*") if p.is_dir() and list(p.glob("model_*.pt")))
-    return runs[-1] if runs else None
+def variant_run(vroot: Path) -> Path | None:
+    """The variant's run folder (``<vroot>/run``, given to ``tacbpm-train --run-dir``) once it holds a checkpoint."""
+    run = vroot / RUN
+    return run if any(run.glob("model_*.pt")) else None
 
 
 def train_seconds(scalars: dict[str, dict[int, float]]) -> float:
@@ -110,7 +112,7 @@ def checkpoint_row(name: str, path: Path, spec: dict, args: argparse.Namespace, 
 
 def train(variant: str, spec: dict, overrides: dict, vroot: Path, args: argparse.Namespace, seconds: float) -> None:
     """Train (or continue) one variant for at most ``seconds`` of wall time, in a subprocess like a user would."""
-    run = latest_run(vroot)
+    run = variant_run(vroot)
     cmd = [sys.executable, "-m", "tacbpm.cli.train"]
     if run is not None:
         cmd += ["--resume", str(run)]
@@ -122,7 +124,7 @@ def train(variant: str, spec: dict, overrides: dict, vroot: Path, args: argparse
         vroot.mkdir(parents=True, exist_ok=True)
         preset_file.write_text(to_yaml(preset, sort_keys=False))
         cmd += ["--preset", str(preset_file), "--object", spec["object"], "--device", args.device]
-        cmd += ["--log-root", str(vroot), "--name", variant, "--seed", str(args.seed)]
+        cmd += ["--run-dir", str(vroot / RUN), "--name", variant, "--seed", str(args.seed)]
         cmd += ["--agent.max-env-steps", str(int(spec["env_steps"]))]
     cmd += ["--agent.max-wall-time", str(int(seconds)), "--no-progress"]
     print("+", " ".join(cmd), flush=True)
@@ -201,7 +203,7 @@ def save_state(root: Path, path: Path) -> None:
     finished = {r["variant"] for r in load_rows(root)}
     files = list(root.glob("rows.jsonl")) + list(root.glob("*/preset.yaml"))
     for vroot in sorted(p for p in root.iterdir() if p.is_dir()) if root.is_dir() else []:
-        run = latest_run(vroot)
+        run = variant_run(vroot)
         if run is not None and vroot.name not in finished:
             files += [*run.glob("config*.yaml"), *run.glob("log*.mcap"), latest_checkpoint(run)]
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -271,7 +273,7 @@ def main() -> int:
         vroot = root / name
         overrides = spec["variants"][name] or {}
         left = args.max_seconds - (time.time() - start) - args.eval_reserve if args.max_seconds else 1e9
-        run = latest_run(vroot)
+        run = variant_run(vroot)
         steps = run_progress(run)[0] if run else 0
         if steps < int(spec["env_steps"]):
             if left < 60:
@@ -279,7 +281,7 @@ def main() -> int:
                 break
             train(name, spec, overrides, vroot, args, left)
             save_state(root, out / "ab_state.tar")
-            run = latest_run(vroot)
+            run = variant_run(vroot)
             steps = run_progress(run)[0]
         if steps < int(spec["env_steps"]):
             print(f"{name}: {steps:,} of {int(spec['env_steps']):,} env steps; run again to continue")

@@ -3,9 +3,15 @@ r"""The GPU campaign: the paper's results as a queue of units, each run and land
 The queue is ``cfg/campaign/units.yaml``: ordered units, each with a name, a kind (what it runs), its GPU-minute
 estimate (staging excluded) and what it lands. A unit is landed when its record ``results/campaign/<unit>.json``
 is committed; ``next`` reads the repository (``git ls-files``), not a state file, so a lost call leaves the
-unit first in the queue and it is simply run again.
+unit first in the queue and it is simply run again. The queue's order is its dependency order: what a unit reads
+(its ``teachers``, ``prior`` or ``pretrained`` file, the units named in its ``inputs``) is landed by earlier units.
 
-    python tools/campaign.py list                            # every unit and whether it has landed
+Estimates follow what was measured: a landed record holds the unit's GPU minutes, and a unit not landed yet is
+estimated at its YAML ``minutes`` times the mean measured/estimated ratio of the landed units of its kind (its
+YAML ``minutes`` alone while none of its kind has landed). ``next --minutes-left`` and ``run --minutes-left`` use
+that estimate; ``list`` shows it beside the YAML's and, for a landed unit, the minutes measured.
+
+    python tools/campaign.py list                            # every unit, landed or not, estimated and measured
     python tools/campaign.py next                            # the first unit not landed (exit 1: none left)
     python tools/campaign.py run UNIT --out $OUT --commit C --minutes-left M     # on the GPU machine
     python tools/campaign.py land UNIT /work/.device/<call>  # what came back -> zoo/, results/, the ledger
@@ -34,19 +40,28 @@ Kinds:
   each to ``env_steps_per_teacher``, evaluated on its object (1000 attempts, the protocol), with the curve
   points of every ``curve_every``-th iteration as time allows; lands slim teachers in ``zoo/teachers_spheres/``
   with manifest entries, and rows of ``results/teachers.md``.
-- ``prior``: a latent prior distilled from the zoo's teachers (``tacbpm-distill``), evaluated on ``eval_objects``
-  (``tacbpm-eval --table``); lands ``zoo/priors/<unit>.pt`` and ``results/campaign/<unit>/table.*``.
-- ``downstream``: a downstream variant (``tacbpm-train --variant``, on the zoo's prior), evaluated on its object;
-  lands the slim policy in ``zoo/downstream/<unit>.pt`` and its table.
+- ``prior``: a latent prior distilled from the zoo's teachers (``tacbpm-distill``, ``tactile: taxels`` for one that
+  reads the taxel grids), evaluated on ``eval_objects`` (``tacbpm-eval --table``); lands ``zoo/priors/<unit>.pt``
+  and ``results/campaign/<unit>/table.*``.
+- ``downstream``: a downstream variant (``tacbpm-train --variant``, on the zoo's prior), evaluated on
+  ``eval_objects``; lands the slim policy in ``zoo/downstream/<unit>.pt`` and its table.
+- ``teacher``: one PPO teacher (``tacbpm-train --preset``, no variant; the arm-hand's), trained while the call
+  allows, evaluated on ``eval_objects``; lands ``zoo/teachers/<unit>.pt`` and its table.
+- ``eval``: the landed zoo file of its one input unit (a prior or a policy), evaluated as ``method`` on
+  ``eval_objects`` (``tacbpm-eval --table``); lands ``results/campaign/<unit>/table.*``.
 
-A unit that needs what others land (the zoo's teachers, its prior) refuses to start until they are there.
+A unit that needs what others land (the zoo's teachers, its prior, its inputs) refuses to start until they are
+there. Sibling tools (``zoo.py``, ``ab_teacher.py``, ``teacher_curve.py``) are loaded from their files
+(:func:`sibling`): tools/ is no package, and nothing is put on ``sys.path``.
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import functools
 import hashlib
+import importlib.util
 import json
 import os
 import shutil
@@ -57,12 +72,13 @@ import tempfile
 import time
 from datetime import datetime, timezone
 from pathlib import Path
+from statistics import fmean
+from types import ModuleType
 
 import yaml
 
 REPO = Path(__file__).resolve().parents[1]
 """The code: the tools and the package a unit runs."""
-sys.path.insert(0, str(REPO / "tools"))  # ab_teacher, zoo: siblings of this script
 ROOT = Path(os.environ.get("TACBPM_CAMPAIGN_ROOT") or REPO)
 """The repository units land in (another one for tests): its zoo/, results/ and git history."""
 QUEUE = REPO / "cfg" / "campaign" / "units.yaml"
@@ -79,6 +95,23 @@ class CampaignError(Exception):
     """A unit that cannot run or land as asked; main() prints it as one line and exits 2."""
 
 
+@functools.cache
+def sibling(name: str) -> ModuleType:
+    """The tool ``tools/<name>.py`` as a module, loaded from its file once.
+
+    The pieces this script takes from its siblings are functions on data it holds (the zoo's checks and manifest
+    text, the A/B table, training minutes), used inside a landing that checks everything before it writes, so
+    they are imported rather than run as commands; by path, because tools/ is no package and ``sys.path`` stays
+    as it is, however this script itself was loaded.
+    """
+    spec = importlib.util.spec_from_file_location(f"tools.{name}", REPO / "tools" / f"{name}.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # before it runs, as an import does (dataclasses look their module up there)
+    spec.loader.exec_module(module)
+    return module
+
+
 # ----------------------------------------------------------------------------------------------- the queue
 
 
@@ -90,6 +123,7 @@ def load_queue(path: Path | None = None) -> dict:
     dupes = sorted({n for n in names if names.count(n) > 1})
     if dupes:
         raise CampaignError(f"{path}: unit names {dupes} appear twice")
+    earlier: dict[str, dict] = {}
     for unit in spec["units"]:
         if unit.get("kind") not in KINDS:
             raise CampaignError(
@@ -97,6 +131,17 @@ def load_queue(path: Path | None = None) -> dict:
             )
         if not isinstance(unit.get("minutes"), int | float) or unit["minutes"] <= 0:
             raise CampaignError(f"{path}: unit {unit['name']!r} needs minutes > 0 (its GPU estimate)")
+        later = [n for n in unit.get("inputs", []) if n not in earlier]
+        if later:
+            raise CampaignError(f"{path}: unit {unit['name']!r} reads {later}, no unit before it in the queue")
+        inputs = [earlier[n] for n in unit.get("inputs", [])]
+        if unit["kind"] == "eval" and (
+            len(inputs) != 1 or inputs[0]["kind"] not in ZOO_FOLDERS or not unit.get("method")
+        ):
+            raise CampaignError(
+                f"{path}: eval unit {unit['name']!r} needs a method and one input, a unit of kind {list(ZOO_FOLDERS)}"
+            )
+        earlier[unit["name"]] = unit
     return spec
 
 
@@ -119,21 +164,40 @@ def landed(unit: dict) -> bool:
 
 
 def missing_inputs(unit: dict) -> list[str]:
-    """The unit's inputs (its teachers, prior, pretrained actor) that have not landed yet, repo-relative."""
+    """What the unit reads that has not landed yet, repo-relative.
+
+    Its teachers, prior or pretrained actor, and the record of each unit of its ``inputs`` (the landing that
+    brings a unit's files writes its record).
+    """
     inputs = [ROOT / unit[k] for k in ("teachers", "prior", "pretrained") if unit.get(k)]
+    inputs += [RECORDS / f"{name}.json" for name in unit.get("inputs", [])]
     return [str(p.relative_to(ROOT)) for p in inputs if not p.exists()]
+
+
+def estimates(spec: dict, records: dict[str, dict]) -> dict[str, float]:
+    """Each unit's GPU-minute estimate, by name.
+
+    Its YAML ``minutes`` times the mean measured/estimated ratio (``gpu_minutes`` over ``minutes``) of the landed
+    units of its kind (those with one of ``records``); its YAML ``minutes`` while none of its kind has landed.
+    """
+    ratios: dict[str, list[float]] = {}
+    for unit in spec["units"]:
+        if unit["name"] in records:
+            ratios.setdefault(unit["kind"], []).append(records[unit["name"]]["gpu_minutes"] / unit["minutes"])
+    return {u["name"]: u["minutes"] * fmean(ratios.get(u["kind"], [1.0])) for u in spec["units"]}
 
 
 def next_unit(spec: dict, minutes_left: float | None = None) -> dict | None:
     """The first unit not landed yet whose inputs have landed and, with ``minutes_left``, whose estimate fits.
 
     The queue's order is its dependency order, so a lease's tail runs a later short unit (a bench) rather than
-    nothing, and a unit whose inputs are still queued is never picked.
+    nothing, and a unit whose inputs are still queued is never picked. The estimate is :func:`estimates`'.
     """
+    minutes = estimates(spec, unit_records(spec)) if minutes_left is not None else {}
     for unit in spec["units"]:
         if landed(unit) or missing_inputs(unit):
             continue
-        if minutes_left is None or unit["minutes"] <= minutes_left:
+        if minutes_left is None or minutes[unit["name"]] <= minutes_left:
             return unit
     return None
 
@@ -189,9 +253,6 @@ def eval_protocol(checkpoint: Path, obj: str, device: str, attempts: int = 1000)
 
 
 def run_ab(unit: dict, out: Path, ctx: dict) -> dict:
-
-    from ab_teacher import latest_run, train_seconds
-
     from tacbpm.checkpoints import read_checkpoint
     from tacbpm.logging.mcap_log import read_run_scalars
 
@@ -210,7 +271,7 @@ def run_ab(unit: dict, out: Path, ctx: dict) -> dict:
     if row is None:
         raise CampaignError(f"{unit['variant']} did not reach its env-step budget in this call")
     (out / "row.json").write_text(json.dumps(row, indent=1))
-    run = latest_run(work / unit["variant"])
+    run = sibling("ab_teacher").variant_run(work / unit["variant"])  # the folder ab_teacher named
     scalars = read_run_scalars(run)
     points = []
     for it in unit.get("curve", []):
@@ -226,7 +287,7 @@ def run_ab(unit: dict, out: Path, ctx: dict) -> dict:
     s = row["summary"]
     return {
         "headline": f"{100 * s['success']:.1f} % ({s['attempts']} attempts) after {row['env_steps'] / 1e6:.1f} M "
-        f"env steps, {train_seconds(scalars) / 60:.1f} train min",
+        f"env steps, {row['train_seconds'] / 60:.1f} train min",
         "result": {"success": s["success"], "env_steps": row["env_steps"]},
     }
 
@@ -241,11 +302,9 @@ def ab_spec(variants: str) -> tuple[str, int]:
 
 def curve_point(unit: str, obj: str, it: int, steps: int, scalars: dict, s: dict) -> dict:
     """One learning-curve point: iteration ``it`` (``steps`` env steps of this policy) and its evaluation ``s``."""
-    from teacher_curve import minutes_at
-
     return {
         "unit": unit, "object": obj, "iteration": it, "env_steps": steps,
-        "train_min": round(minutes_at(scalars, it), 3), "attempts": s["attempts"],
+        "train_min": round(sibling("teacher_curve").minutes_at(scalars, it), 3), "attempts": s["attempts"],
         "success": s["success"], "success_ci": s["success_ci"],
     }  # fmt: skip
 
@@ -299,24 +358,33 @@ def teacher_substeps(unit: dict, ctx: dict) -> int:
     return int(pick)
 
 
-def run_teachers(unit: dict, out: Path, ctx: dict) -> dict:
-    from teacher_curve import minutes_at
+def new_run(unit: dict, ctx: dict) -> tuple[Path, list[str]]:
+    """The unit's training run folder, and the flags (``--run-dir`` it, name, device, seed) every training takes.
 
+    The folder is this tool's choice, ``<work>/runs/<stamp>_<unit>``, new at each start (a unit run again on the
+    same machine trains afresh): the run is read where it was told to go, never searched for.
+    """
+    from tacbpm.config_io import run_dir_name
+
+    run = ctx["work"] / "runs" / run_dir_name(unit["name"])
+    return run, ["--run-dir", str(run), "--name", unit["name"], "--device", ctx["device"], "--seed", "0",
+                 "--no-progress"]  # fmt: skip
+
+
+def run_teachers(unit: dict, out: Path, ctx: dict) -> dict:
     from tacbpm.checkpoints import latest_checkpoint
     from tacbpm.logging.mcap_log import read_run_scalars
 
     objects, attempts = unit["objects"], int(unit.get("eval_attempts", 1000))
     substeps = teacher_substeps(unit, ctx)
-    runs = ctx["work"] / "teachers"
     evals = 40.0 * len(objects)  # each teacher's final evaluation (1000 attempts) and the split
     budget = int(unit["env_steps_per_teacher"]) * len(objects)
     wall = int(ctx["deadline"].left() - evals - 60)  # the run's own start and final save inside the 60 s
+    run, flags = new_run(unit, ctx)
     cmd = [sys.executable, "-m", "tacbpm.cli.train", "--preset", "teachers_spheres", "--teachers", ",".join(objects),
            "--env.scene.num-envs", str(unit["worlds"]), "--env.sim.substeps", str(substeps),
-           "--agent.max-env-steps", str(budget), "--agent.max-wall-time", str(wall), "--device", ctx["device"],
-           "--log-root", str(runs), "--name", unit["name"], "--seed", "0", "--no-progress"]  # fmt: skip
+           "--agent.max-env-steps", str(budget), "--agent.max-wall-time", str(wall), *flags]  # fmt: skip
     sh(cmd, ctx["log"], timeout=ctx["deadline"].left())
-    run = sorted(runs.glob(f"*/*_{unit['name']}"))[-1]
     ckpt = latest_checkpoint(run)
     scalars = read_run_scalars(run)
     final = split_teachers(ckpt, out, ctx)
@@ -324,7 +392,7 @@ def run_teachers(unit: dict, out: Path, ctx: dict) -> dict:
     for obj in objects:
         s = eval_protocol(out / f"teacher_{obj}.pt", obj, ctx["device"], attempts)
         steps = final["env_steps"] // len(objects)
-        minutes = round(minutes_at(scalars, final["iter"]), 3)
+        minutes = round(sibling("teacher_curve").minutes_at(scalars, final["iter"]), 3)
         rows.append({"object": obj, "env_steps": steps, "iteration": final["iter"], "train_min": minutes,
                      "summary": s, "substeps": substeps})  # fmt: skip
         points.append(curve_point(unit["name"], obj, final["iter"], steps, scalars, s))
@@ -383,15 +451,35 @@ def eval_table(unit: dict, policies: dict[str, str], out: Path, ctx: dict) -> di
         return list(csv.DictReader(f))
 
 
-def avg_rows(rows: list[dict], method: str) -> str:
-    """The table's average rows (``Seen Avg.``, ``Unseen Avg.``) or per-object cells of ``method``, in words."""
-    key = next((k for k in rows[0] if k.endswith("_success") and k.startswith(method)), None) if rows else None
-    if key is not None:  # sphere-generalist: cases as rows
-        picked = [r for r in rows if r["case"].endswith("Avg.")] or rows
-        return ", ".join(f"{r['case']} {100 * float(r[key]):.1f} %" for r in picked if r[key])
-    row = next(r for r in rows if r["method"] == method)  # transfer: methods as rows
+def table_headline(rows: list[dict], method: str) -> str:
+    """What a table's CSV rows say of ``method``, in words.
+
+    Table IV (a row per method, object and command): per object the macro-average signed angle over the commands
+    and the mean drop rate; Table III (a row per method): success per object; Table II (a row per case): its Avg.
+    rows' success; Table V (a row per object): success and errors per object.
+    """
+    if not rows:
+        return "no rows"
+    if "command" in rows[0]:  # axis
+        mine = [r for r in rows if r["method"] == method]
+        parts = []
+        for obj in dict.fromkeys(r["object"] for r in mine):
+            per = [r for r in mine if r["object"] == obj]
+            angle, drop = (fmean(float(r[k]) for r in per) for k in ("signed_angle", "drop"))
+            parts.append(f"{obj} {angle:.1f} deg signed ({len(per)} commands), drop {100 * drop:.1f} %")
+        return ", ".join(parts)
+    if "method" in rows[0]:  # transfer
+        row = next(r for r in rows if r["method"] == method)
+        return ", ".join(
+            f"{k[: -len('_success')]} {100 * float(v):.1f} %" for k, v in row.items() if k.endswith("_success") and v
+        )
+    label = "case" if "case" in rows[0] else "object"  # methods as columns: sphere-generalist, grasp
+    picked = [r for r in rows if r[label].endswith("Avg.")] or rows
+    key, errors = f"{method}_success", ((f"{method}_pos_err_cm", "cm"), (f"{method}_rot_err_deg", "deg"))
     return ", ".join(
-        f"{k[: -len('_success')]} {100 * float(v):.1f} %" for k, v in row.items() if k.endswith("_success") and v
+        f"{r[label]} {100 * float(r[key]):.1f} %" + "".join(f", {float(r[k]):.1f} {u}" for k, u in errors if k in r)
+        for r in picked
+        if r[key]
     )
 
 
@@ -399,58 +487,71 @@ def run_prior(unit: dict, out: Path, ctx: dict) -> dict:
     """A latent prior distilled from the zoo's teachers (``tacbpm-distill``), evaluated with the protocol."""
     from tacbpm.checkpoints import read_checkpoint
 
-    runs = ctx["work"] / "runs"
     wall = int(ctx["deadline"].left() - float(unit.get("eval_seconds", 240)) - 60)
+    run, flags = new_run(unit, ctx)
     cmd = [sys.executable, "-m", "tacbpm.cli.distill", "--preset", unit.get("preset", "distill_paper"),
            "--teachers", str(ROOT / unit["teachers"]), "--num-envs", str(unit["worlds"]),
-           "--max-iterations", str(unit["iterations"]), "--distill.max-wall-time", str(wall), "--device", ctx["device"],
-           "--log-root", str(runs), "--name", unit["name"], "--seed", "0", "--no-progress"]  # fmt: skip
+           "--max-iterations", str(unit["iterations"]), "--distill.max-wall-time", str(wall), *flags]  # fmt: skip
     cmd += ["--no-tactile"] if unit.get("no_tactile") else []
+    cmd += ["--model.tactile", unit["tactile"]] if unit.get("tactile") else []  # taxels: the grids too
     cmd += ["--only", unit["only"]] if unit.get("only") else []  # the single-scale prior: one teacher's worlds
     sh(cmd, ctx["log"], timeout=ctx["deadline"].left())
-    run = sorted(runs.glob(f"*/*_{unit['name']}"))[-1]
     shutil.copy(run / "prior.pt", out / "prior.pt")
     meta = read_checkpoint(out / "prior.pt")["meta"]
     rows = eval_table(unit, {unit["name"]: str(out / "prior.pt")}, out, ctx)
     pack_run(run, out / "run.tar", logs=False)
     return {
-        "headline": f"{avg_rows(rows, unit['name'])} after {meta['iteration'] + 1} distillation iterations",
+        "headline": f"{table_headline(rows, unit['name'])} after {meta['iteration'] + 1} distillation iterations",
         "result": {"iterations": meta["iteration"] + 1, "env_steps": meta["env_steps"]},
     }
 
 
-def run_downstream(unit: dict, out: Path, ctx: dict) -> dict:
-    """A downstream policy (``tacbpm-train --variant``, on the zoo's prior unless scratch), evaluated on its object."""
-    from tacbpm.checkpoints import latest_checkpoint
+def run_policy(unit: dict, out: Path, ctx: dict) -> dict:
+    """A PPO policy (``tacbpm-train``), slimmed and evaluated on ``eval_objects``.
 
-    runs = ctx["work"] / "runs"
+    A downstream variant (on the zoo's prior unless scratch) or, for a teacher unit (no variant), a teacher of its
+    preset, trained while the call allows.
+    """
+    from tacbpm.checkpoints import latest_checkpoint, read_checkpoint
+
     wall = int(ctx["deadline"].left() - float(unit.get("eval_seconds", 60)) - 60)
     preset = unit.get("preset", "downstream_paper")  # null: the task's defaults (tiny CPU runs)
+    run, flags = new_run(unit, ctx)
     cmd = [sys.executable, "-m", "tacbpm.cli.train", *(["--preset", preset] if preset else []),
-           "--object", unit["object"], "--variant", unit["variant"], "--num-envs", str(unit["worlds"]),
-           "--max-iterations", str(unit["iterations"]), "--agent.max-wall-time", str(wall), "--device", ctx["device"],
-           "--log-root", str(runs), "--name", unit["name"], "--seed", "0", "--no-progress"]  # fmt: skip
+           "--object", unit["object"], *(["--variant", unit["variant"]] if unit.get("variant") else []),
+           "--num-envs", str(unit["worlds"]), "--max-iterations", str(unit["iterations"]),
+           "--agent.max-wall-time", str(wall), *flags]  # fmt: skip
     for key in ("prior", "pretrained"):  # the prior bundle, or the teacher the pretrained-actor baseline finetunes
         if unit.get(key):
             cmd += [f"--{key}", str(ROOT / unit[key])]
     sh(cmd, ctx["log"], timeout=ctx["deadline"].left())
-    run = sorted(runs.glob(f"*/*_{unit['name']}"))[-1]
     ckpt = latest_checkpoint(run)
     sh([sys.executable, "tools/zoo.py", "slim", str(ckpt), str(out / "policy.pt")], ctx["log"])
-    rows = eval_table(unit, {unit["variant"]: f"{unit['object']}:{out / 'policy.pt'}"}, out, ctx)
+    method = unit.get("variant") or unit["kind"]
+    rows = eval_table(unit, {method: str(out / "policy.pt")}, out, ctx)
     pack_run(run, out / "run.tar", logs=False)
-    return {"headline": avg_rows(rows, unit["variant"]), "result": {"checkpoint": ckpt.name}}
+    steps = int(read_checkpoint(ckpt).get("env_steps", 0))
+    return {"headline": table_headline(rows, method), "result": {"checkpoint": ckpt.name, "env_steps": steps}}
 
 
-KINDS = {"ab": run_ab, "bench": run_bench, "teachers": run_teachers, "prior": run_prior, "downstream": run_downstream}
+def run_eval(unit: dict, out: Path, ctx: dict) -> dict:
+    """The zoo file its input unit landed (a prior or a policy), evaluated as its ``method`` on ``eval_objects``."""
+    evaluated = f"zoo/{zoo_file(get_unit(ctx['spec'], unit['inputs'][0]))}"
+    rows = eval_table(unit, {unit["method"]: str(ROOT / evaluated)}, out, ctx)
+    return {"headline": table_headline(rows, unit["method"]), "result": {"evaluated": evaluated}}
+
+
+KINDS = {"ab": run_ab, "bench": run_bench, "teachers": run_teachers, "prior": run_prior, "downstream": run_policy,
+         "teacher": run_policy, "eval": run_eval}  # fmt: skip
 
 
 def run(args: argparse.Namespace) -> int:
     spec = load_queue()
     unit = get_unit(spec, args.unit)
-    if args.minutes_left is not None and args.minutes_left < unit["minutes"]:
+    minutes = estimates(spec, unit_records(spec))[unit["name"]]
+    if args.minutes_left is not None and args.minutes_left < minutes:
         raise CampaignError(
-            f"{unit['name']} needs about {unit['minutes']} GPU minutes; the caller has {args.minutes_left}: not started"
+            f"{unit['name']} needs about {minutes:.1f} GPU minutes; the caller has {args.minutes_left}: not started"
         )
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -465,7 +566,7 @@ def run(args: argparse.Namespace) -> int:
     work.mkdir(parents=True, exist_ok=True)
     seconds = min(float(spec["call_seconds"]), args.seconds or float(spec["call_seconds"]))
     ctx = {"device": args.device, "commit": args.commit, "work": work / unit["name"], "log": out / "log.txt",
-           "deadline": Deadline(seconds), "root": work}  # fmt: skip
+           "deadline": Deadline(seconds), "root": work, "spec": spec}  # fmt: skip
     ctx["work"].mkdir(parents=True, exist_ok=True)
     start = time.time()
     record = {"unit": unit["name"], "kind": unit["kind"], "commit": args.commit, "card": device_card(),
@@ -497,8 +598,12 @@ LANDS = {
     "teachers": ("rows.json", "curve.csv", "run.tar"),  # and teacher_<object>.pt of each of the unit's objects
     "prior": ("prior.pt", "table.md", "table.csv", "run.tar"),
     "downstream": ("policy.pt", "table.md", "table.csv", "run.tar"),
+    "teacher": ("policy.pt", "table.md", "table.csv", "run.tar"),
+    "eval": ("table.md", "table.csv"),
 }
 """The files each kind's ``run`` writes beside ``unit.json`` and its landing reads."""
+ZOO_FOLDERS = {"prior": "priors", "downstream": "downstream", "teacher": "teachers"}
+"""The zoo folder of each kind that lands one file there (``zoo/<folder>/<unit>.pt``)."""
 NUMBER = int | float
 RECORD_FIELDS = {"unit": str, "status": str, "card": str, "commit": str, "gpu_minutes": NUMBER, "headline": str,
                  "command": str, "started": str}  # fmt: skip
@@ -628,8 +733,7 @@ def unit_files(unit: dict) -> list[str]:
 
 def read_record(path: Path, unit: dict) -> dict:
     """``unit.json``, checked: its fields, the unit, an NVIDIA card and a commit (a hash) of this repository."""
-    from zoo import card_problem, commit_problem
-
+    zoo = sibling("zoo")
     record = fields(path, read_json(path), RECORD_FIELDS, "the record")
     if record["unit"] != unit["name"] or record.get("kind", unit["kind"]) != unit["kind"]:
         raise CampaignError(
@@ -639,10 +743,10 @@ def read_record(path: Path, unit: dict) -> dict:
         raise CampaignError(f"{path}: status {record['status']!r}, not 'landed' or 'failed'")
     if record["status"] == "landed":
         fields(path, record, {"result": dict}, "the record of a landed unit")
-    problem = card_problem(record["card"])
+    problem = zoo.card_problem(record["card"])
     if problem:
         raise CampaignError(f"{path}: {problem}; campaign results come from a GPU")
-    problem = commit_problem(record["commit"], ROOT)
+    problem = zoo.commit_problem(record["commit"], ROOT)
     if problem:
         raise CampaignError(f"{path}: {problem}")
     return record
@@ -650,11 +754,11 @@ def read_record(path: Path, unit: dict) -> dict:
 
 def manifest_text(entries: dict[str, dict]) -> str:
     """``zoo/manifest.yaml`` with ``entries``, once the manifest reads and the zoo's other files match it."""
-    from zoo import ZooError, manifest_with, read_manifest, verify_files
+    from tacbpm.zoo import ZooError, read_manifest, verify_files
 
     try:
         verify_files(read_manifest(ROOT / "zoo"), ROOT / "zoo", skip=set(entries))
-        return manifest_with(entries, ROOT / "zoo")
+        return sibling("zoo").manifest_with(entries, ROOT / "zoo")
     except ZooError as e:
         raise CampaignError(str(e)) from None
 
@@ -664,8 +768,6 @@ def sha256(data: bytes) -> str:
 
 
 def land_ab(unit: dict, src: Path, record: dict, landing: Landing) -> None:
-    from ab_teacher import write_table
-
     from tacbpm.config_io import load_yaml
 
     row = fields(src / "row.json", read_json(src / "row.json"), AB_ROW_FIELDS, "the row")
@@ -677,7 +779,7 @@ def land_ab(unit: dict, src: Path, record: dict, landing: Landing) -> None:
     variants = load_yaml(REPO / unit.get("variants_file", "cfg/ab/teachers.yaml"))
     with tempfile.TemporaryDirectory() as tmp:  # ab_teacher writes its table to a file
         try:
-            write_table(rows, Path(tmp) / table.name, variants)
+            sibling("ab_teacher").write_table(rows, Path(tmp) / table.name, variants)
         except (KeyError, TypeError, ValueError) as e:
             raise CampaignError(f"{AB_ROWS}: a row does not make a table row ({type(e).__name__}: {e})") from None
         text = (Path(tmp) / table.name).read_text()
@@ -696,8 +798,6 @@ def land_bench(unit: dict, src: Path, record: dict, landing: Landing) -> None:
 
 
 def land_teachers(unit: dict, src: Path, record: dict, landing: Landing) -> None:
-    from zoo import eval_entry
-
     path = src / "rows.json"
     rows = teacher_rows(path)
     if sorted(r["object"] for r in rows) != sorted(unit["objects"]):
@@ -714,7 +814,7 @@ def land_teachers(unit: dict, src: Path, record: dict, landing: Landing) -> None
             "train_command": f"python tools/campaign.py run {unit['name']} (cfg/campaign/units.yaml)",
             "commit": record["commit"], "card": record["card"], "env_steps": r["env_steps"],
             "train_minutes": round(r["train_min"], 1), "substeps": r["substeps"], "sha256": sha256(files[name]),
-            "eval": eval_entry(s, on=record["card"], command=command),
+            "eval": sibling("zoo").eval_entry(s, on=record["card"], command=command),
         }  # fmt: skip
     manifest = manifest_text(entries)
     for name, data in files.items():
@@ -780,30 +880,49 @@ def teachers_table(new: dict[str, tuple[dict, list[dict]]] | None = None) -> str
     return "\n".join(lines) + "\n"
 
 
+def zoo_file(unit: dict) -> str:
+    """The file a prior, downstream or teacher unit lands, relative to zoo/ (``priors/<unit>.pt``)."""
+    return f"{ZOO_FOLDERS[unit['kind']]}/{unit['name']}.pt"
+
+
+def zoo_kind(unit: dict) -> str:
+    """The manifest's ``kind`` of a unit's zoo file: the policy's variant or ``teacher``, or which prior it is."""
+    if unit["kind"] != "prior":
+        return unit.get("variant") or unit["kind"]
+    if unit.get("no_tactile"):
+        return "prior_no_tactile"
+    return f"prior_{unit['tactile']}" if unit.get("tactile") else "prior"
+
+
 def land_policy(unit: dict, src: Path, record: dict, landing: Landing) -> None:
-    """A prior bundle (``zoo/priors/``) or a downstream policy (``zoo/downstream/``), its manifest entry and table."""
-    folder = "priors" if unit["kind"] == "prior" else "downstream"
+    """A prior bundle, a downstream policy or a teacher (``zoo/<folder>/<unit>.pt``), its manifest entry and table."""
+    from tacbpm.cli.eval import TABLE_TASKS
+
+    name, table = zoo_file(unit), unit.get("table", "transfer")
     data = (src / ("prior.pt" if unit["kind"] == "prior" else "policy.pt")).read_bytes()
     objects = unit.get("eval_objects") or [unit.get("object", "spheres")]
     entry = {
-        "file": f"{folder}/{unit['name']}.pt", "task": "InHandAnyPose", "object": unit.get("object", "spheres"),
-        "kind": unit.get("variant", "prior_no_tactile" if unit.get("no_tactile") else "prior"),
+        "file": name, "task": TABLE_TASKS[table], "object": unit.get("object", "spheres"), "kind": zoo_kind(unit),
         "train_command": f"python tools/campaign.py run {unit['name']} (cfg/campaign/units.yaml)",
         "commit": record["commit"], "card": record["card"], "env_steps": record["result"].get("env_steps", 0),
         "sha256": sha256(data),
         "eval": {"on": record["card"], "result": record["headline"],
                  "table": f"results/campaign/{unit['name']}/table.md",
-                 "command": f"tacbpm-eval --table {unit.get('table', 'transfer')} --runs {unit['name']}="
-                 f"zoo/{folder}/{unit['name']}.pt --objects {','.join(objects)} --episodes 1000 --device cuda:0"},
+                 "command": f"tacbpm-eval --table {table} --runs {unit['name']}=zoo/{name} --objects "
+                 f"{','.join(objects)} --episodes {unit.get('eval_attempts', 1000)} --device cuda:0"},
     }  # fmt: skip
-    manifest = manifest_text({f"{folder}/{unit['name']}": entry})
-    landing.write(ROOT / "zoo" / folder / f"{unit['name']}.pt", data)
+    manifest = manifest_text({name.removesuffix(".pt"): entry})
+    landing.write(ROOT / "zoo" / name, data)
     landing.write(ROOT / "zoo" / "manifest.yaml", manifest)
-    dest = RECORDS / unit["name"]
+    land_table(unit, src, record, landing)
+    for member, member_data in tar_files(src / "run.tar").items():
+        landing.write(RECORDS / unit["name"] / member, member_data)
+
+
+def land_table(unit: dict, src: Path, record: dict, landing: Landing) -> None:
+    """The unit's evaluation table (``table.md``, ``table.csv``) into ``results/campaign/<unit>/``."""
     for name in ("table.md", "table.csv"):
-        landing.write(dest / name, (src / name).read_bytes())
-    for name, member in tar_files(src / "run.tar").items():
-        landing.write(dest / name, member)
+        landing.write(RECORDS / unit["name"] / name, (src / name).read_bytes())
 
 
 LANDERS = {
@@ -812,6 +931,8 @@ LANDERS = {
     "teachers": land_teachers,
     "prior": land_policy,
     "downstream": land_policy,
+    "teacher": land_policy,
+    "eval": land_table,
 }
 """Each kind's landing: reads and checks the unit's files, and gives the Landing what they make."""
 
@@ -953,9 +1074,34 @@ def readme_results(spec: dict, records: dict[str, dict], queued: list[dict], tex
         body += ["| unit | result | card | commit | GPU min |", "|---|---|---|---|---|", *rows, ""]
     else:
         body += ["No unit has landed yet.", ""]
-    body += [f"Still queued: {', '.join(u['name'] for u in queued) or 'nothing'}.", "", end]
+    if queued:
+        head = ", ".join(u["name"] for u in queued[:3]) + (", ..." if len(queued) > 3 else "")
+        body += [f"Still queued: {len(queued)} units ({head}; all in results/campaign.md).", "", end]
+    else:
+        body += ["Still queued: nothing.", "", end]
     before, after = text.split(start, 1)[0], text.split(end, 1)[1]
     return before + "\n".join(body) + after
+
+
+def queue_lines(spec: dict) -> list[str]:
+    """``list``'s lines: per unit whether it landed, its YAML estimate, what it does.
+
+    Between them, the GPU minutes its record measured, or the estimate the landed units of its kind scale the YAML's
+    to (:func:`estimates`).
+    """
+    records = unit_records(spec)
+    minutes = estimates(spec, records)
+    width = max(len(u["name"]) for u in spec["units"])
+    lines = []
+    for u in spec["units"]:
+        record = records.get(u["name"])
+        if record is not None:
+            then = f"{record['gpu_minutes']:.1f} measured"
+        else:
+            then = f"~{minutes[u['name']]:.1f} scaled" if minutes[u["name"]] != u["minutes"] else ""
+        status = "landed" if landed(u) else "queued"
+        lines.append(f"{status:7s} {u['name']:{width}s} {u['minutes']:4.1f} min est {then:13s}  {u['what']}")
+    return lines
 
 
 def main() -> int:
@@ -985,8 +1131,7 @@ def main() -> int:
     args = parser.parse_args()
     try:
         if args.cmd == "list":
-            for u in load_queue()["units"]:
-                print(f"{'landed' if landed(u) else 'queued':7s} {u['name']:16s} ~{u['minutes']:4.1f} min  {u['what']}")
+            print("\n".join(queue_lines(load_queue())))
         elif args.cmd == "next":
             unit = next_unit(load_queue(), args.minutes_left)
             if unit is None:

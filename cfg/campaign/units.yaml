@@ -3,9 +3,11 @@
 #   python tools/campaign.py run UNIT --out $OUT --commit C --minutes-left M   # on the GPU machine
 #   python tools/campaign.py land UNIT <files_at>          # what came back -> zoo/, results/, the ledger
 # A unit writes only to its output folder (at most 8 files), ends inside `call_seconds`, and refuses to start
-# when the caller's GPU minutes left are fewer than its `minutes` (staging excluded). What it lands is final
-# (slim policies, rows, curve points); a unit lost mid-way is run again from the start.
-# Ledger: results/campaign.md (tools/campaign.py ledger). Unit kinds: ab, bench, teachers, prior, downstream.
+# when the caller's GPU minutes left are fewer than its estimate: its `minutes` (staging excluded), scaled by the
+# mean measured/estimated ratio of the landed units of its kind. What it lands is final (slim policies, rows,
+# curve points); a unit lost mid-way is run again from the start.
+# Ledger: results/campaign.md (tools/campaign.py ledger). Unit kinds: ab, bench, teachers, prior, downstream,
+# teacher, eval. Order is dependency order: what a unit reads (teachers, prior, pretrained, inputs) lands earlier.
 call_seconds: 570            # a device call's 600 s less the margin for starting Python and packing $OUT
 units:
   - name: substeps6
@@ -166,4 +168,262 @@ units:
     object: multi
     variant: single-scale
     prior: zoo/priors/prior-single-scale.pt
+    eval_objects: [multi]
+  # Table II's downstream rows: PPO from scratch, the no-tactile ablation and TacBPM, each trained on the eight seen
+  # sphere scales (`spheres`, strided worlds; the fast budget above) and checked on sphere_0.5; its cells come from
+  # eval units, one per method and object group: the seen scales, the unseen scales 1.1 and 1.2, the unseen shapes.
+  # (The paper's Unseen Avg. spans both unseen groups: it is the mean over the two groups' per-object rows.)
+  - <<: *downstream
+    name: spheres-main
+    what: TacBPM (residual latent on the tactile prior, decoder finetuned) on the eight seen sphere scales
+    object: spheres
+    eval_objects: [sphere_0.5]
+  - &t2eval
+    name: spheres-main-seen
+    kind: eval
+    minutes: 4.5
+    what: Table II, TacBPM on the seen sphere scales 0.3 ... 1.0 (1000 attempts each)
+    inputs: [spheres-main]
+    method: ours
+    table: sphere-generalist
+    eval_objects: &seen [sphere_0.3, sphere_0.4, sphere_0.5, sphere_0.6, sphere_0.7, sphere_0.8, sphere_0.9, sphere_1.0]
+  - &t2unseen
+    <<: *t2eval
+    name: spheres-main-unseen
+    minutes: 2.0
+    what: Table II, TacBPM on the unseen sphere scales 1.1 and 1.2
+    eval_objects: &unseen [sphere_1.1, sphere_1.2]
+  - &t2shapes
+    <<: *t2eval
+    name: spheres-main-shapes
+    minutes: 4.0
+    what: Table II, TacBPM on the unseen shapes (block_01, trash_can_01, switch_01, box_01, bottle_03, strawberry)
+    eval_objects: &shapes [block_01, trash_can_01, switch_01, box_01, bottle_03, strawberry]
+  - <<: *downstream
+    name: spheres-no-tactile
+    what: the no-tactile ablation (residual latent on the no-tactile prior) on the eight seen sphere scales
+    object: spheres
+    variant: no-tactile
+    prior: zoo/priors/prior-no-tactile.pt
+    eval_objects: [sphere_0.5]
+  - <<: *t2eval
+    name: spheres-no-tactile-seen
+    what: Table II, the no-tactile ablation on the seen sphere scales
+    inputs: [spheres-no-tactile]
+    method: no-tactile
+  - <<: *t2unseen
+    name: spheres-no-tactile-unseen
+    what: Table II, the no-tactile ablation on the unseen sphere scales 1.1 and 1.2
+    inputs: [spheres-no-tactile]
+    method: no-tactile
+  - <<: *t2shapes
+    name: spheres-no-tactile-shapes
+    what: Table II, the no-tactile ablation on the unseen shapes
+    inputs: [spheres-no-tactile]
+    method: no-tactile
+  - <<: *downstream
+    name: spheres-scratch
+    what: PPO from scratch (the teachers' action head, no prior) on the eight seen sphere scales
+    object: spheres
+    variant: scratch
+    prior: null
+    eval_objects: [sphere_0.5]
+  - <<: *t2eval
+    name: spheres-scratch-seen
+    what: Table II, PPO from scratch on the seen sphere scales
+    inputs: [spheres-scratch]
+    method: scratch
+  - <<: *t2unseen
+    name: spheres-scratch-unseen
+    what: Table II, PPO from scratch on the unseen sphere scales 1.1 and 1.2
+    inputs: [spheres-scratch]
+    method: scratch
+  - <<: *t2shapes
+    name: spheres-scratch-shapes
+    what: Table II, PPO from scratch on the unseen shapes
+    inputs: [spheres-scratch]
+    method: scratch
+  # Table IV: Axis-Conditioned Rotation (tacbpm-train --preset axis_rotation: object scale, friction, mass, gains,
+  # noise, pushes and gravity randomized). One policy per method on the table's six objects together (strided
+  # worlds, as Multi: 4 training units, not 24), 200 iterations of 8192 worlds, checked on block_03. Eval units
+  # give the other five objects: six signed axes each, 1000 attempts of 20 s per axis; the headline is the
+  # macro-average signed angle over the six axes and the drop rate, per object.
+  - &axis
+    <<: *downstream
+    name: axis-main
+    minutes: 7.5
+    what: TacBPM on Axis-Conditioned Rotation (one policy, six objects, six signed axes), evaluated on block_03
+    preset: axis_rotation
+    object: trash_can_02,strawberry,bottle_02,block_03,block_08,block_14
+    table: axis
+    eval_objects: [block_03]
+    eval_seconds: 200        # six command rows
+  - &axiseval
+    name: axis-main-trash_can_02-strawberry
+    kind: eval
+    minutes: 6.5
+    what: Table IV, TacBPM on trash_can_02 and strawberry (six signed axes, 1000 attempts each)
+    inputs: [axis-main]
+    method: ours
+    table: axis
+    eval_objects: &axis1 [trash_can_02, strawberry]
+  - &axiseval2
+    <<: *axiseval
+    name: axis-main-bottle_02-block_08
+    what: Table IV, TacBPM on bottle_02 and block_08
+    eval_objects: &axis2 [bottle_02, block_08]
+  - &axiseval3
+    <<: *axiseval
+    name: axis-main-block_14
+    minutes: 3.5
+    what: Table IV, TacBPM on block_14
+    eval_objects: &axis3 [block_14]
+  - <<: *axis
+    name: axis-frozen-decoder
+    what: the frozen-decoder ablation on Axis-Conditioned Rotation, evaluated on block_03
+    variant: frozen-decoder
+  - <<: *axiseval
+    name: axis-frozen-decoder-trash_can_02-strawberry
+    what: Table IV, the frozen-decoder ablation on trash_can_02 and strawberry
+    inputs: [axis-frozen-decoder]
+    method: frozen-decoder
+  - <<: *axiseval2
+    name: axis-frozen-decoder-bottle_02-block_08
+    what: Table IV, the frozen-decoder ablation on bottle_02 and block_08
+    inputs: [axis-frozen-decoder]
+    method: frozen-decoder
+  - <<: *axiseval3
+    name: axis-frozen-decoder-block_14
+    what: Table IV, the frozen-decoder ablation on block_14
+    inputs: [axis-frozen-decoder]
+    method: frozen-decoder
+  - <<: *axis
+    name: axis-no-tactile
+    what: the no-tactile ablation on Axis-Conditioned Rotation, evaluated on block_03
+    variant: no-tactile
+    prior: zoo/priors/prior-no-tactile.pt
+  - <<: *axiseval
+    name: axis-no-tactile-trash_can_02-strawberry
+    what: Table IV, the no-tactile ablation on trash_can_02 and strawberry
+    inputs: [axis-no-tactile]
+    method: no-tactile
+  - <<: *axiseval2
+    name: axis-no-tactile-bottle_02-block_08
+    what: Table IV, the no-tactile ablation on bottle_02 and block_08
+    inputs: [axis-no-tactile]
+    method: no-tactile
+  - <<: *axiseval3
+    name: axis-no-tactile-block_14
+    what: Table IV, the no-tactile ablation on block_14
+    inputs: [axis-no-tactile]
+    method: no-tactile
+  - <<: *axis
+    name: axis-scratch
+    what: PPO from scratch on Axis-Conditioned Rotation, evaluated on block_03
+    variant: scratch
+    prior: null
+  - <<: *axiseval
+    name: axis-scratch-trash_can_02-strawberry
+    what: Table IV, PPO from scratch on trash_can_02 and strawberry
+    inputs: [axis-scratch]
+    method: scratch
+  - <<: *axiseval2
+    name: axis-scratch-bottle_02-block_08
+    what: Table IV, PPO from scratch on bottle_02 and block_08
+    inputs: [axis-scratch]
+    method: scratch
+  - <<: *axiseval3
+    name: axis-scratch-block_14
+    what: Table IV, PPO from scratch on block_14
+    inputs: [axis-scratch]
+    method: scratch
+  # Table V: Grasp-to-AnyPose on the arm-hand. The rubber-hammer teacher (object scale 0.9 ... 1.1, the grasp_teacher
+  # preset) trains for what one call leaves (~7 min of 8192 worlds; the preset's budget is 5000 iterations, 671 M
+  # env steps: far short of the paper's teacher), the arm-hand prior is distilled from it, then TacBPM and PPO from
+  # scratch train on each of the four unseen tools (grasp_downstream), 1024 attempts each (failures as 20 cm, 20 deg).
+  - name: grasp-teacher
+    kind: teacher
+    minutes: 9.0
+    what: the rubber-hammer teacher (PPO with privileged state, object scale 0.9 ... 1.1), trained for one call
+    preset: grasp_teacher
+    object: rubber_hammer
+    worlds: 8192
+    iterations: 5000         # the preset's; the call's time stops it first
+    table: grasp
+    eval_objects: [rubber_hammer]
+    eval_attempts: 1024
+    eval_seconds: 90
+  - <<: *prior
+    name: prior-grasp
+    what: the arm-hand latent prior distilled from the rubber-hammer teacher (150 iterations, 8192 worlds)
+    teachers: zoo/teachers/grasp-teacher.pt
+    object: rubber_hammer    # the manifest's: its teacher's object
+    table: grasp
+    eval_objects: [rubber_hammer]
+    eval_attempts: 1024
+    eval_seconds: 90
+  - &grasp
+    <<: *downstream
+    name: small_hammer-main
+    minutes: 8.0
+    what: TacBPM on Grasp-to-AnyPose with small_hammer (residual latent on the arm-hand prior, decoder finetuned)
+    preset: grasp_downstream
+    object: small_hammer
+    prior: zoo/priors/prior-grasp.pt
+    table: grasp
+    eval_objects: [small_hammer]
+    eval_attempts: 1024
+    eval_seconds: 90
+  - &grasp_scratch
+    <<: *grasp
+    name: small_hammer-scratch
+    what: PPO from scratch (the teachers' action head, no prior) on Grasp-to-AnyPose with small_hammer
+    variant: scratch
+    prior: null
+  - <<: *grasp
+    name: blue_brush-main
+    what: TacBPM on Grasp-to-AnyPose with blue_brush
+    object: blue_brush
+    eval_objects: [blue_brush]
+  - <<: *grasp_scratch
+    name: blue_brush-scratch
+    what: PPO from scratch on Grasp-to-AnyPose with blue_brush
+    object: blue_brush
+    eval_objects: [blue_brush]
+  - <<: *grasp
+    name: staples_marker-main
+    what: TacBPM on Grasp-to-AnyPose with staples_marker
+    object: staples_marker
+    eval_objects: [staples_marker]
+  - <<: *grasp_scratch
+    name: staples_marker-scratch
+    what: PPO from scratch on Grasp-to-AnyPose with staples_marker
+    object: staples_marker
+    eval_objects: [staples_marker]
+  - <<: *grasp
+    name: mallet_hammer-main
+    what: TacBPM on Grasp-to-AnyPose with mallet_hammer
+    object: mallet_hammer
+    eval_objects: [mallet_hammer]
+  - <<: *grasp_scratch
+    name: mallet_hammer-scratch
+    what: PPO from scratch on Grasp-to-AnyPose with mallet_hammer
+    object: mallet_hammer
+    eval_objects: [mallet_hammer]
+  # Beyond the paper: a prior that also reads the fingertip taxel grids (tacbpm-distill --model.tactile taxels, the
+  # default 10 x 7 grid per pad) from the same eight teachers and budget, and TacBPM on it on block_03 and Multi,
+  # beside the pads prior's rows (block_03-main, multi-main).
+  - <<: *prior
+    name: prior-taxels
+    what: the taxel latent prior (pads and taxel grids) from zoo/teachers_spheres, same budget and evaluation
+    tactile: taxels
+  - <<: *downstream
+    name: block_03-taxels
+    what: TacBPM on the taxel prior on block_03 (beside block_03-main)
+    prior: zoo/priors/prior-taxels.pt
+  - <<: *downstream
+    name: multi-taxels
+    what: TacBPM on the taxel prior on Multi (beside multi-main)
+    object: multi
+    prior: zoo/priors/prior-taxels.pt
     eval_objects: [multi]

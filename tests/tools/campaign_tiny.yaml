@@ -43,3 +43,12 @@ units:
     table: transfer
     eval_objects: [block_03]
     eval_attempts: 2
+  - name: eval-tiny
+    kind: eval
+    minutes: 1.0
+    what: the landed tiny TacBPM policy on a seen and an unseen sphere scale (Table II's layout)
+    inputs: [downstream-tiny]
+    method: ours
+    table: sphere-generalist
+    eval_objects: [sphere_0.3, sphere_1.1]
+    eval_attempts: 2

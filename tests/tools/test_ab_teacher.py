@@ -52,8 +52,7 @@ def test_ab_rows_are_resumable_and_carry_their_overrides(repo_root, tmp_path):
     assert [r["variant"] for r in rows] == ["a", "b"]
     table = (out / "teachers.md").read_text()
     assert "| a | test | CPU | CPU |" in table and '"object_rot_dist_inv": 0.0' in table
-    (run_b,) = (root / "b").glob("InHandAnyPose/*")
-    config = yaml.safe_load((run_b / "config.yaml").read_text())
+    config = yaml.safe_load((root / "b" / "run" / "config.yaml").read_text())  # the folder it named (--run-dir)
     assert config["env"]["reward"]["object_rot_dist_inv"] == 0.0 and config["agent"]["reward_scale"] == 1.0
     with tarfile.open(out / "b.tar") as tar:
         (ckpt,) = [m for m in tar.getmembers() if m.name.endswith(".pt")]
@@ -69,7 +68,7 @@ def test_state_tar_carries_each_unfinished_variant_newest_checkpoint(repo_root, 
     (root / "rows.jsonl").parent.mkdir(parents=True)
     (root / "rows.jsonl").write_text(json.dumps({"variant": "done"}) + "\n")
     for variant, iterations in (("done", (9,)), ("going", (4, 12))):
-        run = root / variant / "InHandAnyPose" / f"2026_{variant}"
+        run = root / variant / "run"
         run.mkdir(parents=True)
         (root / variant / "preset.yaml").write_text("task: InHandAnyPose\n")
         (run / "config.yaml").write_text("task: InHandAnyPose\n")
@@ -79,9 +78,9 @@ def test_state_tar_carries_each_unfinished_variant_newest_checkpoint(repo_root, 
     ab_teacher.save_state(root, tmp_path / "state.tar")
     with tarfile.open(tmp_path / "state.tar") as tar:
         names = set(tar.getnames())
-    going = "going/InHandAnyPose/2026_going/"
+    going = "going/run/"
     assert {f"{going}model_12.pt", f"{going}config.yaml", f"{going}log.mcap", "going/preset.yaml"} <= names
-    assert f"{going}model_4.pt" not in names and not any(n.startswith("done/InHandAnyPose") for n in names)
+    assert f"{going}model_4.pt" not in names and not any(n.startswith("done/run") for n in names)
     fresh = tmp_path / "fresh"
     assert ab_teacher.restore_state(tmp_path / "state.tar", fresh) == len(names)
     assert torch.load(fresh / going / "model_12.pt")["iter"] == 12

@@ -15,8 +15,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tools"))
 import campaign as c  # noqa: E402
 
 
-def campaign(repo_root, root, *args, ok=True):
-    env = {**os.environ, "TACBPM_CAMPAIGN": str(repo_root / TINY), "TACBPM_CAMPAIGN_ROOT": str(root)}
+def campaign(repo_root, root, *args, ok=True, queue=TINY):
+    env = {**os.environ, "TACBPM_CAMPAIGN": str(repo_root / queue), "TACBPM_CAMPAIGN_ROOT": str(root)}
     done = subprocess.run(
         [sys.executable, "tools/campaign.py", *args], cwd=repo_root, env=env, capture_output=True, text=True
     )
@@ -29,6 +29,12 @@ def git(root, *args):
     return subprocess.run(["git", *args], cwd=root, check=True, capture_output=True, text=True).stdout.strip()
 
 
+def commit_all(root, message):
+    """Commit everything under ``root``: what a landing wrote is then landed (``next`` reads git)."""
+    git(root, "add", ".")
+    git(root, "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", message)
+
+
 @pytest.fixture
 def landing_repo(tmp_path):
     """An empty repository to land into, with one commit (the one the units name)."""
@@ -37,8 +43,7 @@ def landing_repo(tmp_path):
     (root / "zoo" / "manifest.yaml").write_text("{}\n")
     (root / "README.md").write_text("# x\n\n## Results\n\n" + "\n".join(c.README_MARKERS) + "\n\n## Next\n")
     git(root, "init", "-q")
-    git(root, "-c", "user.name=t", "-c", "user.email=t@t", "add", ".")
-    git(root, "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "start")
+    commit_all(root, "start")
     return root, git(root, "rev-parse", "--short", "HEAD")
 
 
@@ -66,13 +71,7 @@ def test_teachers_unit_runs_lands_and_next_moves_on(repo_root, landing_repo, tmp
     assert [r["object"] for r in rows] == ["sphere_0.3", "sphere_0.7"]
     assert all(r["env_steps"] == 128 and r["summary"]["attempts"] == 4 and r["substeps"] == 10 for r in rows)
 
-    refused = campaign(repo_root, root, "land", "teachers-tiny", str(out), ok=False)
-    assert refused.returncode == 2 and "campaign results come from a GPU" in refused.stderr
-    as_gpu_record(out, "0123456")
-    refused = campaign(repo_root, root, "land", "teachers-tiny", str(out), ok=False)
-    assert refused.returncode == 2 and "not a commit in this repository" in refused.stderr
-
-    as_gpu_record(out, commit)
+    as_gpu_record(out, commit)  # a CPU card or a commit not of this repository is refused: BREAKS' cases
     campaign(repo_root, root, "land", "teachers-tiny", str(shared))  # the unit's folder is found in it
     manifest = yaml.safe_load((root / "zoo" / "manifest.yaml").read_text())
     entry = manifest["teachers_spheres/teacher_sphere_0.3"]
@@ -91,11 +90,32 @@ def test_teachers_unit_runs_lands_and_next_moves_on(repo_root, landing_repo, tmp
     assert "| teachers-tiny | sphere_0.3 0.0 %" in readme and readme.endswith("## Next\n")
     # landed only once committed: the queue reads git, not the files
     assert "queued  teachers-tiny" in campaign(repo_root, root, "list").stdout
-    git(root, "add", ".")
-    git(root, "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "land teachers-tiny")
+    commit_all(root, "land teachers-tiny")
     listing = campaign(repo_root, root, "list").stdout
     assert "landed  teachers-tiny" in listing and "queued  ab-tiny" in listing
     assert campaign(repo_root, root, "next").stdout.strip() == "ab-tiny"
+
+
+def test_eval_unit_evaluates_what_its_input_landed_and_lands_the_table(repo_root, landing_repo, tmp_path, tiny_run):
+    root, commit = landing_repo
+    out, work = tmp_path / "eval-tiny", str(tmp_path / "work")
+    early = campaign(repo_root, root, "run", "eval-tiny", "--out", str(out), "--commit", commit, ok=False)
+    assert early.returncode == 2 and "needs ['results/campaign/downstream-tiny.json']" in early.stderr
+    # its input lands (made without running it: the session's tiny teacher run stands in for its policy)
+    down = fake_unit_output(tmp_path / "down", "downstream-tiny", commit, policy=tiny_run / "model_1.pt")
+    campaign(repo_root, root, "land", "downstream-tiny", str(down))
+    campaign(repo_root, root, "run", "eval-tiny", "--out", str(out), "--commit", commit, "--device", "cpu",
+             "--work", work)  # fmt: skip
+    assert sorted(p.name for p in out.iterdir()) == ["log.txt", "table.csv", "table.md", "unit.json"]
+    record = as_gpu_record(out, commit)
+    assert record["status"] == "landed" and record["result"] == {"evaluated": "zoo/downstream/downstream-tiny.pt"}
+    assert record["headline"].startswith("Seen Avg. ") and ", Unseen Avg. " in record["headline"]
+    assert "zoo/downstream/downstream-tiny.pt" in (out / "log.txt").read_text()  # the landed file, not a copy
+    campaign(repo_root, root, "land", "eval-tiny", str(out))
+    landed = root / "results" / "campaign" / "eval-tiny"
+    assert sorted(p.name for p in landed.iterdir()) == ["table.csv", "table.md"]
+    assert "| sphere_0.3 |" in (landed / "table.md").read_text() and "ours Succ." in (landed / "table.md").read_text()
+    assert "| eval-tiny | landed | NVIDIA test card |" in (root / "results" / "campaign.md").read_text()
 
 
 @pytest.mark.slow
@@ -124,6 +144,9 @@ def test_prior_and_downstream_units_run_on_the_landed_zoo_and_land(repo_root, la
     from tacbpm.eval.policy import checkpoint_config
 
     assert checkpoint_config(root / "zoo" / "downstream" / "downstream-tiny.pt")["variant"] == "main"
+    evaluated = run_and_land("eval-tiny")  # the landed policy, evaluated again on another layout
+    assert evaluated["result"]["evaluated"] == "zoo/downstream/downstream-tiny.pt"
+    assert "Seen Avg." in evaluated["headline"] and "Unseen Avg." in evaluated["headline"]
 
 
 def test_units_refuse_what_they_cannot_finish(repo_root, landing_repo, tmp_path):
@@ -169,18 +192,27 @@ def test_the_real_queue_is_well_formed(repo_root, tmp_path):
     assert names[:2] == ["substeps6", "bench"] and "teachers-06-10" in names
     teachers = [o for u in spec["units"] if u["kind"] == "teachers" for o in u["objects"]]
     assert sorted(teachers) == sorted(f"sphere_{s / 10:.1f}" for s in range(3, 11))  # each scale once
-    assert all(u["minutes"] <= 9 for u in spec["units"])  # each fits one call after staging
+    from tacbpm_tasks import list_objects
+
+    objects = {o for u in spec["units"] for o in [*u.get("eval_objects", []), *u.get("object", "").split(",")] if o}
+    assert objects - {"multi", "spheres"} <= set(list_objects())  # every object a unit names is an asset
     bad = yaml.safe_load((repo_root / "cfg" / "campaign" / "units.yaml").read_text())
-    bad["units"].append(dict(bad["units"][0]))
-    path = tmp_path / "campaign_dupe.yaml"
-    path.write_text(yaml.safe_dump(bad))
-    with pytest.raises(c.CampaignError, match="appear twice"):
-        c.load_queue(path)
+    path = tmp_path / "campaign_bad.yaml"
+    for change, refusal in ((lambda units: units.append(dict(units[0])), "appear twice"),
+                            (lambda units: units[0].update(inputs=["bench"]), "no unit before it"),
+                            (lambda units: units.append({**units[-1], "name": "x", "kind": "eval", "inputs": ["bench"],
+                                                         "method": "m"}), "one input, a unit of kind")):  # fmt: skip
+        units = [dict(u) for u in bad["units"]]
+        change(units)
+        path.write_text(yaml.safe_dump({**bad, "units": units}))
+        with pytest.raises(c.CampaignError, match=refusal):
+            c.load_queue(path)
 
 
 def test_next_fills_the_lease_with_the_first_unit_that_fits_and_never_one_that_waits(repo_root, monkeypatch):
     spec = c.load_queue(repo_root / "cfg" / "campaign" / "units.yaml")
     monkeypatch.setattr(c, "landed", lambda u: False)  # nothing landed, whatever this checkout holds
+    monkeypatch.setattr(c, "unit_records", lambda spec: {})  # and nothing measured: the YAML's estimates
     assert c.next_unit(spec)["name"] == "substeps6"
     assert c.next_unit(spec, 6.5)["name"] == "bench"  # the lease's tail: a later short unit, not nothing
     assert c.next_unit(spec, 3.5)["name"] == "bench-taxels"
@@ -197,17 +229,58 @@ def test_next_fills_the_lease_with_the_first_unit_that_fits_and_never_one_that_w
     assert c.next_unit(spec, 9.0)["kind"] == "prior"
 
 
-def test_every_input_a_unit_reads_is_landed_by_an_earlier_unit(repo_root):
-    """The queue's order is its dependency order: no unit waits on a file that only a later unit makes."""
-    made = set()
+def test_every_unit_reads_only_what_an_earlier_unit_lands_and_fits_a_call(repo_root):
+    """The queue's order is its dependency order: no unit waits on a file or a unit that only a later one makes."""
+    made, before = set(), set()
     for unit in c.load_queue(repo_root / "cfg" / "campaign" / "units.yaml")["units"]:
+        assert unit["minutes"] <= 9, f"{unit['name']}: {unit['minutes']} min does not fit one call after staging"
         for key in ("teachers", "prior", "pretrained"):
             if unit.get(key):
                 assert unit[key] in made, f"{unit['name']} reads {unit[key]}, which no earlier unit lands"
+        for name in unit.get("inputs", []):
+            assert name in before, f"{unit['name']} reads the unit {name}, which is not earlier in the queue"
         if unit["kind"] == "teachers":
             made |= {"zoo/teachers_spheres", *(f"zoo/teachers_spheres/teacher_{o}.pt" for o in unit["objects"])}
-        if unit["kind"] == "prior":
-            made.add(f"zoo/priors/{unit['name']}.pt")
+        if unit["kind"] in c.ZOO_FOLDERS:
+            made.add(f"zoo/{c.zoo_file(unit)}")
+        before.add(unit["name"])
+
+
+def test_estimates_follow_the_minutes_landed_units_of_their_kind_measured(repo_root, landing_repo, tmp_path):
+    root, commit = landing_repo
+    queue = tmp_path / "queue.yaml"
+    queue.write_text(yaml.safe_dump({"call_seconds": 570, "units": [
+        {"name": "b1", "kind": "bench", "minutes": 4.0, "what": "a bench", "worlds": [8]},
+        {"name": "b2", "kind": "bench", "minutes": 2.0, "what": "another", "worlds": [8]},
+        {"name": "b3", "kind": "bench", "minutes": 3.0, "what": "a third", "worlds": [8]},
+        {"name": "p1", "kind": "prior", "minutes": 3.0, "what": "a prior", "teachers": "zoo"},
+    ]}))  # fmt: skip
+    spec = c.load_queue(queue)
+    assert c.estimates(spec, {}) == {"b1": 4.0, "b2": 2.0, "b3": 3.0, "p1": 3.0}  # nothing landed: the YAML's
+    records = {"b1": {"gpu_minutes": 2.0}, "b2": {"gpu_minutes": 2.0}}  # ratios 0.5 and 1.0: mean 0.75
+    assert c.estimates(spec, records) == {"b1": 3.0, "b2": 1.5, "b3": 2.25, "p1": 3.0}  # no prior landed: as is
+
+    def record(name, minutes):
+        path = root / "results" / "campaign" / f"{name}.json"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps({"unit": name, "kind": "bench", "status": "landed", "card": "NVIDIA test card",
+                                    "commit": commit, "gpu_minutes": minutes, "headline": "x", "command": "x",
+                                    "started": "2025-01-01T00:00:00+00:00", "result": {}}))  # fmt: skip
+
+    record("b1", 2.0)  # measured half its estimate: b3 is then a 1.5-minute unit
+    commit_all(root, "land b1")
+    assert campaign(repo_root, root, "next", "--minutes-left", "1.6", queue=queue).stdout.strip() == "b2"  # 1.0
+    record("b2", 2.0)
+    commit_all(root, "land b2")
+    assert campaign(repo_root, root, "next", "--minutes-left", "2.3", queue=queue).stdout.strip() == "b3"  # 2.25
+    assert campaign(repo_root, root, "next", "--minutes-left", "2.2", queue=queue, ok=False).returncode == 1  # p1: 3
+    listing = campaign(repo_root, root, "list", queue=queue).stdout.splitlines()
+    assert listing[0].split()[:6] == ["landed", "b1", "4.0", "min", "est", "2.0"] and "measured" in listing[0]
+    assert listing[2].split()[:6] == ["queued", "b3", "3.0", "min", "est", "~2.2"] and "scaled" in listing[2]
+    assert listing[3].split()[:6] == ["queued", "p1", "3.0", "min", "est", "a"]  # a prior: none measured yet
+    refused = campaign(repo_root, root, "run", "b3", "--out", str(tmp_path / "o"), "--commit", commit,
+                       "--minutes-left", "2.2", "--device", "cpu", queue=queue, ok=False)  # fmt: skip
+    assert refused.returncode == 2 and "needs about 2.2 GPU minutes" in refused.stderr  # run refuses as next does
 
 
 def test_baseline_units_pass_their_one_teacher_and_their_pretrained_actor(repo_root, monkeypatch, tmp_path):
@@ -220,13 +293,19 @@ def test_baseline_units_pass_their_one_teacher_and_their_pretrained_actor(repo_r
 
     monkeypatch.setattr(c, "sh", stop)
     ctx = {"device": "cpu", "work": tmp_path, "log": tmp_path / "log.txt", "deadline": c.Deadline(570)}
-    for name, run in (("prior-single-scale", c.run_prior), ("block_03-pretrained-actor", c.run_downstream)):
+    for name, run in (("prior-single-scale", c.run_prior), ("block_03-pretrained-actor", c.run_policy),
+                      ("prior-taxels", c.run_prior), ("grasp-teacher", c.run_policy)):  # fmt: skip
         with pytest.raises(c.CampaignError, match="stopped"):
             run(units[name], tmp_path, ctx)
-    single, pretrained = commands
+    single, pretrained, taxels, teacher = commands
     assert single[single.index("--only") + 1] == "sphere_1.0" and "--no-tactile" not in single
     assert pretrained[pretrained.index("--variant") + 1] == "pretrained-actor" and "--prior" not in pretrained
     assert pretrained[pretrained.index("--pretrained") + 1].endswith("zoo/teachers_spheres/teacher_sphere_1.0.pt")
+    assert taxels[taxels.index("--model.tactile") + 1] == "taxels"
+    assert "--variant" not in teacher and teacher[teacher.index("--preset") + 1] == "grasp_teacher"
+    for cmd in commands:  # each run goes where the tool says, and is read there (no --log-root to search)
+        run_dir = Path(cmd[cmd.index("--run-dir") + 1])
+        assert run_dir.parent == tmp_path / "runs" and "--log-root" not in cmd
 
 
 # ------------------------------------------------------------------------- landing: checked before written
@@ -235,8 +314,10 @@ SUMMARY = {"attempts": 4, "success": 0.5, "success_ci": 0.1, "success_wilson_low
            "steps": 10.0, "drop": 0.0}  # fmt: skip
 
 
-def fake_unit_output(out, unit, commit, *, status="landed"):
-    """What a GPU call of ``unit`` (teachers-tiny, ab-tiny or prior-tiny) brings back, made without running it."""
+def fake_unit_output(out, unit, commit, *, status="landed", policy=None):
+    """What a GPU call of ``unit`` (teachers-tiny, ab-tiny, prior-tiny, or downstream-tiny with ``policy`` as its
+    policy) brings back, made without running it."""
+    import shutil
     import tarfile
 
     import torch
@@ -269,7 +350,10 @@ def fake_unit_output(out, unit, commit, *, status="landed"):
         (out / "row.json").write_text(json.dumps(row))
     else:
         (out / "curve.csv").unlink()
-        torch.save({"meta": {"iteration": 0, "env_steps": 4}}, out / "prior.pt")
+        if kind == "prior":
+            torch.save({"meta": {"iteration": 0, "env_steps": 4}}, out / "prior.pt")
+        else:
+            shutil.copy(policy, out / "policy.pt")
         (out / "table.md").write_text("| method | x |\n")
         (out / "table.csv").write_text("method,x\n")
     return out
