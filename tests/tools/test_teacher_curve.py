@@ -4,11 +4,6 @@ import csv
 import subprocess
 import sys
 
-from tacbpm.cli import train as train_cli
-
-TINY = ["--task", "InHandAnyPose", "--object", "sphere_0.5", "--device", "cpu", "--no-progress", "--num-envs", "4"]
-TINY += ["--agent.num-steps-per-env", "4", "--agent.save-interval", "1", "--max-iterations", "3"]
-
 
 def curve(repo_root, *args):
     done = subprocess.run(
@@ -18,9 +13,8 @@ def curve(repo_root, *args):
     return done.stdout
 
 
-def test_curve_rows_follow_the_run_and_are_cached(repo_root, tmp_path):
-    assert train_cli.main([*TINY, "--log-root", str(tmp_path / "runs")]) == 0
-    (run,) = (tmp_path / "runs" / "InHandAnyPose").iterdir()
+def test_curve_rows_follow_the_run_and_are_cached(repo_root, tmp_path, tiny_run):
+    run = tiny_run  # read only: the curve and its cache go to tmp_path
     ckpts = sorted(run.glob("model_*.pt"), key=lambda p: int(p.stem.split("_")[1]))
     assert len(ckpts) >= 2
     out = tmp_path / "curve"
