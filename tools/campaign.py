@@ -63,6 +63,7 @@ import functools
 import hashlib
 import importlib.util
 import json
+import math
 import os
 import shutil
 import subprocess
@@ -433,6 +434,16 @@ def pack_run(run: Path, path: Path, *, logs: bool) -> None:
             tar.add(p, arcname=p.name)
 
 
+def eval_worlds(attempts: int, most: int = 8192) -> int:
+    """Worlds that run ``attempts`` episodes in the fewest rounds of at most ``most`` worlds (the training's count).
+
+    1024 attempts run once on 1024 worlds, not twice on 1000: the evaluation waits for every world's episodes of
+    a round, so a second round doubles its time.
+    """
+    rounds = math.ceil(attempts / most)
+    return math.ceil(attempts / rounds)
+
+
 def eval_table(unit: dict, policies: dict[str, str], out: Path, ctx: dict) -> dict:
     """``tacbpm-eval --table <unit's table>`` of ``policies`` on the unit's ``eval_objects``; returns the CSV rows.
 
@@ -442,7 +453,7 @@ def eval_table(unit: dict, policies: dict[str, str], out: Path, ctx: dict) -> di
     attempts = int(unit.get("eval_attempts", 1000))
     runs = ",".join(f"{m}={c}" for m, c in policies.items())
     cmd = [sys.executable, "-m", "tacbpm.cli.eval", "--table", unit.get("table", "transfer"), "--runs", runs,
-           "--episodes", str(attempts), "--num-envs", str(min(attempts, 1000)), "--device", ctx["device"],
+           "--episodes", str(attempts), "--num-envs", str(eval_worlds(attempts)), "--device", ctx["device"],
            "--out", str(out), "--name", "table"]  # fmt: skip
     if unit.get("eval_objects"):
         cmd += ["--objects", ",".join(unit["eval_objects"])]

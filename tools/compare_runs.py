@@ -4,7 +4,8 @@ For refactors that must not change what training computes: make the same runs wi
 after (e.g. the commands of ``tests/tacbpm/data/checkpoints_f302a6a/README.md`` in a worktree of each commit)
 and compare. Run folders are matched by their log root (``<root>/<name>/<task>/<stamp>``: the stamps differ);
 within a checkpoint every tensor is compared with ``torch.equal`` (weights, optimizer, normalizers, RNG streams,
-the curriculum), and the iteration and step counts too. The run config (paths, command lines) is left out.
+the curriculum), and the entries, iteration and step counts too. The run config (paths, command lines) is
+left out.
 
     python tools/compare_runs.py /tmp/fx_before /tmp/fx_after       # exit 1 on any difference
 """
@@ -59,6 +60,7 @@ def compare(a: Path, b: Path) -> tuple[int, list[str]]:
         problems += [f"{key}: {name} in one tree only" for name in sorted(files_a ^ files_b)]
         for name in sorted(files_a & files_b):
             pa, pb = read_checkpoint(runs_a[key] / name), read_checkpoint(runs_b[key] / name)
+            problems += [f"{key}/{name}: entry {k} in one only" for k in sorted(pa.keys() ^ pb.keys())]
             ta, tb = dict(tensors(pa)), dict(tensors(pb))
             problems += [f"{key}/{name}: {t} in one only" for t in sorted(ta.keys() ^ tb.keys())]
             for t in sorted(ta.keys() & tb.keys()):

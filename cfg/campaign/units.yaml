@@ -64,6 +64,7 @@ units:
     minutes: 9.0
     what: the tactile latent prior from zoo/teachers_spheres (150 iterations, 8192 worlds), seen and unseen spheres
     teachers: zoo/teachers_spheres
+    inputs: [teachers-03-07, teachers-04-08, teachers-05-09, teachers-06-10]   # all eight, not the first two
     worlds: 8192
     iterations: 150
     table: sphere-generalist
@@ -186,19 +187,19 @@ units:
     inputs: [spheres-main]
     method: ours
     table: sphere-generalist
-    eval_objects: &seen [sphere_0.3, sphere_0.4, sphere_0.5, sphere_0.6, sphere_0.7, sphere_0.8, sphere_0.9, sphere_1.0]
+    eval_objects: [sphere_0.3, sphere_0.4, sphere_0.5, sphere_0.6, sphere_0.7, sphere_0.8, sphere_0.9, sphere_1.0]
   - &t2unseen
     <<: *t2eval
     name: spheres-main-unseen
     minutes: 2.0
     what: Table II, TacBPM on the unseen sphere scales 1.1 and 1.2
-    eval_objects: &unseen [sphere_1.1, sphere_1.2]
+    eval_objects: [sphere_1.1, sphere_1.2]
   - &t2shapes
     <<: *t2eval
     name: spheres-main-shapes
     minutes: 4.0
     what: Table II, TacBPM on the unseen shapes (block_01, trash_can_01, switch_01, box_01, bottle_03, strawberry)
-    eval_objects: &shapes [block_01, trash_can_01, switch_01, box_01, bottle_03, strawberry]
+    eval_objects: [block_01, trash_can_01, switch_01, box_01, bottle_03, strawberry]
   - <<: *downstream
     name: spheres-no-tactile
     what: the no-tactile ablation (residual latent on the no-tactile prior) on the eight seen sphere scales
@@ -266,18 +267,18 @@ units:
     inputs: [axis-main]
     method: ours
     table: axis
-    eval_objects: &axis1 [trash_can_02, strawberry]
+    eval_objects: [trash_can_02, strawberry]
   - &axiseval2
     <<: *axiseval
     name: axis-main-bottle_02-block_08
     what: Table IV, TacBPM on bottle_02 and block_08
-    eval_objects: &axis2 [bottle_02, block_08]
+    eval_objects: [bottle_02, block_08]
   - &axiseval3
     <<: *axiseval
     name: axis-main-block_14
     minutes: 3.5
     what: Table IV, TacBPM on block_14
-    eval_objects: &axis3 [block_14]
+    eval_objects: [block_14]
   - <<: *axis
     name: axis-frozen-decoder
     what: the frozen-decoder ablation on Axis-Conditioned Rotation, evaluated on block_03
@@ -357,6 +358,7 @@ units:
     name: prior-grasp
     what: the arm-hand latent prior distilled from the rubber-hammer teacher (150 iterations, 8192 worlds)
     teachers: zoo/teachers/grasp-teacher.pt
+    inputs: [grasp-teacher]
     object: rubber_hammer    # the manifest's: its teacher's object
     table: grasp
     eval_objects: [rubber_hammer]

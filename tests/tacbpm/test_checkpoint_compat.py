@@ -48,6 +48,7 @@ def test_a_run_of_the_earlier_code_resumes(runs, kind):
     assert main(["--resume", str(run), "--max-iterations", "2", "--no-progress"]) == 0
     second = read_checkpoint(run / "model_1.pt")
     assert second["kind"] == first["kind"] == kind.removesuffix("_downstream")
+    assert second.keys() == first.keys()  # the same entries (rsl_rl's runner reads ``infos``, for one)
     assert (second["iter"], second["env_steps"]) == (1, 2 * first["env_steps"])
     assert second["config"]["env"] == first["config"]["env"]  # the same run, continued
     if kind == "multi_teacher":  # the per-teacher files are rewritten in the same layout

@@ -231,15 +231,19 @@ def test_next_fills_the_lease_with_the_first_unit_that_fits_and_never_one_that_w
 
 def test_every_unit_reads_only_what_an_earlier_unit_lands_and_fits_a_call(repo_root):
     """The queue's order is its dependency order: no unit waits on a file or a unit that only a later one makes."""
-    made, before = set(), set()
+    made, before, teacher_units = set(), set(), set()
     for unit in c.load_queue(repo_root / "cfg" / "campaign" / "units.yaml")["units"]:
         assert unit["minutes"] <= 9, f"{unit['name']}: {unit['minutes']} min does not fit one call after staging"
         for key in ("teachers", "prior", "pretrained"):
             if unit.get(key):
                 assert unit[key] in made, f"{unit['name']} reads {unit[key]}, which no earlier unit lands"
+        if unit.get("teachers") == "zoo/teachers_spheres":  # the folder exists once the first pair has landed
+            missing = teacher_units - set(unit.get("inputs", []))
+            assert not missing, f"{unit['name']} distils zoo/teachers_spheres without waiting for {sorted(missing)}"
         for name in unit.get("inputs", []):
             assert name in before, f"{unit['name']} reads the unit {name}, which is not earlier in the queue"
         if unit["kind"] == "teachers":
+            teacher_units.add(unit["name"])
             made |= {"zoo/teachers_spheres", *(f"zoo/teachers_spheres/teacher_{o}.pt" for o in unit["objects"])}
         if unit["kind"] in c.ZOO_FOLDERS:
             made.add(f"zoo/{c.zoo_file(unit)}")

@@ -149,7 +149,13 @@ class LatentDistillation:
     # ------------------------------------------------------------------ rsl_rl's algorithm interface
     @torch.no_grad()
     def act(self, obs: TensorDict) -> torch.Tensor:
-        """The student's action for every world (DAgger); the teacher labels the same states for the step."""
+        """The student's action for every world (DAgger); the teacher labels the same states for the step.
+
+        Raises:
+            RuntimeError: Without a ``teacher`` (then store steps with :meth:`record`).
+        """
+        if self.teacher is None:
+            raise RuntimeError("LatentDistillation.act needs a teacher to label the states (teacher=...)")
         state, goal, cue = self.student.state_of(obs), obs["goal"], obs["object_cue"]
         action = self.student_action(state, goal, cue)
         label = self.teacher(obs)

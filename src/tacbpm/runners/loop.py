@@ -60,6 +60,12 @@ class RolloutLoop(ABC):
     """Environment steps collected so far (over resumes)."""
     current_learning_iteration: int = 0
     """Next iteration to run."""
+    alg: object
+    """The algorithm (rsl_rl's interface, see the class docstring)."""
+    num_steps: int
+    """Control steps per world and iteration."""
+    save_interval: int
+    """Iterations between checkpoints."""
     _warned: frozenset[str] = frozenset()
     """Environment counters already warned about (:func:`warn_env_counts`)."""
     _writer: McapLogWriter | None = None
@@ -98,11 +104,11 @@ class RolloutLoop(ABC):
             self._writer.stop()
 
     def begin(self) -> None:
-        """Before the first iteration: open the log, training mode, rank 0's networks on every rank."""
-        self.open_log()
+        """Before the first iteration: training mode, rank 0's networks on every rank, then the log opened."""
         self.alg.train_mode()
         if self.distributed:
             self.alg.broadcast_parameters()
+        self.open_log()
 
     def end(self, *, aborted: bool) -> None:
         """After the last iteration: close the log; under torchrun print the parameter checksum."""
@@ -171,6 +177,8 @@ class RolloutLoop(ABC):
             raise ValueError(f"{path} has teachers {teachers}, this run {list(self.partition_names)}")
         groups = self.signature_groups(payload)
         check_signature(payload["signature"], env_signature(self.env), groups=groups, path=Path(path).name)
+        if load_cfg is None and not resume:  # the networks and the optimizer, not where the run stood
+            load_cfg = {"actor": True, "critic": True, "optimizer": True, "iteration": False, "rnd": True}
         self.alg.load(payload, load_cfg, strict)
         if resume:
             self.restore_header(payload)

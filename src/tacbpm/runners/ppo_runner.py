@@ -78,8 +78,12 @@ class PpoRunner(RolloutLoop, OnPolicyRunner):
         return scalars
 
     def checkpoint_meta(self) -> dict:
-        """The observation groups and the actor's config (a PPO policy loads from these alone)."""
-        return {"obs_groups": self.cfg["obs_groups"], "actor_cfg": serialize_model_cfg(self.cfg["actor"])}
+        """The observation groups and the actor's config (a PPO policy loads from these alone).
+
+        ``infos`` too, as rsl_rl's runner writes it (its ``load`` returns it); :meth:`save` fills it when given.
+        """
+        actor_cfg = serialize_model_cfg(self.cfg["actor"])
+        return {"obs_groups": self.cfg["obs_groups"], "actor_cfg": actor_cfg, "infos": None}
 
     def signature_groups(self, payload: dict) -> list[str]:
         """The groups the checkpoint's actor and critic read."""
