@@ -17,7 +17,7 @@ that estimate; ``list`` shows it beside the YAML's and, for a landed unit, the m
     python tools/campaign.py land UNIT /work/.device/<call>  # what came back -> zoo/, results/, the ledger
     python tools/campaign.py land UNIT ../shared/campaign/UNIT             # a unit someone else ran
     python tools/campaign.py lost UNIT --card "NVIDIA H100 80GB HBM3" --commit C --minutes 4.2 --why "..."
-    python tools/campaign.py ledger                          # rewrite results/campaign.md (and README's table)
+    python tools/campaign.py ledger                          # rewrite results/campaign.md, tables.md, README's table
 
 ``run`` writes only to ``--out`` (at most 8 files: ``unit.json``, the log, and the kind's artifacts), stops its
 training at ``call_seconds`` less what its evaluation needs, and refuses to start when ``--minutes-left`` (the
@@ -51,7 +51,21 @@ Kinds:
   ``eval_objects`` (``tacbpm-eval --table``); lands ``results/campaign/<unit>/table.*``.
 
 A unit that needs what others land (the zoo's teachers, its prior, its inputs) refuses to start until they are
-there. Sibling tools (``zoo.py``, ``ab_teacher.py``, ``teacher_curve.py``) are loaded from their files
+there.
+
+What lands stays small, because every device call carries the tracked tree: zoo files are packed (int8 layers,
+a downstream policy over its prior: docs/zoo.md), MCAP logs repacked, a teachers unit's logs left behind. Each
+record holds the ``landed_bytes`` its landing added; ``list`` and ``land`` end with the tree's size now and
+once the queue has landed (the YAML's ``landed_mb`` per kind, scaled by what landed units measured) and the
+staging calls each needs (:func:`staging_calls`); a test keeps the end within the queue's ``staging_calls``.
+
+On a lent device machine: stage ``../shared/device/gpu-bundle``'s parts, one call each, from a committed,
+clean checkout (``git status --porcelain`` empty: the call's copy of the tree is then the commit), the last part
+chained with the first unit and the kernel cache (``tools/cuda_kernels.py``, carried as
+``.cache/cuda-kernels``, copied into ``$WARP_CACHE_PATH``); later units on the warm machine need only
+``source /tmp/gpu-env.sh && python tools/campaign.py run UNIT --out $OUT/UNIT --commit $(full hash) ...``.
+
+Sibling tools (``zoo.py``, ``ab_teacher.py``, ``teacher_curve.py``) are loaded from their files
 (:func:`sibling`): tools/ is no package, and nothing is put on ``sys.path``.
 """
 
@@ -71,6 +85,7 @@ import sys
 import tarfile
 import tempfile
 import time
+from collections.abc import Callable
 from datetime import datetime, timezone
 from pathlib import Path
 from statistics import fmean
@@ -86,6 +101,7 @@ QUEUE = REPO / "cfg" / "campaign" / "units.yaml"
 RECORDS = ROOT / "results" / "campaign"
 LEDGER = ROOT / "results" / "campaign.md"
 TEACHERS_TABLE = ROOT / "results" / "teachers.md"
+TABLES = ROOT / "results" / "tables.md"
 AB_ROWS = ROOT / "results" / "ab" / "rows.jsonl"
 MAX_FILES = 8
 """Files a device call brings back from its output folder."""
@@ -181,11 +197,69 @@ def estimates(spec: dict, records: dict[str, dict]) -> dict[str, float]:
     Its YAML ``minutes`` times the mean measured/estimated ratio (``gpu_minutes`` over ``minutes``) of the landed
     units of its kind (those with one of ``records``); its YAML ``minutes`` while none of its kind has landed.
     """
+    return scaled(spec, records, lambda u: u["minutes"], lambda r: r["gpu_minutes"])
+
+
+def landed_mb(spec: dict, unit: dict) -> float:
+    """What the unit's landing adds to the repository's tree, MB, by the YAML's ``landed_mb``.
+
+    Its kind and variant's entry (``downstream/scratch``), else its kind's.
+    """
+    sizes = spec.get("landed_mb", {})
+    return float(sizes.get(f"{unit['kind']}/{unit.get('variant')}", sizes.get(unit["kind"], 0.0)))
+
+
+CALL_MB = 67.108864
+"""What a device call carries (64 MiB), MB."""
+
+
+def staging_calls(spec: dict, tree_mb: float) -> int | None:
+    """The device calls that stage the GPU bundle beside a tree of ``tree_mb``; ``None``: it cannot stage.
+
+    Parts are what a call leaves (gpu-bundle's rule, at most 60 MB); the kernel cache rides with the last part or,
+    when they do not fit together, in one more call. ``None`` when a part would be under the 20 MB gpu-bundle takes.
+    """
+    part = min(60.0, CALL_MB - tree_mb - 3.0)
+    if part < 20.0:
+        return None
+    bundle, kernels = float(spec["gpu_bundle_mb"]), float(spec["kernels_mb"])
+    calls = math.ceil(bundle / part)
+    last = bundle - (calls - 1) * part
+    return calls if tree_mb + last + kernels <= CALL_MB - 3.0 else calls + 1
+
+
+def size_estimates(spec: dict, records: dict[str, dict]) -> dict[str, float]:
+    """Each unit's landed-MB estimate, by name.
+
+    :func:`landed_mb` scaled as :func:`estimates` scales minutes, by the ``landed_bytes`` the landed units of its
+    kind measured.
+    """
+    measured = {n: r for n, r in records.items() if "landed_bytes" in r}
+    return scaled(spec, measured, lambda u: landed_mb(spec, u), lambda r: r["landed_bytes"] / 1e6)
+
+
+def scaled(
+    spec: dict, records: dict[str, dict], estimate: Callable[[dict], float], measure: Callable[[dict], float]
+) -> dict[str, float]:
+    """``estimate(unit)`` times the mean ``measure(record) / estimate(unit)`` of the landed units of its kind."""
     ratios: dict[str, list[float]] = {}
     for unit in spec["units"]:
-        if unit["name"] in records:
-            ratios.setdefault(unit["kind"], []).append(records[unit["name"]]["gpu_minutes"] / unit["minutes"])
-    return {u["name"]: u["minutes"] * fmean(ratios.get(u["kind"], [1.0])) for u in spec["units"]}
+        if unit["name"] in records and estimate(unit) > 0:
+            ratios.setdefault(unit["kind"], []).append(measure(records[unit["name"]]) / estimate(unit))
+    return {u["name"]: estimate(u) * fmean(ratios.get(u["kind"], [1.0])) for u in spec["units"]}
+
+
+def tree_bytes() -> int:
+    """What the repository's tree holds, bytes: its tracked files (what every device call carries of it)."""
+    names = subprocess.run(["git", "ls-files", "-z"], cwd=ROOT, capture_output=True, check=True).stdout
+    return sum((ROOT / n).stat().st_size for n in names.decode().split("\0") if n and (ROOT / n).is_file())
+
+
+def tree_outlook(spec: dict, records: dict[str, dict]) -> tuple[float, float]:
+    """The tree's MB now, and once every unit not landed yet has landed (:func:`size_estimates`)."""
+    now = tree_bytes() / 1e6
+    sizes = size_estimates(spec, records)
+    return now, now + sum(sizes[u["name"]] for u in spec["units"] if u["name"] not in records)
 
 
 def next_unit(spec: dict, minutes_left: float | None = None) -> dict | None:
@@ -409,7 +483,7 @@ def run_teachers(unit: dict, out: Path, ctx: dict) -> dict:
             points.append(curve_point(unit["name"], obj, it, info["env_steps"] // len(objects), scalars, s))
     write_curve(out / "curve.csv", sorted(points, key=lambda p: (p["object"], p["iteration"])))
     (out / "rows.json").write_text(json.dumps(rows, indent=1))
-    pack_run(run, out / "run.tar", logs=True)
+    pack_run(run, out / "run.tar", logs=False)  # its configs: the logs (~15 MB a unit) do not land, nor come back
     short = ", ".join(f"{r['object']} {100 * r['summary']['success']:.1f} %" for r in rows)
     each = final["env_steps"] / len(objects) / 1e6
     return {
@@ -428,10 +502,17 @@ def split_teachers(ckpt: Path, out: Path, ctx: dict) -> dict:
 
 
 def pack_run(run: Path, path: Path, *, logs: bool) -> None:
-    """A run folder's config segments (and with ``logs`` its MCAP logs) as one tar."""
-    with tarfile.open(path, "w") as tar:
-        for p in [*run.glob("config*.yaml"), *(run.glob("log*.mcap") if logs else [])]:
+    """A run folder's config segments (and with ``logs`` its MCAP logs) as one tar.
+
+    The logs are :func:`~tacbpm.logging.mcap_log.repack`-ed: the same records in half the bytes.
+    """
+    from tacbpm.logging.mcap_log import repack
+
+    with tarfile.open(path, "w") as tar, tempfile.TemporaryDirectory() as tmp:
+        for p in run.glob("config*.yaml"):
             tar.add(p, arcname=p.name)
+        for p in run.glob("log*.mcap") if logs else []:
+            tar.add(repack(p, Path(tmp) / p.name), arcname=p.name)
 
 
 def eval_worlds(attempts: int, most: int = 8192) -> int:
@@ -507,9 +588,9 @@ def run_prior(unit: dict, out: Path, ctx: dict) -> dict:
     cmd += ["--model.tactile", unit["tactile"]] if unit.get("tactile") else []  # taxels: the grids too
     cmd += ["--only", unit["only"]] if unit.get("only") else []  # the single-scale prior: one teacher's worlds
     sh(cmd, ctx["log"], timeout=ctx["deadline"].left())
-    shutil.copy(run / "prior.pt", out / "prior.pt")
-    meta = read_checkpoint(out / "prior.pt")["meta"]
-    rows = eval_table(unit, {unit["name"]: str(out / "prior.pt")}, out, ctx)
+    landed = zoo_copy(unit, run / "prior.pt", ctx, out / "prior.pt")
+    meta = read_checkpoint(landed)["meta"]
+    rows = eval_table(unit, {unit["name"]: str(landed)}, out, ctx)
     pack_run(run, out / "run.tar", logs=False)
     return {
         "headline": f"{table_headline(rows, unit['name'])} after {meta['iteration'] + 1} distillation iterations",
@@ -537,12 +618,34 @@ def run_policy(unit: dict, out: Path, ctx: dict) -> dict:
             cmd += [f"--{key}", str(ROOT / unit[key])]
     sh(cmd, ctx["log"], timeout=ctx["deadline"].left())
     ckpt = latest_checkpoint(run)
-    sh([sys.executable, "tools/zoo.py", "slim", str(ckpt), str(out / "policy.pt")], ctx["log"])
+    landed = zoo_copy(unit, ckpt, ctx, out / "policy.pt")
     method = unit.get("variant") or unit["kind"]
-    rows = eval_table(unit, {method: str(out / "policy.pt")}, out, ctx)
+    rows = eval_table(unit, {method: str(landed)}, out, ctx)
     pack_run(run, out / "run.tar", logs=False)
     steps = int(read_checkpoint(ckpt).get("env_steps", 0))
     return {"headline": table_headline(rows, method), "result": {"checkpoint": ckpt.name, "env_steps": steps}}
+
+
+def zoo_copy(unit: dict, source: Path, ctx: dict, out: Path) -> Path:
+    """``source`` as the unit's zoo file, copied to ``out``; returns the file to evaluate.
+
+    ``tools/zoo.py slim`` packs it (a downstream policy over its prior: :func:`tacbpm.checkpoints.slim_policy`'s
+    ``base``). The zoo file is written into a zoo layout under the unit's work folder
+    (``zoo/downstream/<unit>.pt`` beside ``zoo/priors/<prior>.pt``), where it finds its prior as it will in the
+    repository: the unit evaluates the file it lands.
+    """
+    zoo = ctx["work"] / "zoo"
+    path = zoo / zoo_file(unit)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    cmd = [sys.executable, "tools/zoo.py", "slim", str(source), str(path)]
+    if unit["kind"] == "downstream" and unit.get("prior"):
+        prior = zoo / Path(unit["prior"]).relative_to("zoo")
+        prior.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy(ROOT / unit["prior"], prior)
+        cmd += ["--base", str(prior)]
+    sh(cmd, ctx["log"])
+    shutil.copy(path, out)
+    return path
 
 
 def run_eval(unit: dict, out: Path, ctx: dict) -> dict:
@@ -638,6 +741,10 @@ class Landing:
         self.files.pop(path, None)
         self.files[path] = data.encode() if isinstance(data, str) else data
 
+    def growth(self) -> int:
+        """Bytes the tree grows by once the files given so far are written (each one's new size less its old)."""
+        return sum(len(data) - (path.stat().st_size if path.is_file() else 0) for path, data in self.files.items())
+
     def commit(self) -> list[Path]:
         """Write the files in the order given, each atomically; returns those it changed."""
         from tacbpm.files import atomic_write
@@ -714,16 +821,19 @@ def tar_files(path: Path) -> dict[str, bytes]:
     return files
 
 
-def check_file(path: Path) -> None:
-    """``path`` is there and reads as its name says: a checkpoint loads, JSON parses, a tar reads through."""
+def check_file(path: Path, base_dir: Path | None = None) -> None:
+    """``path`` is there and reads as its name says: a checkpoint loads, JSON parses, a tar reads through.
+
+    A zoo policy stored over its prior finds the prior from ``base_dir``, where the policy will sit.
+    """
     if not path.is_file():
         raise CampaignError(f"{path}: missing")
     if path.suffix == ".pt":
         from tacbpm.checkpoints import read_checkpoint
 
         try:
-            read_checkpoint(path)
-        except ValueError as e:
+            read_checkpoint(path, base_dir=base_dir)
+        except (ValueError, FileNotFoundError) as e:
             raise CampaignError(first_line(e)) from None
     elif path.suffix == ".json":
         read_json(path)
@@ -834,7 +944,7 @@ def land_teachers(unit: dict, src: Path, record: dict, landing: Landing) -> None
     dest = ROOT / "results" / "teachers" / unit["name"]
     landing.write(dest / "rows.json", path.read_bytes())
     landing.write(dest / "curve.csv", (src / "curve.csv").read_bytes())
-    for name, data in tar_files(src / "run.tar").items():  # the configs; the MCAP logs stay out of the repo (~15 MB)
+    for name, data in tar_files(src / "run.tar").items():  # the configs (a unit's MCAP logs stay on the GPU machine)
         if name.endswith(".yaml"):
             landing.write(dest / name, data)
     landing.write(TEACHERS_TABLE, teachers_table({unit["name"]: (record, rows)}))
@@ -960,9 +1070,11 @@ def land(args: argparse.Namespace) -> int:
     record = read_record(src / "unit.json", unit)
     landing, records = Landing(), unit_records(spec)
     if record["status"] == "landed":
+        zoo_dir = (ROOT / "zoo" / zoo_file(unit)).parent if unit["kind"] in ZOO_FOLDERS else None
         for name in unit_files(unit):
-            check_file(src / name)
+            check_file(src / name, zoo_dir)
         LANDERS[unit["kind"]](unit, src, record, landing)
+        record["landed_bytes"] = landing.growth()  # the ledger's rows this unit adds are counted below, not here
         landing.write(RECORDS / f"{unit['name']}.json", json.dumps(record, indent=1) + "\n")
         records[unit["name"]] = record
     else:
@@ -973,10 +1085,27 @@ def land(args: argparse.Namespace) -> int:
     ledger_files(landing, spec, records, attempt=record)
     paths = landing.commit()
     done = "landed" if record["status"] == "landed" else "recorded the attempt of"
+    print(tree_line(spec, records))
     print(f"{done} {unit['name']}: {record['headline']}; commit these:")
     for p in paths:
         print("  ", p.relative_to(ROOT))
     return 0
+
+
+def tree_line(spec: dict, records: dict[str, dict]) -> str:
+    """The tree's size and the staging calls it needs, now and at the queue's end, against ``staging_calls``.
+
+    :func:`staging_calls` counts them; ``list`` ends with this line, ``land`` prints it.
+    """
+    now, end = tree_outlook(spec, records)
+    if "gpu_bundle_mb" not in spec:  # a queue for machines without the device calls' limit
+        return f"tree: {now:.1f} MB tracked now, ~{end:.1f} MB once every unit has landed"
+    calls = [staging_calls(spec, mb) for mb in (now, end)]
+    said = ["no staging (parts under 20 MB)" if c is None else f"{c} staging calls" for c in calls]
+    line = f"tree: {now:.1f} MB tracked now ({said[0]}), ~{end:.1f} MB once every unit has landed ({said[1]})"
+    if calls[1] is None or calls[1] > int(spec["staging_calls"]):
+        line += f"; OVER the queue's {spec['staging_calls']}: shrink what units land before the campaign stalls"
+    return line
 
 
 def unit_records(spec: dict) -> dict[str, dict]:
@@ -987,13 +1116,14 @@ def unit_records(spec: dict) -> dict[str, dict]:
 
 
 def ledger_files(landing: Landing, spec: dict, records: dict[str, dict], *, attempt: dict | None = None) -> None:
-    """The ledger, README's results and, last, ``attempts.jsonl`` with ``attempt`` appended."""
+    """The ledger, the paper's tables, README's results and, last, ``attempts.jsonl`` with ``attempt`` appended."""
     path = RECORDS / "attempts.jsonl"
     attempts = read_jsonl(path)
     if attempt is not None:
         attempts.append({k: attempt.get(k) for k in RECORD_FIELDS})
     queued = [u for u in spec["units"] if u["name"] not in records]
     landing.write(LEDGER, ledger_text(attempts, queued))
+    landing.write(TABLES, tables_text(spec, records, landing.files))
     readme = ROOT / "README.md"
     text = readme_results(spec, records, queued, readme.read_text() if readme.is_file() else "")
     if text is not None:
@@ -1002,6 +1132,108 @@ def ledger_files(landing: Landing, spec: dict, records: dict[str, dict], *, atte
         before = path.read_text() if path.is_file() else ""
         newline = "\n" if before and not before.endswith("\n") else ""
         landing.write(path, f"{before}{newline}{json.dumps(attempts[-1])}\n")
+
+
+def merged_results(layout: str, tables: list[tuple[str, str | None]]) -> dict:
+    """The ``results`` of several tables of one layout merged: a later table's cell replaces an earlier's.
+
+    ``tables``: (CSV text, label); a label names the table's one method in the merge (a unit's ``label``: the
+    taxel prior's ``main`` beside the pads prior's).
+    """
+    from tacbpm.eval.tables import read_results
+
+    merged: dict = {}
+    for text, label in tables:
+        for method, per in read_results(layout, text).items():
+            method = label or method
+            for obj, figures in per.items():
+                merged.setdefault(method, {}).setdefault(obj, {})
+                merged[method][obj] = {**merged[method][obj], **figures} if layout == "axis" else figures
+    return merged
+
+
+def render_layout(layout: str, results: dict) -> str:
+    """``results`` in the paper's layout (Markdown), rows in the paper's order, then any others as they came."""
+    from tacbpm.cli.eval import GRASP_OBJECTS, SEEN_SPHERES, TRANSFER_OBJECTS, UNSEEN
+    from tacbpm.eval import tables
+
+    found = list(dict.fromkeys(o for per in results.values() for o in per))
+
+    def ordered(paper: tuple[str, ...]) -> list[str]:
+        return [o for o in paper if o in found] + [o for o in found if o not in paper]
+
+    if layout == "sphere-generalist":
+        seen = [o for o in SEEN_SPHERES if o in found]
+        return tables.generalist_table(results, seen, [o for o in ordered(UNSEEN) if o not in seen])[0]
+    if layout == "axis":
+        commands = list(dict.fromkeys(c for per in results.values() for cmds in per.values() for c in cmds))
+        return tables.axis_table(results, commands)[0]
+    render = tables.grasp_table if layout == "grasp" else tables.transfer_table
+    return render(results, ordered(GRASP_OBJECTS if layout == "grasp" else TRANSFER_OBJECTS))[0]
+
+
+def mark_lines(table: dict, layout: str, results: dict) -> list[str]:
+    """Each of the table's ``marks`` (``{method: {row: least success}}``) against what landed."""
+    from tacbpm.eval.stats import mean_ci
+
+    lines = []
+    for method, rows in (table.get("marks") or {}).items():
+        for row, least in rows.items():
+            per = results.get(method, {})
+            if row.endswith("Avg."):  # the paper's Seen / Unseen Avg.: the mean over that group's landed rows
+                from tacbpm.cli.eval import SEEN_SPHERES
+
+                group = [o for o in per if (o in SEEN_SPHERES) == row.startswith("Seen")]
+                value = mean_ci([per[o]["success"] for o in group])[0] if group else None
+            else:
+                value = per.get(row, {}).get("success")
+            if value is None:
+                lines.append(f"- {method} {row}: the paper's {100 * least:.1f} %; not landed yet")
+            else:
+                met = "met" if value >= least else "NOT met"
+                lines.append(f"- {method} {row}: {100 * value:.1f} % against the paper's {100 * least:.1f} %: {met}")
+    return lines
+
+
+def tables_text(spec: dict, records: dict[str, dict], pending: dict[Path, bytes] | None = None) -> str:
+    """``results/tables.md``: each of the queue's ``tables`` from the landed units' tables, with their sources.
+
+    A table lists its units (``units``: names or ``fnmatch`` patterns) in the order they merge; each landed one's
+    ``results/campaign/<unit>/table.csv`` adds its cells, its card and commit are named, and the units not landed
+    yet are listed. ``marks`` are the paper's figures the table must reach (issue #40's must-show). ``pending``:
+    files a landing is about to write (the unit it lands), read before the repository's.
+    """
+    from fnmatch import fnmatch
+
+    pending = pending or {}
+
+    def table_csv(name: str) -> str | None:
+        path = RECORDS / name / "table.csv"
+        data = pending.get(path) or (path.read_bytes() if path.is_file() else None)
+        return data.decode() if data is not None else None
+
+    out = ["# The paper's tables from the campaign's landed units",
+           "", "Generated by `python tools/campaign.py ledger` from `results/campaign/<unit>/table.csv` "
+           "(each unit's own table, made on the card and at the commit named); the layouts are `tacbpm-eval "
+           "--table`'s. Regenerated with every landing.", ""]  # fmt: skip
+    for table in spec.get("tables", []):
+        names = [u["name"] for u in spec["units"] if any(fnmatch(u["name"], p) for p in table["units"])]
+        landed_units = [n for n in names if n in records and table_csv(n) is not None]
+        out += [f"## {table['name']}: {table['what']}", ""]
+        if landed_units:
+            labels = {u["name"]: u.get("label") for u in spec["units"]}
+            results = merged_results(table["layout"], [(table_csv(n), labels[n]) for n in landed_units])
+            out += [render_layout(table["layout"], results).rstrip(), ""]
+            out += [f"From {len(landed_units)} of {len(names)} units: " + ", ".join(
+                f"{n} ({records[n]['card']}, {records[n]['commit']})" for n in landed_units) + "."]  # fmt: skip
+        else:
+            results = {}
+            out += [f"None of its {len(names)} units has landed yet."]
+        waiting = [n for n in names if n not in landed_units]
+        out += [f"Not landed yet: {', '.join(waiting)}." if waiting else "Every unit has landed.", ""]
+        marks = mark_lines(table, table["layout"], results)
+        out += [*(["The paper's marks:", "", *marks, ""] if marks else [])]
+    return "\n".join(out).rstrip() + "\n"
 
 
 def lost(args: argparse.Namespace) -> int:
@@ -1018,7 +1250,7 @@ def lost(args: argparse.Namespace) -> int:
 
 
 def write_ledger() -> None:
-    """``results/campaign.md`` and README's results from ``attempts.jsonl`` and the landed records."""
+    """``results/campaign.md``, ``results/tables.md`` and README's results from ``attempts.jsonl`` and the records."""
     spec = load_queue()
     landing = Landing()
     ledger_files(landing, spec, unit_records(spec))
@@ -1142,7 +1374,9 @@ def main() -> int:
     args = parser.parse_args()
     try:
         if args.cmd == "list":
-            print("\n".join(queue_lines(load_queue())))
+            spec = load_queue()
+            print("\n".join(queue_lines(spec)))
+            print(tree_line(spec, unit_records(spec)))
         elif args.cmd == "next":
             unit = next_unit(load_queue(), args.minutes_left)
             if unit is None:

@@ -1,7 +1,8 @@
 """The model zoo: GPU-trained policies, small enough to commit, with where each came from and how it scored.
 
-``add`` writes ``zoo/<name>.pt`` from a PPO checkpoint: the actor only (no critic, no optimizer state), its MLP
-weights in float16 and its normalizer in float32, with the checkpoint's config, signature and environment
+``add`` writes ``zoo/<name>.pt`` from a PPO checkpoint: the actor only (no critic, no optimizer state), its layer
+weights as int8 with a float32 scale per row, biases in float16, normalizer in float32
+(:func:`tacbpm.checkpoints.pack_layers`; read back as float32), with the checkpoint's config, signature and environment
 state, so that ``tacbpm-eval``, ``tacbpm-play`` (and, for downstream policies, ``tacbpm-export``) take it as
 they take the original. It
 adds (or replaces) the policy's entry in ``zoo/manifest.yaml``: file, task, object, training command, commit,
@@ -18,6 +19,18 @@ which ``tacbpm-eval --runs teachers=<dir>``, ``tacbpm-pipeline --teachers <dir>`
 ``tools/teacher_curve.py`` take:
 
     python tools/zoo.py teachers runs/InHandAnyPose/<run>_teachers/model_199.pt runs/curve/it199
+
+``slim`` writes one checkpoint's zoo file without an entry (the campaign's units do): a PPO policy's actor or a
+prior bundle, packed; with ``--base`` a downstream policy stores only what it learned over the prior bundle it was
+trained on (given where it will sit beside OUT; :func:`tacbpm.checkpoints.slim_policy`):
+
+    python tools/zoo.py slim runs/InHandAnyPose/<run>/model_199.pt zoo/downstream/x.pt --base zoo/priors/prior.pt
+
+``compare`` checks what packing does to a policy: the checkpoint and its zoo file, each evaluated with the
+protocol from the same seed, and the largest and mean gap between their actions on the states the checkpoint's
+policy visits (joint targets normalized to [-1, 1]):
+
+    python tools/zoo.py compare results/ab/recipe/model_350.pt --object sphere_0.5 --episodes 512 --num-envs 512
 
 ``eval`` evaluates every policy the manifest holds on its object, in one ``tacbpm-eval`` table (``--out``/zoo.md;
 a CPU check that the zoo still works, next to each entry's GPU figure in the manifest):
@@ -43,7 +56,7 @@ from pathlib import Path
 import yaml
 
 from tacbpm import zoo as zoo_lib
-from tacbpm.checkpoints import read_checkpoint, slim_policy
+from tacbpm.checkpoints import BUNDLE_FORMAT, read_checkpoint, slim_bundle, slim_policy
 from tacbpm.config_io import load_yaml
 from tacbpm.files import atomic_save, atomic_write, describe_os_error, file_sha256
 from tacbpm.zoo import ZooError  # refused input; main() prints it as one line and exits 2
@@ -113,10 +126,23 @@ def manifest_with(entries: dict[str, dict], zoo: Path | None = None) -> str:
     return HEADER + yaml.safe_dump(manifest, sort_keys=True)
 
 
-def slim(payload: dict, *, source: str | Path = "checkpoint") -> dict:
-    """:func:`tacbpm.checkpoints.slim_policy`, its refusal a ZooError."""
+def slim(payload: dict, *, source: str | Path = "checkpoint", out: Path | None = None, base: str | None = None) -> dict:
+    """A checkpoint as its zoo file; a refusal is a ZooError.
+
+    :func:`~tacbpm.checkpoints.slim_bundle` of a prior bundle, else :func:`~tacbpm.checkpoints.slim_policy` (over
+    the prior bundle ``base``, referenced from ``out``'s folder, when given).
+    """
     try:
-        return slim_policy(payload, source=source)
+        if payload.get("format") == BUNDLE_FORMAT:
+            if base:
+                raise ValueError(f"--base {base}: a prior bundle is stored whole")
+            return slim_bundle(payload, source=source)
+        ref = None
+        if base:
+            where = Path(base).resolve()
+            rel = os.path.relpath(where, Path(out).resolve().parent) if out is not None else where.name
+            ref = (load_checkpoint(where), {"file": Path(rel).as_posix(), "sha256": file_sha256(where)})
+        return slim_policy(payload, source=source, base=ref)
     except ValueError as e:
         raise ZooError(str(e)) from None
 
@@ -225,6 +251,42 @@ def teachers(args: argparse.Namespace) -> None:
     print(f"wrote {len(split)} teachers of iteration {payload.get('iter')} to {out}")
 
 
+def compare(args: argparse.Namespace) -> None:
+    """The checkpoint and its packed zoo file: protocol summaries from one seed, and their actions' gap."""
+    import tempfile
+
+    import torch
+
+    import tacbpm_tasks
+    from tacbpm.eval.policy import load_policy
+    from tacbpm.eval.protocol import evaluate
+    from tacbpm.runners.checkpoint import env_signature
+
+    payload = load_checkpoint(args.checkpoint)
+    task = payload.get("config", {}).get("task", "InHandAnyPose")
+    with tempfile.TemporaryDirectory() as tmp:
+        packed = Path(tmp) / "zoo_file.pt"
+        atomic_save(slim(payload, source=args.checkpoint), packed)
+        policies = {}
+        for label, path in (("checkpoint", args.checkpoint), ("zoo file", packed)):  # the zoo file: made here
+            torch.manual_seed(args.seed)
+            cfg = tacbpm_tasks.load_env_cfg(task, objects=(args.object,), num_envs=args.num_envs, device=args.device)
+            env = tacbpm_tasks.make_from_cfg(tacbpm_tasks.evaluation_setting(cfg))
+            policies[label], _ = load_policy(path, env.get_observations(), env_signature(env), args.device)
+            s = evaluate(env, policies[label], args.episodes).summary()
+            print(f"{label:10s} success {100 * s['success']:.1f} ± {100 * s['success_ci']:.1f} % of {s['attempts']}, "
+                  f"steps {s['steps']:.1f}, drop {100 * s['drop']:.1f} %")  # fmt: skip
+        obs, gaps = env.get_observations(), []
+        with torch.inference_mode():  # as the protocol steps the env
+            for _ in range(args.gap_steps):
+                action = policies["checkpoint"](obs)
+                gaps.append((policies["zoo file"](obs) - action).abs())
+                obs = env.step(action)[0]
+    gap = torch.stack(gaps)
+    print(f"action gap over {args.gap_steps} steps x {args.num_envs} worlds: max {gap.max():.2e}, "
+          f"mean {gap.mean():.2e} (joint targets in [-1, 1])")  # fmt: skip
+
+
 def evaluate_zoo(args: argparse.Namespace) -> int:
     from tacbpm.cli import eval as eval_cli
 
@@ -256,9 +318,19 @@ def main(argv: list[str] | None = None) -> int:
     p = sub.add_parser("teachers", help="an eight-teacher run checkpoint as slim teacher_<object>.pt files")
     p.add_argument("checkpoint", help="model_<it>.pt of an eight-teacher run, or a folder of teacher_<object>.pt")
     p.add_argument("out", help="folder for the teacher_<object>.pt files")
-    p = sub.add_parser("slim", help="a PPO checkpoint as a slim file (actor only, fp16 MLP weights)")
+    p = sub.add_parser("slim", help="a PPO checkpoint (actor only, packed layers) or a prior bundle as its zoo file")
     p.add_argument("checkpoint")
     p.add_argument("out")
+    p.add_argument("--base", default=None, help="the prior bundle a downstream policy was trained on, where it will "
+                   "sit relative to OUT: what the policy shares with it is not stored")  # fmt: skip
+    p = sub.add_parser("compare", help="a checkpoint against its packed zoo file: protocol and action gap")
+    p.add_argument("checkpoint")
+    p.add_argument("--object", required=True)
+    p.add_argument("--episodes", type=int, default=512)
+    p.add_argument("--num-envs", type=int, default=512)
+    p.add_argument("--gap-steps", type=int, default=50, help="steps over which the actions are compared")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--device", default="cpu")
     p = sub.add_parser("eval", help="evaluate every in-hand policy of the zoo on its object (one table)")
     p.add_argument("--episodes", type=int, default=32)
     p.add_argument("--num-envs", type=int, default=32)
@@ -269,9 +341,11 @@ def main(argv: list[str] | None = None) -> int:
         if args.cmd == "eval":
             return evaluate_zoo(args)
         if args.cmd == "slim":
-            atomic_save(slim(load_checkpoint(args.checkpoint), source=args.checkpoint), args.out)
+            out = Path(args.out)
+            atomic_save(slim(load_checkpoint(args.checkpoint), source=args.checkpoint, out=out, base=args.base), out)
+            print(f"wrote {out} ({out.stat().st_size / 1e6:.2f} MB)")
             return 0
-        {"add": add, "teachers": teachers}[args.cmd](args)
+        {"add": add, "teachers": teachers, "compare": compare}[args.cmd](args)
     except ZooError as e:
         print(f"zoo.py: error: {e}", file=sys.stderr)
         return 2

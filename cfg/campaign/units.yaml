@@ -9,6 +9,56 @@
 # Ledger: results/campaign.md (tools/campaign.py ledger). Unit kinds: ab, bench, teachers, prior, downstream,
 # teacher, eval. Order is dependency order: what a unit reads (teachers, prior, pretrained, inputs) lands earlier.
 call_seconds: 570            # a device call's 600 s less the margin for starting Python and packing $OUT
+# The tracked tree travels with every device call (64 MiB a call): beside it the GPU bundle stages in calls of
+# what the tree leaves (../shared/device/gpu-bundle: parts of 64 MiB - 3 MB - the tree), the kernel cache
+# (tools/cuda_kernels.py) rides with the last. `list` and `land` print the calls the tree needs now and once the
+# queue has landed; a test keeps that within `staging_calls` (3 calls up to a ~15 MB tree, 4 up to ~27.5 MB, 5 up
+# to ~35 MB; past ~44 MB a part would be under gpu-bundle's 20 MB and nothing stages). The queue as it stands ends
+# near 33 MB: 5 calls. Moving the baselines' zoo files to git history once their tables have landed would make it 4.
+gpu_bundle_mb: 136.8         # bundle.tar.* of gpu-bundle for the pinned versions (warp.so alone is 78 MB)
+kernels_mb: 10.5             # .cache/cuda-kernels for sm_90
+staging_calls: 5
+# What a unit's landing adds to the tree (MB), measured on CPU at the paper's network sizes in the zoo's formats
+# (docs/zoo.md: int8 layers with per-row scales; a downstream policy stores only what it learned over its prior):
+# the prior 0.84, a downstream policy with its finetuned decoder 0.57, with a frozen decoder 0.28, the
+# action-residual baseline 0.28, PPO from scratch 0.29, the pretrained actor 0.31, a sphere teacher 0.31, the
+# arm-hand teacher 0.38, plus tables, configs and (ab units) repacked MCAP logs. The bytes landed units measure
+# scale the rest of their kind, as their minutes do.
+landed_mb:
+  ab: 0.5
+  bench: 0.02
+  teachers: 0.7
+  prior: 0.9
+  downstream: 0.62
+  downstream/frozen-decoder: 0.33
+  downstream/action-residual: 0.33
+  downstream/scratch: 0.34
+  downstream/pretrained-actor: 0.36
+  teacher: 0.45
+  eval: 0.01
+# The paper's tables, each merged from the landed units' own tables into results/tables.md (tools/campaign.py
+# ledger, and every landing): `units` are names or fnmatch patterns, merged in the queue's order; `marks` are the
+# paper's figures the table must reach (a method's success on a row, or its Seen / Unseen Avg.). A unit's column
+# is its eval `method`, its variant, or its `label` where two units share a variant (the taxel prior's main).
+tables:
+  - name: Table II
+    what: the generalist prior's ablations on seen and unseen sphere scales and unseen shapes (1000 attempts a row)
+    layout: sphere-generalist
+    units: ["spheres-*-seen", "spheres-*-unseen", "spheres-*-shapes"]
+    marks: {ours: {Seen Avg.: 0.956, Unseen Avg.: 0.604}}
+  - name: Table III
+    what: downstream transfer to block_03 and the five-object Multi set, every method and baseline
+    layout: transfer
+    units: ["block_03-*", "multi-*"]
+    marks: {main: {block_03: 0.786, multi: 0.700}}
+  - name: Table IV
+    what: Axis-Conditioned Rotation, macro-average signed angle over the six signed axes per object [deg]
+    layout: axis
+    units: ["axis-*"]
+  - name: Table V
+    what: Grasp-to-AnyPose on the four unseen tools, success and final position and rotation errors
+    layout: grasp
+    units: ["small_hammer-*", "blue_brush-*", "staples_marker-*", "mallet_hammer-*"]
 units:
   - name: substeps6
     kind: ab
@@ -421,10 +471,12 @@ units:
     tactile: taxels
   - <<: *downstream
     name: block_03-taxels
+    label: main-taxels       # its column in Table III, beside the pads prior's main
     what: TacBPM on the taxel prior on block_03 (beside block_03-main)
     prior: zoo/priors/prior-taxels.pt
   - <<: *downstream
     name: multi-taxels
+    label: main-taxels       # its column in Table III, beside the pads prior's main
     what: TacBPM on the taxel prior on Multi (beside multi-main)
     object: multi
     prior: zoo/priors/prior-taxels.pt

@@ -12,6 +12,7 @@ batched teachers into one rsl_rl PPO checkpoint each (:func:`teacher_state`: the
 
 from __future__ import annotations
 
+import os
 import pickle
 import re
 import zipfile
@@ -81,17 +82,25 @@ def checkpoint_kind(payload: dict, path: str | Path = "checkpoint") -> str:
     return kind
 
 
-def read_checkpoint(path: str | Path, map_location: str = "cpu", *, kinds: tuple[str, ...] | None = None) -> dict:
+def read_checkpoint(
+    path: str | Path,
+    map_location: str = "cpu",
+    *,
+    kinds: tuple[str, ...] | None = None,
+    base_dir: str | Path | None = None,
+) -> dict:
     """Load a tacbpm checkpoint or bundle, checked: intact archive, a dict, finite tensors.
 
     The archive's CRCs are checked before it is unpickled (``torch.load`` itself reads a flipped byte of a
     weight as a different weight), and every floating-point tensor must be finite (a diverged run's
     checkpoint is refused rather than evaluated, exported or resumed from). So a run folder's fallback to its
     previous checkpoint (:func:`newest_readable_checkpoint`) covers bit rot and
-    divergence as it covers a save cut short.
+    divergence as it covers a save cut short. A zoo policy stored over its prior bundle (``base``,
+    :func:`slim_policy`) comes back whole: :func:`restore_base` reads the bundle (from ``base_dir``, default the
+    file's folder).
 
     Raises:
-        FileNotFoundError: If there is no such file.
+        FileNotFoundError: If there is no such file (or no such base bundle).
         ValueError: If the file is truncated, corrupt, not a checkpoint (a dict) or holds non-finite values; with
             ``kinds``, also if it is not a complete checkpoint of one of those kinds (:func:`checkpoint_kind`).
     """
@@ -116,6 +125,11 @@ def read_checkpoint(path: str | Path, map_location: str = "cpu", *, kinds: tuple
     if bad:
         more = f" and {len(bad) - 1} more" if len(bad) > 1 else ""
         raise ValueError(f"{path} holds non-finite values in {bad[0]}{more} (a diverged run?)")
+    for holder in ("actor_state_dict", "state_dict"):  # a zoo file's int8 layers, as float32
+        if isinstance(payload.get(holder), dict):
+            payload[holder] = unpack_layers(payload[holder])
+    if isinstance(payload.get("base"), dict) and isinstance(payload.get("actor_state_dict"), dict):
+        payload = restore_base(payload, path, map_location, base_dir)
     return payload
 
 
@@ -165,19 +179,122 @@ SLIM_KEYS = ("kind", "teacher", "iter", "env_steps", "config", "signature", "obs
 """What a slim policy (a zoo entry) keeps of a PPO checkpoint besides the actor's weights."""
 
 
-def slim_policy(payload: dict, *, source: str | Path = "checkpoint") -> dict:
-    """The actor of a PPO checkpoint, MLP weights in float16 (normalizers stay float32): a zoo entry.
+INT8_SCALE = ".int8_scale"
+"""Suffix of the float32 per-row scale stored beside a layer weight kept as int8 (:func:`pack_layers`)."""
+
+
+def pack_layers(state: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    """``state`` as a zoo file stores it: layer weights in int8, biases in float16, the rest as it is.
+
+    Each layer weight (``*.weight``, 2-D or more) is int8 with a float32 scale per output row (``<key>.int8_scale``,
+    the row's largest magnitude over 127); normalizer statistics, log-stds and buffers stay as they are.
+    :func:`unpack_layers` (which :func:`read_checkpoint` applies) gives float32 weights back, each within half a
+    scale step of the original.
+    """
+    out = {}
+    for k, v in state.items():
+        if not (v.is_floating_point() and k.endswith((".weight", ".bias"))):
+            out[k] = v
+        elif k.endswith(".weight") and v.dim() >= 2:
+            rows = v.detach().float().reshape(v.shape[0], -1)
+            scale = rows.abs().amax(dim=1).clamp_min(1e-30) / 127.0
+            out[k] = torch.round(rows / scale[:, None]).clamp(-127, 127).to(torch.int8).reshape(v.shape)
+            out[k + INT8_SCALE] = scale
+        else:
+            out[k] = v.half()
+    return out
+
+
+def unpack_layers(state: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    """A :func:`pack_layers` state with its int8 weights as float32 again (any other state as it is)."""
+    if not any(k.endswith(INT8_SCALE) for k in state):
+        return state
+    out = {}
+    for k, v in state.items():
+        if k.endswith(INT8_SCALE):
+            continue
+        scale = state.get(k + INT8_SCALE)
+        out[k] = v.float() * scale.view(-1, *([1] * (v.dim() - 1))) if scale is not None else v
+    return out
+
+
+def slim_policy(payload: dict, *, source: str | Path = "checkpoint", base: tuple[dict, dict] | None = None) -> dict:
+    """The actor of a PPO checkpoint, its layers packed (:func:`pack_layers`; normalizers as they are): a zoo entry.
+
+    With ``base`` (a prior bundle as :func:`read_checkpoint` gives it, and its reference ``{"file": path from the
+    slim file's folder, "sha256": ...}``), the actor's tensors that equal the bundle's (the frozen normalizer and
+    prior, and a frozen decoder; under the actor's key or that key less its module's prefix, ``controller.``) are
+    not stored: the file names the bundle (``base``: file, SHA-256, actor key -> bundle key) and
+    :func:`read_checkpoint` restores them from it. A downstream policy so stores only what it learned.
 
     Raises:
-        ValueError: If ``payload`` (read from ``source``) is not a single-policy PPO checkpoint.
+        ValueError: If ``payload`` (read from ``source``) is not a single-policy PPO checkpoint, or ``base`` is
+            no prior bundle.
     """
     if payload.get("kind") != "ppo" or not isinstance(payload.get("actor_state_dict"), dict):
         raise ValueError(f"{source}: not a single-policy PPO checkpoint (kind {payload.get('kind')!r})")
-    actor = {
-        k: v.half() if k.startswith("mlp.") and v.is_floating_point() else v
-        for k, v in payload["actor_state_dict"].items()
-    }
-    return {**{k: payload[k] for k in SLIM_KEYS if k in payload}, "actor_state_dict": actor, "zoo": True}
+    actor, ref = dict(payload["actor_state_dict"]), None
+    if base is not None:
+        bundle, ref = base
+        if checkpoint_kind(bundle, ref.get("file", "base")) != "prior_bundle":
+            raise ValueError(f"{ref.get('file')}: a policy's base must be a prior bundle")
+        state = bundle["state_dict"]
+        same = {}
+        for k, v in actor.items():  # the actor's key, or it without its module's prefix (``controller.``)
+            for name in (k, k.partition(".")[2]):
+                if name in state and _equal(v, state[name]):
+                    same[k] = name
+                    break
+        ref = {"file": str(ref["file"]), "sha256": str(ref["sha256"]), "keys": same}
+        actor = {k: v for k, v in actor.items() if k not in same}
+    slim = {**{k: payload[k] for k in SLIM_KEYS if k in payload}, "actor_state_dict": pack_layers(actor)}
+    return {**slim, "zoo": True, **({"base": ref} if ref else {})}
+
+
+def slim_bundle(payload: dict, *, source: str | Path = "bundle") -> dict:
+    """A prior bundle with its layers packed (:func:`pack_layers`; normalizers as they are): the zoo's prior file.
+
+    Raises:
+        ValueError: If ``payload`` (read from ``source``) is not a prior bundle.
+    """
+    if checkpoint_kind(payload, source) != "prior_bundle":
+        raise ValueError(f"{source}: not a prior bundle")
+    return {**payload, "state_dict": pack_layers(payload["state_dict"])}
+
+
+def _equal(a: torch.Tensor, b: torch.Tensor) -> bool:
+    return a.shape == b.shape and a.dtype.is_floating_point == b.dtype.is_floating_point and torch.equal(a, b.to(a))
+
+
+def restore_base(payload: dict, path: Path, map_location: str = "cpu", base_dir: str | Path | None = None) -> dict:
+    """A slim policy stored over a prior bundle (:func:`slim_policy`'s ``base``) with the bundle's tensors back.
+
+    The bundle is looked for at the reference's path from ``base_dir`` (default: the policy's own folder, so
+    ``zoo/downstream/<name>.pt`` finds ``../priors/<prior>.pt``) and must have the recorded SHA-256.
+
+    Raises:
+        FileNotFoundError: If the bundle is not there.
+        ValueError: If it is another file, or lacks a tensor the policy needs.
+    """
+    from tacbpm.files import file_sha256
+
+    ref = payload["base"]
+    where = Path(os.path.normpath(Path(base_dir if base_dir is not None else path.parent) / ref["file"]))
+    named = f"prior bundle {ref['file']} (sha256 {ref['sha256'][:12]}…)"
+    if not where.is_file():
+        raise FileNotFoundError(
+            f"{path} stores only what it learned over the {named}, which is not at {where}: keep the policy "
+            "where its prior is found (the zoo's layout: downstream/ beside priors/)"
+        )
+    if file_sha256(where) != ref["sha256"]:
+        raise ValueError(f"{path} was trained over the {named}; {where} is another file")
+    state = read_checkpoint(where, map_location, kinds=("prior_bundle",))["state_dict"]
+    keys = ref["keys"]
+    missing = [name for name in keys.values() if name not in state]
+    if missing:
+        raise ValueError(f"{path}: its {named} lacks {missing[:3]}")
+    actor = {**{k: state[name] for k, name in keys.items()}, **payload["actor_state_dict"]}
+    return {**payload, "actor_state_dict": actor}
 
 
 def without_optimizer(payload: dict) -> dict:

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from tacbpm.checkpoints import latest_checkpoint, split_checkpoint
+from tacbpm.checkpoints import latest_checkpoint, pack_layers, split_checkpoint
 from tacbpm.logging import read_run_scalars, read_scalars
 
 SMALL = ["--task", "InHandAnyPose", "--object", "sphere_0.5", "--device", "cpu", "--no-progress"]
@@ -108,7 +108,7 @@ def test_eight_teachers_in_one_simulation(tmp_path):
     a = torch.load(run / "teacher_sphere_0.3.pt", weights_only=False)["actor_state_dict"]
     b = torch.load(run / "teacher_sphere_0.7.pt", weights_only=False)["actor_state_dict"]
     assert not torch.equal(a["mlp.0.weight"], b["mlp.0.weight"])
-    # any saved iteration's teachers, as slim files (tools/zoo.py teachers): the same actors, in float16
+    # any saved iteration's teachers, as slim files (tools/zoo.py teachers): the same actors, packed (int8 layers)
     (ckpt,) = run.glob("model_*.pt")
     done = subprocess.run(
         [sys.executable, "tools/zoo.py", "teachers", str(ckpt), str(tmp_path / "slim")],
@@ -121,9 +121,8 @@ def test_eight_teachers_in_one_simulation(tmp_path):
         slim = torch.load(tmp_path / "slim" / f"teacher_{name}.pt", weights_only=False)
         full = torch.load(run / f"teacher_{name}.pt", weights_only=False)
         assert slim["teacher"] == name and "critic_state_dict" not in slim
-        for key, value in full["actor_state_dict"].items():
-            want = value.half() if key.startswith("mlp.") else value
-            assert torch.equal(slim["actor_state_dict"][key], want), key
+        for key, value in pack_layers(full["actor_state_dict"]).items():
+            assert torch.equal(slim["actor_state_dict"][key], value), key
     with pytest.raises(ValueError, match="not a batched multi-teacher checkpoint"):
         split_checkpoint(torch.load(run / "teacher_sphere_0.7.pt", weights_only=False))
 

@@ -178,3 +178,24 @@ def test_eval_cli_on_the_zoo_teacher_writes_both_files(tmp_path):
     rows = (tmp_path / "results" / "tiny.csv").read_text().splitlines()
     assert len(rows) == 3 and rows[0].startswith("object,attempts,success")
     assert np.isfinite(float(rows[1].split(",")[2]))
+
+
+def test_each_layout_reads_back_into_the_results_it_was_made_from():
+    """tools/campaign.py merges the tables of separate units: each layout's CSV must give its results back."""
+    from tacbpm.eval.tables import axis_table, generalist_table, grasp_table, read_results, transfer_table
+
+    def s(x):
+        return {"success": x, "success_ci": 0.01, "steps": 20 + x, "steps_ci": 1.0}
+
+    r = {"ours": {"sphere_0.3": s(0.9), "sphere_1.1": s(0.5)}, "no-tactile": {"sphere_0.3": s(0.8)}}
+    assert read_results("sphere-generalist", generalist_table(r, ["sphere_0.3"], ["sphere_1.1"])[1]) == r
+    assert read_results("transfer", transfer_table(r, ["sphere_0.3", "sphere_1.1"])[1]) == r
+    g = {"main": {"small_hammer": {"success": 0.5, "success_ci": 0.1, "pos_err_cm": 2.0, "pos_err_cm_ci": 0.1,
+                                   "rot_err_deg": 9.0, "rot_err_deg_ci": 1.0}}}  # fmt: skip
+    assert read_results("grasp", grasp_table(g, ["small_hammer"])[1]) == g
+    f = {"attempts": 10.0, "signed_angle": 100.0, "signed_angle_ci": 5.0, "total_angle": 120.0, "perp_angle": 3.0,
+         "drop": 0.1, "success": 0.5, "success_ci": 0.1}  # fmt: skip
+    a = {"main": {"block_03": {"+x": f, "-x": {**f, "signed_angle": 80.0}}}}
+    assert read_results("axis", axis_table(a, ["+x", "-x"])[1]) == a
+    with pytest.raises(ValueError, match="not a transfer table"):
+        read_results("transfer", generalist_table(r, ["sphere_0.3"], ["sphere_1.1"])[1])

@@ -30,3 +30,32 @@ def test_unfinished_file_is_readable(tmp_path):
     (tmp_path / "cut.mcap").write_bytes(data[:-7])
     assert read_scalars(tmp_path / "log.mcap")["Train/mean_reward"] == {0: 0.0, 1: 1.0, 2: 2.0, 3: 3.0}
     assert len(read_scalars(tmp_path / "cut.mcap")["Train/mean_reward"]) >= 3
+
+
+def test_repack_keeps_every_record_in_fewer_bytes(tmp_path):
+    from mcap.reader import make_reader
+
+    from tacbpm.logging.mcap_log import repack
+
+    w = McapLogWriter(str(tmp_path))
+    w.store_config({"a": 1}, {"b": 2})
+    for it in range(200):  # a run's per-iteration chunks
+        for tag in ("Loss/value", "Loss/surrogate", "Train/mean_reward", "Perf/total_fps"):
+            w.add_scalar(tag, 0.01 * it + len(tag), it)
+        w.flush()
+    w.save_model("model_199.pt", 199)
+    w.stop()
+    src, dst = tmp_path / "log.mcap", tmp_path / "packed.mcap"
+    repack(src, dst)
+    assert read_messages(dst) == read_messages(src)  # topics and payloads, in order
+
+    def records(path):
+        with open(path, "rb") as f:
+            return [(c.topic, c.metadata, s.name, m.log_time, m.publish_time, m.sequence)
+                    for s, c, m in make_reader(f).iter_messages(log_time_order=False)]  # fmt: skip
+
+    assert records(dst) == records(src)
+    assert dst.stat().st_size < 0.7 * src.stat().st_size
+    cut = tmp_path / "cut.mcap"  # a log cut off by a crash: what was complete
+    cut.write_bytes(src.read_bytes()[: src.stat().st_size // 2])
+    assert 0 < len(read_messages(repack(cut, tmp_path / "cut2.mcap"))) == len(read_messages(cut))

@@ -80,6 +80,10 @@ def test_teachers_unit_runs_lands_and_next_moves_on(repo_root, landing_repo, tmp
         entry["eval"]["attempts"] == 4 and "tacbpm-eval --checkpoint zoo/teachers_spheres/" in entry["eval"]["command"]
     )
     assert (root / "zoo" / "teachers_spheres" / "teacher_sphere_0.7.pt").is_file()
+    landed_record = json.loads((root / "results" / "campaign" / "teachers-tiny.json").read_text())
+    sizes = sum(p.stat().st_size for p in (root / "zoo" / "teachers_spheres").iterdir())
+    sizes += sum(p.stat().st_size for p in (root / "results" / "teachers" / "teachers-tiny").iterdir())
+    assert sizes < landed_record["landed_bytes"] < sizes + 20_000  # its files, the manifest's entries, the table
     landed = sorted(p.name for p in (root / "results" / "teachers" / "teachers-tiny").iterdir())
     assert landed == ["config.yaml", "curve.csv", "rows.json"]  # no MCAP log: the repo stays small
     table = (root / "results" / "teachers.md").read_text()
@@ -144,6 +148,13 @@ def test_prior_and_downstream_units_run_on_the_landed_zoo_and_land(repo_root, la
     from tacbpm.eval.policy import checkpoint_config
 
     assert checkpoint_config(root / "zoo" / "downstream" / "downstream-tiny.pt")["variant"] == "main"
+    import torch
+
+    stored = torch.load(root / "zoo" / "downstream" / "downstream-tiny.pt", weights_only=False)
+    assert stored["base"]["file"] == "../priors/prior-tiny.pt"  # what it shares with the zoo's prior is not stored
+    assert {k.split(".")[0] for k in stored["base"]["keys"]} == {"prior", "normalizer"}
+    prior = torch.load(root / "zoo" / "priors" / "prior-tiny.pt", weights_only=False)
+    assert prior["state_dict"]["decoder.0.weight"].dtype == torch.int8  # the zoo's prior: packed layers
     evaluated = run_and_land("eval-tiny")  # the landed policy, evaluated again on another layout
     assert evaluated["result"]["evaluated"] == "zoo/downstream/downstream-tiny.pt"
     assert "Seen Avg." in evaluated["headline"] and "Unseen Avg." in evaluated["headline"]
@@ -248,6 +259,28 @@ def test_every_unit_reads_only_what_an_earlier_unit_lands_and_fits_a_call(repo_r
         if unit["kind"] in c.ZOO_FOLDERS:
             made.add(f"zoo/{c.zoo_file(unit)}")
         before.add(unit["name"])
+
+
+def test_staging_calls_follow_the_bundle_tools_rule(repo_root):
+    spec = c.load_queue(repo_root / "cfg" / "campaign" / "units.yaml")
+    # 9.4 MB (the tree at this writing): parts of 54.7 MB, three calls, kernels with the 27.4 MB third
+    assert [c.staging_calls(spec, mb) for mb in (9.4, 15.0, 18.0, 27.0, 29.0, 40.0)] == [3, 3, 4, 4, 5, 7]
+    assert c.staging_calls(spec, 44.0) == 8  # parts of 20.1 MB; the kernels do not fit beside the last
+    assert c.staging_calls(spec, 45.0) is None  # a part under gpu-bundle's 20 MB: nothing can stage
+
+
+def test_the_queue_lands_within_its_staging_calls(repo_root):
+    """Every device call carries the tree: once every unit has landed, the GPU bundle must still stage beside it.
+
+    The estimates are the YAML's ``landed_mb`` (measured at the paper's sizes), scaled by what landed units
+    measured; a zoo format that grows, or units added to the queue, fail here before they stall the campaign.
+    """
+    spec = c.load_queue(repo_root / "cfg" / "campaign" / "units.yaml")
+    records = c.unit_records(spec)
+    assert all(c.landed_mb(spec, u) > 0 for u in spec["units"]), "every kind needs its landed_mb"
+    _, end = c.tree_outlook(spec, records)
+    calls = c.staging_calls(spec, end)
+    assert calls is not None and calls <= spec["staging_calls"], c.tree_line(spec, records)
 
 
 def test_estimates_follow_the_minutes_landed_units_of_their_kind_measured(repo_root, landing_repo, tmp_path):
@@ -500,3 +533,57 @@ def test_landed_teachers_have_their_sha256_in_the_manifest(repo_root, landing_re
     for obj in ("sphere_0.3", "sphere_0.7"):
         entry = manifest[f"teachers_spheres/teacher_{obj}"]
         assert entry["sha256"] == hashlib.sha256((out / f"teacher_{obj}.pt").read_bytes()).hexdigest()
+
+
+def test_the_paper_tables_merge_the_landed_units_tables(monkeypatch, tmp_path):
+    """Table II's rows come from three units per method: the Unseen Avg. spans two of them, marks say met or not."""
+    from tacbpm.eval.tables import generalist_table
+
+    monkeypatch.setattr(c, "RECORDS", tmp_path)
+
+    def s(x):
+        return {"success": x, "success_ci": 0.01, "steps": 30.0, "steps_ci": 1.0}
+
+    cells = {"t2-ours-seen": ("ours", {"sphere_0.3": s(0.95), "sphere_0.4": s(0.93)}),
+             "t2-ours-unseen": ("ours", {"sphere_1.1": s(0.7)}),
+             "t2-ours-shapes": ("ours", {"block_01": s(0.4)}),
+             "t2-scratch-seen": ("scratch", {"sphere_0.3": s(0.5)})}  # fmt: skip
+    for name, (method, per) in cells.items():
+        (tmp_path / name).mkdir()
+        seen = [o for o in per if o.startswith("sphere_0")]
+        unseen = [o for o in per if o not in seen]
+        (tmp_path / name / "table.csv").write_text(generalist_table({method: per}, seen, unseen)[1])
+    marks = {"ours": {"Seen Avg.": 0.9, "Unseen Avg.": 0.6}, "scratch": {"sphere_1.1": 0.1}}
+    table = {"name": "Table II", "what": "x", "layout": "sphere-generalist", "units": ["t2-*"], "marks": marks}
+    spec = {"units": [{"name": n, "kind": "eval"} for n in [*cells, "t2-scratch-unseen"]], "tables": [table]}
+    records = {n: {"card": "NVIDIA test card", "commit": "abc1234"} for n in cells if n != "t2-scratch-seen"}
+    text = c.tables_text(spec, records)  # t2-scratch-seen's table is there but it has not landed: left out
+    unseen = next(line for line in text.splitlines() if line.startswith("| **Unseen Avg.**"))
+    assert "55.00±" in unseen  # the mean of sphere_1.1 (70 %) and block_01 (40 %), two units' rows
+    assert "| sphere_1.1 |" in text and "| block_01 |" in text and "scratch" not in text.split("From 3 of 5")[0]
+    assert "ours Seen Avg.: 94.0 % against the paper's 95.6 %" not in text  # the table's own marks, not the paper's
+    assert "- ours Seen Avg.: 94.0 % against the paper's 90.0 %: met" in text
+    assert "- ours Unseen Avg.: 55.0 % against the paper's 60.0 %: NOT met" in text
+    assert "- scratch sphere_1.1: the paper's 10.0 %; not landed yet" in text
+    assert "Not landed yet: t2-scratch-seen, t2-scratch-unseen." in text
+    assert "t2-ours-unseen (NVIDIA test card, abc1234)" in text
+    records["t2-scratch-seen"] = {"card": "NVIDIA test card", "commit": "abc1234"}  # landing now: its table pending
+    (tmp_path / "t2-scratch-seen" / "table.csv").unlink()
+    pending = {tmp_path / "t2-scratch-seen" / "table.csv": generalist_table({"scratch": cells["t2-scratch-seen"][1]},
+                                                                           ["sphere_0.3"], [])[1].encode()}  # fmt: skip
+    assert "scratch Succ." in c.tables_text(spec, records, pending)
+
+
+def test_the_queues_tables_name_units_of_their_layout(repo_root):
+    from fnmatch import fnmatch
+
+    spec = c.load_queue(repo_root / "cfg" / "campaign" / "units.yaml")
+    assert [t["name"] for t in spec["tables"]] == ["Table II", "Table III", "Table IV", "Table V"]
+    for table in spec["tables"]:
+        units = [u for u in spec["units"] if any(fnmatch(u["name"], p) for p in table["units"])]
+        assert units, table["name"]
+        assert {u.get("table") for u in units} == {table["layout"]}, table["name"]
+        labels = [(u.get("label") or u.get("method") or u.get("variant"), u.get("eval_objects", [u.get("object")])[0])
+                  for u in units if u["kind"] != "eval" or u.get("method")]  # fmt: skip
+        assert len(labels) == len(set(labels)), labels  # no (method, object) cell from two units
+    assert (repo_root / "results" / "tables.md").read_text() == c.tables_text(spec, c.unit_records(spec))  # current

@@ -9,7 +9,8 @@
 - :func:`axis_table`: Table IV — objects as rows, methods as columns of mean signed angle.
 - :func:`grasp_table`: Table V — tools as rows, methods as (Succ., Pos. err., Rot. err.) column triples.
 
-The best entry of each row (highest success, fewest steps) is bold.
+The best entry of each row (highest success, fewest steps) is bold. :func:`read_results` reads a layout's CSV
+back into the ``results`` it was made from, so tables of separate runs merge into one (``tools/campaign.py``).
 """
 
 from __future__ import annotations
@@ -275,6 +276,54 @@ def grasp_table(results: dict[str, dict[str, dict]], objects: list[str]) -> tupl
         md_rows.append(cells)
         csv_rows.append(raw)
     return _markdown(header, md_rows), _csv(csv_header, csv_rows)
+
+
+LAYOUTS = ("sphere-generalist", "transfer", "axis", "grasp")
+"""The paper's table layouts, by ``tacbpm-eval --table`` name (Tables II, III, IV and V)."""
+AXIS_FIELDS = ("attempts", "signed_angle", "signed_angle_ci", "total_angle", "perp_angle", "drop", "success",
+               "success_ci")  # fmt: skip
+
+
+def read_results(layout: str, csv_text: str) -> dict:
+    """The ``results`` a layout's CSV was rendered from (its Avg. rows left out: they are recomputed).
+
+    ``sphere-generalist``, ``transfer``, ``grasp``: method -> object -> figures; ``axis``: method -> object ->
+    command -> figures. A cell left empty (a method without that object) is left out.
+
+    Raises:
+        ValueError: For another layout, or a CSV that is not of ``layout``.
+    """
+    reader = csv.DictReader(io.StringIO(csv_text))
+    rows, header = list(reader), reader.fieldnames or []
+    first = {"sphere-generalist": "case", "transfer": "method", "axis": "method", "grasp": "object"}.get(layout)
+    if first is None:
+        raise ValueError(f"no table layout {layout!r}; known: {', '.join(LAYOUTS)}")
+    if not header or header[0] != first or (layout == "axis") != ("command" in header):
+        raise ValueError(f"not a {layout} table's CSV (its first column is not {first!r})")
+    results: dict = {}
+    if layout == "axis":
+        for r in rows:
+            figures = {k: float(r[k]) for k in AXIS_FIELDS}
+            results.setdefault(r["method"], {}).setdefault(r["object"], {})[r["command"]] = figures
+        return results
+    keys = ("success", "success_ci", "steps", "steps_ci")
+    if layout == "grasp":
+        keys = ("success", "success_ci", "pos_err_cm", "pos_err_cm_ci", "rot_err_deg", "rot_err_deg_ci")
+    for r in rows:
+        if layout == "transfer":  # a row per method, objects as column groups
+            objects = [c[: -len("_success")] for c in r if c.endswith("_success")]
+            for obj in objects:
+                if r[f"{obj}_success"] not in ("", None):
+                    results.setdefault(r["method"], {})[obj] = {k: float(r[f"{obj}_{k}"]) for k in keys}
+            continue
+        label = r[first]
+        if label.endswith("Avg."):
+            continue
+        methods = [c[: -len("_success")] for c in r if c.endswith("_success")]
+        for m in methods:
+            if r[f"{m}_success"] not in ("", None):
+                results.setdefault(m, {})[label] = {k: float(r[f"{m}_{k}"]) for k in keys}
+    return results
 
 
 def mark_partial(csv_text: str, why: str) -> str:

@@ -6,12 +6,15 @@ writer flushes a chunk every iteration, so a file cut off by a crash (no footer)
 up to the last iteration; :func:`read_scalars` reads such files with the non-seeking reader.
 
 A resumed run appends a new segment to its folder (``log.mcap``, ``log.1.mcap``, ...);
-:func:`read_run_scalars` merges the segments, later ones overriding repeated iterations.
+:func:`read_run_scalars` merges the segments, later ones overriding repeated iterations. A finished log that is
+kept (a GPU run committed with its results) is :func:`repack`-ed: the same records in large chunks, about half
+the bytes.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import io
 import json
 import struct
 import time
@@ -125,6 +128,43 @@ def read_messages(path: str | Path) -> list[tuple[str, dict]]:
         except (McapError, EOFError, ValueError, struct.error):
             pass  # a file cut off mid-record (crash): keep what was complete
     return out
+
+
+def repack(src: str | Path, dst: str | Path, chunk_mib: int = 4) -> Path:
+    """``src`` rewritten to ``dst`` in chunks of ``chunk_mib``: the same records in about half the bytes.
+
+    Schemas, channels and messages (times and sequence numbers) are kept; the writer's per-iteration chunks, there
+    for crash safety, each carry their own indexes and compress little. A missing footer is tolerated, as the
+    readers tolerate it.
+    """
+    from mcap.writer import CompressionType
+
+    from tacbpm.files import atomic_write
+
+    dst = Path(dst)
+    with open(src, "rb") as f, named_write_errors(dst, "the repacked MCAP log"):
+        reader = NonSeekingReader(f)
+        out = io.BytesIO()
+        writer = Writer(out, chunk_size=chunk_mib << 20, compression=CompressionType.ZSTD)
+        writer.start(profile="", library="tacbpm")
+        schemas: dict[int, int] = {}
+        channels: dict[int, int] = {}
+        try:
+            for schema, channel, message in reader.iter_messages(log_time_order=False):
+                if schema is not None and schema.id not in schemas:
+                    schemas[schema.id] = writer.register_schema(schema.name, schema.encoding, schema.data)
+                if channel.id not in channels:
+                    channels[channel.id] = writer.register_channel(
+                        channel.topic, channel.message_encoding, schemas.get(channel.schema_id, 0), channel.metadata
+                    )
+                writer.add_message(
+                    channels[channel.id], message.log_time, message.data, message.publish_time, message.sequence
+                )
+        except (McapError, EOFError, ValueError, struct.error):
+            pass  # a file cut off mid-record: what was complete, as read_messages keeps
+        writer.finish()
+        atomic_write(dst, out.getvalue())
+    return dst
 
 
 def read_scalars(path: str | Path) -> dict[str, dict[int, float]]:
