@@ -47,6 +47,12 @@ Kinds:
   ``eval_objects``; lands the slim policy in ``zoo/downstream/<unit>.pt`` and its table.
 - ``teacher``: one PPO teacher (``tacbpm-train --preset``, no variant; the arm-hand's), trained while the call
   allows, evaluated on ``eval_objects``; lands ``zoo/teachers/<unit>.pt`` and its table.
+
+A ``resumable`` teacher or downstream unit trains to its ``iterations`` over as many calls as that takes: a call
+that ends short records ``partial`` and lands the policy so far with the run's state
+(``results/campaign/<unit>/state.tar``: config segments and the newest checkpoint, Adam state included); the
+unit stays first in the queue, and its next call resumes that state (``tacbpm-train --resume``) until one reaches
+the budget, lands the unit and removes the state from the tree.
 - ``eval``: the landed zoo file of its one input unit (a prior or a policy), evaluated as ``method`` on
   ``eval_objects`` (``tacbpm-eval --table``); lands ``results/campaign/<unit>/table.*``.
 
@@ -103,6 +109,8 @@ LEDGER = ROOT / "results" / "campaign.md"
 TEACHERS_TABLE = ROOT / "results" / "teachers.md"
 TABLES = ROOT / "results" / "tables.md"
 AB_ROWS = ROOT / "results" / "ab" / "rows.jsonl"
+STATE = "state.tar"
+"""A resumable unit's run state between its calls (``results/campaign/<unit>/state.tar``: configs, checkpoint)."""
 MAX_FILES = 8
 """Files a device call brings back from its output folder."""
 CURVE_FIELDS = ("unit", "object", "iteration", "env_steps", "train_min", "attempts", "success", "success_ci")
@@ -602,28 +610,70 @@ def run_policy(unit: dict, out: Path, ctx: dict) -> dict:
     """A PPO policy (``tacbpm-train``), slimmed and evaluated on ``eval_objects``.
 
     A downstream variant (on the zoo's prior unless scratch) or, for a teacher unit (no variant), a teacher of its
-    preset, trained while the call allows.
+    preset, trained while the call allows. A ``resumable`` unit trains over several calls: a call that ends before
+    the unit's ``iterations`` lands its policy as it is, with the run's state (:func:`pack_state`), as ``partial``;
+    the next call resumes that state (``tacbpm-train --resume``: weights, Adam, normalizers, RNG), until a call
+    reaches the budget and the unit lands. ``iterations_per_call`` caps what one call adds.
     """
     from tacbpm.checkpoints import latest_checkpoint, read_checkpoint
 
     wall = int(ctx["deadline"].left() - float(unit.get("eval_seconds", 60)) - 60)
-    preset = unit.get("preset", "downstream_paper")  # null: the task's defaults (tiny CPU runs)
-    run, flags = new_run(unit, ctx)
-    cmd = [sys.executable, "-m", "tacbpm.cli.train", *(["--preset", preset] if preset else []),
-           "--object", unit["object"], *(["--variant", unit["variant"]] if unit.get("variant") else []),
-           "--num-envs", str(unit["worlds"]), "--max-iterations", str(unit["iterations"]),
-           "--agent.max-wall-time", str(wall), *flags]  # fmt: skip
-    for key in ("prior", "pretrained"):  # the prior bundle, or the teacher the pretrained-actor baseline finetunes
-        if unit.get(key):
-            cmd += [f"--{key}", str(ROOT / unit[key])]
+    state = RECORDS / unit["name"] / STATE
+    if unit.get("resumable") and tracked(state):
+        run = unpack_state(state, unit, ctx)
+        done = int(read_checkpoint(latest_checkpoint(run))["iter"]) + 1
+        cmd = [sys.executable, "-m", "tacbpm.cli.train", "--resume", str(run), "--max-iterations",
+               str(call_budget(unit, done)), "--agent.max-wall-time", str(wall), "--no-progress"]  # fmt: skip
+        cmd += [a for key in ("prior", "pretrained") if unit.get(key) for a in (f"--{key}", str(ROOT / unit[key]))]
+    else:
+        preset = unit.get("preset", "downstream_paper")  # null: the task's defaults (tiny CPU runs)
+        run, flags = new_run(unit, ctx)
+        cmd = [sys.executable, "-m", "tacbpm.cli.train", *(["--preset", preset] if preset else []),
+               "--object", unit["object"], *(["--variant", unit["variant"]] if unit.get("variant") else []),
+               "--num-envs", str(unit["worlds"]), "--max-iterations", str(call_budget(unit, 0)),
+               "--agent.max-wall-time", str(wall), *flags]  # fmt: skip
+        for key in ("prior", "pretrained"):  # the prior bundle, or the teacher the pretrained-actor baseline finetunes
+            if unit.get(key):
+                cmd += [f"--{key}", str(ROOT / unit[key])]
     sh(cmd, ctx["log"], timeout=ctx["deadline"].left())
     ckpt = latest_checkpoint(run)
     landed = zoo_copy(unit, ckpt, ctx, out / "policy.pt")
     method = unit.get("variant") or unit["kind"]
     rows = eval_table(unit, {method: str(landed)}, out, ctx)
     pack_run(run, out / "run.tar", logs=False)
-    steps = int(read_checkpoint(ckpt).get("env_steps", 0))
-    return {"headline": table_headline(rows, method), "result": {"checkpoint": ckpt.name, "env_steps": steps}}
+    payload = read_checkpoint(ckpt)
+    steps, iterations = int(payload.get("env_steps", 0)), int(payload["iter"]) + 1
+    result = {"checkpoint": ckpt.name, "env_steps": steps, "iterations": iterations}
+    if unit.get("resumable") and iterations < int(unit["iterations"]):
+        pack_state(run, ckpt, out / STATE)
+        headline = f"{table_headline(rows, method)} after {iterations} of {unit['iterations']} iterations"
+        return {"status": "partial", "headline": f"{headline}; the next call continues", "result": result}
+    return {"headline": table_headline(rows, method), "result": result}
+
+
+def call_budget(unit: dict, done: int) -> int:
+    """The iterations a call trains to: the unit's ``iterations``, at most ``iterations_per_call`` past ``done``."""
+    per_call = unit.get("iterations_per_call")
+    return min(int(unit["iterations"]), done + int(per_call)) if per_call else int(unit["iterations"])
+
+
+def pack_state(run: Path, checkpoint: Path, path: Path) -> None:
+    """What a resumed call needs of a run, as one tar: its config segments and its newest checkpoint, whole."""
+    with tarfile.open(path, "w") as tar:
+        for p in [*run.glob("config*.yaml"), checkpoint]:
+            tar.add(p, arcname=p.name)
+
+
+def unpack_state(state: Path, unit: dict, ctx: dict) -> Path:
+    """A landed ``state.tar`` as a run folder under the call's work folder (for ``--resume``); returns the folder."""
+    from tacbpm.config_io import run_dir_name
+
+    run = ctx["work"] / "runs" / run_dir_name(unit["name"])
+    run.mkdir(parents=True)
+    for name, data in tar_files(state).items():
+        (run / name).write_bytes(data)
+    print(f"resuming {unit['name']} from {state.relative_to(ROOT)}")
+    return run
 
 
 def zoo_copy(unit: dict, source: Path, ctx: dict, out: Path) -> Path:
@@ -687,8 +737,7 @@ def run(args: argparse.Namespace) -> int:
               "device": args.device, "started": datetime.now(timezone.utc).isoformat(timespec="seconds"),
               "command": f"python tools/campaign.py run {unit['name']} --commit {args.commit}"}  # fmt: skip
     try:
-        record |= KINDS[unit["kind"]](unit, out, ctx)
-        record["status"] = "landed"
+        record |= {"status": "landed", **KINDS[unit["kind"]](unit, out, ctx)}
     except CampaignError as e:
         record |= {"status": "failed", "headline": str(e)}
     record["gpu_minutes"] = round((time.time() - start) / 60, 2)
@@ -697,7 +746,7 @@ def run(args: argparse.Namespace) -> int:
     if len(files) > MAX_FILES:
         raise CampaignError(f"{unit['name']} wrote {len(files)} files to --out; a call brings back {MAX_FILES}")
     print(f"{unit['name']}: {record['status']}: {record['headline']} ({record['gpu_minutes']} GPU min)")
-    return 0 if record["status"] == "landed" else 1
+    return 0 if record["status"] in ("landed", "partial") else 1
 
 
 # -------------------------------------------------------------------------------------------------- landing
@@ -734,16 +783,24 @@ class Landing:
     """The files a landing writes and their contents, gathered (read and checked) before the first is written."""
 
     def __init__(self) -> None:
-        self.files: dict[Path, bytes] = {}
+        self.files: dict[Path, bytes | None] = {}
+        """Each path's new content, ``None`` for one to remove."""
 
     def write(self, path: Path, data: str | bytes) -> None:
         """Write ``data`` to ``path`` after the files given so far."""
         self.files.pop(path, None)
         self.files[path] = data.encode() if isinstance(data, str) else data
 
+    def remove(self, path: Path) -> None:
+        """Remove ``path`` after the files given so far."""
+        self.files.pop(path, None)
+        self.files[path] = None
+
     def growth(self) -> int:
         """Bytes the tree grows by once the files given so far are written (each one's new size less its old)."""
-        return sum(len(data) - (path.stat().st_size if path.is_file() else 0) for path, data in self.files.items())
+        return sum(
+            len(data or b"") - (path.stat().st_size if path.is_file() else 0) for path, data in self.files.items()
+        )
 
     def commit(self) -> list[Path]:
         """Write the files in the order given, each atomically; returns those it changed."""
@@ -751,6 +808,11 @@ class Landing:
 
         changed = []
         for path, data in self.files.items():
+            if data is None:
+                if path.is_file():
+                    path.unlink()
+                    changed.append(path)
+                continue
             if path.is_file() and path.read_bytes() == data:
                 continue
             path.parent.mkdir(parents=True, exist_ok=True)
@@ -846,6 +908,25 @@ def check_file(path: Path, base_dir: Path | None = None) -> None:
             raise CampaignError(f"{path}: not text ({first_line(e)})") from None
 
 
+def read_state(path: Path) -> bytes:
+    """A partial run's ``state.tar``, checked: its config segments and one checkpoint that loads, whole."""
+    from tacbpm.checkpoints import CHECKPOINT_RE, read_checkpoint
+
+    files = tar_files(path)
+    checkpoints = [n for n in files if CHECKPOINT_RE.fullmatch(n)]
+    if "config.yaml" not in files or len(checkpoints) != 1:
+        raise CampaignError(f"{path}: a run's state holds config.yaml and one model_<it>.pt, not {sorted(files)}")
+    with tempfile.TemporaryDirectory() as tmp:
+        (Path(tmp) / checkpoints[0]).write_bytes(files[checkpoints[0]])
+        try:
+            payload = read_checkpoint(Path(tmp) / checkpoints[0])
+        except ValueError as e:
+            raise CampaignError(f"{path}: {first_line(e)}") from None
+    if "optimizer_state_dict" not in payload:
+        raise CampaignError(f"{path}: its checkpoint has no optimizer state: a resumed run would not continue it")
+    return path.read_bytes()
+
+
 def unit_files(unit: dict) -> list[str]:
     """The files a landed unit's folder holds beside ``unit.json``."""
     teachers = [f"teacher_{o}.pt" for o in unit["objects"]] if unit["kind"] == "teachers" else []
@@ -860,9 +941,11 @@ def read_record(path: Path, unit: dict) -> dict:
         raise CampaignError(
             f"{path} is of unit {record['unit']!r} ({record.get('kind')}), not {unit['name']!r} ({unit['kind']})"
         )
-    if record["status"] not in ("landed", "failed"):
-        raise CampaignError(f"{path}: status {record['status']!r}, not 'landed' or 'failed'")
-    if record["status"] == "landed":
+    if record["status"] not in ("landed", "partial", "failed"):
+        raise CampaignError(f"{path}: status {record['status']!r}, not 'landed', 'partial' or 'failed'")
+    if record["status"] == "partial" and not unit.get("resumable"):
+        raise CampaignError(f"{path}: a partial run of {unit['name']!r}, which is not resumable")
+    if record["status"] in ("landed", "partial"):
         fields(path, record, {"result": dict}, "the record of a landed unit")
     problem = zoo.card_problem(record["card"])
     if problem:
@@ -1069,14 +1152,20 @@ def land(args: argparse.Namespace) -> int:
         raise CampaignError(f"{src}: no unit.json (give the folder a unit's run wrote)")
     record = read_record(src / "unit.json", unit)
     landing, records = Landing(), unit_records(spec)
-    if record["status"] == "landed":
+    if record["status"] in ("landed", "partial"):
         zoo_dir = (ROOT / "zoo" / zoo_file(unit)).parent if unit["kind"] in ZOO_FOLDERS else None
         for name in unit_files(unit):
             check_file(src / name, zoo_dir)
         LANDERS[unit["kind"]](unit, src, record, landing)
-        record["landed_bytes"] = landing.growth()  # the ledger's rows this unit adds are counted below, not here
-        landing.write(RECORDS / f"{unit['name']}.json", json.dumps(record, indent=1) + "\n")
-        records[unit["name"]] = record
+        state = RECORDS / unit["name"] / STATE
+        if record["status"] == "partial":  # the policy so far, and the state the next call resumes
+            landing.write(state, read_state(src / STATE))
+        elif state.is_file():  # done: the run's state leaves the tree (the commits that landed it keep it)
+            landing.remove(state)
+        if record["status"] == "landed":
+            record["landed_bytes"] = landing.growth()  # its files, manifest entry and tables; not the ledger's lines
+            landing.write(RECORDS / f"{unit['name']}.json", json.dumps(record, indent=1) + "\n")
+            records[unit["name"]] = record
     else:
         print(f"{unit['name']} {record['status']}: {record['headline']}; its attempt goes into the ledger only")
     log = src / "log.txt"
@@ -1084,7 +1173,7 @@ def land(args: argparse.Namespace) -> int:
         landing.write(RECORDS / "logs" / f"{unit['name']}_{record['commit']}.txt", log.read_bytes())
     ledger_files(landing, spec, records, attempt=record)
     paths = landing.commit()
-    done = "landed" if record["status"] == "landed" else "recorded the attempt of"
+    done = {"landed": "landed", "partial": "landed the partial run of"}.get(record["status"], "recorded the attempt of")
     print(tree_line(spec, records))
     print(f"{done} {unit['name']}: {record['headline']}; commit these:")
     for p in paths:

@@ -395,11 +395,13 @@ units:
   - name: grasp-teacher
     kind: teacher
     minutes: 9.0
-    what: the rubber-hammer teacher (PPO with privileged state, object scale 0.9 ... 1.1), trained for one call
+    what: the rubber-hammer teacher (PPO with privileged state, object scale 0.9 ... 1.1), over as many calls as it takes
     preset: grasp_teacher
     object: rubber_hammer
     worlds: 8192
-    iterations: 5000         # the preset's; the call's time stops it first
+    iterations: 5000         # the preset's (671 M env steps): each call trains what its time allows
+    resumable: true          # a call that ends short lands the teacher so far and the run's state (8.6 MB, with
+                             # Adam's) in results/campaign/grasp-teacher/state.tar; the next call resumes it
     table: grasp
     eval_objects: [rubber_hammer]
     eval_attempts: 1024

@@ -52,3 +52,17 @@ units:
     table: sphere-generalist
     eval_objects: [sphere_0.3, sphere_1.1]
     eval_attempts: 2
+  - name: teacher-tiny
+    kind: teacher
+    minutes: 1.0
+    what: a tiny sphere teacher trained over two calls, one iteration each (resumed from the first call's state)
+    preset: null
+    object: sphere_0.5
+    worlds: 4
+    iterations: 2
+    iterations_per_call: 1
+    resumable: true
+    table: transfer
+    eval_objects: [sphere_0.5]
+    eval_attempts: 2
+    eval_seconds: 30

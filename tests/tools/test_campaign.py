@@ -160,6 +160,36 @@ def test_prior_and_downstream_units_run_on_the_landed_zoo_and_land(repo_root, la
     assert "Seen Avg." in evaluated["headline"] and "Unseen Avg." in evaluated["headline"]
 
 
+def test_a_resumable_unit_lands_each_call_and_resumes_its_run(repo_root, landing_repo, tmp_path):
+    """A call that ends before the budget lands its policy and the run's state; the next resumes it, the last lands."""
+    root, commit = landing_repo
+
+    def call(k):
+        out = tmp_path / f"call{k}"
+        campaign(repo_root, root, "run", "teacher-tiny", "--out", str(out), "--commit", commit, "--device", "cpu",
+                 "--work", str(tmp_path / f"work{k}"))  # fmt: skip
+        return as_gpu_record(out, commit), out
+
+    first, out = call(1)
+    assert first["status"] == "partial" and first["result"]["iterations"] == 1 and (out / "state.tar").is_file()
+    assert "after 1 of 2 iterations; the next call continues" in first["headline"]
+    campaign(repo_root, root, "land", "teacher-tiny", str(out))
+    state = root / "results" / "campaign" / "teacher-tiny" / "state.tar"
+    assert state.is_file() and (root / "zoo" / "teachers" / "teacher-tiny.pt").is_file()
+    assert not (root / "results" / "campaign" / "teacher-tiny.json").exists()  # not landed: next picks it again
+    commit_all(root, "the first call of teacher-tiny")
+    assert "queued  teacher-tiny" in campaign(repo_root, root, "list").stdout
+    last, out = call(2)
+    assert last["status"] == "landed" and last["result"]["iterations"] == 2
+    assert last["result"]["env_steps"] == 2 * first["result"]["env_steps"]  # continued, not started again
+    assert "resuming" in (out / "log.txt").read_text() and not (out / "state.tar").exists()
+    done = campaign(repo_root, root, "land", "teacher-tiny", str(out)).stdout
+    assert not state.exists() and "results/campaign/teacher-tiny/state.tar" in done  # removed, and listed
+    assert json.loads((root / "results" / "campaign" / "teacher-tiny.json").read_text())["status"] == "landed"
+    ledger = (root / "results" / "campaign.md").read_text()
+    assert "| teacher-tiny | partial |" in ledger and "| teacher-tiny | landed |" in ledger
+
+
 def test_units_refuse_what_they_cannot_finish(repo_root, landing_repo, tmp_path):
     root, commit = landing_repo
     out = tmp_path / "out"
