@@ -50,9 +50,11 @@ Kinds:
 
 A ``resumable`` teacher or downstream unit trains to its ``iterations`` over as many calls as that takes: a call
 that ends short records ``partial`` and lands the policy so far with the run's state
-(``results/campaign/<unit>/state.tar``: config segments and the newest checkpoint, Adam state included); the
-unit stays first in the queue, and its next call resumes that state (``tacbpm-train --resume``) until one reaches
-the budget, lands the unit and removes the state from the tree.
+(``results/campaign/<unit>/state.tar``: config segments and the newest checkpoint, Adam state included) and its
+zoo entry says ``partial``; the unit stays first in the queue, and its next call resumes that state
+(``tacbpm-train --resume``: weights, Adam, normalizers, curriculum, RNG; the worlds start from a reset) until one
+reaches the budget, lands the unit and removes the state from the tree. ``land`` refuses a call that did not go
+past the landed state (one that started afresh).
 - ``eval``: the landed zoo file of its one input unit (a prior or a policy), evaluated as ``method`` on
   ``eval_objects`` (``tacbpm-eval --table``); lands ``results/campaign/<unit>/table.*``.
 
@@ -258,8 +260,9 @@ def scaled(
 
 
 def tree_bytes() -> int:
-    """What the repository's tree holds, bytes: its tracked files (what every device call carries of it)."""
-    names = subprocess.run(["git", "ls-files", "-z"], cwd=ROOT, capture_output=True, check=True).stdout
+    """What every device call carries of the repository, bytes: its tracked and untracked-not-ignored files."""
+    cmd = ["git", "ls-files", "-z", "--cached", "--others", "--exclude-standard"]  # as gpu-bundle counts
+    names = subprocess.run(cmd, cwd=ROOT, capture_output=True, check=True).stdout
     return sum((ROOT / n).stat().st_size for n in names.decode().split("\0") if n and (ROOT / n).is_file())
 
 
@@ -267,7 +270,11 @@ def tree_outlook(spec: dict, records: dict[str, dict]) -> tuple[float, float]:
     """The tree's MB now, and once every unit not landed yet has landed (:func:`size_estimates`)."""
     now = tree_bytes() / 1e6
     sizes = size_estimates(spec, records)
-    return now, now + sum(sizes[u["name"]] for u in spec["units"] if u["name"] not in records)
+    queued = [u for u in spec["units"] if u["name"] not in records]
+    held = [RECORDS / u["name"] / STATE for u in queued]  # a partial unit's state and policy so far: its estimate
+    held += [ROOT / "zoo" / zoo_file(u) for u in queued if u["kind"] in ZOO_FOLDERS]  # stands for them at the end
+    transient = sum(p.stat().st_size for p in held if p.is_file()) / 1e6
+    return now, now - transient + sum(sizes[u["name"]] for u in queued)
 
 
 def next_unit(spec: dict, minutes_left: float | None = None) -> dict | None:
@@ -619,7 +626,7 @@ def run_policy(unit: dict, out: Path, ctx: dict) -> dict:
 
     wall = int(ctx["deadline"].left() - float(unit.get("eval_seconds", 60)) - 60)
     state = RECORDS / unit["name"] / STATE
-    if unit.get("resumable") and tracked(state):
+    if unit.get("resumable") and state.is_file():  # read from the tree (the device machine has no git)
         run = unpack_state(state, unit, ctx)
         done = int(read_checkpoint(latest_checkpoint(run))["iter"]) + 1
         cmd = [sys.executable, "-m", "tacbpm.cli.train", "--resume", str(run), "--max-iterations",
@@ -796,10 +803,14 @@ class Landing:
         self.files.pop(path, None)
         self.files[path] = None
 
-    def growth(self) -> int:
-        """Bytes the tree grows by once the files given so far are written (each one's new size less its old)."""
+    def own_bytes(self, shared: set[Path]) -> int:
+        """Bytes of the files given so far that are the unit's own.
+
+        Not ``shared`` (tables, ledgers, the manifest: every landing rewrites them), not a run's state (it leaves
+        the tree with the unit), not removed.
+        """
         return sum(
-            len(data or b"") - (path.stat().st_size if path.is_file() else 0) for path, data in self.files.items()
+            len(data) for p, data in self.files.items() if data is not None and p not in shared and p.name != STATE
         )
 
     def commit(self) -> list[Path]:
@@ -906,6 +917,20 @@ def check_file(path: Path, base_dir: Path | None = None) -> None:
             path.read_text()
         except UnicodeDecodeError as e:
             raise CampaignError(f"{path}: not text ({first_line(e)})") from None
+
+
+def state_iterations(path: Path) -> int:
+    """The iterations a landed ``state.tar``'s checkpoint has done (``model_<it>.pt``: it + 1)."""
+    from tacbpm.checkpoints import CHECKPOINT_RE
+
+    found = [int(m.group(1)) for n in tar_files(path) if (m := CHECKPOINT_RE.fullmatch(n))]
+    return max(found) + 1 if found else 0
+
+
+def shared_files() -> set[Path]:
+    """The files every landing rewrites (not a unit's own bytes): ledgers, tables, the manifest, README."""
+    return {LEDGER, TABLES, TEACHERS_TABLE, AB_ROWS, ROOT / "README.md", ROOT / "zoo" / "manifest.yaml",
+            RECORDS / "attempts.jsonl", ROOT / "results" / "ab" / "teachers.md"}  # fmt: skip
 
 
 def read_state(path: Path) -> bytes:
@@ -1104,6 +1129,8 @@ def land_policy(unit: dict, src: Path, record: dict, landing: Landing) -> None:
 
     name, table = zoo_file(unit), unit.get("table", "transfer")
     data = (src / ("prior.pt" if unit["kind"] == "prior" else "policy.pt")).read_bytes()
+    if unit["kind"] == "prior":
+        refuse_replacing_a_base(ROOT / "zoo" / name, data)
     objects = unit.get("eval_objects") or [unit.get("object", "spheres")]
     entry = {
         "file": name, "task": TABLE_TASKS[table], "object": unit.get("object", "spheres"), "kind": zoo_kind(unit),
@@ -1115,12 +1142,30 @@ def land_policy(unit: dict, src: Path, record: dict, landing: Landing) -> None:
                  "command": f"tacbpm-eval --table {table} --runs {unit['name']}=zoo/{name} --objects "
                  f"{','.join(objects)} --episodes {unit.get('eval_attempts', 1000)} --device cuda:0"},
     }  # fmt: skip
+    if record["status"] == "partial":  # a resumable unit's policy so far: named so, until its last call lands
+        entry["partial"] = f"{record['result'].get('iterations')} of {unit['iterations']} iterations; training goes on"
     manifest = manifest_text({name.removesuffix(".pt"): entry})
     landing.write(ROOT / "zoo" / name, data)
     landing.write(ROOT / "zoo" / "manifest.yaml", manifest)
     land_table(unit, src, record, landing)
     for member, member_data in tar_files(src / "run.tar").items():
         landing.write(RECORDS / unit["name"] / member, member_data)
+
+
+def refuse_replacing_a_base(path: Path, data: bytes) -> None:
+    """A prior that landed downstream policies are stored over stays: another file there would orphan them."""
+    from tacbpm.checkpoints import read_checkpoint
+
+    if not path.is_file() or path.read_bytes() == data:
+        return
+    old = sha256(path.read_bytes())
+    for policy in sorted((ROOT / "zoo" / "downstream").glob("*.pt")):
+        base = read_checkpoint(policy).get("base") or {}
+        if base.get("sha256") == old:
+            raise CampaignError(
+                f"zoo/{path.relative_to(ROOT / 'zoo')} is the prior zoo/downstream/{policy.name} is stored over; "
+                "a new prior lands under a new unit name"
+            )
 
 
 def land_table(unit: dict, src: Path, record: dict, landing: Landing) -> None:
@@ -1158,19 +1203,27 @@ def land(args: argparse.Namespace) -> int:
             check_file(src / name, zoo_dir)
         LANDERS[unit["kind"]](unit, src, record, landing)
         state = RECORDS / unit["name"] / STATE
+        if state.is_file():  # a call after a partial one must have continued it, not started again
+            before, now = state_iterations(state), int(record["result"].get("iterations", 0))
+            if now <= before:
+                raise CampaignError(
+                    f"{src}: {unit['name']} reached {now} iterations, not past the {before} of its landed state: "
+                    "the call did not resume it"
+                )
         if record["status"] == "partial":  # the policy so far, and the state the next call resumes
             landing.write(state, read_state(src / STATE))
         elif state.is_file():  # done: the run's state leaves the tree (the commits that landed it keep it)
             landing.remove(state)
         if record["status"] == "landed":
-            record["landed_bytes"] = landing.growth()  # its files, manifest entry and tables; not the ledger's lines
+            record["landed_bytes"] = landing.own_bytes(shared_files())  # what stays of this unit in the tree
             landing.write(RECORDS / f"{unit['name']}.json", json.dumps(record, indent=1) + "\n")
             records[unit["name"]] = record
     else:
         print(f"{unit['name']} {record['status']}: {record['headline']}; its attempt goes into the ledger only")
     log = src / "log.txt"
     if log.is_file():  # the call's log beside the record (kept for the record, not for next)
-        landing.write(RECORDS / "logs" / f"{unit['name']}_{record['commit']}.txt", log.read_bytes())
+        when = f"_{record['started'][:19].replace(':', '')}" if unit.get("resumable") else ""  # one per call
+        landing.write(RECORDS / "logs" / f"{unit['name']}_{record['commit']}{when}.txt", log.read_bytes())
     ledger_files(landing, spec, records, attempt=record)
     paths = landing.commit()
     done = {"landed": "landed", "partial": "landed the partial run of"}.get(record["status"], "recorded the attempt of")
@@ -1261,26 +1314,35 @@ def render_layout(layout: str, results: dict) -> str:
     return render(results, ordered(GRASP_OBJECTS if layout == "grasp" else TRANSFER_OBJECTS))[0]
 
 
-def mark_lines(table: dict, layout: str, results: dict) -> list[str]:
-    """Each of the table's ``marks`` (``{method: {row: least success}}``) against what landed."""
+def mark_lines(table: dict, results: dict, rows_expected: list[str]) -> list[str]:
+    """Each of the table's ``marks`` (``{method: {row: least success}}``) against what landed.
+
+    A Seen / Unseen Avg. is the mean over that group's rows (as the table's Avg. row); until every row of the group
+    that the table's units evaluate (``rows_expected``) has landed, it is given as so far, without a verdict.
+    """
+    from tacbpm.cli.eval import SEEN_SPHERES
     from tacbpm.eval.stats import mean_ci
 
     lines = []
-    for method, rows in (table.get("marks") or {}).items():
-        for row, least in rows.items():
-            per = results.get(method, {})
-            if row.endswith("Avg."):  # the paper's Seen / Unseen Avg.: the mean over that group's landed rows
-                from tacbpm.cli.eval import SEEN_SPHERES
-
-                group = [o for o in per if (o in SEEN_SPHERES) == row.startswith("Seen")]
+    for method, marks in (table.get("marks") or {}).items():
+        per = results.get(method, {})
+        for row, least in marks.items():
+            paper, partly = f"the paper's {100 * least:.1f} %", ""
+            if row.endswith("Avg."):
+                seen = row.startswith("Seen")
+                group = [o for o in per if (o in SEEN_SPHERES) == seen]
+                expected = [o for o in rows_expected if (o in SEEN_SPHERES) == seen]
                 value = mean_ci([per[o]["success"] for o in group])[0] if group else None
+                partly = f" over {len(group)} of its {len(expected)} rows so far" if len(group) < len(expected) else ""
             else:
                 value = per.get(row, {}).get("success")
             if value is None:
-                lines.append(f"- {method} {row}: the paper's {100 * least:.1f} %; not landed yet")
+                lines.append(f"- {method} {row}: {paper}; not landed yet")
+            elif partly:
+                lines.append(f"- {method} {row}: {100 * value:.1f} %{partly} ({paper})")
             else:
                 met = "met" if value >= least else "NOT met"
-                lines.append(f"- {method} {row}: {100 * value:.1f} % against the paper's {100 * least:.1f} %: {met}")
+                lines.append(f"- {method} {row}: {100 * value:.1f} % against {paper}: {met}")
     return lines
 
 
@@ -1320,7 +1382,10 @@ def tables_text(spec: dict, records: dict[str, dict], pending: dict[Path, bytes]
             out += [f"None of its {len(names)} units has landed yet."]
         waiting = [n for n in names if n not in landed_units]
         out += [f"Not landed yet: {', '.join(waiting)}." if waiting else "Every unit has landed.", ""]
-        marks = mark_lines(table, table["layout"], results)
+        expected = list(
+            dict.fromkeys(o for u in spec["units"] if u["name"] in names for o in u.get("eval_objects", []))
+        )
+        marks = mark_lines(table, results, expected)
         out += [*(["The paper's marks:", "", *marks, ""] if marks else [])]
     return "\n".join(out).rstrip() + "\n"
 
@@ -1397,9 +1462,9 @@ def readme_results(spec: dict, records: dict[str, dict], queued: list[dict], tex
         start,
         "",
         "Each number: one unit of the GPU campaign (`cfg/campaign/units.yaml`), run in one GPU call on the card",
-        "named and landed by `python tools/campaign.py land`; every attempt is in",
-        "[results/campaign.md](results/campaign.md), the teachers' rows in [results/teachers.md](results/teachers.md),",
-        "the zoo's entries in `zoo/manifest.yaml`.",
+        "named (a resumable unit: its last call) and landed by `python tools/campaign.py land`; every attempt is in",
+        "[results/campaign.md](results/campaign.md), the paper's tables in [results/tables.md](results/tables.md),",
+        "the teachers' rows in [results/teachers.md](results/teachers.md), the zoo's entries in `zoo/manifest.yaml`.",
         "",
     ]
     if rows:

@@ -12,9 +12,9 @@ call_seconds: 570            # a device call's 600 s less the margin for startin
 # The tracked tree travels with every device call (64 MiB a call): beside it the GPU bundle stages in calls of
 # what the tree leaves (../shared/device/gpu-bundle: parts of 64 MiB - 3 MB - the tree), the kernel cache
 # (tools/cuda_kernels.py) rides with the last. `list` and `land` print the calls the tree needs now and once the
-# queue has landed; a test keeps that within `staging_calls` (3 calls up to a ~15 MB tree, 4 up to ~27.5 MB, 5 up
-# to ~35 MB; past ~44 MB a part would be under gpu-bundle's 20 MB and nothing stages). The queue as it stands ends
-# near 33 MB: 5 calls. Moving the baselines' zoo files to git history once their tables have landed would make it 4.
+# queue has landed; a test keeps that within `staging_calls` (3 calls up to a 15.0 MB tree, 4 up to 27.2 MB, 5 up
+# to 34.6 MB; past 44.1 MB a part would be under gpu-bundle's 20 MB and nothing stages). The queue as it stands ends
+# near 32 MB: 5 calls. Moving the baselines' zoo files to git history once their tables have landed would make it 4.
 gpu_bundle_mb: 136.8         # bundle.tar.* of gpu-bundle for the pinned versions (warp.so alone is 78 MB)
 kernels_mb: 10.5             # .cache/cuda-kernels for sm_90
 staging_calls: 5
@@ -315,7 +315,7 @@ units:
     minutes: 6.5
     what: Table IV, TacBPM on trash_can_02 and strawberry (six signed axes, 1000 attempts each)
     inputs: [axis-main]
-    method: ours
+    method: main             # the column of axis-main (its variant) in Table IV
     table: axis
     eval_objects: [trash_can_02, strawberry]
   - &axiseval2
@@ -389,9 +389,9 @@ units:
     inputs: [axis-scratch]
     method: scratch
   # Table V: Grasp-to-AnyPose on the arm-hand. The rubber-hammer teacher (object scale 0.9 ... 1.1, the grasp_teacher
-  # preset) trains for what one call leaves (~7 min of 8192 worlds; the preset's budget is 5000 iterations, 671 M
-  # env steps: far short of the paper's teacher), the arm-hand prior is distilled from it, then TacBPM and PPO from
-  # scratch train on each of the four unseen tools (grasp_downstream), 1024 attempts each (failures as 20 cm, 20 deg).
+  # preset) trains to the preset's 5000 iterations (655 M env steps) over as many calls as that takes (~7 min of
+  # 8192 worlds each: resumable), the arm-hand prior is distilled from it, then TacBPM and PPO from scratch train
+  # on each of the four unseen tools (grasp_downstream), 1024 attempts each (failures as 20 cm, 20 deg).
   - name: grasp-teacher
     kind: teacher
     minutes: 9.0
@@ -399,7 +399,7 @@ units:
     preset: grasp_teacher
     object: rubber_hammer
     worlds: 8192
-    iterations: 5000         # the preset's (671 M env steps): each call trains what its time allows
+    iterations: 5000         # the preset's (655 M env steps): each call trains what its time allows
     resumable: true          # a call that ends short lands the teacher so far and the run's state (8.6 MB, with
                              # Adam's) in results/campaign/grasp-teacher/state.tar; the next call resumes it
     table: grasp

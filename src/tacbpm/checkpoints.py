@@ -193,28 +193,42 @@ def pack_layers(state: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
     """
     out = {}
     for k, v in state.items():
-        if not (v.is_floating_point() and k.endswith((".weight", ".bias"))):
+        if not (isinstance(v, torch.Tensor) and v.is_floating_point() and k.endswith((".weight", ".bias"))):
             out[k] = v
         elif k.endswith(".weight") and v.dim() >= 2:
             rows = v.detach().float().reshape(v.shape[0], -1)
             scale = rows.abs().amax(dim=1).clamp_min(1e-30) / 127.0
             out[k] = torch.round(rows / scale[:, None]).clamp(-127, 127).to(torch.int8).reshape(v.shape)
             out[k + INT8_SCALE] = scale
-        else:
-            out[k] = v.half()
+        else:  # float16 where it holds the value (a bias past 65504 would become inf)
+            out[k] = v.half() if bool(v.abs().max() < 65504) else v
     return out
 
 
 def unpack_layers(state: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
-    """A :func:`pack_layers` state with its int8 weights as float32 again (any other state as it is)."""
-    if not any(k.endswith(INT8_SCALE) for k in state):
+    """A :func:`pack_layers` state as float32 again: int8 weights times their scales, float16 biases widened.
+
+    A state without int8 weights is returned as it is (a float16 zoo file from before packing loads as it did).
+
+    Raises:
+        ValueError: If an int8 layer weight has no scale (it would load as raw integers).
+    """
+    packed = [k for k, v in state.items() if isinstance(v, torch.Tensor) and v.dtype == torch.int8]
+    unscaled = [k for k in packed if k + INT8_SCALE not in state]
+    if unscaled:
+        raise ValueError(f"int8 layer weights without their {INT8_SCALE}: {unscaled[:3]}")
+    if not packed:
         return state
     out = {}
     for k, v in state.items():
         if k.endswith(INT8_SCALE):
             continue
-        scale = state.get(k + INT8_SCALE)
-        out[k] = v.float() * scale.view(-1, *([1] * (v.dim() - 1))) if scale is not None else v
+        if k in packed:
+            out[k] = v.float() * state[k + INT8_SCALE].view(-1, *([1] * (v.dim() - 1)))
+        elif isinstance(v, torch.Tensor) and v.dtype == torch.float16:
+            out[k] = v.float()
+        else:
+            out[k] = v
     return out
 
 
@@ -222,9 +236,9 @@ def slim_policy(payload: dict, *, source: str | Path = "checkpoint", base: tuple
     """The actor of a PPO checkpoint, its layers packed (:func:`pack_layers`; normalizers as they are): a zoo entry.
 
     With ``base`` (a prior bundle as :func:`read_checkpoint` gives it, and its reference ``{"file": path from the
-    slim file's folder, "sha256": ...}``), the actor's tensors that equal the bundle's (the frozen normalizer and
-    prior, and a frozen decoder; under the actor's key or that key less its module's prefix, ``controller.``) are
-    not stored: the file names the bundle (``base``: file, SHA-256, actor key -> bundle key) and
+    slim file's folder, "sha256": ...}``), the actor's modules that equal the bundle's, every tensor of them (the
+    frozen normalizer and prior, and a frozen decoder; under the actor's key or that key less its module's prefix,
+    ``controller.``) are not stored: the file names the bundle (``base``: file, SHA-256, actor key -> bundle key) and
     :func:`read_checkpoint` restores them from it. A downstream policy so stores only what it learned.
 
     Raises:
@@ -239,14 +253,22 @@ def slim_policy(payload: dict, *, source: str | Path = "checkpoint", base: tuple
         if checkpoint_kind(bundle, ref.get("file", "base")) != "prior_bundle":
             raise ValueError(f"{ref.get('file')}: a policy's base must be a prior bundle")
         state = bundle["state_dict"]
-        same = {}
-        for k, v in actor.items():  # the actor's key, or it without its module's prefix (``controller.``)
-            for name in (k, k.partition(".")[2]):
-                if name in state and _equal(v, state[name]):
-                    same[k] = name
-                    break
-        ref = {"file": str(ref["file"]), "sha256": str(ref["sha256"]), "keys": same}
-        actor = {k: v for k, v in actor.items() if k not in same}
+        pairs = {}  # the actor's key -> the bundle's: the same, or the actor's less its prefix (``controller.``)
+        for k in actor:
+            name = next((n for n in (k, k.partition(".")[2]) if n in state), None)
+            if name is not None:
+                pairs[k] = name
+        modules: dict[str, list[str]] = {}
+        for k, name in pairs.items():
+            modules.setdefault(name.split(".")[0], []).append(k)
+        same = {  # whole modules only (a zero bias alone would tie the file to a bundle it does not need)
+            k: pairs[k]
+            for keys in modules.values()
+            if all(_equal(actor[k], state[pairs[k]]) for k in keys)
+            for k in keys
+        }
+        ref = {"file": str(ref["file"]), "sha256": str(ref["sha256"]), "keys": same} if same else None
+        actor = {k: v for k, v in actor.items() if k not in same}  # nothing shared: stored whole, naming no base
     slim = {**{k: payload[k] for k in SLIM_KEYS if k in payload}, "actor_state_dict": pack_layers(actor)}
     return {**slim, "zoo": True, **({"base": ref} if ref else {})}
 

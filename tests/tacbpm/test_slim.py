@@ -31,13 +31,13 @@ def over_prior(zoo: Path, policy: dict) -> Path:
 
 
 def trained_over(zoo: Path) -> dict:
-    """The downstream checkpoint as if trained over the zoo's (float16) prior: its frozen parts are that prior's."""
+    """The downstream checkpoint as if trained over the zoo's (packed) prior: its frozen parts are that prior's."""
     policy = read_checkpoint(POLICY)
     state = read_checkpoint(zoo / "priors" / "p.pt")["state_dict"]
     actor = policy["actor_state_dict"]
     for k in actor:
         if k.startswith(("prior.", "normalizer.")):
-            actor[k] = state[k].float()
+            actor[k] = state[k].clone()
     return policy
 
 
@@ -53,7 +53,7 @@ def test_a_policy_over_its_prior_stores_what_it_learned_and_loads_whole(zoo):
     atomic_save(slim_policy(policy), alone)
     assert path.stat().st_size < 0.8 * alone.stat().st_size
     whole = read_checkpoint(path)["actor_state_dict"]
-    assert list(whole) == list(policy["actor_state_dict"]) or set(whole) == set(policy["actor_state_dict"])
+    assert set(whole) == set(policy["actor_state_dict"])
     packed = unpack_layers(pack_layers(policy["actor_state_dict"]))
     for k, v in policy["actor_state_dict"].items():
         want = v if k in keys else packed[k]  # the prior's own tensors, exactly; the learned ones as packed
@@ -112,6 +112,21 @@ def test_packed_layers_are_within_half_a_step_of_the_weights():
         err = (back[k] - state[k]).reshape(state[k].shape[0], -1).abs().amax(dim=1)
         assert bool((err <= step / 2 + 1e-7).all()) and back[k].dtype == torch.float32
     assert torch.equal(back["obs_normalizer._mean"], state["obs_normalizer._mean"])
+    assert back["mlp.0.bias"].dtype == torch.float32  # float32 again, as the docs say
+    with pytest.raises(ValueError, match="without their .int8_scale"):
+        unpack_layers({**packed, "mlp.0.weight.int8_scale": None} | {"x.weight": packed["conv.weight"]})
+
+
+def test_only_whole_modules_are_shared_and_a_policy_sharing_none_names_no_base(zoo):
+    policy = read_checkpoint(POLICY)  # trained over the float32 PRIOR: its layers differ from the packed zoo prior's
+    other = read_checkpoint(zoo / "priors" / "p.pt")
+    other["state_dict"]["normalizer._mean"] = other["state_dict"]["normalizer._mean"] + 1.0  # another normalizer
+    atomic_save(other, zoo / "priors" / "q.pt")
+    ref = {"file": "../priors/q.pt", "sha256": file_sha256(zoo / "priors" / "q.pt")}
+    slim = slim_policy(policy, base=(read_checkpoint(zoo / "priors" / "q.pt"), ref))
+    assert "base" not in slim and "prior.0.weight" in slim["actor_state_dict"]  # its zero biases alone: not shared
+    stored = slim_policy(policy, base=(read_checkpoint(PRIOR), {"file": "x.pt", "sha256": file_sha256(PRIOR)}))
+    assert {k.split(".")[0] for k in stored["base"]["keys"]} == {"normalizer", "prior"}  # the float32 prior's
 
 
 def test_frozen_parts_under_a_module_prefix_are_found(zoo):

@@ -83,7 +83,7 @@ def test_teachers_unit_runs_lands_and_next_moves_on(repo_root, landing_repo, tmp
     landed_record = json.loads((root / "results" / "campaign" / "teachers-tiny.json").read_text())
     sizes = sum(p.stat().st_size for p in (root / "zoo" / "teachers_spheres").iterdir())
     sizes += sum(p.stat().st_size for p in (root / "results" / "teachers" / "teachers-tiny").iterdir())
-    assert sizes < landed_record["landed_bytes"] < sizes + 20_000  # its files, the manifest's entries, the table
+    assert landed_record["landed_bytes"] == sizes  # its own files: not the manifest, tables or ledger it rewrites
     landed = sorted(p.name for p in (root / "results" / "teachers" / "teachers-tiny").iterdir())
     assert landed == ["config.yaml", "curve.csv", "rows.json"]  # no MCAP log: the repo stays small
     table = (root / "results" / "teachers.md").read_text()
@@ -155,6 +155,10 @@ def test_prior_and_downstream_units_run_on_the_landed_zoo_and_land(repo_root, la
     assert {k.split(".")[0] for k in stored["base"]["keys"]} == {"prior", "normalizer"}
     prior = torch.load(root / "zoo" / "priors" / "prior-tiny.pt", weights_only=False)
     assert prior["state_dict"]["decoder.0.weight"].dtype == torch.int8  # the zoo's prior: packed layers
+    prior["meta"]["again"] = True  # another prior landing where the downstream policy's base is: refused
+    torch.save(prior, tmp_path / "prior-tiny" / "prior.pt")
+    refused = campaign(repo_root, root, "land", "prior-tiny", str(tmp_path / "prior-tiny"), ok=False)
+    assert refused.returncode == 2 and "zoo/downstream/downstream-tiny.pt is stored over" in refused.stderr
     evaluated = run_and_land("eval-tiny")  # the landed policy, evaluated again on another layout
     assert evaluated["result"]["evaluated"] == "zoo/downstream/downstream-tiny.pt"
     assert "Seen Avg." in evaluated["headline"] and "Unseen Avg." in evaluated["headline"]
@@ -177,15 +181,25 @@ def test_a_resumable_unit_lands_each_call_and_resumes_its_run(repo_root, landing
     state = root / "results" / "campaign" / "teacher-tiny" / "state.tar"
     assert state.is_file() and (root / "zoo" / "teachers" / "teacher-tiny.pt").is_file()
     assert not (root / "results" / "campaign" / "teacher-tiny.json").exists()  # not landed: next picks it again
+    entry = yaml.safe_load((root / "zoo" / "manifest.yaml").read_text())["teachers/teacher-tiny"]
+    assert entry["partial"].startswith("1 of 2 iterations")  # the zoo says it is not finished
     commit_all(root, "the first call of teacher-tiny")
     assert "queued  teacher-tiny" in campaign(repo_root, root, "list").stdout
+    fresh = json.loads((out / "unit.json").read_text())  # the first call's output again: it did not continue
+    refused = campaign(repo_root, root, "land", "teacher-tiny", str(out), ok=False)
+    assert refused.returncode == 2 and "not past the 1 of its landed state" in refused.stderr, fresh
     last, out = call(2)
     assert last["status"] == "landed" and last["result"]["iterations"] == 2
     assert last["result"]["env_steps"] == 2 * first["result"]["env_steps"]  # continued, not started again
     assert "resuming" in (out / "log.txt").read_text() and not (out / "state.tar").exists()
     done = campaign(repo_root, root, "land", "teacher-tiny", str(out)).stdout
     assert not state.exists() and "results/campaign/teacher-tiny/state.tar" in done  # removed, and listed
-    assert json.loads((root / "results" / "campaign" / "teacher-tiny.json").read_text())["status"] == "landed"
+    landed_record = json.loads((root / "results" / "campaign" / "teacher-tiny.json").read_text())
+    own = (root / "zoo" / "teachers" / "teacher-tiny.pt").stat().st_size
+    own += sum(p.stat().st_size for p in (root / "results" / "campaign" / "teacher-tiny").iterdir())
+    assert landed_record["status"] == "landed" and landed_record["landed_bytes"] == own  # the state's removal: not
+    assert "partial" not in yaml.safe_load((root / "zoo" / "manifest.yaml").read_text())["teachers/teacher-tiny"]
+    assert len(list((root / "results" / "campaign" / "logs").glob("teacher-tiny_*.txt"))) == 2  # one per call
     ledger = (root / "results" / "campaign.md").read_text()
     assert "| teacher-tiny | partial |" in ledger and "| teacher-tiny | landed |" in ledger
 
@@ -585,7 +599,8 @@ def test_the_paper_tables_merge_the_landed_units_tables(monkeypatch, tmp_path):
         (tmp_path / name / "table.csv").write_text(generalist_table({method: per}, seen, unseen)[1])
     marks = {"ours": {"Seen Avg.": 0.9, "Unseen Avg.": 0.6}, "scratch": {"sphere_1.1": 0.1}}
     table = {"name": "Table II", "what": "x", "layout": "sphere-generalist", "units": ["t2-*"], "marks": marks}
-    spec = {"units": [{"name": n, "kind": "eval"} for n in [*cells, "t2-scratch-unseen"]], "tables": [table]}
+    units = [{"name": n, "kind": "eval", "eval_objects": list(per)} for n, (_, per) in cells.items()]
+    spec = {"units": [*units, {"name": "t2-scratch-unseen", "kind": "eval"}], "tables": [table]}
     records = {n: {"card": "NVIDIA test card", "commit": "abc1234"} for n in cells if n != "t2-scratch-seen"}
     text = c.tables_text(spec, records)  # t2-scratch-seen's table is there but it has not landed: left out
     unseen = next(line for line in text.splitlines() if line.startswith("| **Unseen Avg.**"))
@@ -597,6 +612,9 @@ def test_the_paper_tables_merge_the_landed_units_tables(monkeypatch, tmp_path):
     assert "- scratch sphere_1.1: the paper's 10.0 %; not landed yet" in text
     assert "Not landed yet: t2-scratch-seen, t2-scratch-unseen." in text
     assert "t2-ours-unseen (NVIDIA test card, abc1234)" in text
+    records.pop("t2-ours-shapes")  # until the shapes land, the Unseen Avg. is only so far: no verdict
+    assert "- ours Unseen Avg.: 70.0 % over 1 of its 2 rows so far (the paper's 60.0 %)" in c.tables_text(spec, records)
+    records["t2-ours-shapes"] = {"card": "NVIDIA test card", "commit": "abc1234"}
     records["t2-scratch-seen"] = {"card": "NVIDIA test card", "commit": "abc1234"}  # landing now: its table pending
     (tmp_path / "t2-scratch-seen" / "table.csv").unlink()
     pending = {tmp_path / "t2-scratch-seen" / "table.csv": generalist_table({"scratch": cells["t2-scratch-seen"][1]},
@@ -613,7 +631,10 @@ def test_the_queues_tables_name_units_of_their_layout(repo_root):
         units = [u for u in spec["units"] if any(fnmatch(u["name"], p) for p in table["units"])]
         assert units, table["name"]
         assert {u.get("table") for u in units} == {table["layout"]}, table["name"]
-        labels = [(u.get("label") or u.get("method") or u.get("variant"), u.get("eval_objects", [u.get("object")])[0])
-                  for u in units if u["kind"] != "eval" or u.get("method")]  # fmt: skip
-        assert len(labels) == len(set(labels)), labels  # no (method, object) cell from two units
+        column = {u["name"]: u.get("label") or u.get("method") or u.get("variant") or u["kind"] for u in units}
+        cells = [(column[u["name"]], o) for u in units for o in u.get("eval_objects", [u.get("object")])]
+        assert len(cells) == len(set(cells)), table["name"]  # no (method, object) cell from two units
+        for u in units:  # an eval unit's column is its policy's: one policy, one column
+            if u["kind"] == "eval" and u["inputs"][0] in column:
+                assert column[u["name"]] == column[u["inputs"][0]], (table["name"], u["name"])
     assert (repo_root / "results" / "tables.md").read_text() == c.tables_text(spec, c.unit_records(spec))  # current
