@@ -192,6 +192,11 @@ def transfer_table(results: dict[str, dict[str, dict]], objects: list[str]) -> t
     return _markdown(header, md_rows), _csv(csv_header, csv_rows)
 
 
+AXIS_FIELDS = ("attempts", "signed_angle", "signed_angle_ci", "total_angle", "perp_angle", "drop", "success",
+               "success_ci")  # fmt: skip
+"""The figures of an (object, command) row of the axis table's CSV, after method, object and command."""
+
+
 def axis_table(results: dict[str, dict[str, dict[str, dict]]], commands: list[str]) -> tuple[str, str]:
     """Table IV layout: objects as rows, methods as columns.
 
@@ -210,33 +215,9 @@ def axis_table(results: dict[str, dict[str, dict[str, dict]]], commands: list[st
             cells.append(fmt_mean(mean, ci) if per_cmd else "–")
             values.append(mean if per_cmd else float("nan"))
         md_rows.append([cells[0], *_bold_best(cells[1:], values, higher=True)])
-    csv_header = [
-        "method",
-        "object",
-        "command",
-        "attempts",
-        "signed_angle",
-        "signed_angle_ci",
-        "total_angle",
-        "perp_angle",
-        "drop",
-        "success",
-        "success_ci",
-    ]
+    csv_header = ["method", "object", "command", *AXIS_FIELDS]
     csv_rows = [
-        [
-            m,
-            o,
-            c,
-            r["attempts"],
-            r["signed_angle"],
-            r["signed_angle_ci"],
-            r["total_angle"],
-            r["perp_angle"],
-            r["drop"],
-            r["success"],
-            r["success_ci"],
-        ]
+        [m, o, c, *(r[k] for k in AXIS_FIELDS)]
         for m in methods
         for o, per in results[m].items()
         for c, r in per.items()
@@ -280,8 +261,6 @@ def grasp_table(results: dict[str, dict[str, dict]], objects: list[str]) -> tupl
 
 LAYOUTS = ("sphere-generalist", "transfer", "axis", "grasp")
 """The paper's table layouts, by ``tacbpm-eval --table`` name (Tables II, III, IV and V)."""
-AXIS_FIELDS = ("attempts", "signed_angle", "signed_angle_ci", "total_angle", "perp_angle", "drop", "success",
-               "success_ci")  # fmt: skip
 
 
 def read_results(layout: str, csv_text: str) -> dict:
