@@ -23,12 +23,15 @@ that estimate; ``list`` shows it beside the YAML's and, for a landed unit, the m
 training at ``call_seconds`` less what its evaluation needs, and refuses to start when ``--minutes-left`` (the
 GPU time the caller has left) is below the unit's estimate. ``unit.json`` holds the card, the commit, the GPU
 minutes the unit took, its headline number and the commands it ran. ``land`` checks everything before it
-writes anything: ``unit.json``'s fields, its card (an NVIDIA GPU's name) and commit (a hash of one of this
-repository's commits, not a ref name), and each file the unit's kind lands (there, and read whole: checkpoints
-load, JSON parses, tars read through). Then it copies, records the zoo files' SHA-256 in ``zoo/manifest.yaml``,
-regenerates ``results/campaign.md`` and README's results, and appends the attempt to
-``results/campaign/attempts.jsonl`` last; it prints every path it changed, to commit. A refusal is one line
-(``campaign.py: error: ...``, exit 2) and leaves the repository as it was.
+writes anything: ``unit.json``'s fields, its card (an NVIDIA GPU's name as the device reports it, with a model
+number: :func:`zoo.card_problem`), its device (a CUDA device) and commit (a hash of one of this repository's
+commits, not a ref name), and each file the unit's kind lands (there, and read whole: checkpoints load, JSON
+parses, tars read through). Every number read is finite (a NaN or Infinity in a JSON file is refused, naming the
+file) and in its range (:data:`RANGES`: probabilities in [0, 1], a unit's GPU minutes in [0, 10]); a policy file is
+of the kind, task, object and variant its unit lands (:func:`check_policy_identity`). Then it copies, records the
+zoo files' SHA-256 in ``zoo/manifest.yaml``, regenerates ``results/campaign.md`` and README's results, and appends
+the attempt to ``results/campaign/attempts.jsonl`` last; it prints every path it changed, to commit. A refusal is
+one line (``campaign.py: error: ...``, exit 2) and leaves the repository as it was.
 
 Kinds:
 
@@ -57,6 +60,8 @@ reaches the budget, lands the unit and removes the state from the tree. ``land``
 past the landed state (one that started afresh).
 - ``eval``: the landed zoo file of its one input unit (a prior or a policy), evaluated as ``method`` on
   ``eval_objects`` (``tacbpm-eval --table``); lands ``results/campaign/<unit>/table.*``.
+- ``smoke``: ``tools/gpu_smoke.py``'s stages (``stages``: some of them), ``jobs`` at once; lands
+  ``results/campaign/<unit>/smoke.{json,md}`` only when every stage passed (a failed run is an attempt).
 
 A unit that needs what others land (the zoo's teachers, its prior, its inputs) refuses to start until they are
 there.
@@ -69,9 +74,28 @@ staging calls each needs (:func:`staging_calls`); a test keeps the end within th
 
 On a lent device machine: stage ``../shared/device/gpu-bundle``'s parts, one call each, from a committed,
 clean checkout (``git status --porcelain`` empty: the call's copy of the tree is then the commit), the last part
-chained with the first unit and the kernel cache (``tools/cuda_kernels.py``, carried as
-``.cache/cuda-kernels``, copied into ``$WARP_CACHE_PATH``); later units on the warm machine need only
-``source /tmp/gpu-env.sh && python tools/campaign.py run UNIT --out $OUT/UNIT --commit $(full hash) ...``.
+chained with the first unit and the kernel cache (``tools/cuda_kernels.py``: every scene's modules for sm_90,
+carried packed as ``.cache/cuda-kernels.tar.xz``, 1.6 MB, unpacked into ``$WARP_CACHE_PATH/<warp version>``)::
+
+    T0=$(date +%s); bash .gpu/3/stage.sh && python3 -m pip install -q --no-index --no-deps --no-compile
+    --target /tmp/site .whl/*.whl && echo 'export WARP_CACHE_PATH=/tmp/warp-cache' >> /tmp/gpu-env.sh &&
+    source /tmp/gpu-env.sh && mkdir -p $WARP_CACHE_PATH/1.19.0 && tar xJf .cache/cuda-kernels.tar.xz -C
+    $WARP_CACHE_PATH/1.19.0 && python tools/campaign.py run gpu-smoke --out $OUT/gpu-smoke --commit <hash>
+    --call-start $T0 --minutes-left M        (carry: .gpu/3, .cache/cuda-kernels.tar.xz, .whl)
+
+``.whl`` holds what ``tacbpm-play``'s viewer needs and the bundle lacks (``echo /.whl/ >> .git/info/exclude``, then
+``pip download --no-deps --only-binary=:all: --python-version 3.12 --implementation cp --platform
+manylinux_2_28_x86_64 --platform manylinux_2_17_x86_64 --platform manylinux1_x86_64 -d .whl viser==1.1.1
+websockets==16.1.1 msgspec==0.23.0``, the versions this project's environment holds).
+
+Later units on the warm machine need only ``T0=$(date +%s); source /tmp/gpu-env.sh && python tools/campaign.py
+run UNIT --out $OUT/UNIT --commit <hash> --call-start $T0 ...``. ``--call-start`` makes the unit's deadline the
+call's (staging counted) and its record's ``first_step_s`` the seconds from the call's start to the first training
+iteration; ``compiled_modules`` lists what the kernel cache missed.
+
+The queue's head is ``gpu-smoke`` (kind ``smoke``, ``tools/gpu_smoke.py``): every stage of the product at tiny
+size on the card, each under its own time-out. It is a ``gate``: until it has landed (every stage passed), ``next``
+picks nothing after it, and says how its last attempt ended.
 
 Sibling tools (``zoo.py``, ``ab_teacher.py``, ``teacher_curve.py``) are loaded from their files
 (:func:`sibling`): tools/ is no package, and nothing is put on ``sys.path``.
@@ -226,13 +250,14 @@ CALL_MB = 67.108864
 def staging_calls(spec: dict, tree_mb: float) -> int | None:
     """The device calls that stage the GPU bundle beside a tree of ``tree_mb``; ``None``: it cannot stage.
 
-    Parts are what a call leaves (gpu-bundle's rule, at most 60 MB); the kernel cache rides with the last part or,
-    when they do not fit together, in one more call. ``None`` when a part would be under the 20 MB gpu-bundle takes.
+    Parts are what a call leaves (gpu-bundle's rule, at most 60 MB); the kernel cache and the wheels the bundle
+    lacks (``kernels_mb``, ``wheels_mb``) ride with the last part or, when they do not fit together, in one more
+    call. ``None`` when a part would be under the 20 MB gpu-bundle takes.
     """
     part = min(60.0, CALL_MB - tree_mb - 3.0)
     if part < 20.0:
         return None
-    bundle, kernels = float(spec["gpu_bundle_mb"]), float(spec["kernels_mb"])
+    bundle, kernels = float(spec["gpu_bundle_mb"]), float(spec["kernels_mb"]) + float(spec.get("wheels_mb", 0.0))
     calls = math.ceil(bundle / part)
     last = bundle - (calls - 1) * part
     return calls if tree_mb + last + kernels <= CALL_MB - 3.0 else calls + 1
@@ -282,6 +307,7 @@ def next_unit(spec: dict, minutes_left: float | None = None) -> dict | None:
 
     The queue's order is its dependency order, so a lease's tail runs a later short unit (a bench) rather than
     nothing, and a unit whose inputs are still queued is never picked. The estimate is :func:`estimates`'.
+    A ``gate`` unit (the GPU smoke) not landed yet holds every unit after it: it is the next one, or none is.
     """
     minutes = estimates(spec, unit_records(spec)) if minutes_left is not None else {}
     for unit in spec["units"]:
@@ -289,7 +315,24 @@ def next_unit(spec: dict, minutes_left: float | None = None) -> dict | None:
             continue
         if minutes_left is None or minutes[unit["name"]] <= minutes_left:
             return unit
+        if unit.get("gate"):
+            return None
     return None
+
+
+def gate_line(spec: dict) -> str | None:
+    """What holds the queue: the first gate unit not landed, and how its last attempt ended (``None``: no gate)."""
+    gate = next((u for u in spec["units"] if u.get("gate") and not landed(u)), None)
+    if gate is None:
+        return None
+    tried = [a for a in read_jsonl(RECORDS / "attempts.jsonl") if a.get("unit") == gate["name"]]
+    if not tried:
+        return f"{gate['name']} gates the queue: nothing after it runs until it has landed"
+    last = tried[-1]
+    return (
+        f"{gate['name']} gates the queue: its last attempt ({last.get('status')} at {last.get('commit')} on "
+        f"{last.get('card')}) said: {last.get('headline')}; nothing after it runs until a fixed commit lands it"
+    )
 
 
 # ------------------------------------------------------------------------------------------- on the GPU
@@ -712,8 +755,50 @@ def run_eval(unit: dict, out: Path, ctx: dict) -> dict:
     return {"headline": table_headline(rows, unit["method"]), "result": {"evaluated": evaluated}}
 
 
+def run_smoke(unit: dict, out: Path, ctx: dict) -> dict:
+    """``tools/gpu_smoke.py``: every stage of the product at tiny size, each under its own time-out.
+
+    Lands ``smoke.json`` and ``smoke.md`` (a row per stage) only when every stage passed; a stage that failed
+    makes the attempt ``failed`` (its table is in the call's log) and, as a ``gate``, holds the queue.
+    """
+    smoke = sibling("gpu_smoke")
+
+    def echo(text: str) -> None:
+        with open(ctx["log"], "a") as f:
+            f.write(text if text.endswith("\n") else text + "\n")
+
+    data = smoke.smoke(ctx["device"], ctx["work"], only=unit.get("stages"), jobs=int(unit.get("jobs", 4)),
+                       deadline=ctx["deadline"].end - 20, echo=echo)  # fmt: skip
+    for name in LANDS["smoke"]:
+        shutil.copy(ctx["work"] / name, out / name)
+    echo((out / "smoke.md").read_text())
+    rows = data["stages"]
+    failed = [r for r in rows if not r["ok"]]
+    if failed:
+        raise CampaignError(
+            f"{len(failed)} of {len(rows)} stages failed: " + "; ".join(f"{r['stage']}: {r['problem']}" for r in failed)
+        )
+    return {"headline": smoke_headline(rows), "result": {r["stage"]: r["figures"] for r in rows}}
+
+
+def smoke_headline(rows: list[dict]) -> str:
+    """All stages passed, in how long, with the figures a reader wants first: parity, auto worlds, host syncs."""
+    by = {r["stage"]: r["figures"] for r in rows}
+    parts = [f"{len(rows)} of {len(rows)} stages passed ({sum(r['seconds'] for r in rows):.0f} stage-s)"]
+    if "parity" in by and "cpu_success" in by["parity"]:
+        p = by["parity"]
+        parts.append(f"zoo teacher {100 * p['success']:.1f} % on CUDA vs {100 * p['cpu_success']:.1f} % on CPU")
+    if "auto-envs" in by and "measured_mib" in by["auto-envs"]:
+        a = by["auto-envs"]
+        parts.append(f"auto {a['worlds']} worlds: {a['measured_mib']} MiB measured, {a['estimate_mib']} estimated")
+    if "host-syncs" in by:
+        syncs = by["host-syncs"].get("host_syncs_per_env_step", {})
+        parts.append(f"host syncs per step {syncs.get('pads')} (pads), {syncs.get('taxels')} (taxels)")
+    return "; ".join(parts)
+
+
 KINDS = {"ab": run_ab, "bench": run_bench, "teachers": run_teachers, "prior": run_prior, "downstream": run_policy,
-         "teacher": run_policy, "eval": run_eval}  # fmt: skip
+         "teacher": run_policy, "eval": run_eval, "smoke": run_smoke}  # fmt: skip
 
 
 def run(args: argparse.Namespace) -> int:
@@ -736,24 +821,47 @@ def run(args: argparse.Namespace) -> int:
     work = Path(args.work)
     work.mkdir(parents=True, exist_ok=True)
     seconds = min(float(spec["call_seconds"]), args.seconds or float(spec["call_seconds"]))
+    if args.call_start:  # the call's own time: what staging and earlier units in it took is not the unit's
+        seconds -= max(0.0, time.time() - args.call_start)
     ctx = {"device": args.device, "commit": args.commit, "work": work / unit["name"], "log": out / "log.txt",
            "deadline": Deadline(seconds), "root": work, "spec": spec}  # fmt: skip
     ctx["work"].mkdir(parents=True, exist_ok=True)
     start = time.time()
     record = {"unit": unit["name"], "kind": unit["kind"], "commit": args.commit, "card": device_card(),
               "device": args.device, "started": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-              "command": f"python tools/campaign.py run {unit['name']} --commit {args.commit}"}  # fmt: skip
+              "command": f"python tools/campaign.py run {unit['name']} --commit {args.commit}",
+              "estimate_minutes": round(minutes, 2)}  # fmt: skip
     try:
         record |= {"status": "landed", **KINDS[unit["kind"]](unit, out, ctx)}
     except CampaignError as e:
         record |= {"status": "failed", "headline": str(e)}
     record["gpu_minutes"] = round((time.time() - start) / 60, 2)
+    record |= call_timing(ctx["work"], ctx["log"], call_start=args.call_start or start, unit_start=start)
     (out / "unit.json").write_text(json.dumps(record, indent=1))
     files = [p for p in out.rglob("*") if p.is_file()]
     if len(files) > MAX_FILES:
         raise CampaignError(f"{unit['name']} wrote {len(files)} files to --out; a call brings back {MAX_FILES}")
     print(f"{unit['name']}: {record['status']}: {record['headline']} ({record['gpu_minutes']} GPU min)")
     return 0 if record["status"] in ("landed", "partial") else 1
+
+
+def call_timing(work: Path, log: Path, *, call_start: float, unit_start: float) -> dict:
+    """When the call's first training iteration ended, and which Warp modules the call compiled on the device.
+
+    ``first_step_s``: seconds from the call's start (``--call-start``: staging and imports included) to the first
+    scalar any run under ``work`` logged (``None``: the unit trains nothing); ``unit_start_s``: to the unit's own
+    start; ``compiled_modules``: the modules Warp's load lines in ``log`` say it compiled rather than loaded from
+    the kernel cache (``tools/cuda_kernels.py`` should cover every one).
+    """
+    from tacbpm.logging.mcap_log import first_scalar_time
+
+    firsts = [t for p in sorted(work.rglob("log*.mcap")) if (t := first_scalar_time(p)) is not None]
+    text = log.read_text(errors="replace") if log.is_file() else ""
+    return {
+        "first_step_s": round(min(firsts) - call_start, 1) if firsts else None,
+        "unit_start_s": round(unit_start - call_start, 1),
+        "compiled_modules": sibling("cuda_kernels").compiled_modules(text),
+    }
 
 
 # -------------------------------------------------------------------------------------------------- landing
@@ -770,6 +878,7 @@ LANDS = {
     "downstream": ("policy.pt", "table.md", "table.csv", "run.tar"),
     "teacher": ("policy.pt", "table.md", "table.csv", "run.tar"),
     "eval": ("table.md", "table.csv"),
+    "smoke": ("smoke.json", "smoke.md"),
 }
 """The files each kind's ``run`` writes beside ``unit.json`` and its landing reads."""
 ZOO_FOLDERS = {"prior": "priors", "downstream": "downstream", "teacher": "teachers"}
@@ -777,7 +886,9 @@ ZOO_FOLDERS = {"prior": "priors", "downstream": "downstream", "teacher": "teache
 NUMBER = int | float
 RECORD_FIELDS = {"unit": str, "status": str, "card": str, "commit": str, "gpu_minutes": NUMBER, "headline": str,
                  "command": str, "started": str}  # fmt: skip
-"""A ``unit.json``'s fields (a landed unit's also ``result``); an attempt in the ledger is these."""
+"""A ``unit.json``'s fields (a landed unit's also ``result``); an attempt in the ledger is these and the extras."""
+ATTEMPT_EXTRAS = ("estimate_minutes", "first_step_s", "unit_start_s", "compiled_modules")
+"""What a record may hold beside its fields that the ledger shows (records before the smoke unit lack them)."""
 SUMMARY_FIELDS = dict.fromkeys(
     ("attempts", "success", "success_ci", "success_wilson_low", "success_wilson_high", "steps", "drop"), NUMBER
 )
@@ -836,12 +947,22 @@ def first_line(err: BaseException) -> str:
     return str(err).splitlines()[0] if str(err) else type(err).__name__
 
 
+class NotFinite(ValueError):  # noqa: N818 (what it found, not an error class of its own)
+    """A JSON constant (NaN, Infinity, -Infinity) where a GPU run writes finite numbers."""
+
+
+def _refuse_constant(name: str) -> float:
+    raise NotFinite(f"{name} where a finite number belongs")
+
+
 def read_json(path: Path) -> object:
-    """A JSON file's content; a missing file or a parse error is a CampaignError naming it."""
+    """A JSON file's content; a missing file, a parse error or a NaN/Infinity is a CampaignError naming it."""
     if not path.is_file():
         raise CampaignError(f"{path}: missing")
     try:
-        return json.loads(path.read_text())
+        return json.loads(path.read_text(), parse_constant=_refuse_constant)
+    except NotFinite as e:
+        raise CampaignError(f"{path}: {e}") from None
     except (json.JSONDecodeError, UnicodeDecodeError) as e:
         raise CampaignError(f"{path}: not JSON ({first_line(e)})") from None
 
@@ -855,7 +976,9 @@ def read_jsonl(path: Path) -> list[dict]:
         if not line.strip():
             continue
         try:
-            rows.append(json.loads(line))
+            rows.append(json.loads(line, parse_constant=_refuse_constant))
+        except NotFinite as e:
+            raise CampaignError(f"{path}: line {k + 1}: {e}") from None
         except json.JSONDecodeError as e:
             raise CampaignError(f"{path}: line {k + 1} is not JSON ({first_line(e)})") from None
         if not isinstance(rows[-1], dict):
@@ -864,16 +987,37 @@ def read_jsonl(path: Path) -> list[dict]:
 
 
 def fields(path: Path, obj: object, spec: dict[str, type], what: str) -> dict:
-    """``obj`` (read from ``path``) as a JSON object holding each of ``spec``'s keys, of its type."""
+    """``obj`` (read from ``path``) as a JSON object holding each of ``spec``'s keys, of its type, in its range.
+
+    A number must lie in :data:`RANGES` where its key is named there (a bool is no number).
+    """
     if not isinstance(obj, dict):
         raise CampaignError(f"{path}: {what} is not a JSON object")
     missing = [k for k in spec if k not in obj]
     if missing:
         raise CampaignError(f"{path}: {what} lacks {missing}")
-    wrong = [f"{k} ({type(obj[k]).__name__})" for k, t in spec.items() if not isinstance(obj[k], t)]
+    wrong = [
+        f"{k} ({type(obj[k]).__name__})"
+        for k, t in spec.items()
+        if not isinstance(obj[k], t) or (t in (int, NUMBER) and isinstance(obj[k], bool))
+    ]
     if wrong:
         raise CampaignError(f"{path}: {what} has {', '.join(wrong)} of the wrong type")
+    for k in spec:
+        low, high = RANGES.get(k, (-math.inf, math.inf))
+        if isinstance(obj[k], int | float) and not (math.isfinite(obj[k]) and low <= obj[k] <= high):
+            raise CampaignError(f"{path}: {what} has {k} = {obj[k]!r}, outside [{low:g}, {high:g}]")
     return obj
+
+
+RANGES = {
+    "gpu_minutes": (0.0, 10.0),  # a unit's own minutes in one call of at most 10
+    "success": (0.0, 1.0), "success_ci": (0.0, 1.0), "success_wilson_low": (0.0, 1.0),
+    "success_wilson_high": (0.0, 1.0), "drop": (0.0, 1.0), "attempts": (1, math.inf), "steps": (0.0, math.inf),
+    "env_steps": (0, math.inf), "train_seconds": (0.0, math.inf), "train_min": (0.0, math.inf),
+    "substeps": (1, 1000), "seconds": (0.0, 600.0),
+}  # fmt: skip
+"""The range of each number a landing reads, by its key (probabilities, counts, durations)."""
 
 
 def tar_files(path: Path) -> dict[str, bytes]:
@@ -975,6 +1119,10 @@ def read_record(path: Path, unit: dict) -> dict:
     problem = zoo.card_problem(record["card"])
     if problem:
         raise CampaignError(f"{path}: {problem}; campaign results come from a GPU")
+    if not str(record.get("device", "")).startswith("cuda"):
+        raise CampaignError(
+            f"{path}: device {record.get('device')!r}, not a CUDA device; campaign results come from a GPU"
+        )
     problem = zoo.commit_problem(record["commit"], ROOT)
     if problem:
         raise CampaignError(f"{path}: {problem}")
@@ -1021,7 +1169,7 @@ def land_ab(unit: dict, src: Path, record: dict, landing: Landing) -> None:
 
 
 def land_bench(unit: dict, src: Path, record: dict, landing: Landing) -> None:
-    slug = "h200" if "H200" in record["card"] else "h100" if "H100" in record["card"] else "gpu"
+    slug = sibling("zoo").card_slug(record["card"])  # the card is checked: its model, never a made-up name
     dest = ROOT / "results" / f"{unit.get('prefix', 'bench')}_{slug}_{record['commit']}.json"
     landing.write(dest, (src / "bench.json").read_bytes())
 
@@ -1128,7 +1276,9 @@ def land_policy(unit: dict, src: Path, record: dict, landing: Landing) -> None:
     from tacbpm.cli.eval import TABLE_TASKS
 
     name, table = zoo_file(unit), unit.get("table", "transfer")
-    data = (src / ("prior.pt" if unit["kind"] == "prior" else "policy.pt")).read_bytes()
+    path = src / ("prior.pt" if unit["kind"] == "prior" else "policy.pt")
+    check_policy_identity(unit, path, TABLE_TASKS[table], (ROOT / "zoo" / name).parent)
+    data = path.read_bytes()
     if unit["kind"] == "prior":
         refuse_replacing_a_base(ROOT / "zoo" / name, data)
     objects = unit.get("eval_objects") or [unit.get("object", "spheres")]
@@ -1150,6 +1300,34 @@ def land_policy(unit: dict, src: Path, record: dict, landing: Landing) -> None:
     land_table(unit, src, record, landing)
     for member, member_data in tar_files(src / "run.tar").items():
         landing.write(RECORDS / unit["name"] / member, member_data)
+
+
+def check_policy_identity(unit: dict, path: Path, task: str, base_dir: Path) -> None:
+    """The file is what the unit's record says it lands: its kind (a prior bundle, or a policy), task, object, variant.
+
+    A prior is a bundle of ``task``; a downstream policy or teacher is a checkpoint (no bundle) of ``task`` trained
+    on the unit's ``object`` (the objects it resolves to) with the unit's ``variant`` (none for a teacher).
+    """
+    from tacbpm.checkpoints import BUNDLE_FORMAT, read_checkpoint
+    from tacbpm_tasks import resolve_objects
+
+    payload = read_checkpoint(path, base_dir=base_dir)
+    bundle = payload.get("format") == BUNDLE_FORMAT
+    config = (payload.get("meta") or {}).get("config", {}) if bundle else payload.get("config", {})
+    if bundle != (unit["kind"] == "prior"):
+        what = "a prior bundle" if bundle else "a policy checkpoint"
+        raise CampaignError(f"{path} is {what}; unit {unit['name']!r} of kind {unit['kind']} lands the other")
+    if config.get("task") != task:
+        raise CampaignError(f"{path} is a {config.get('task')} checkpoint; unit {unit['name']!r} lands a {task} one")
+    if unit["kind"] == "prior":
+        return
+    objects = list((config.get("env") or {}).get("scene", {}).get("objects", []))
+    if objects != list(resolve_objects(unit["object"])):
+        raise CampaignError(f"{path} was trained on {objects}; unit {unit['name']!r} trains on {unit['object']!r}")
+    if config.get("variant") != unit.get("variant"):
+        raise CampaignError(
+            f"{path} is of variant {config.get('variant')!r}; unit {unit['name']!r} lands {unit.get('variant')!r}"
+        )
 
 
 def refuse_replacing_a_base(path: Path, data: bytes) -> None:
@@ -1174,6 +1352,24 @@ def land_table(unit: dict, src: Path, record: dict, landing: Landing) -> None:
         landing.write(RECORDS / unit["name"] / name, (src / name).read_bytes())
 
 
+def land_smoke(unit: dict, src: Path, record: dict, landing: Landing) -> None:
+    """The smoke run's stages (``smoke.json``, ``smoke.md``) into ``results/campaign/<unit>/``: every stage passed."""
+    data = fields(src / "smoke.json", read_json(src / "smoke.json"), {"card": str, "stages": list}, "the smoke run")
+    for row in data["stages"]:
+        fields(src / "smoke.json", row, SMOKE_STAGE_FIELDS, "a stage")
+    failed = [r["stage"] for r in data["stages"] if not r["ok"] or r["exit"] != 0]
+    if failed or not data["stages"]:
+        raise CampaignError(f"{src / 'smoke.json'}: stages {failed or '(none)'} did not pass: a failed smoke run lands "
+                            "as an attempt, not as the unit")  # fmt: skip
+    if data["card"] != record["card"]:
+        raise CampaignError(f"{src / 'smoke.json'} ran on {data['card']!r}, the record says {record['card']!r}")
+    for name in LANDS["smoke"]:
+        landing.write(RECORDS / unit["name"] / name, (src / name).read_bytes())
+
+
+SMOKE_STAGE_FIELDS = {"stage": str, "exit": int, "seconds": NUMBER, "ok": bool, "last_line": str, "figures": dict}
+
+
 LANDERS = {
     "ab": land_ab,
     "bench": land_bench,
@@ -1182,6 +1378,7 @@ LANDERS = {
     "downstream": land_policy,
     "teacher": land_policy,
     "eval": land_table,
+    "smoke": land_smoke,
 }
 """Each kind's landing: reads and checks the unit's files, and gives the Landing what they make."""
 
@@ -1262,7 +1459,8 @@ def ledger_files(landing: Landing, spec: dict, records: dict[str, dict], *, atte
     path = RECORDS / "attempts.jsonl"
     attempts = read_jsonl(path)
     if attempt is not None:
-        attempts.append({k: attempt.get(k) for k in RECORD_FIELDS})
+        extras = {k: attempt[k] for k in ATTEMPT_EXTRAS if k in attempt}
+        attempts.append({**{k: attempt.get(k) for k in RECORD_FIELDS}, **extras})
     queued = [u for u in spec["units"] if u["name"] not in records]
     landing.write(LEDGER, ledger_text(attempts, queued))
     landing.write(TABLES, tables_text(spec, records, landing.files))
@@ -1426,16 +1624,28 @@ def ledger_text(attempts: list[dict], queued: list[dict]) -> str:
         "staging excluded.",
         "Generated by `python tools/campaign.py ledger` from `results/campaign/attempts.jsonl`.",
         "",
-        "| unit | status | card | commit | GPU min | headline | command |",
-        "|---|---|---|---|---|---|---|",
+        "Estimate: the unit's GPU minutes the queue expected when it ran; first step: seconds from the call's start "
+        "(staging, imports, kernel loads) to its first training iteration; compiled: Warp modules the kernel cache "
+        "missed (`tools/cuda_kernels.py`).",
+        "",
+        "| unit | status | card | commit | GPU min | estimate | first step [s] | compiled | headline | command |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for a in attempts:
+        compiled = a.get("compiled_modules")
+        missed = "" if compiled is None else str(len(compiled))
         lines.append(
             f"| {a.get('unit')} | {a.get('status')} | {a.get('card')} | {a.get('commit')} | {a.get('gpu_minutes')} | "
-            f"{a.get('headline')} | `{a.get('command')}` |"
+            f"{cell(a.get('estimate_minutes'))} | {cell(a.get('first_step_s'))} | {missed} | {a.get('headline')} | "
+            f"`{a.get('command')}` |"
         )
     lines += ["", "Queued: " + (", ".join(f"{u['name']} (~{u['minutes']} min)" for u in queued) or "nothing") + "."]
     return "\n".join(lines) + "\n"
+
+
+def cell(value: object) -> str:
+    """A ledger cell: empty for a figure the attempt does not have."""
+    return "" if value is None else str(value)
 
 
 README_MARKERS = (
@@ -1515,6 +1725,12 @@ def main() -> int:
     p.add_argument("--seconds", type=float, default=0.0, help="the call's time (default: call_seconds)")
     p.add_argument("--device", default="cuda:0")
     p.add_argument("--work", default="/tmp/campaign", help="run folders (not brought back)")
+    p.add_argument(
+        "--call-start",
+        type=float,
+        default=0.0,
+        help="when the device call began (date +%%s at its start; default: the unit's start)",
+    )
     p = sub.add_parser("land", help="what a unit's call brought back -> zoo/, results/, the ledger")
     p.add_argument("unit")
     p.add_argument("source", help="the folder with unit.json (files_at, or ../shared/campaign[/UNIT])")
@@ -1532,7 +1748,11 @@ def main() -> int:
             print("\n".join(queue_lines(spec)))
             print(tree_line(spec, unit_records(spec)))
         elif args.cmd == "next":
-            unit = next_unit(load_queue(), args.minutes_left)
+            spec = load_queue()
+            unit = next_unit(spec, args.minutes_left)
+            gate = gate_line(spec)
+            if gate is not None:
+                print(gate, file=sys.stderr)
             if unit is None:
                 within = "" if args.minutes_left is None else f" within {args.minutes_left:g} minutes"
                 print(f"no unit to run{within}: every unit has landed, waits for inputs or needs longer")

@@ -34,16 +34,20 @@
 # skips), BENCH_TEACHERS (world counts of the eight-teacher row, default 8192; empty skips it: a short bench),
 # WARP_CACHE_PATH (kernel cache, default /tmp/wcache), COMMIT (recorded in the A/B rows). Stage the
 # packages first with ../shared/device/gpu-bundle's parts (the last one writes /tmp/gpu-env.sh) and
-# carry .cache/cuda-kernels (tools/cuda_kernels.py, ~10 MiB): the scene's kernels precompiled for sm_90,
-# so the GPU does not spend minutes compiling them (Warp's load lines say "(cached)" when they were used).
+# carry .cache/cuda-kernels.tar.xz (tools/cuda_kernels.py, 1.6 MiB; or the 22 MiB folder .cache/cuda-kernels): the
+# scenes' kernels precompiled for sm_90, so the GPU does not spend minutes compiling them (Warp's load lines say
+# "(cached)" when they were used).
 set -uo pipefail
 OUT=${OUT:-$PWD/gpu_out}
 RUNS=${RUNS:-/tmp/runs}
 export WARP_CACHE_PATH=${WARP_CACHE_PATH:-/tmp/wcache} PYTHONUNBUFFERED=1
 mkdir -p "$OUT" "$RUNS"
-if [ -d .cache/cuda-kernels ]; then
+if [ -f .cache/cuda-kernels.tar.xz ] || [ -d .cache/cuda-kernels ]; then
   cache="$WARP_CACHE_PATH/$(python3 -c 'import warp; print(warp.config.version)')"
-  mkdir -p "$cache" && cp -rn .cache/cuda-kernels/. "$cache/" && echo "kernel cache: $(ls "$cache" | wc -l) modules"
+  mkdir -p "$cache"
+  if [ -f .cache/cuda-kernels.tar.xz ]; then tar xJf .cache/cuda-kernels.tar.xz -C "$cache"
+  else cp -rn .cache/cuda-kernels/. "$cache/"; fi
+  echo "kernel cache: $(ls "$cache" | wc -l) modules"
 fi
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee -a "$OUT/gpu.txt"
 

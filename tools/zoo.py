@@ -85,11 +85,27 @@ def commit_problem(commit: object, repo: Path) -> str | None:
     return None
 
 
+CARD_RE = re.compile(
+    r"NVIDIA(?: [A-Za-z][A-Za-z0-9\-]*)*? (?:[A-Z]{1,4}\d{1,4}[A-Za-z0-9\-]*|\d{3,4})(?: [A-Za-z0-9][A-Za-z0-9\-]*)*"
+)
+"""An NVIDIA GPU's name as ``torch.cuda.get_device_name`` gives it: ``NVIDIA``, then words of which one is a model
+number (``H100 80GB HBM3``, ``A100-SXM4-80GB``, ``GeForce RTX 4090``, ``L40S``), single spaces, nothing around it."""
+
+
 def card_problem(card: object) -> str | None:
-    """Why ``card`` is not a GPU's name as ``torch.cuda.get_device_name`` gives it (``NVIDIA ...``), or ``None``."""
-    if isinstance(card, str) and card.startswith("NVIDIA "):
+    """Why ``card`` is not a GPU's name as ``torch.cuda.get_device_name`` gives it (``NVIDIA <model>``), or ``None``."""
+    if isinstance(card, str) and CARD_RE.fullmatch(card):
         return None
-    return f"card {card!r} is not a GPU's name (torch.cuda.get_device_name(), e.g. 'NVIDIA H100 80GB HBM3')"
+    return (
+        f"card {card!r} is not an NVIDIA GPU's name as the device reports it (torch.cuda.get_device_name(), e.g. "
+        "'NVIDIA H100 80GB HBM3': a model number, single spaces, none around it)"
+    )
+
+
+def card_slug(card: str) -> str:
+    """The model of a GPU's name in lower case, for file names: ``NVIDIA H100 80GB HBM3`` -> ``h100``."""
+    model = next(w for w in card.split()[1:] if re.search(r"\d", w))
+    return re.match(r"[A-Za-z]*\d+[A-Za-z]*", model).group(0).lower()
 
 
 def load_checkpoint(path: str | Path) -> dict:

@@ -7,16 +7,19 @@
 # mean measured/estimated ratio of the landed units of its kind. What it lands is final (slim policies, rows,
 # curve points); a unit lost mid-way is run again from the start.
 # Ledger: results/campaign.md (tools/campaign.py ledger). Unit kinds: ab, bench, teachers, prior, downstream,
-# teacher, eval. Order is dependency order: what a unit reads (teachers, prior, pretrained, inputs) lands earlier.
+# teacher, eval, smoke. A `gate` unit holds every unit after it until it has landed. Order is dependency order:
+# what a unit reads (teachers, prior, pretrained, inputs) lands earlier.
 call_seconds: 570            # a device call's 600 s less the margin for starting Python and packing $OUT
 # The tracked tree travels with every device call (64 MiB a call): beside it the GPU bundle stages in calls of
 # what the tree leaves (../shared/device/gpu-bundle: parts of 64 MiB - 3 MB - the tree), the kernel cache
-# (tools/cuda_kernels.py) rides with the last. `list` and `land` print the calls the tree needs now and once the
-# queue has landed; a test keeps that within `staging_calls` (3 calls up to a 15.0 MB tree, 4 up to 27.2 MB, 5 up
-# to 34.6 MB; past 44.1 MB a part would be under gpu-bundle's 20 MB and nothing stages). The queue as it stands ends
-# near 32 MB: 5 calls. Moving the baselines' zoo files to git history once their tables have landed would make it 4.
+# (tools/cuda_kernels.py, packed) and the viewer's wheels (.whl: viser, websockets, msgspec) ride with the last. `list`
+# and `land` print the calls the tree needs now and once the queue has landed; a test keeps that within
+# `staging_calls` (3 calls up to a 16.6 MB tree, 4 up to 28.4 MB, 5 up to 35.6 MB; past 44.1 MB a part would be under
+# gpu-bundle's 20 MB and nothing stages). The queue as it stands ends near 32 MB: 5 calls. Moving the baselines' zoo
+# files to git history once their tables have landed would make it 4.
 gpu_bundle_mb: 136.8         # bundle.tar.* of gpu-bundle for the pinned versions (warp.so alone is 78 MB)
-kernels_mb: 10.5             # .cache/cuda-kernels for sm_90
+kernels_mb: 1.6              # .cache/cuda-kernels.tar.xz, sm_90: in-hand (pads, taxels), axis, grasp (21.8 MB unpacked)
+wheels_mb: 4.1               # .whl: what tacbpm-play's viewer needs and the bundle lacks
 staging_calls: 5
 # What a unit's landing adds to the tree (MB), measured on CPU at the paper's network sizes in the zoo's formats
 # (docs/zoo.md: int8 layers with per-row scales; a downstream policy stores only what it learned over its prior):
@@ -36,6 +39,7 @@ landed_mb:
   downstream/pretrained-actor: 0.36
   teacher: 0.45
   eval: 0.01
+  smoke: 0.02
 # The paper's tables, each merged from the landed units' own tables into results/tables.md (tools/campaign.py
 # ledger, and every landing): `units` are names or fnmatch patterns, merged in the queue's order; `marks` are the
 # paper's figures the table must reach (a method's success on a row, or its Seen / Unseen Avg.). A unit's column
@@ -60,6 +64,12 @@ tables:
     layout: grasp
     units: ["small_hammer-*", "blue_brush-*", "staples_marker-*", "mallet_hammer-*"]
 units:
+  - name: gpu-smoke
+    kind: smoke
+    gate: true               # nothing after it runs until it has landed (every stage passed)
+    minutes: 5.0
+    what: every stage on CUDA at tiny size (tools/gpu_smoke.py), each under its own time-out; gates the queue
+    jobs: 4                  # stages at once (the --num-envs auto stage alone)
   - name: substeps6
     kind: ab
     minutes: 7.5

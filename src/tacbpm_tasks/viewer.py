@@ -194,7 +194,9 @@ class PlayViewer:
             if goal_pos is not None:
                 out.append(((env.table_origin + goal_pos[w]).cpu(), env.goal_quat[w].cpu()))
             else:  # in-hand: the goal orientation (palm frame), drawn beside the object
-                lift = torch.as_tensor(ghost_offset(float(env.object_longest_side[w])), dtype=torch.float32)
+                lift = torch.as_tensor(
+                    ghost_offset(float(env.object_longest_side[w])), dtype=torch.float32, device="cpu"
+                )
                 base = env.scene.body_q[w, env.obj_body, :3].cpu() + lift
                 out.append((base, quat_mul(env.palm_quat[w].cpu(), env.goal_quat[w].cpu())))
         return out
@@ -208,12 +210,16 @@ class PlayViewer:
         for w, goal in zip(worlds, self._goal_frames(worlds), strict=True):
             obj = env.scene.body_q[w, env.obj_body].cpu()
             length = 0.5 * float(env.object_longest_side[w]) + 0.05  # out of the (opaque) object
-            off = torch.as_tensor(offsets[w], dtype=torch.float32) if offsets is not None else torch.zeros(3)
+            off = (
+                torch.as_tensor(offsets[w], dtype=torch.float32, device="cpu")
+                if offsets is not None
+                else torch.zeros(3, device="cpu")
+            )
             frames.append((obj[:3] + off, obj[3:], length))
             if goal is not None:
                 frames.append((goal[0] + off, goal[1], length))
         for axis, color in enumerate(TRIAD_COLORS):
-            unit = torch.zeros(3)
+            unit = torch.zeros(3, device="cpu")
             unit[axis] = 1.0
             starts = np.asarray([p.tolist() for p, _, _ in frames], dtype=np.float32)
             ends = np.asarray([(p + quat_rotate(q, unit) * n).tolist() for p, q, n in frames], dtype=np.float32)
@@ -234,10 +240,10 @@ class PlayViewer:
                 continue
             base, goal = frame
             if offsets is not None:
-                base = base + torch.as_tensor(offsets[w], dtype=torch.float32)
+                base = base + torch.as_tensor(offsets[w], dtype=torch.float32, device="cpu")
             for i, (geo, scale, local, src) in enumerate(self._ghost_parts[int(env.world_object[w])]):
-                p = base + quat_rotate(goal, torch.tensor(local[:3], dtype=torch.float32))
-                q = quat_mul(goal, torch.tensor(local[3:], dtype=torch.float32))
+                p = base + quat_rotate(goal, torch.tensor(local[:3], dtype=torch.float32, device="cpu"))
+                q = quat_mul(goal, torch.tensor(local[3:], dtype=torch.float32, device="cpu"))
                 xform = wp.array([wp.transform(wp.vec3(*p.tolist()), wp.quat(*q.tolist()))], dtype=wp.transform)
                 self.viewer.log_shapes(
                     f"/goal/w{w}/part{i}",

@@ -66,3 +66,9 @@ units:
     eval_objects: [sphere_0.5]
     eval_attempts: 2
     eval_seconds: 30
+  - name: smoke-tiny
+    kind: smoke
+    gate: true
+    minutes: 1.0
+    what: the GPU smoke's stages (the tests give it their own)
+    jobs: 2

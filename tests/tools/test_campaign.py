@@ -5,6 +5,7 @@ import json
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -50,7 +51,7 @@ def landing_repo(tmp_path):
 def as_gpu_record(out, commit):
     """The CPU run's record as a GPU call's (land refuses CPU cards: campaign results come from a GPU)."""
     record = json.loads((out / "unit.json").read_text())
-    record |= {"card": "NVIDIA test card", "commit": commit}
+    record |= {"card": "NVIDIA H100 80GB HBM3", "commit": commit, "device": "cuda:0"}
     (out / "unit.json").write_text(json.dumps(record))
     return record
 
@@ -75,7 +76,7 @@ def test_teachers_unit_runs_lands_and_next_moves_on(repo_root, landing_repo, tmp
     campaign(repo_root, root, "land", "teachers-tiny", str(shared))  # the unit's folder is found in it
     manifest = yaml.safe_load((root / "zoo" / "manifest.yaml").read_text())
     entry = manifest["teachers_spheres/teacher_sphere_0.3"]
-    assert entry["card"] == "NVIDIA test card" and entry["commit"] == commit and entry["env_steps"] == 128
+    assert entry["card"] == "NVIDIA H100 80GB HBM3" and entry["commit"] == commit and entry["env_steps"] == 128
     assert (
         entry["eval"]["attempts"] == 4 and "tacbpm-eval --checkpoint zoo/teachers_spheres/" in entry["eval"]["command"]
     )
@@ -87,9 +88,9 @@ def test_teachers_unit_runs_lands_and_next_moves_on(repo_root, landing_repo, tmp
     landed = sorted(p.name for p in (root / "results" / "teachers" / "teachers-tiny").iterdir())
     assert landed == ["config.yaml", "curve.csv", "rows.json"]  # no MCAP log: the repo stays small
     table = (root / "results" / "teachers.md").read_text()
-    assert "| sphere_0.3 |" in table and "| sphere_0.7 |" in table and "NVIDIA test card" in table
+    assert "| sphere_0.3 |" in table and "| sphere_0.7 |" in table and "NVIDIA H100 80GB HBM3" in table
     ledger = (root / "results" / "campaign.md").read_text()
-    assert "| teachers-tiny | landed | NVIDIA test card |" in ledger and "Queued: ab-tiny" in ledger
+    assert "| teachers-tiny | landed | NVIDIA H100 80GB HBM3 |" in ledger and "Queued: ab-tiny" in ledger
     readme = (root / "README.md").read_text()
     assert "| teachers-tiny | sphere_0.3 0.0 %" in readme and readme.endswith("## Next\n")
     # landed only once committed: the queue reads git, not the files
@@ -105,8 +106,22 @@ def test_eval_unit_evaluates_what_its_input_landed_and_lands_the_table(repo_root
     out, work = tmp_path / "eval-tiny", str(tmp_path / "work")
     early = campaign(repo_root, root, "run", "eval-tiny", "--out", str(out), "--commit", commit, ok=False)
     assert early.returncode == 2 and "needs ['results/campaign/downstream-tiny.json']" in early.stderr
-    # its input lands (made without running it: the session's tiny teacher run stands in for its policy)
+    # its input lands (made without running it: the session's tiny teacher run stands in for its policy, once it
+    # says it is the unit's: a teacher of sphere_0.5 is refused as a block_03 `main` policy)
+    import torch
+
     down = fake_unit_output(tmp_path / "down", "downstream-tiny", commit, policy=tiny_run / "model_1.pt")
+    refused = campaign(repo_root, root, "land", "downstream-tiny", str(down), ok=False)
+    assert (
+        refused.returncode == 2 and "was trained on ['sphere_0.5']; unit 'downstream-tiny' trains on" in refused.stderr
+    )
+    payload = torch.load(down / "policy.pt", weights_only=False)
+    payload["config"]["env"]["scene"]["objects"] = ["block_03"]
+    torch.save(payload, down / "policy.pt")
+    refused = campaign(repo_root, root, "land", "downstream-tiny", str(down), ok=False)
+    assert refused.returncode == 2 and "is of variant None; unit 'downstream-tiny' lands 'main'" in refused.stderr
+    payload["config"]["variant"] = "main"
+    torch.save(payload, down / "policy.pt")
     campaign(repo_root, root, "land", "downstream-tiny", str(down))
     campaign(repo_root, root, "run", "eval-tiny", "--out", str(out), "--commit", commit, "--device", "cpu",
              "--work", work)  # fmt: skip
@@ -119,7 +134,7 @@ def test_eval_unit_evaluates_what_its_input_landed_and_lands_the_table(repo_root
     landed = root / "results" / "campaign" / "eval-tiny"
     assert sorted(p.name for p in landed.iterdir()) == ["table.csv", "table.md"]
     assert "| sphere_0.3 |" in (landed / "table.md").read_text() and "ours Succ." in (landed / "table.md").read_text()
-    assert "| eval-tiny | landed | NVIDIA test card |" in (root / "results" / "campaign.md").read_text()
+    assert "| eval-tiny | landed | NVIDIA H100 80GB HBM3 |" in (root / "results" / "campaign.md").read_text()
 
 
 @pytest.mark.slow
@@ -144,7 +159,7 @@ def test_prior_and_downstream_units_run_on_the_landed_zoo_and_land(repo_root, la
     manifest = yaml.safe_load((root / "zoo" / "manifest.yaml").read_text())
     assert manifest["downstream/downstream-tiny"]["kind"] == "main"
     entry = manifest["priors/prior-tiny"]
-    assert entry["kind"] == "prior" and entry["card"] == "NVIDIA test card"
+    assert entry["kind"] == "prior" and entry["card"] == "NVIDIA H100 80GB HBM3"
     from tacbpm.eval.policy import checkpoint_config
 
     assert checkpoint_config(root / "zoo" / "downstream" / "downstream-tiny.pt")["variant"] == "main"
@@ -244,7 +259,8 @@ def test_substeps_follow_the_landed_ab_rows(repo_root, landing_repo, tmp_path):
 def test_the_real_queue_is_well_formed(repo_root, tmp_path):
     spec = c.load_queue(repo_root / "cfg" / "campaign" / "units.yaml")
     names = [u["name"] for u in spec["units"]]
-    assert names[:2] == ["substeps6", "bench"] and "teachers-06-10" in names
+    assert names[:3] == ["gpu-smoke", "substeps6", "bench"] and "teachers-06-10" in names
+    assert [u["name"] for u in spec["units"] if u.get("gate")] == ["gpu-smoke"]
     teachers = [o for u in spec["units"] if u["kind"] == "teachers" for o in u["objects"]]
     assert sorted(teachers) == sorted(f"sphere_{s / 10:.1f}" for s in range(3, 11))  # each scale once
     from tacbpm_tasks import list_objects
@@ -268,16 +284,20 @@ def test_next_fills_the_lease_with_the_first_unit_that_fits_and_never_one_that_w
     spec = c.load_queue(repo_root / "cfg" / "campaign" / "units.yaml")
     monkeypatch.setattr(c, "landed", lambda u: False)  # nothing landed, whatever this checkout holds
     monkeypatch.setattr(c, "unit_records", lambda spec: {})  # and nothing measured: the YAML's estimates
+    assert c.next_unit(spec)["name"] == "gpu-smoke"
+    assert c.next_unit(spec, 60)["name"] == "gpu-smoke"
+    assert c.next_unit(spec, 3.5) is None  # the smoke gates the queue: no later unit fills a lease before it lands
+    monkeypatch.setattr(c, "landed", lambda u: u["kind"] == "smoke")
     assert c.next_unit(spec)["name"] == "substeps6"
     assert c.next_unit(spec, 6.5)["name"] == "bench"  # the lease's tail: a later short unit, not nothing
     assert c.next_unit(spec, 3.5)["name"] == "bench-taxels"
     assert c.next_unit(spec, 2.0) is None
-    monkeypatch.setattr(c, "landed", lambda u: u["kind"] in ("ab", "bench"))
+    monkeypatch.setattr(c, "landed", lambda u: u["kind"] in ("smoke", "ab", "bench"))
     monkeypatch.setattr(c, "missing_inputs", lambda u: ["zoo/teachers_spheres"] if u.get("teachers") else [])
     picked = c.next_unit(spec, 60)
     assert picked["name"] == "teachers-03-07"
     # with every teacher landed but the priors missing, a downstream unit (it reads a prior) is never picked
-    monkeypatch.setattr(c, "landed", lambda u: u["kind"] in ("ab", "bench", "teachers"))
+    monkeypatch.setattr(c, "landed", lambda u: u["kind"] in ("smoke", "ab", "bench", "teachers"))
     monkeypatch.setattr(c, "missing_inputs", lambda u: [u["prior"]] if u.get("prior") else [])
     tail = c.next_unit(spec, 6.5)  # the priors need 9 minutes: a downstream unit that reads no prior fits
     assert tail["name"] == "block_03-scratch" and tail["prior"] is None
@@ -307,9 +327,9 @@ def test_every_unit_reads_only_what_an_earlier_unit_lands_and_fits_a_call(repo_r
 
 def test_staging_calls_follow_the_bundle_tools_rule(repo_root):
     spec = c.load_queue(repo_root / "cfg" / "campaign" / "units.yaml")
-    # 9.4 MB (the tree at this writing): parts of 54.7 MB, three calls, kernels with the 27.4 MB third
-    assert [c.staging_calls(spec, mb) for mb in (9.4, 15.0, 18.0, 27.0, 29.0, 40.0)] == [3, 3, 4, 4, 5, 7]
-    assert c.staging_calls(spec, 44.0) == 8  # parts of 20.1 MB; the kernels do not fit beside the last
+    # 9.4 MB (the tree at this writing): parts of 54.7 MB, three calls, kernels and wheels with the 27.4 MB third
+    assert [c.staging_calls(spec, mb) for mb in (9.4, 15.0, 18.0, 27.0, 29.0, 40.0)] == [3, 3, 4, 4, 5, 6]
+    assert c.staging_calls(spec, 44.0) == 8  # parts of 20.1 MB; the kernels and wheels do not fit beside the last
     assert c.staging_calls(spec, 45.0) is None  # a part under gpu-bundle's 20 MB: nothing can stage
 
 
@@ -344,7 +364,7 @@ def test_estimates_follow_the_minutes_landed_units_of_their_kind_measured(repo_r
     def record(name, minutes):
         path = root / "results" / "campaign" / f"{name}.json"
         path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps({"unit": name, "kind": "bench", "status": "landed", "card": "NVIDIA test card",
+        path.write_text(json.dumps({"unit": name, "kind": "bench", "status": "landed", "card": "NVIDIA H100 80GB HBM3",
                                     "commit": commit, "gpu_minutes": minutes, "headline": "x", "command": "x",
                                     "started": "2025-01-01T00:00:00+00:00", "result": {}}))  # fmt: skip
 
@@ -405,7 +425,7 @@ def fake_unit_output(out, unit, commit, *, status="landed", policy=None):
 
     out.mkdir(parents=True)
     kind = unit.split("-")[0]
-    record = {"unit": unit, "kind": kind, "commit": commit, "card": "NVIDIA test card", "device": "cuda:0",
+    record = {"unit": unit, "kind": kind, "commit": commit, "card": "NVIDIA H100 80GB HBM3", "device": "cuda:0",
               "started": "2025-01-01T00:00:00+00:00", "command": f"python tools/campaign.py run {unit}",
               "status": status, "headline": "a fake result", "result": {"env_steps": 4},
               "gpu_minutes": 1.5}  # fmt: skip
@@ -425,14 +445,24 @@ def fake_unit_output(out, unit, commit, *, status="landed", policy=None):
         for r in rows:
             torch.save({"kind": "ppo", "actor_state_dict": {"mlp.0.weight": torch.zeros(2, 2)}},
                        out / f"teacher_{r['object']}.pt")  # fmt: skip
+    elif kind == "smoke":
+        (out / "curve.csv").unlink()
+        stage = {"stage": "pipeline", "what": "x", "exit": 0, "seconds": 3.0, "ok": True, "problem": None,
+                 "last_line": "pipeline complete", "figures": {}}  # fmt: skip
+        (out / "smoke.json").write_text(
+            json.dumps({"card": "NVIDIA H100 80GB HBM3", "passed": True, "stages": [stage]})
+        )
+        (out / "smoke.md").write_text("| stage |\n")
     elif kind == "ab":
-        row = {"variant": "substeps6", "commit": commit, "card": "NVIDIA test card", "eval_card": "NVIDIA test card",
-               "env_steps": 256, "train_seconds": 6.0, "overrides": {}, "summary": SUMMARY}  # fmt: skip
+        card = "NVIDIA H100 80GB HBM3"
+        row = {"variant": "substeps6", "commit": commit, "card": card, "eval_card": card, "env_steps": 256,
+               "train_seconds": 6.0, "overrides": {}, "summary": SUMMARY}  # fmt: skip
         (out / "row.json").write_text(json.dumps(row))
     else:
         (out / "curve.csv").unlink()
         if kind == "prior":
-            torch.save({"meta": {"iteration": 0, "env_steps": 4}}, out / "prior.pt")
+            meta = {"iteration": 0, "env_steps": 4, "config": {"task": "InHandAnyPose"}}
+            torch.save({"format": "tacbpm.prior_bundle/1", "meta": meta}, out / "prior.pt")
         else:
             shutil.copy(policy, out / "policy.pt")
         (out / "table.md").write_text("| method | x |\n")
@@ -502,6 +532,31 @@ def damage(case, out, root):
         truncate(out / "prior.pt")
     elif case == "a prior's table missing":
         (out / "table.csv").unlink()
+    elif case.startswith("gpu_minutes"):
+        value = {"NaN": "NaN", "Infinity": "Infinity", "negative": "-30"}[case.split()[1]]
+        text = (out / "unit.json").read_text()
+        (out / "unit.json").write_text(text.replace('"gpu_minutes": 1.5', f'"gpu_minutes": {value}'))
+    elif case == "a made-up card":
+        set_record(out, card="NVIDIA fake")
+    elif case == "a card with trailing spaces":
+        set_record(out, card="NVIDIA H100 80GB HBM3  ")
+    elif case == "device cpu":
+        set_record(out, device="cpu")
+    elif case == "a success over 1":
+        rows = json.loads((out / "rows.json").read_text())
+        rows[1]["summary"]["success"] = 1.5
+        (out / "rows.json").write_text(json.dumps(rows))
+    elif case == "a NaN in a row":
+        (out / "row.json").write_text(
+            (out / "row.json").read_text().replace('"train_seconds": 6.0', '"train_seconds": NaN')
+        )
+    elif case.startswith("a smoke"):
+        data = json.loads((out / "smoke.json").read_text())
+        if case == "a smoke stage that failed":
+            data["stages"][0] |= {"exit": 1, "ok": False}
+        else:
+            data["card"] = "NVIDIA H200"
+        (out / "smoke.json").write_text(json.dumps(data))
     else:
         raise AssertionError(case)
 
@@ -524,6 +579,16 @@ BREAKS = {  # case: (the unit, what the one-line refusal names)
     "an ab row missing": ("ab-tiny", "row.json: missing"),
     "a truncated prior": ("prior-tiny", "prior.pt"),
     "a prior's table missing": ("prior-tiny", "table.csv: missing"),
+    "a smoke stage that failed": ("smoke-tiny", "stages ['pipeline'] did not pass"),
+    "gpu_minutes NaN": ("teachers-tiny", "NaN where a finite number belongs"),
+    "gpu_minutes Infinity": ("teachers-tiny", "Infinity where a finite number belongs"),
+    "gpu_minutes negative": ("teachers-tiny", "gpu_minutes = -30"),
+    "a made-up card": ("teachers-tiny", "'NVIDIA fake' is not an NVIDIA GPU's name"),
+    "a card with trailing spaces": ("teachers-tiny", "'NVIDIA H100 80GB HBM3  '"),
+    "device cpu": ("teachers-tiny", "device 'cpu', not a CUDA device"),
+    "a success over 1": ("teachers-tiny", "success = 1.5, outside [0, 1]"),
+    "a NaN in a row": ("ab-tiny", "row.json: NaN where a finite number belongs"),
+    "a smoke run on another card": ("smoke-tiny", "ran on 'NVIDIA H200'"),
 }
 
 
@@ -542,7 +607,8 @@ def test_land_refuses_a_broken_unit_in_one_line_and_changes_nothing(repo_root, l
 
 
 @pytest.mark.parametrize(("unit", "status"), [("teachers-tiny", "landed"), ("ab-tiny", "landed"),
-                                              ("prior-tiny", "landed"), ("teachers-tiny", "failed")])  # fmt: skip
+                                              ("prior-tiny", "landed"), ("teachers-tiny", "failed"),
+                                              ("smoke-tiny", "landed")])  # fmt: skip
 def test_land_lists_every_path_it_touched(repo_root, landing_repo, tmp_path, unit, status):
     root, commit = landing_repo
     out = fake_unit_output(tmp_path / "out", unit, commit, status=status)
@@ -601,7 +667,7 @@ def test_the_paper_tables_merge_the_landed_units_tables(monkeypatch, tmp_path):
     table = {"name": "Table II", "what": "x", "layout": "sphere-generalist", "units": ["t2-*"], "marks": marks}
     units = [{"name": n, "kind": "eval", "eval_objects": list(per)} for n, (_, per) in cells.items()]
     spec = {"units": [*units, {"name": "t2-scratch-unseen", "kind": "eval"}], "tables": [table]}
-    records = {n: {"card": "NVIDIA test card", "commit": "abc1234"} for n in cells if n != "t2-scratch-seen"}
+    records = {n: {"card": "NVIDIA H100 80GB HBM3", "commit": "abc1234"} for n in cells if n != "t2-scratch-seen"}
     text = c.tables_text(spec, records)  # t2-scratch-seen's table is there but it has not landed: left out
     unseen = next(line for line in text.splitlines() if line.startswith("| **Unseen Avg.**"))
     assert "55.00±" in unseen  # the mean of sphere_1.1 (70 %) and block_01 (40 %), two units' rows
@@ -611,11 +677,14 @@ def test_the_paper_tables_merge_the_landed_units_tables(monkeypatch, tmp_path):
     assert "- ours Unseen Avg.: 55.0 % against the paper's 60.0 %: NOT met" in text
     assert "- scratch sphere_1.1: the paper's 10.0 %; not landed yet" in text
     assert "Not landed yet: t2-scratch-seen, t2-scratch-unseen." in text
-    assert "t2-ours-unseen (NVIDIA test card, abc1234)" in text
+    assert "t2-ours-unseen (NVIDIA H100 80GB HBM3, abc1234)" in text
     records.pop("t2-ours-shapes")  # until the shapes land, the Unseen Avg. is only so far: no verdict
     assert "- ours Unseen Avg.: 70.0 % over 1 of its 2 rows so far (the paper's 60.0 %)" in c.tables_text(spec, records)
-    records["t2-ours-shapes"] = {"card": "NVIDIA test card", "commit": "abc1234"}
-    records["t2-scratch-seen"] = {"card": "NVIDIA test card", "commit": "abc1234"}  # landing now: its table pending
+    records["t2-ours-shapes"] = {"card": "NVIDIA H100 80GB HBM3", "commit": "abc1234"}
+    records["t2-scratch-seen"] = {
+        "card": "NVIDIA H100 80GB HBM3",
+        "commit": "abc1234",
+    }  # landing now: its table pending
     (tmp_path / "t2-scratch-seen" / "table.csv").unlink()
     pending = {tmp_path / "t2-scratch-seen" / "table.csv": generalist_table({"scratch": cells["t2-scratch-seen"][1]},
                                                                            ["sphere_0.3"], [])[1].encode()}  # fmt: skip
@@ -638,3 +707,56 @@ def test_the_queues_tables_name_units_of_their_layout(repo_root):
             if u["kind"] == "eval" and u["inputs"][0] in column:
                 assert column[u["name"]] == column[u["inputs"][0]], (table["name"], u["name"])
     assert (repo_root / "results" / "tables.md").read_text() == c.tables_text(spec, c.unit_records(spec))  # current
+
+
+def test_the_smoke_unit_lands_only_when_every_stage_passed_and_holds_the_queue_till_then(
+    repo_root, landing_repo, tmp_path, monkeypatch
+):
+    """A failed stage makes the attempt ``failed`` (recorded, not landed: ``next`` names it and stays on it); a
+    run where every stage passed lands its table and opens the queue. The call's timing lands with the attempt."""
+    import argparse
+
+    root, commit = landing_repo
+    monkeypatch.setenv("TACBPM_CAMPAIGN", str(repo_root / TINY))
+    smoke = c.sibling("gpu_smoke")
+
+    def stage(name, code):
+        return smoke.Stage(name=name, what=name, timeout=30, command=lambda ctx: [sys.executable, "-c", code])
+
+    def call(name, stages):
+        monkeypatch.setattr(smoke, "STAGES", stages)
+        out = tmp_path / name
+        args = argparse.Namespace(
+            unit="smoke-tiny",
+            out=str(out),
+            commit=commit,
+            minutes_left=None,
+            seconds=0.0,
+            device="cpu",
+            work=str(tmp_path / f"work-{name}"),
+            call_start=time.time() - 40,
+        )
+        code = c.run(args)
+        record = as_gpu_record(out, commit)
+        data = json.loads((out / "smoke.json").read_text())
+        (out / "smoke.json").write_text(json.dumps(data | {"card": record["card"]}))
+        return code, record, out
+
+    code, record, out = call("failed", [stage("ok", "print('fine')"), stage("broken", "raise SystemExit(3)")])
+    assert code == 1 and record["status"] == "failed" and "broken: exited 3" in record["headline"]
+    assert record["first_step_s"] is None and 40 <= record["unit_start_s"] < 60 and record["compiled_modules"] == []
+    assert "| broken | broken | 3 |" in (out / "log.txt").read_text()  # the stage table is in the call's log
+    campaign(repo_root, root, "land", "smoke-tiny", str(out))
+    commit_all(root, "the failed attempt")
+    assert not (root / "results" / "campaign" / "smoke-tiny.json").exists()
+    said = campaign(repo_root, root, "next", ok=False)
+    assert "smoke-tiny gates the queue" in said.stderr and "broken: exited 3" in said.stderr
+    attempt = json.loads((root / "results" / "campaign" / "attempts.jsonl").read_text().splitlines()[-1])
+    assert attempt["status"] == "failed" and attempt["unit_start_s"] == record["unit_start_s"]
+
+    code, record, out = call("passed", [stage("ok", "print('fine')"), stage("also", "print('fine too')")])
+    assert code == 0 and record["status"] == "landed" and record["headline"].startswith("2 of 2 stages passed")
+    campaign(repo_root, root, "land", "smoke-tiny", str(out))
+    assert "| also | also | 0 |" in (root / "results" / "campaign" / "smoke-tiny" / "smoke.md").read_text()
+    ledger = (root / "results" / "campaign.md").read_text()
+    assert "| smoke-tiny | failed | NVIDIA H100 80GB HBM3 |" in ledger and "| smoke-tiny | landed |" in ledger

@@ -192,7 +192,11 @@ class BatchedActorCritic(nn.Module):
             group, (start, stop), _ = offset
             before = sum(obs[g].shape[-1] for g in actor_groups[: actor_groups.index(group)])
             self.offset_cols = (before + start, before + stop)
-        mask = torch.ones(num_actions) if offset is None or offset[2] is None else torch.tensor(offset[2]).float()
+        mask = (
+            torch.ones(num_actions, device="cpu")
+            if offset is None or offset[2] is None
+            else torch.tensor(offset[2], device="cpu").float()
+        )
         self.register_buffer("offset_mask", mask, persistent=False)
 
     def teacher_params(self, t: int) -> tuple[list[nn.Parameter], list[nn.Parameter]]:
@@ -551,7 +555,7 @@ class BatchedPPO:
         """Restore :meth:`state_dict`."""
         self.model.load_state_dict(state["model"])
         self.optimizer.load_state_dict(state["optimizer"])
-        self.lr.copy_(torch.as_tensor(state["learning_rate"], dtype=self.lr.dtype))
+        self.lr.copy_(torch.as_tensor(state["learning_rate"], dtype=self.lr.dtype, device=self.lr.device))
         for t, group in enumerate(self.optimizer.param_groups):
             group["lr"] = self.lr[t]  # the loaded groups hold copies: read the live rates again
             group["fused"] = True  # also for a checkpoint of the earlier unfused optimizer, whose Adam steps

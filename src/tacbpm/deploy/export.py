@@ -90,7 +90,7 @@ class ExportedPolicy(nn.Module):
             action = self.policy.act_prior(self.policy.state_of(obs))
         else:
             if self.zero_privileged:
-                obs["privileged"] = torch.zeros(b, self.zero_privileged, dtype=student.dtype)
+                obs["privileged"] = torch.zeros(b, self.zero_privileged, dtype=student.dtype, device=student.device)
             action = self.policy(obs)[..., self.latent_dim :]
         action = action.clamp(-1.0, 1.0)
         target = self.lower + 0.5 * (action + 1.0) * (self.upper - self.lower)
@@ -170,15 +170,15 @@ def export_onnx(
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     inputs = (
-        torch.zeros(1, history, num_joints),
-        torch.zeros(1, history, num_joints),
-        torch.zeros(1, history, num_pads),
-        torch.zeros(1, history, num_pads, 3),
-        torch.zeros(1, goal_dim),
+        torch.zeros(1, history, num_joints, device="cpu"),
+        torch.zeros(1, history, num_joints, device="cpu"),
+        torch.zeros(1, history, num_pads, device="cpu"),
+        torch.zeros(1, history, num_pads, 3, device="cpu"),
+        torch.zeros(1, goal_dim, device="cpu"),
     )
     names = ["joint_pos", "prev_targets", "pad_force", "pad_position", "goal"]
     if module.taxel_grid is not None:
-        inputs += (torch.zeros(1, *module.taxel_grid, 3),)
+        inputs += (torch.zeros(1, *module.taxel_grid, 3, device="cpu"),)
         names.append("taxels")
     traced = path.with_name(path.name + ".trace.tmp")
     try:

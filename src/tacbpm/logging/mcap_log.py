@@ -130,6 +130,23 @@ def read_messages(path: str | Path) -> list[tuple[str, dict]]:
     return out
 
 
+def first_scalar_time(path: str | Path) -> float | None:
+    """Wall time [s since the epoch] of the first scalar one MCAP log holds; ``None`` for a log without scalars.
+
+    The first scalar is the run's first iteration, logged as it ended. A missing footer is tolerated, as
+    :func:`read_messages` tolerates it.
+    """
+    with open(path, "rb") as f:
+        reader = NonSeekingReader(f)
+        try:
+            for _schema, channel, message in reader.iter_messages(log_time_order=False):
+                if channel.topic.startswith("/scalars/"):
+                    return message.log_time / 1e9
+        except (McapError, EOFError, ValueError, struct.error):
+            pass
+    return None
+
+
 def repack(src: str | Path, dst: str | Path, chunk_mib: int = 4) -> Path:
     """``src`` rewritten to ``dst`` in chunks of ``chunk_mib``: the same records in about half the bytes.
 

@@ -47,7 +47,7 @@ class ActionResidualActor(FeedForwardModel):
         in_dim = controller.h_dim + obs["goal"].shape[-1]
         self.residual = MLP(in_dim, output_dim, list(hidden_dims), activation)
         scale_last_layer(self.residual, 0.0)
-        self.log_std = nn.Parameter(torch.full((output_dim,), float(torch.tensor(init_std).log())))
+        self.log_std = nn.Parameter(torch.full((output_dim,), float(torch.tensor(init_std, device="cpu").log())))
         self._dist: Normal | None = None
 
     def forward(

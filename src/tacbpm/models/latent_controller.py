@@ -75,7 +75,7 @@ class TaxelEncoder(nn.Module):
             c_in = c
         self.conv = nn.Sequential(*layers, nn.Flatten())
         with torch.no_grad():
-            flat = self.conv(torch.zeros(1, 3, *self.grid[1:])).shape[-1]
+            flat = self.conv(torch.zeros(1, 3, *self.grid[1:], device="cpu")).shape[-1]  # a new module is on the CPU
         self.head = nn.Linear(flat, features)
 
     @property

@@ -96,8 +96,10 @@ class ResidualLatentActor(FeedForwardModel):
         scale_last_layer(self.policy, 0.0)
         with torch.no_grad():
             prior_std = self._prior(self._h(obs))[1].exp().mean().item()
-        self.log_std_z = nn.Parameter(torch.full((z,), float(torch.tensor(init_std_ratio * prior_std).log())))
-        self.register_buffer("action_std", torch.tensor(float(action_std)))
+        self.log_std_z = nn.Parameter(
+            torch.full((z,), float(torch.tensor(init_std_ratio * prior_std, device="cpu").log()))
+        )
+        self.register_buffer("action_std", torch.tensor(float(action_std), device="cpu"))
         self._cache: dict[str, torch.Tensor] = {}
 
     # ------------------------------------------------------------------ pieces

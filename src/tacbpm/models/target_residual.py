@@ -54,7 +54,11 @@ class TargetResidualMLPModel(MLPModel):
             raise ValueError(f"offset slice {offset_slice} has {stop - start} values for {output_dim} actions")
         self.offset_group = offset_group
         self.offset_slice = (int(start), int(stop))
-        mask = torch.ones(output_dim) if offset_mask is None else torch.tensor(offset_mask, dtype=torch.float)
+        mask = (
+            torch.ones(output_dim, device="cpu")
+            if offset_mask is None
+            else torch.tensor(offset_mask, dtype=torch.float, device="cpu")
+        )
         if mask.shape != (output_dim,):
             raise ValueError(f"offset mask has {mask.numel()} entries for {output_dim} actions")
         self.register_buffer("offset_mask", mask, persistent=False)

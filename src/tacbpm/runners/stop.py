@@ -102,9 +102,8 @@ class StopRequest:
 
         if not (torch.distributed.is_available() and torch.distributed.is_initialized()):
             return self.signum
-        flag = torch.tensor([self.signum or 0], dtype=torch.int64)
-        if torch.distributed.get_backend() == "nccl":
-            flag = flag.cuda()
+        device = "cuda" if torch.distributed.get_backend() == "nccl" else "cpu"  # NCCL reduces device tensors
+        flag = torch.tensor([self.signum or 0], dtype=torch.int64, device=device)
         torch.distributed.all_reduce(flag, op=torch.distributed.ReduceOp.MAX)
         return int(flag.item()) or None
 

@@ -19,7 +19,9 @@ from tacbpm_tasks.envs.base import IN_HAND_PENALTY_WEIGHTS, TactileHandEnv
 from tacbpm_tasks.mdp.quat import quat_conj, quat_mul
 from tacbpm_tasks.names import AXIS_COMMANDS
 
-AXIS_VECTORS = torch.tensor([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], dtype=torch.float)
+AXIS_VECTORS = torch.tensor(
+    [[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], dtype=torch.float, device="cpu"
+)
 SUCCESS_ANGLE = math.pi
 """Signed rotation [rad] about the commanded axis that counts as a real-robot success (180°)."""
 

@@ -105,7 +105,7 @@ class TactileHandEnv(VecEnv):
         self.scene = Scene(
             hand=self.hand,
             objects=self.object_specs,
-            world_objects=torch.tensor(world_object).numpy(),
+            world_objects=torch.tensor(world_object, device="cpu").numpy(),
             sim=cfg.sim,
             tactile=cfg.tactile,
             device=self.device,
@@ -173,7 +173,7 @@ class TactileHandEnv(VecEnv):
         cfg, dev = self.cfg, self.device
         self.kinematics = PalmFrame(
             self.scene,
-            palm_frame=torch.tensor(self.scene.hand_layout.palm_frame),
+            palm_frame=torch.tensor(self.scene.hand_layout.palm_frame, device="cpu"),
             fingertip_bodies=self.fingertip_body_idx,
             joint_coords=self.hand_coords,
             joint_dofs=self.hand_dofs,

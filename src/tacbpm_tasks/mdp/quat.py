@@ -6,7 +6,7 @@ import math
 
 import torch
 
-_HAMILTON = torch.zeros(4, 4, 4, dtype=torch.float64)
+_HAMILTON = torch.zeros(4, 4, 4, dtype=torch.float64, device="cpu")
 """C[i, j, k]: the sign of a_j b_k in component i of a ⊗ b, (x, y, z, w) order."""
 for _i, _terms in enumerate(
     (
@@ -98,7 +98,7 @@ def _so3_angle_table(device: torch.device | str) -> tuple[torch.Tensor, torch.Te
     """Angles θ on [0, π] and the unnormalized SO(3) angle CDF θ − sin θ at them (per device, made once)."""
     key = str(device)
     if key not in _SO3_TABLES:
-        theta = torch.linspace(0.0, math.pi, _SO3_GRID, dtype=torch.float64)
+        theta = torch.linspace(0.0, math.pi, _SO3_GRID, dtype=torch.float64, device="cpu")
         _SO3_TABLES[key] = (theta.float().to(device), (theta - theta.sin()).float().to(device))
     return _SO3_TABLES[key]
 
