@@ -1169,6 +1169,15 @@ def land_ab(unit: dict, src: Path, record: dict, landing: Landing) -> None:
 
 
 def land_bench(unit: dict, src: Path, record: dict, landing: Landing) -> None:
+    data = read_json(src / "bench.json")
+    rows = data.get("rows") if isinstance(data, dict) else data
+    if not isinstance(rows, list) or not rows or not all(isinstance(r, dict) for r in rows):
+        raise CampaignError(f"{src / 'bench.json'}: no rows")
+    for r in rows:  # every rate a measured one: positive (NaN and Infinity are refused by read_json)
+        bad = [k for k, v in r.items() if k.endswith("_per_s") and v is not None and not (isinstance(v, int | float)
+               and v > 0)]  # fmt: skip
+        if bad:
+            raise CampaignError(f"{src / 'bench.json'}: row of {r.get('worlds')} worlds has {bad} not > 0")
     slug = sibling("zoo").card_slug(record["card"])  # the card is checked: its model, never a made-up name
     dest = ROOT / "results" / f"{unit.get('prefix', 'bench')}_{slug}_{record['commit']}.json"
     landing.write(dest, (src / "bench.json").read_bytes())
@@ -1183,6 +1192,7 @@ def land_teachers(unit: dict, src: Path, record: dict, landing: Landing) -> None
     for r in rows:
         name = f"teacher_{r['object']}"
         files[name] = (src / f"{name}.pt").read_bytes()
+        check_teacher_identity(src / f"{name}.pt", r["object"])
         s = r["summary"]
         command = (f"tacbpm-eval --checkpoint zoo/teachers_spheres/{name}.pt --objects {r['object']} "
                    f"--episodes {s['attempts']} --num-envs {min(s['attempts'], 1000)} --device cuda:0")  # fmt: skip
@@ -1204,6 +1214,18 @@ def land_teachers(unit: dict, src: Path, record: dict, landing: Landing) -> None
         if name.endswith(".yaml"):
             landing.write(dest / name, data)
     landing.write(TEACHERS_TABLE, teachers_table({unit["name"]: (record, rows)}))
+
+
+def check_teacher_identity(path: Path, obj: str) -> None:
+    """A teachers unit's ``teacher_<object>.pt`` is a PPO teacher of that object (not another scale's file)."""
+    from tacbpm.checkpoints import read_checkpoint
+
+    payload = read_checkpoint(path)
+    if payload.get("kind") != "ppo" or payload.get("teacher") != obj:
+        raise CampaignError(
+            f"{path} is a {payload.get('kind')} checkpoint of teacher {payload.get('teacher')!r}, not the PPO teacher "
+            f"of {obj}"
+        )
 
 
 def teacher_rows(path: Path) -> list[dict]:

@@ -193,8 +193,24 @@ def add(args: argparse.Namespace) -> None:
     for option, problem in (("--commit", commit_problem(args.commit, REPO)), ("--card", card_problem(args.card))):
         if problem:
             raise ZooError(f"{option}: {problem}")
-    verify_files(read_manifest(), skip={args.name})
+    manifest = read_manifest()
+    if args.name in manifest and not args.replace:
+        old = manifest[args.name]
+        raise ZooError(
+            f"zoo entry {args.name!r} exists ({old.get('card')}, commit {old.get('commit')}, "
+            f"{(old.get('eval') or {}).get('success', 'no')} success): pass --replace to replace it, or another name"
+        )
+    verify_files(manifest, skip={args.name})
     payload = load_checkpoint(args.checkpoint)
+    row = ab_row(args.ab_row) if args.ab_row else None
+    trained_on = payload.get("card") or (row or {}).get("card")  # the run's own record of its card
+    if trained_on is None:
+        raise ZooError(
+            f"{args.checkpoint} does not record the card it trained on (a checkpoint from before tacbpm kept it): "
+            "give --ab-row, the row of the run that trained it"
+        )
+    if trained_on != args.card:
+        raise ZooError(f"--card {args.card!r}: {args.checkpoint} was trained on {trained_on!r}")
     slimmed = slim(payload, source=args.checkpoint)
     out = ZOO / f"{args.name}.pt"
     config = payload.get("config", {})
@@ -210,8 +226,7 @@ def add(args: argparse.Namespace) -> None:
         "card": args.card,
         "env_steps": int(payload.get("env_steps", 0)),
     }
-    if args.ab_row:
-        row = ab_row(args.ab_row)
+    if row is not None:
         entry["train_minutes"] = round(row["train_seconds"] / 60, 1)
         command = f"tools/ab_teacher.py (cfg/ab/teachers.yaml variant {row['variant']}), seed 0"
         entry["eval"] = eval_entry(row["summary"], on=row["eval_card"], command=command)
@@ -245,12 +260,18 @@ def update_manifest(entries: dict[str, dict], zoo: Path | None = None) -> Path:
 
 def teachers(args: argparse.Namespace) -> None:
     from tacbpm.checkpoints import split_checkpoint
+    from tacbpm.files import atomic_save_set
+    from tacbpm.runners.teachers import check_one_iteration
 
     source = Path(args.checkpoint)
     if source.is_dir():  # a folder of teacher_<object>.pt files (a run's, full size)
         files = sorted(source.glob("teacher_*.pt"))
         if not files:
             raise ZooError(f"{source}: no teacher_<object>.pt files")
+        try:
+            check_one_iteration(files, source)
+        except ValueError as e:
+            raise ZooError(str(e)) from None
         split = {f.stem.removeprefix("teacher_"): load_checkpoint(f) for f in files}
         payload = next(iter(split.values()))
     else:
@@ -262,8 +283,7 @@ def teachers(args: argparse.Namespace) -> None:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     slimmed = {name: slim(teacher, source=f"{source} (teacher {name})") for name, teacher in split.items()}
-    for name, teacher in slimmed.items():
-        atomic_save(teacher, out / f"teacher_{name}.pt")
+    atomic_save_set({out / f"teacher_{name}.pt": teacher for name, teacher in slimmed.items()})
     print(f"wrote {len(split)} teachers of iteration {payload.get('iter')} to {out}")
 
 
@@ -316,8 +336,25 @@ def evaluate_zoo(args: argparse.Namespace) -> int:
         raise ZooError(f"{ZOO / 'manifest.yaml'}: entries {unnamed} name no object")
     runs = ",".join(f"{n}={e['object']}:{os.path.relpath(ZOO / e['file'])}" for n, e in in_hand.items())
     objects = ",".join(dict.fromkeys(e["object"] for e in in_hand.values()))
-    argv = ["--table", "transfer", "--runs", runs, "--objects", objects, "--episodes", str(args.episodes),
-            "--num-envs", str(args.num_envs), "--device", args.device, "--out", args.out, "--name", "zoo"]  # fmt: skip
+    argv = [
+        "--table",
+        "transfer",
+        "--runs",
+        runs,
+        "--objects",
+        objects,
+        "--episodes",
+        str(args.episodes),
+        "--num-envs",
+        str(args.num_envs),
+        "--device",
+        args.device,
+        "--out",
+        args.out,
+        "--name",
+        "zoo",
+        "--overwrite",
+    ]  # fmt: skip  (the zoo's table, made again from the same files and seed at each call)
     return eval_cli.main(argv)
 
 
@@ -331,6 +368,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--commit", required=True, help="the commit that trained it")
     p.add_argument("--card", required=True, help="the GPU that trained it")
     p.add_argument("--ab-row", default=None, help="rows.jsonl:variant with its training time and evaluation")
+    p.add_argument("--replace", action="store_true", help="replace an entry of the same name (refused otherwise)")
     p = sub.add_parser("teachers", help="an eight-teacher run checkpoint as slim teacher_<object>.pt files")
     p.add_argument("checkpoint", help="model_<it>.pt of an eight-teacher run, or a folder of teacher_<object>.pt")
     p.add_argument("out", help="folder for the teacher_<object>.pt files")

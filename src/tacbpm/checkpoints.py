@@ -175,7 +175,9 @@ def newest_readable_checkpoint(run_dir: str | Path) -> tuple[Path, dict, list[st
     raise ValueError(f"no readable checkpoint in {run_dir}: " + "; ".join(skipped))
 
 
-SLIM_KEYS = ("kind", "teacher", "iter", "env_steps", "config", "signature", "obs_groups", "actor_cfg", "env_state")
+SLIM_KEYS = (
+    "kind", "teacher", "iter", "env_steps", "config", "signature", "obs_groups", "actor_cfg", "env_state", "card",
+)  # fmt: skip
 """What a slim policy (a zoo entry) keeps of a PPO checkpoint besides the actor's weights."""
 
 

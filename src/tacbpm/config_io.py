@@ -304,13 +304,19 @@ def resolve_resume(path: str, *, quiet: bool = False) -> tuple[Path, Path]:
 
     Raises:
         FileNotFoundError: If there is no such folder/file or the folder holds no checkpoint.
-        ValueError: If the checkpoint (or every checkpoint of the folder) is unreadable.
+        ValueError: If the checkpoint (or every checkpoint of the folder) is unreadable, or a file is not in a run
+            folder.
     """
     from tacbpm.checkpoints import newest_readable_checkpoint, read_checkpoint
 
     p = Path(path)
     if p.is_file():
         read_checkpoint(p)
+        if not (p.parent / "config.yaml").is_file():  # a loose file (a zoo entry, a dict): no run to continue
+            raise ValueError(
+                f"--resume {p}: not a run folder or a run's checkpoint (no config.yaml beside it in {p.parent}); "
+                "give the run folder or its model_<it>.pt"
+            )
         refuse_older_checkpoint(p)
         return p.parent, p
     if not p.is_dir():

@@ -77,6 +77,36 @@ def atomic_save(payload: dict, path: str | Path) -> Path:
     return _atomic(Path(path), lambda f: torch.save(payload, f), CheckpointWriteError)
 
 
+def atomic_save_set(payloads: dict[Path, dict]) -> list[Path]:
+    """``torch.save`` several files as one set: every one to its ``.tmp`` first, then all renamed into place.
+
+    A process killed while the files are written (the slow part) leaves the previous set whole; only the renames,
+    microseconds apart, could be cut between (readers of a set check that its members agree, e.g. one iteration).
+
+    Raises:
+        CheckpointWriteError: If a file cannot be written; the set's temporary files are removed.
+    """
+    tmps = {path: path.with_name(path.name + TMP_SUFFIX) for path in map(Path, payloads)}
+    try:
+        for path, payload in payloads.items():
+            try:
+                with open(tmps[Path(path)], "wb") as f:
+                    torch.save(payload, f)
+                    f.flush()
+                    os.fsync(f.fileno())
+            except (OSError, RuntimeError) as err:
+                raise CheckpointWriteError(f"could not write {path}: {write_failure(err, Path(path).parent)}") from err
+        for path, tmp in tmps.items():
+            os.replace(tmp, path)
+    except BaseException:  # a failed write, or a signal's exception: no member of the new set is left behind
+        for tmp in tmps.values():
+            tmp.unlink(missing_ok=True)
+        raise
+    for folder in {path.parent for path in tmps}:
+        _fsync_dir(folder)
+    return list(tmps)
+
+
 def atomic_write(path: str | Path, data: str | bytes) -> Path:
     """Write a whole file (config segment, table, calibration) the way :func:`atomic_save` writes checkpoints.
 

@@ -71,6 +71,41 @@ def fit_num_envs(
     )
 
 
+def available_host_mib() -> float | None:
+    """Host memory available to a new allocation [MiB] (``MemAvailable`` of ``/proc/meminfo``; ``None``: unknown)."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) / 1024
+    except (OSError, ValueError, IndexError):
+        return None
+    return None
+
+
+def check_host_memory(device: str, num_envs: int, *, num_steps: int) -> None:
+    """Refuse a CPU run whose worlds cannot fit the host's available memory by the estimate (:func:`mib_per_1k_worlds`).
+
+    The estimate is the GPU's (Warp's arrays are the same on the CPU), so it is a floor: a count it refuses would
+    end under the kernel's out-of-memory killer instead of with a line.
+
+    Raises:
+        ValueError: Naming the memory the count needs, what is available, and the count that fits.
+    """
+    if not device.startswith("cpu"):
+        return
+    available = available_host_mib()
+    per_1k = mib_per_1k_worlds(num_steps)
+    needed = per_1k * num_envs / 1000
+    if available is None or needed <= available:  # no margin kept back: refused are counts that cannot fit
+        return
+    fits = int(available / per_1k * 1000)
+    raise ValueError(
+        f"--num-envs {num_envs} needs about {needed / 1024:.1f} GiB of host memory ({per_1k:.0f} MiB per 1k worlds); "
+        f"{available / 1024:.1f} GiB are available: at most about {fits} worlds fit on the CPU"
+    )
+
+
 def out_of_memory_line(err: BaseException, *, num_steps: int = 16) -> str:
     """What to do after the device ran out of memory: the world count its free memory fits, by the estimate.
 

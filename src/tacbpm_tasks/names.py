@@ -11,9 +11,25 @@ AXIS_COMMANDS = ("+x", "-x", "+y", "-y", "+z", "-z")
 
 
 def resolve_objects(obj: str) -> tuple[str, ...]:
-    """Expand an object option: a catalog name, a comma list, ``multi`` or ``spheres`` (the teachers)."""
+    """Expand an object option: a catalog name, a comma list, ``multi`` or ``spheres`` (the teachers).
+
+    A mesh file named relative to the working directory becomes its absolute path (its ``?key=value`` query
+    kept), so a run records the file it used and resumes, evaluates or plays from any directory.
+    """
     if obj == "multi":
         return MULTI_OBJECTS
     if obj == "spheres":
         return SPHERE_TEACHER_OBJECTS
-    return tuple(o.strip() for o in obj.split(",") if o.strip())
+    return tuple(_absolute_mesh(o.strip()) for o in obj.split(",") if o.strip())
+
+
+def _absolute_mesh(name: str) -> str:
+    """``name``, with a mesh file's relative path made absolute (catalog names as they are)."""
+    from pathlib import Path
+
+    from tacbpm_tasks.assets.mesh_objects import is_mesh_object
+
+    path, sep, query = name.partition("?")
+    if not is_mesh_object(name) or Path(path).is_absolute():
+        return name
+    return f"{Path(path).resolve()}{sep}{query}"

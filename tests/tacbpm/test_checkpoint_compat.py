@@ -48,14 +48,15 @@ def test_a_run_of_the_earlier_code_resumes(runs, kind):
     assert main(["--resume", str(run), "--max-iterations", "2", "--no-progress"]) == 0
     second = read_checkpoint(run / "model_1.pt")
     assert second["kind"] == first["kind"] == kind.removesuffix("_downstream")
-    assert second.keys() == first.keys()  # the same entries (rsl_rl's runner reads ``infos``, for one)
+    # the same entries (rsl_rl's runner reads ``infos``, for one), and since then the card the save was made on
+    assert second.keys() == first.keys() | {"card"} and second["card"] == "CPU"
     assert (second["iter"], second["env_steps"]) == (1, 2 * first["env_steps"])
     assert second["config"]["env"] == first["config"]["env"]  # the same run, continued
     if kind == "multi_teacher":  # the per-teacher files are rewritten in the same layout
         for name in first["teachers"]:
             ours = read_checkpoint(run / f"teacher_{name}.pt", kinds=("ppo",))
             theirs = read_checkpoint(run_of(DATA, kind) / f"teacher_{name}.pt", kinds=("ppo",))
-            assert ours.keys() == theirs.keys()
+            assert ours.keys() == theirs.keys() | {"card"}
             assert ours["actor_state_dict"].keys() == theirs["actor_state_dict"].keys()
 
 

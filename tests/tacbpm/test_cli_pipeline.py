@@ -1,5 +1,6 @@
 """CLI smoke tests on CPU: eight tiny teachers -> distillation -> downstream variants -> evaluation."""
 
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -56,6 +57,19 @@ def pipeline(tmp_path_factory):
     )
     (distill,) = (root / "runs" / "InHandAnyPose").glob("*_prior")
     return root, teachers, distill
+
+
+def test_relative_teachers_and_meshes_are_recorded_as_the_files_they_are(pipeline, tmp_path, monkeypatch):
+    """Was: a run that named them relative to its directory could only be resumed from that directory."""
+    from tacbpm.cli.distill import parse_args
+    from tacbpm_tasks import resolve_objects
+
+    _, teachers, _ = pipeline
+    monkeypatch.chdir(teachers.parent)
+    args, _ = parse_args(["--teachers", teachers.name, "--num-envs", "16"])
+    assert args.teachers.split(",")[0] == str(teachers / "teacher_sphere_0.3.pt")
+    monkeypatch.chdir(tmp_path)
+    assert resolve_objects("mugs/mug.obj?mass=0.1,block_03") == (f"{tmp_path}/mugs/mug.obj?mass=0.1", "block_03")
 
 
 def test_distillation_writes_a_reloadable_bundle_and_its_metrics(pipeline):
@@ -179,12 +193,15 @@ def test_pipeline_tool_records_stages_and_skips_finished_ones(tmp_path, capsys):
         "--stop-after",
         "teachers",
     ]
-    first = subprocess.run(cmd, capture_output=True, text=True)
+    # the first run from tmp_path with a relative --out; the reruns below name it absolute from another directory
+    relative = [*cmd[:6], "pipe", *cmd[7:]]
+    first = subprocess.run(relative, capture_output=True, text=True, cwd=tmp_path)
     assert first.returncode == 0, first.stderr[-3000:]
     import yaml
 
     state = yaml.safe_load((out / "pipeline.yaml").read_text())
     assert state["preset"] == "tiny" and (Path(state["runs"]["teachers"]) / "model_1.pt").exists()
+    assert Path(state["runs"]["teachers"]).is_absolute() and state["seed"] == 0  # was: relative to the first's cwd
     from tacbpm.cli import pipeline as pipeline_cli
 
     def pipeline(argv):  # the calls that train nothing run in this process (a subprocess each cost seconds)
@@ -193,9 +210,15 @@ def test_pipeline_tool_records_stages_and_skips_finished_ones(tmp_path, capsys):
         return code, out.out, out.err
 
     code, stdout, _ = pipeline(cmd)
-    assert code == 0 and "[teachers] done" in stdout
+    assert code == 0 and "[teachers] done" in stdout  # was: trained again, under this directory
     code, _, stderr = pipeline([*cmd[:4], "fast", *cmd[5:]])
     assert code != 0 and "started with preset 'tiny'" in stderr
+    code, _, stderr = pipeline([*cmd, "--seed", "1"])  # was: priors of seed 1 on teachers of seed 0
+    assert code == 2 and "started with --seed 0, not 1" in stderr
+    old = state | {"runs": {"teachers": os.path.relpath(state["runs"]["teachers"], tmp_path)}}  # an earlier record
+    (out / "pipeline.yaml").write_text(yaml.safe_dump(old))
+    code, stdout, _ = pipeline(cmd)
+    assert code == 0 and "[teachers] done" in stdout
     # trained teachers instead of the teachers stage; a folder without the eight teachers is refused
     given = [*cmd[:6], str(tmp_path / "given"), "--stop-after", "teachers", "--teachers", state["runs"]["teachers"]]
     code, stdout, stderr = pipeline(given)
@@ -206,6 +229,10 @@ def test_pipeline_tool_records_stages_and_skips_finished_ones(tmp_path, capsys):
     assert code != 0 and "--teachers" in stderr
     code, _, stderr = pipeline(given[:-2])  # a rerun must not train teachers
     assert code != 0 and "pass --teachers" in stderr
+    run = Path(state["runs"]["teachers"])
+    run.rename(run.with_name("moved"))  # a finished stage's folder gone: said, not trained again
+    code, _, stderr = pipeline(cmd)
+    assert code == 2 and f"records stage 'teachers' at {run}, which is not there" in stderr
 
 
 @pytest.mark.slow  # 47 s; the taxel controller, bundle, actor and export pieces are unit-tested (test_taxel_controller)

@@ -64,7 +64,7 @@ def test_every_shipped_preset_parses():
             assert args.task == "AxisRotation" and args.env.randomization.object_mass == (0.8, 1.2)
 
 
-def test_a_preset_on_a_base_gets_the_base_blocks_and_null_removes_a_key(tmp_path):
+def test_a_preset_on_a_base_gets_the_base_blocks_and_null_removes_a_key(tmp_path, monkeypatch):
     from tacbpm.cli.train import parse_args
     from tacbpm.config_io import read_preset
 
@@ -73,6 +73,9 @@ def test_a_preset_on_a_base_gets_the_base_blocks_and_null_removes_a_key(tmp_path
     teachers = read_preset("teachers_spheres")
     assert "object" not in teachers and teachers["agent"]["reward_scale"] == 0.01  # the recipe's, from the base
     assert teachers["agent"]["max_env_steps"] == 262144000 and teachers["env"]["sim"]["njmax"] == 256
+    from tacbpm import memory
+
+    monkeypatch.setattr(memory, "available_host_mib", lambda: None)  # parsed on the CPU, whatever its memory
     args = parse_args(["--preset", "teachers_spheres"])
     assert len(args.env.scene.objects) == 8 and args.env.scene.num_envs == 32768
     (tmp_path / "a.yaml").write_text("base: " + str(tmp_path / "b.yaml") + "\n")

@@ -50,6 +50,10 @@ def test_a_failed_resume_leaves_the_run_untouched(run_dir, tmp_path, capsys):
     assert train("--resume", str(run), "--task", "AxisRotation") == 2  # was: a traceback and a rewritten config
     one_line_error(capsys, "AxisRotation")
     assert snapshot(run) == before
+    loose = tmp_path / "dict.pt"
+    shutil.copy(run / "model_1.pt", loose)  # a checkpoint outside its run (was: "config file not found")
+    assert train("--resume", str(loose)) == 2
+    one_line_error(capsys, f"--resume {loose}: not a run folder or a run's checkpoint (no config.yaml beside it")
 
 
 def test_a_good_resume_adds_its_own_config_and_keeps_the_original(run_dir, tmp_path):

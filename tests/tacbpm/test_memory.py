@@ -70,3 +70,15 @@ def test_auto_on_the_cpu_keeps_the_config_and_logs_it(capsys):
     args = parse_args(["--preset", "teacher_sphere", "--device", "cpu", "--num-envs", "auto"])
     assert args.env.scene.num_envs == 8192
     assert "--num-envs auto: 8192 worlds (the config's; on cpu" in capsys.readouterr().out
+
+
+def test_a_world_count_the_host_cannot_hold_is_refused_before_anything_is_built(monkeypatch):
+    """Was: ``--num-envs 2000000`` on the CPU ran until the kernel's out-of-memory killer ended it."""
+    from tacbpm.cli.train import parse_args
+
+    monkeypatch.setattr(memory, "available_host_mib", lambda: 24 * 1024.0)  # the 24 GiB CI machine
+    with pytest.raises(ValueError, match=r"--num-envs 2000000 needs about .* GiB of host memory .* 24.0 GiB are "
+                       r"available: at most about \d+ worlds fit on the CPU"):  # fmt: skip
+        parse_args(["--device", "cpu", "--num-envs", "2000000"])
+    assert parse_args(["--device", "cpu", "--num-envs", "8192"]).env.scene.num_envs == 8192
+    assert memory.available_host_mib() is None or memory.available_host_mib() > 0

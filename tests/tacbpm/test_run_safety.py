@@ -21,6 +21,7 @@ import time
 from pathlib import Path
 
 import pytest
+import torch
 from test_failures import one_line_error, snapshot  # beside this file
 
 import tacbpm_tasks
@@ -162,10 +163,16 @@ def _start_long_run(repo_root, root):
 
 
 @pytest.mark.parametrize(
-    ("sig", "code"), [(signal.SIGTERM, 143), pytest.param(signal.SIGINT, 130, marks=pytest.mark.slow)]
+    ("sig", "code"),
+    [
+        (signal.SIGTERM, 143),
+        pytest.param(signal.SIGHUP, 129, marks=pytest.mark.slow),
+        pytest.param(signal.SIGINT, 130, marks=pytest.mark.slow),
+    ],  # one signal path: SIGHUP's is the unit test below
 )
 def test_a_signal_saves_the_iteration_in_flight_and_says_where_to_resume(repo_root, tmp_path, sig, code):
-    """Was: SIGTERM ended the run at once without a save (rc 143); Ctrl-C an 18-line traceback and a .tmp."""
+    """Was: SIGTERM ended the run at once without a save (rc 143); Ctrl-C an 18-line traceback and a .tmp; SIGHUP
+    (a closed terminal or ssh session) killed it at once, losing up to save_interval iterations."""
     proc, run = _start_long_run(repo_root, tmp_path / "runs")
     proc.send_signal(sig)
     _, err = proc.communicate(timeout=300)
@@ -238,12 +245,12 @@ def test_a_full_disk_while_logging_is_one_line(tmp_path, capsys, monkeypatch):
     one_line_error(capsys, "MCAP log", "log.mcap", "disk full at")
     monkeypatch.undo()
 
-    def no_space_for_the_diff(self):
-        raise OSError(errno.ENOSPC, "No space left on device", str(Path(self.log_dir) / "git" / "main.diff"))
+    def no_space_for_the_diff(self):  # as rsl_rl's f.write reports it: no file name (was: "disk full; free space")
+        raise OSError(errno.ENOSPC, "No space left on device")
 
     monkeypatch.setattr("rsl_rl.utils.logger.Logger._store_code_state", no_space_for_the_diff)
     assert train(*TINY, "--max-iterations", "1", "--log-root", str(root)) == 2
-    one_line_error(capsys, "main.diff", "disk full at")
+    one_line_error(capsys, "code state (rsl_rl's git diff)", "/git: disk full at")
 
 
 def test_a_read_only_pipeline_out_is_one_line_and_no_folder(tmp_path, capsys):
@@ -451,28 +458,72 @@ def test_ctrl_c_to_the_pipelines_group_lets_its_stage_save_and_leaves_no_orphan(
     assert read_checkpoint(latest_checkpoint(run))["iter"] == 0 and not list(run.glob("*.tmp"))
 
 
-def test_sigterm_during_eval_writes_the_finished_rows_marked_partial(run_dir, repo_root, tmp_path):
-    """Was: a silent death (rc -15) that lost every finished row of the table."""
+@pytest.mark.parametrize(
+    ("sig", "code"), [(signal.SIGTERM, 143), pytest.param(signal.SIGHUP, 129, marks=pytest.mark.slow)]
+)
+def test_a_signal_during_eval_writes_the_finished_rows_marked_partial(run_dir, repo_root, tmp_path, sig, code):
+    """Was: a silent death (rc -15, or -1 for SIGHUP) that lost every finished row of the table."""
     rows = ["sphere_0.5", "sphere_0.6", "sphere_0.7", "sphere_0.8"]
     cmd = [sys.executable, "-m", "tacbpm.cli.eval", "--checkpoint", str(run_dir / "model_1.pt"), "--name", "t"]
     cmd += ["--objects", ",".join(rows), "--episodes", "2", "--num-envs", "2", "--out", str(tmp_path / "res")]
+    complete = "object,attempts,success\nsphere_0.5,1000,0.95\n"
+    if sig == signal.SIGHUP:  # over a complete table of the same name: kept, the partial one goes beside it
+        (tmp_path / "res").mkdir()
+        (tmp_path / "res" / "t.csv").write_text(complete)
+        (tmp_path / "res" / "t.md").write_text("| complete |\n")
+        cmd.append("--overwrite")
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     with open(tmp_path / "out.txt", "w") as stdout:
         proc = subprocess.Popen(cmd, cwd=repo_root, env=env, stdout=stdout, stderr=subprocess.PIPE, text=True)
         deadline = time.time() + 300
         while "sphere_0.5: success" not in (tmp_path / "out.txt").read_text() and time.time() < deadline:
             time.sleep(0.1)
-        proc.send_signal(signal.SIGTERM)
+        proc.send_signal(sig)
         _, err = proc.communicate(timeout=300)
-    assert proc.returncode == 143, err[-2000:]
-    md, csv_path = tmp_path / "res" / "t.md", tmp_path / "res" / "t.csv"
+    assert proc.returncode == code, err[-2000:]
+    name = signal.Signals(sig).name
+    stem = "t.partial" if sig == signal.SIGHUP else "t"
+    md, csv_path = tmp_path / "res" / f"{stem}.md", tmp_path / "res" / f"{stem}.csv"
+    if sig == signal.SIGHUP:  # was: the complete table replaced by a one-row partial one
+        assert (tmp_path / "res" / "t.csv").read_text() == complete and "the complete t.md beside them is kept" in err
     (line,) = err.strip().splitlines()[-1:]
     assert "Traceback" not in err and str(md) in line and str(csv_path) in line and "partial" in line
-    done = int(re.search(r"\*\*Partial\*\*: stopped by SIGTERM after (\d) of 4 rows", md.read_text())[1])
+    done = int(re.search(rf"\*\*Partial\*\*: stopped by {name} after (\d) of 4 rows", md.read_text())[1])
     table = list(csv.DictReader(csv_path.open()))
     assert done in (1, 2) and [r["object"] for r in table] == rows[:done]
-    assert all(r["partial"] == f"stopped by SIGTERM after {done} of 4 rows" for r in table)
+    assert all(r["partial"] == f"stopped by {name} after {done} of 4 rows" for r in table)
     assert f"| {rows[0]} |" in md.read_text() and f"| {rows[-1]} |" not in md.read_text()
+
+
+def test_an_eval_into_a_complete_table_of_the_same_name_is_refused_without_overwrite(run_dir, tmp_path, capsys):
+    """Was: a rerun silently replaced the finished table (and a stopped rerun, with its partial one)."""
+    from tacbpm.cli import eval as eval_cli
+
+    out = tmp_path / "res"
+    out.mkdir()
+    (out / "t.csv").write_text("object,attempts,success\nsphere_0.5,1000,0.95\n")
+    argv = ["--checkpoint", str(run_dir / "model_1.pt"), "--objects", "sphere_0.5", "--out", str(out), "--name", "t"]
+    assert eval_cli.main([*argv, "--episodes", "2", "--num-envs", "2"]) == 2
+    err = capsys.readouterr().err
+    assert f"{out / 't.csv'} is a complete table already: pass --overwrite" in err and err.count("\n") == 1
+    (out / "t.csv").write_text("object,attempts,success,partial\nsphere_0.5,2,0.5,stopped by SIGTERM after 1 of 2\n")
+    assert eval_cli.main([*argv, "--episodes", "2", "--num-envs", "2"]) == 0  # a partial one is finished over
+    assert "partial" not in (out / "t.csv").read_text().splitlines()[0]
+
+
+def test_a_hangup_is_a_stop_request_like_sigterm():
+    """Was: SIGHUP (a closed terminal or ssh session) killed a run at once; now it saves, as SIGTERM does (the
+    subprocess tests of training and evaluation under SIGHUP are marked slow: the path is the same)."""
+    from tacbpm.runners.stop import SIGNALS, RunInterrupted, StopRequest, interrupting_signals
+
+    assert signal.SIGHUP in SIGNALS
+    with StopRequest() as stop:
+        os.kill(os.getpid(), signal.SIGHUP)
+        assert stop.signum == signal.SIGHUP
+    with pytest.raises(RunInterrupted) as stopped, interrupting_signals():
+        os.kill(os.getpid(), signal.SIGHUP)
+        time.sleep(0.1)
+    assert stopped.value.exit_code == 129
 
 
 def test_a_sigterm_repeated_at_once_is_one_stop_request():
@@ -486,3 +537,42 @@ def test_a_sigterm_repeated_at_once_is_one_stop_request():
         with pytest.raises(RunInterrupted):  # Ctrl-C after it still stops at once
             os.kill(os.getpid(), signal.SIGINT)
             time.sleep(0.1)
+
+
+def _teacher(name, it):
+    return {"kind": "ppo", "teacher": name, "iter": it, "config": {}, "signature": {}, "obs_groups": {},
+            "actor_cfg": {}, "actor_state_dict": {"w": torch.zeros(2)}}  # fmt: skip
+
+
+def test_a_teacher_set_is_written_whole_or_not_at_all(tmp_path, monkeypatch):
+    """Was: SIGKILL during a save left four teachers of one iteration and four of the one before."""
+    from tacbpm.files import CheckpointWriteError, atomic_save_set
+
+    names = ["sphere_0.3", "sphere_0.4", "sphere_0.5"]
+    atomic_save_set({tmp_path / f"teacher_{n}.pt": _teacher(n, 4) for n in names})
+    saved = torch.save
+
+    def save(payload, f):
+        if payload["teacher"] == "sphere_0.4":
+            raise OSError(28, "No space left on device")
+        saved(payload, f)
+
+    monkeypatch.setattr(torch, "save", save)
+    with pytest.raises(CheckpointWriteError, match="teacher_sphere_0.4.pt"):
+        atomic_save_set({tmp_path / f"teacher_{n}.pt": _teacher(n, 5) for n in names})
+    monkeypatch.setattr(torch, "save", saved)
+    assert sorted(p.name for p in tmp_path.iterdir()) == [f"teacher_{n}.pt" for n in names]  # no .tmp left
+    assert {read_checkpoint(tmp_path / f"teacher_{n}.pt")["iter"] for n in names} == {4}  # the old set, whole
+
+
+def test_distillation_refuses_teachers_of_different_iterations(tmp_path):
+    from tacbpm.runners.teachers import find_teacher_checkpoints
+
+    for name, it in (("sphere_0.3", 7), ("sphere_0.4", 7), ("sphere_0.5", 6)):
+        torch.save(_teacher(name, it), tmp_path / f"teacher_{name}.pt")
+    with pytest.raises(
+        ValueError, match=r"different iterations \(teacher_sphere_0.3.pt 7, .*teacher_sphere_0.5.pt 6\)"
+    ):
+        find_teacher_checkpoints(str(tmp_path))
+    torch.save(_teacher("sphere_0.5", 7), tmp_path / "teacher_sphere_0.5.pt")
+    assert [o for o, _ in find_teacher_checkpoints(str(tmp_path))] == ["sphere_0.3", "sphere_0.4", "sphere_0.5"]

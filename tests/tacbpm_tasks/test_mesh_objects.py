@@ -58,7 +58,8 @@ def test_a_non_convex_mesh_is_decomposed_once_and_cached(meshes, monkeypatch):
     [
         ("", "holds no triangles"),
         ("v 0 0 0\nv 0 0 0\nv 0 0 0\nf 1 2 3\n", "zero extent"),
-        ("v 0 0 0\nv 0.05 0 0\nv 0 0.05 0\nf 1 2 3\n", "not watertight"),
+        ("v 0 0 0\nv 0.05 0 0\nv 0 0.05 0\nv 0 0 0.05\nf 1 3 2\nf 1 2 4\nf 1 4 3\n", "not watertight"),  # no lid
+        ("v 0 0 0\nv 0.05 0 0\nv 0 0.05 0\nf 1 2 3\n", "0 mm thick along its thinnest axis"),  # a sheet
     ],
 )
 def test_bad_meshes_are_clear_errors(tmp_path, content, message):
@@ -70,6 +71,34 @@ def test_bad_meshes_are_clear_errors(tmp_path, content, message):
         tacbpm_tasks.get_object(str(tmp_path / "missing.obj"))
     with pytest.raises(ValueError, match="unknown property 'colour'"):
         tacbpm_tasks.get_object(f"{path}?colour=red")
+
+
+def test_meshes_no_hand_can_hold_are_refused_with_the_numbers(tmp_path, monkeypatch, capsys):
+    """Was: a box written in millimetres trained as a 100 m, 500,000 t object; a sheet, inverted faces and a
+    1.3 M-face scan went through without a word."""
+    import trimesh
+
+    from tacbpm.cli import train as train_cli
+    from tacbpm_tasks.assets import mesh_objects
+
+    trimesh.creation.box((100.0, 100.0, 100.0)).export(tmp_path / "box_mm.stl")  # 100 mm, written in millimetres
+    with pytest.raises(ValueError, match=r"is 100 m across at scale 1.*in millimetres, give box_mm.stl\?scale=0.001"):
+        tacbpm_tasks.get_object(str(tmp_path / "box_mm.stl"))
+    assert tacbpm_tasks.get_object(f"{tmp_path / 'box_mm.stl'}?scale=0.001").longest_side == pytest.approx(0.1)
+    code = train_cli.main(["--object", f"{tmp_path / 'box_mm.stl'}?mass=0.05", "--num-envs", "2",
+                           "--log-root", str(tmp_path / "runs")])  # fmt: skip
+    err = capsys.readouterr().err
+    assert code == 2 and "100 m across" in err and "scale=0.001" in err and err.count("\n") == 1
+    assert not (tmp_path / "runs").exists()  # refused before any scene was built
+    inverted = trimesh.creation.box((0.05, 0.05, 0.05))
+    inverted.invert()
+    inverted.export(tmp_path / "inverted.obj")
+    with pytest.raises(ValueError, match="encloses a volume of -0.000125 m³: its faces point inwards"):
+        tacbpm_tasks.get_object(str(tmp_path / "inverted.obj"))
+    monkeypatch.setattr(mesh_objects, "MAX_FACES", 10)
+    trimesh.creation.icosphere(subdivisions=1, radius=0.03).export(tmp_path / "scan.obj")
+    with pytest.raises(ValueError, match="has 80 faces, past the 10"):
+        tacbpm_tasks.get_object(str(tmp_path / "scan.obj"))
 
 
 def test_a_missing_grasp_cache_names_the_command(meshes):

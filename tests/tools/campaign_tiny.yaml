@@ -66,6 +66,11 @@ units:
     eval_objects: [sphere_0.5]
     eval_attempts: 2
     eval_seconds: 30
+  - name: bench-tiny
+    kind: bench
+    minutes: 1.0
+    what: a tiny bench (its landing only)
+    worlds: [4]
   - name: smoke-tiny
     kind: smoke
     gate: true

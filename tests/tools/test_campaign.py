@@ -443,8 +443,12 @@ def fake_unit_output(out, unit, commit, *, status="landed", policy=None):
                 for o in ("sphere_0.3", "sphere_0.7")]  # fmt: skip
         (out / "rows.json").write_text(json.dumps(rows))
         for r in rows:
-            torch.save({"kind": "ppo", "actor_state_dict": {"mlp.0.weight": torch.zeros(2, 2)}},
+            torch.save({"kind": "ppo", "teacher": r["object"], "actor_state_dict": {"mlp.0.weight": torch.zeros(2, 2)}},
                        out / f"teacher_{r['object']}.pt")  # fmt: skip
+    elif kind == "bench":
+        (out / "curve.csv").unlink()
+        row = {"worlds": 4, "variant": "base", "physics_steps_per_s": 900.0, "env_steps_per_s": 800.0}
+        (out / "bench.json").write_text(json.dumps({"device": "NVIDIA H100 80GB HBM3", "rows": [row]}))
     elif kind == "smoke":
         (out / "curve.csv").unlink()
         stage = {"stage": "pipeline", "what": "x", "exit": 0, "seconds": 3.0, "ok": True, "problem": None,
@@ -536,6 +540,13 @@ def damage(case, out, root):
         value = {"NaN": "NaN", "Infinity": "Infinity", "negative": "-30"}[case.split()[1]]
         text = (out / "unit.json").read_text()
         (out / "unit.json").write_text(text.replace('"gpu_minutes": 1.5', f'"gpu_minutes": {value}'))
+    elif case == "teachers swapped":
+        a, b = out / "teacher_sphere_0.3.pt", out / "teacher_sphere_0.7.pt"
+        data = a.read_bytes()
+        a.write_bytes(b.read_bytes())
+        b.write_bytes(data)
+    elif case == "a bench rate of 0":
+        (out / "bench.json").write_text((out / "bench.json").read_text().replace("800.0", "0.0"))
     elif case == "a made-up card":
         set_record(out, card="NVIDIA fake")
     elif case == "a card with trailing spaces":
@@ -581,6 +592,8 @@ BREAKS = {  # case: (the unit, what the one-line refusal names)
     "a prior's table missing": ("prior-tiny", "table.csv: missing"),
     "a smoke stage that failed": ("smoke-tiny", "stages ['pipeline'] did not pass"),
     "gpu_minutes NaN": ("teachers-tiny", "NaN where a finite number belongs"),
+    "a bench rate of 0": ("bench-tiny", "has ['env_steps_per_s'] not > 0"),
+    "teachers swapped": ("teachers-tiny", "of teacher 'sphere_0.7', not the PPO teacher of sphere_0.3"),
     "gpu_minutes Infinity": ("teachers-tiny", "Infinity where a finite number belongs"),
     "gpu_minutes negative": ("teachers-tiny", "gpu_minutes = -30"),
     "a made-up card": ("teachers-tiny", "'NVIDIA fake' is not an NVIDIA GPU's name"),
@@ -608,7 +621,7 @@ def test_land_refuses_a_broken_unit_in_one_line_and_changes_nothing(repo_root, l
 
 @pytest.mark.parametrize(("unit", "status"), [("teachers-tiny", "landed"), ("ab-tiny", "landed"),
                                               ("prior-tiny", "landed"), ("teachers-tiny", "failed"),
-                                              ("smoke-tiny", "landed")])  # fmt: skip
+                                              ("smoke-tiny", "landed"), ("bench-tiny", "landed")])  # fmt: skip
 def test_land_lists_every_path_it_touched(repo_root, landing_repo, tmp_path, unit, status):
     root, commit = landing_repo
     out = fake_unit_output(tmp_path / "out", unit, commit, status=status)

@@ -28,7 +28,8 @@ def zoo_dir(tmp_path, monkeypatch):
     ckpt = tmp_path / "run" / "model_3.pt"
     ckpt.parent.mkdir()
     torch.save({"kind": "ppo", "iter": 3, "env_steps": 96, "config": {"task": "InHandAnyPose", "command": "train"},
-                "actor_state_dict": {"mlp.0.weight": torch.ones(2, 2)}, "critic_state_dict": {}}, ckpt)  # fmt: skip
+                "actor_state_dict": {"mlp.0.weight": torch.ones(2, 2)}, "critic_state_dict": {}, "card": CARD},
+               ckpt)  # fmt: skip
     return tmp_path / "zoo", ckpt
 
 
@@ -73,6 +74,23 @@ def test_add_refuses_what_is_not_an_object_commit_or_card(zoo_dir, commit, capsy
     zoo, ckpt = zoo_dir
     assert named in refused(capsys, *add_args(ckpt, **({"commit": commit} | bad)))
     assert not zoo.exists()
+
+
+def test_add_keeps_an_entry_of_the_same_name_and_records_the_card_the_run_trained_on(zoo_dir, commit, capsys):
+    """Was: the GPU-trained teacher and its evaluation replaced by a 3-iteration CPU run labelled with an H100."""
+    zoo, ckpt = zoo_dir
+    assert zoo_main(capsys, *add_args(ckpt, commit=commit))[0] == 0
+    manifest = (zoo / "manifest.yaml").read_text()
+    cpu_run = ckpt.with_name("model_4.pt")
+    torch.save({**torch.load(ckpt, weights_only=False), "card": "CPU", "iter": 4}, cpu_run)
+    assert "'teacher_sphere_0.5' exists (NVIDIA H100 80GB HBM3" in refused(capsys, *add_args(cpu_run, commit=commit))
+    assert (zoo / "manifest.yaml").read_text() == manifest
+    said = refused(capsys, *add_args(cpu_run, commit=commit), "--replace")
+    assert f"--card 'NVIDIA H100 80GB HBM3': {cpu_run} was trained on 'CPU'" in said  # the flag alone is not enough
+    older = ckpt.with_name("model_5.pt")
+    torch.save({k: v for k, v in torch.load(ckpt, weights_only=False).items() if k != "card"}, older)
+    assert "does not record the card it trained on" in refused(capsys, *add_args(older, commit=commit, name="x"))
+    assert zoo_main(capsys, *add_args(ckpt, commit=commit), "--replace")[0] == 0
 
 
 def test_add_refuses_a_commit_that_is_a_tree(zoo_dir, commit, capsys):

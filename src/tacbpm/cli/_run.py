@@ -155,7 +155,7 @@ def run_cli(prog: str, prepare: Callable[[], Callable[[], object]]) -> int:
     ``prepare()`` parses, validates and builds everything (any user error: one line, exit 2, nothing
     written) and returns ``start``, the long part, in which only file-system errors (a full disk,
     permissions) are reported as one line; anything else there is a bug and keeps its traceback.
-    SIGINT and SIGTERM end either phase with one line and 128 + the signal (130, 143); during training the
+    SIGINT, SIGTERM and SIGHUP end either phase with one line and 128 + the signal (130, 143, 129); during training the
     first one lets the iteration in flight finish and saves it (:mod:`tacbpm.runners.stop`).
     """
     from tacbpm.runners.stop import RunInterrupted, interrupting_signals
@@ -376,11 +376,14 @@ def apply_auto_num_envs(
 ) -> None:
     """``--num-envs auto``: the env's world count becomes the most that fit (:func:`tacbpm.memory.fit_num_envs`).
 
-    ``valid(n)`` raises ``ValueError`` for a count the rest of the config refuses (batch sizes).
+    ``valid(n)`` raises ``ValueError`` for a count the rest of the config refuses (batch sizes). A given count on the
+    CPU is checked against the host's memory (:func:`tacbpm.memory.check_host_memory`).
     """
+    from tacbpm.memory import check_host_memory, fit_num_envs
+
     if args.num_envs != "auto":
+        check_host_memory(env_cfg.scene.device, env_cfg.scene.num_envs, num_steps=num_steps)
         return
-    from tacbpm.memory import fit_num_envs
 
     def ok(n: int) -> bool:
         try:

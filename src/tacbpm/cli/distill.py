@@ -160,7 +160,7 @@ def _defaults(argv: list[str]) -> tuple[DistillArgs, dict]:
     _check_task(preset.get("task"), env_cfg.task)
     env_cfg = config_io.apply_overrides(env_cfg, preset.get("env", {}), what=f"preset {known.preset} env")
     distill = config_io.apply_overrides(DistillCfg(), preset.get("distill", {}), what=f"preset {known.preset} distill")
-    teacher_spec = ",".join(str(p) for _, p in teachers)
+    teacher_spec = ",".join(str(p.resolve()) for _, p in teachers)  # recorded absolute: resumable from anywhere
     return DistillArgs(task=env_cfg.task, teachers=teacher_spec, env=env_cfg, distill=distill), env_state
 
 

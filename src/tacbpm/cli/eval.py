@@ -9,7 +9,7 @@
 
 Each row is ``--episodes`` attempts from a fixed seed (row k uses seed ``--seed + k``), deterministic
 policy, goals uniform on SO(3), success within 0.2 rad. Writes ``<out>/<name>.md`` and ``.csv``; stopped by
-SIGINT/SIGTERM, it writes the rows finished so far there, marked partial, and exits 130/143.
+SIGINT/SIGTERM/SIGHUP, it writes the rows finished so far there, marked partial, and exits 130/143/129.
 For ``--table transfer`` and ``--table grasp`` the runs may be per-object checkpoints:
 ``main=block_03:A.pt|multi:B.pt``. Grasp-to-AnyPose rows (the task is read from the checkpoint) are one
 goal per episode: success (%), position error (cm) and rotation error (deg), failures counted as 20 cm / 20°.
@@ -69,6 +69,8 @@ class EvalArgs:
     """Output folder."""
     name: str | None = None
     """Output file stem (default: derived from the checkpoint or the table)."""
+    overwrite: bool = False
+    """Replace a complete table of the same name in --out (refused otherwise, before any episode runs)."""
 
 
 def _env_cfg(path: str, objects: tuple[str, ...], args: EvalArgs) -> object:
@@ -305,11 +307,26 @@ def check_inputs(args: EvalArgs) -> None:
     check_writable_dir(args.out, "--out")
 
 
+def check_not_overwriting(args: EvalArgs, name: str) -> None:
+    """Refuse to replace a complete table in ``--out`` without ``--overwrite`` (a finished evaluation is kept).
+
+    Raises:
+        ValueError: If ``<out>/<name>.csv`` is a complete table and ``--overwrite`` is not given.
+    """
+    from tacbpm.eval.tables import complete_table
+
+    existing = complete_table(args.out, name)
+    if existing is not None and not args.overwrite:
+        raise ValueError(
+            f"{existing} is a complete table already: pass --overwrite to replace it, or --name for another file"
+        )
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``tacbpm-eval``.
 
-    SIGINT and SIGTERM stop it at once; the rows finished by then are written as the table (marked partial) and
-    it exits with one line naming the files and 128 + the signal (130, 143).
+    SIGINT, SIGTERM and SIGHUP stop it at once; the rows finished by then are written as the table (marked partial)
+    and it exits with one line naming the files and 128 + the signal (130, 143, 129).
     """
     from tacbpm.eval.tables import write_table
     from tacbpm.runners.stop import RunInterrupted, interrupting_signals
@@ -323,6 +340,7 @@ def main(argv: list[str] | None = None) -> int:
                 args.checkpoint = zoo.resolve(args.checkpoint)
             check_inputs(args)
             plan = plan_table(args)
+            check_not_overwriting(args, plan.name)
             plan.run()
             md, csv_text = plan.render(plan.results)
             md_path, csv_path = write_table(args.out, plan.name, md, csv_text, title=plan.title, note=note)
@@ -338,7 +356,7 @@ def main(argv: list[str] | None = None) -> int:
 
 def _write_partial(args: EvalArgs, plan: TablePlan | None, signum: int, note: str) -> int:
     """The table of the rows ``plan`` finished before signal ``signum``, marked partial; returns 128 + signum."""
-    from tacbpm.eval.tables import mark_partial, write_table
+    from tacbpm.eval.tables import complete_table, mark_partial, write_table
     from tacbpm.runners.stop import RunInterrupted
 
     stopped = f"stopped by {signal.Signals(signum).name}"
@@ -347,18 +365,22 @@ def _write_partial(args: EvalArgs, plan: TablePlan | None, signum: int, note: st
         return 128 + signum
     why = f"{stopped} after {plan.finished} of {len(plan.rows)} rows"
     partial = plan.finished < len(plan.rows)  # else it came as the whole table was written: it is whole
+    name = plan.name
+    if partial and complete_table(args.out, name) is not None:  # a partial table never replaces a complete one
+        name = f"{name}.partial"
     try:
         md, csv_text = plan.render(plan.results)
         if partial:
             md, csv_text = f"**Partial**: {why}\n\n{md}", mark_partial(csv_text, why)
-        md_path, csv_path = write_table(args.out, plan.name, md, csv_text, title=plan.title, note=note)
+        md_path, csv_path = write_table(args.out, name, md, csv_text, title=plan.title, note=note)
     except USER_ERRORS as err:
         print(f"tacbpm-eval: {why}; error: {error_line(err)}", file=sys.stderr)
         return 2
     except (RunInterrupted, KeyboardInterrupt):  # a second signal while writing: the files are whole or old
         print(f"tacbpm-eval: {why}; stopped again while writing {args.out}", file=sys.stderr)
         return 128 + signum
-    print(f"tacbpm-eval: {why}; wrote {md_path} and {csv_path}{' (partial)' if partial else ''}", file=sys.stderr)
+    kept = f"; the complete {plan.name}.md beside them is kept" if name != plan.name else ""
+    print(f"tacbpm-eval: {why}; wrote {md_path} and {csv_path}{' (partial)' if partial else ''}{kept}", file=sys.stderr)
     return 128 + signum
 
 

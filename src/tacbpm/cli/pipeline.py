@@ -134,14 +134,30 @@ class Pipeline:
     def __init__(self, args: PipelineArgs, signals: ForwardedSignals | None = None) -> None:
         self.args, self.p = args, PRESETS[args.preset]
         self.signals = signals or ForwardedSignals()
-        self.out = Path(args.out)
+        self.out = Path(args.out).resolve()  # stage folders are recorded absolute: a rerun from anywhere finds them
         self.out.mkdir(parents=True, exist_ok=True)
         self.state_path = self.out / "pipeline.yaml"
         self.state = load_yaml(self.state_path) if self.state_path.exists() else {}
         if self.state.setdefault("preset", args.preset) != args.preset:
             raise ValueError(f"{self.out} was started with preset '{self.state['preset']}', not '{args.preset}'")
+        if self.state.setdefault("seed", args.seed) != args.seed:
+            raise ValueError(
+                f"{self.out} was started with --seed {self.state['seed']}, not {args.seed}: its stages would mix "
+                "seeds (use another --out for another seed)"
+            )
+        self._absolute_runs()
         self.timings: dict[str, float] = self.state.setdefault("seconds", {})
         self.started = time.time()
+
+    def _absolute_runs(self) -> None:
+        """Stage folders an earlier version recorded relative to its working directory, as the folders they are.
+
+        A stage's folder is always ``<out>/runs/<task>/<stamp>_<stage>``, so a relative entry is its name under this
+        ``--out``, wherever the rerun starts (given teachers are recorded absolute and stay).
+        """
+        for name, path in self.state.get("runs", {}).items():
+            if not Path(path).is_absolute():
+                self.state["runs"][name] = str(self.out / "runs" / TASK / Path(path).name)
 
     def _save(self) -> None:
         atomic_write(self.state_path, yaml.safe_dump(self.state, sort_keys=False))
@@ -165,6 +181,11 @@ class Pipeline:
         in it when it holds none.
         """
         runs = self.state.setdefault("runs", {})
+        if name in runs and self.timings.get(name) and not Path(runs[name]).is_dir():
+            raise ValueError(
+                f"{self.state_path} records stage '{name}' at {runs[name]}, which is not there: restore the folder "
+                f"(or remove the stage from {self.state_path.name} to train it again)"
+            )
         if name in runs and run_finished(Path(runs[name])):
             print(f"[{name}] done: {runs[name]}")
             return Path(runs[name])
@@ -298,7 +319,7 @@ class Pipeline:
         code = self._run("eval", [
             "--table", "transfer", "--runs", runs, "--objects", ",".join(DOWNSTREAM_OBJECTS),
             "--episodes", str(attempts), "--num-envs", str(envs), "--device", self.args.device,
-            "--out", str(self.out / "results"), "--name", "transfer",
+            "--out", str(self.out / "results"), "--name", "transfer", "--overwrite",  # new checkpoints: a new table
         ])  # fmt: skip
         self._stopped("eval", "eval", code, None)
         self.timings["eval"] = time.time() - start

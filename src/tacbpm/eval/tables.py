@@ -314,6 +314,16 @@ def mark_partial(csv_text: str, why: str) -> str:
     return _csv([*rows[0], "partial"], [[*r, why] for r in rows[1:]])
 
 
+def complete_table(out_dir: str | Path, name: str) -> Path | None:
+    """``<out_dir>/<name>.csv`` if it is there and complete (a partial table's CSV has a last ``partial`` column)."""
+    path = Path(out_dir) / f"{name}.csv"
+    if not path.is_file():
+        return None
+    with open(path, newline="") as f:
+        header = next(csv.reader(f), [])
+    return None if "partial" in header else path
+
+
 def write_table(
     out_dir: str | Path, name: str, markdown: str, csv_text: str, *, title: str = "", note: str = ""
 ) -> tuple[Path, Path]:

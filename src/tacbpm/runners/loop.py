@@ -33,6 +33,12 @@ from tacbpm.runners.progress import (
 from tacbpm.runners.stop import RunInterrupted, StopRequest
 
 
+def device_card(device: str | torch.device) -> str:
+    """The name of the card ``device`` is (``NVIDIA H100 80GB HBM3``), or ``CPU``."""
+    device = torch.device(device)
+    return torch.cuda.get_device_name(device) if device.type == "cuda" else "CPU"
+
+
 class RolloutLoop(ABC):
     """``learn``, checkpoints and logging on top of an algorithm with rsl_rl's interface.
 
@@ -120,9 +126,11 @@ class RolloutLoop(ABC):
     def checkpoint_header(self) -> dict:
         """What every checkpoint holds besides the algorithm's state.
 
-        The last iteration, env steps, run config, the env's signature and state (curriculum), the RNG streams.
+        The last iteration, env steps, run config, the env's signature and state (curriculum), the RNG streams, and
+        the card it trained on (``torch.cuda.get_device_name``, ``CPU``): what a zoo entry records, never a flag.
         """
         return {
+            "card": device_card(self.device),
             "iter": self.current_learning_iteration - 1,
             "env_steps": self.env_steps,
             "config": self.run_config,

@@ -19,7 +19,7 @@ from tacbpm.algorithms.batched_ppo import LOSS_NAMES, BatchedPPO, check_partitio
 from tacbpm.checkpoints import split_checkpoint
 from tacbpm.config import AgentCfg, ppo_train_dict
 from tacbpm.distributed import init_distributed
-from tacbpm.files import atomic_save
+from tacbpm.files import atomic_save_set
 from tacbpm.models.model_cfg import serialize_model_cfg
 from tacbpm.runners.loop import RolloutLoop
 
@@ -72,6 +72,10 @@ class MultiTeacherRunner(RolloutLoop):
         return {"obs_groups": self.obs_groups, "actor_cfg": self.actor_cfg}
 
     def after_save(self, path: Path, payload: dict) -> None:
-        """One rsl_rl PPO checkpoint per teacher next to the run checkpoint (without RNG streams)."""
-        for name, teacher in split_checkpoint(payload).items():
-            atomic_save(teacher, path.parent / f"teacher_{name}.pt")
+        """One rsl_rl PPO checkpoint per teacher next to the run checkpoint (without RNG streams), as one set.
+
+        The set is written whole or not at all (:func:`~tacbpm.files.atomic_save_set`): a kill mid-save leaves the
+        previous iteration's teachers, never four of one iteration and four of the next.
+        """
+        teachers = split_checkpoint(payload)
+        atomic_save_set({path.parent / f"teacher_{name}.pt": teacher for name, teacher in teachers.items()})

@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from rsl_rl.env import VecEnv
 from rsl_rl.runners import OnPolicyRunner
 
 from tacbpm.distributed import init_distributed
+from tacbpm.files import WriteError, write_failure
 from tacbpm.models.model_cfg import serialize_model_cfg
 from tacbpm.runners.loop import RolloutLoop
 
@@ -60,8 +63,20 @@ class PpoRunner(RolloutLoop, OnPolicyRunner):
         return self.logger.writer
 
     def open_log(self) -> None:
-        """rsl_rl's logger opens our MCAP writer."""
-        self.logger.init_logging_writer()
+        """rsl_rl's logger opens our MCAP writer and writes the code state (``<run>/git/<repo>.diff``).
+
+        Raises:
+            WriteError: If the code state cannot be written (rsl_rl's own write names no file: this names it).
+        """
+        try:
+            self.logger.init_logging_writer()
+        except OSError as err:
+            if isinstance(err, WriteError) or err.filename:
+                raise
+            folder = Path(self.log_dir or ".") / "git"
+            raise WriteError(
+                f"could not write the run's code state (rsl_rl's git diff) in {folder}: {write_failure(err, folder)}"
+            ) from err
 
     def close_log(self, *, aborted: bool) -> None:
         """Close (or abort) rsl_rl's log writer."""

@@ -1,13 +1,14 @@
-"""Stopping a run on SIGINT (Ctrl-C) or SIGTERM (a scheduler's preemption) without losing the iteration in flight.
+"""Stopping a run on a signal without losing the iteration in flight.
 
-During :meth:`RolloutLoop.learn <tacbpm.runners.loop.RolloutLoop.learn>` the first signal only asks the loop to
-stop: it finishes the iteration in flight, saves a checkpoint of it, closes the MCAP log and raises
+The signals are SIGINT (Ctrl-C), SIGTERM (a scheduler's preemption) and SIGHUP (the terminal or ssh session
+closing). During :meth:`RolloutLoop.learn <tacbpm.runners.loop.RolloutLoop.learn>` the first signal only asks the
+loop to stop: it finishes the iteration in flight, saves a checkpoint of it, closes the MCAP log and raises
 :class:`RunInterrupted`, which the CLIs turn into one line saying where to resume and exit code 128 + signal
-(130, 143). A second signal stops at once (a save in progress removes its ``.tmp``); a SIGTERM within a second
-of the first is the same request (a scheduler signalling the whole job while a parent forwards its own).
-Outside the loop (while the environment is built) :func:`interrupting_signals` makes SIGTERM act like Ctrl-C,
-so a run that had not started cleans up its folder either way. A process that runs such a run as its child
-(``tacbpm-pipeline``) forwards the signals to it and waits for its save with :class:`ForwardedSignals`.
+(130, 143, 129 for SIGHUP). A second signal stops at once (a save in progress removes its ``.tmp``); a SIGTERM
+within a second of the first is the same request (a scheduler signalling the whole job while a parent forwards
+its own). Outside the loop (while the environment is built) :func:`interrupting_signals` makes SIGTERM and SIGHUP
+act like Ctrl-C, so a run that had not started cleans up its folder either way. A process that runs such a run as
+its child (``tacbpm-pipeline``) forwards the signals to it and waits for its save with :class:`ForwardedSignals`.
 """
 
 from __future__ import annotations
@@ -22,8 +23,9 @@ from contextlib import contextmanager
 from pathlib import Path
 from types import FrameType
 
-SIGNALS = (signal.SIGINT, signal.SIGTERM)
-"""The signals a run stops on gracefully."""
+SIGNALS = tuple(s for s in (signal.SIGINT, signal.SIGTERM, getattr(signal, "SIGHUP", None)) if s is not None)
+"""The signals a run stops on gracefully (SIGHUP where the platform has it: a closed terminal or ssh session
+would otherwise end the run at once, losing up to ``save_interval`` iterations)."""
 
 
 class RunInterrupted(Exception):  # noqa: N818 (it is what happened, not an error)
@@ -58,7 +60,7 @@ def _restore(previous: dict[int, object] | None) -> None:
 
 @contextmanager
 def interrupting_signals() -> Iterator[None]:
-    """SIGINT and SIGTERM raise :class:`RunInterrupted` at once (no checkpoint) inside the block."""
+    """SIGINT, SIGTERM and SIGHUP raise :class:`RunInterrupted` at once (no checkpoint) inside the block."""
 
     def handler(signum: int, _frame: FrameType | None) -> None:
         raise RunInterrupted(signum)
@@ -71,7 +73,7 @@ def interrupting_signals() -> Iterator[None]:
 
 
 class StopRequest:
-    """Inside ``with StopRequest() as stop:`` the first SIGINT/SIGTERM sets ``stop.signum``; a second raises."""
+    """Inside ``with StopRequest() as stop:`` the first SIGINT/SIGTERM/SIGHUP sets ``stop.signum``; a second raises."""
 
     REPEAT_WINDOW_S = 1.0
     """A SIGTERM this soon after the first is the same stop request: a scheduler that signals every process of

@@ -15,17 +15,20 @@ from tacbpm.runners.checkpoint import check_signature
 def find_teacher_checkpoints(spec: str) -> list[tuple[str, Path]]:
     """Teacher checkpoints named by ``spec``: comma-separated run folders or ``.pt`` files.
 
-    A folder of an eight-teacher run contributes its ``teacher_<object>.pt`` files; a single-teacher
-    run folder its latest ``model_<it>.pt``. Returns (object name, path) pairs in the given order.
+    A folder of an eight-teacher run contributes its ``teacher_<object>.pt`` files, which must be of one
+    iteration (a set a killed save left mixed is refused); a single-teacher run folder its latest
+    ``model_<it>.pt``. Returns (object name, path) pairs in the given order.
 
     Raises:
         FileNotFoundError: If a path does not exist or holds no checkpoint.
+        ValueError: If a run folder's teacher files are of different iterations.
     """
     found: list[tuple[str, Path]] = []
     for item in (s.strip() for s in spec.split(",") if s.strip()):
         path = Path(item)
         if path.is_dir():
             files = sorted(path.glob("teacher_*.pt"))
+            check_one_iteration(files, path)
             paths = files if files else [latest_checkpoint(path)]
         elif path.is_file():
             paths = [path]
@@ -34,6 +37,22 @@ def find_teacher_checkpoints(spec: str) -> list[tuple[str, Path]]:
         for p in paths:
             found.append((teacher_object(p), p))
     return found
+
+
+def check_one_iteration(files: list[Path], folder: Path) -> None:
+    """The teacher files of one run folder are of one iteration (its saves write them as a set).
+
+    Raises:
+        ValueError: If they are not, naming each file's iteration and how to make the set again.
+    """
+    iters = {p.name: int(read_checkpoint(p, kinds=("ppo",)).get("iter", -1)) for p in files}
+    if len(set(iters.values())) > 1:
+        newest = max(iters.values())
+        each = ", ".join(f"{name} {it}" for name, it in iters.items())
+        raise ValueError(
+            f"{folder}: its teacher files are of different iterations ({each}): a save was cut short. Make one set "
+            f"from one checkpoint (python tools/zoo.py teachers {folder}/model_{newest}.pt <folder>) and distil that"
+        )
 
 
 def teacher_object(path: Path) -> str:

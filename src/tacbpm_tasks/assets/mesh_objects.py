@@ -31,6 +31,40 @@ _PROPERTIES = {"scale": "> 0", "mass": "> 0", "density": "> 0", "friction": ">= 
 """The properties a mesh object's name may set, and the range each must be in (finite)."""
 
 
+SIZE_RANGE = (5e-3, 0.5)
+"""Longest side [m] an object for a hand can have (after ``scale``): 5 mm to 0.5 m."""
+MIN_THICKNESS = 5e-4
+"""Smallest extent [m] along the thinnest axis: a flat sheet has no volume and no inside for the contacts."""
+MAX_FACES = 200_000
+"""Triangles a mesh may have (a 1.3 M-face scan took 337 s to split and overflowed the contact buffers)."""
+UNIT_SCALES = {"millimetres": 0.001, "centimetres": 0.01, "inches": 0.0254}
+"""Scales that turn a file written in other units into metres (what a wrong size suggests)."""
+
+
+def _check_size(path: Path, scale: float, extent: float, thinnest: float) -> None:
+    """Refuse an object no hand can hold: its longest side outside :data:`SIZE_RANGE`, or no thickness.
+
+    Raises:
+        ValueError: Naming the size and, for a file in other units, the ``scale`` that makes it plausible.
+    """
+    low, high = SIZE_RANGE
+    if not low <= extent <= high:
+        hint = next(
+            (f"; if the file is in {units}, give {path.name}?scale={scale * s:g}"
+             for units, s in UNIT_SCALES.items() if low <= extent * s <= high),
+            "",
+        )  # fmt: skip
+        raise ValueError(
+            f"object mesh {path} is {extent:.4g} m across at scale {scale:g}, outside the {low * 1000:.0f} mm to "
+            f"{high:g} m an object for a hand can be{hint}"
+        )
+    if thinnest < MIN_THICKNESS:
+        raise ValueError(
+            f"object mesh {path} is {thinnest * 1000:.3g} mm thick along its thinnest axis (at least "
+            f"{MIN_THICKNESS * 1000:g} mm): a sheet has no inside for the contacts; give it a thickness"
+        )
+
+
 def is_mesh_object(name: str) -> bool:
     """Whether an object name is a mesh file (with or without a ``?key=value`` query)."""
     return Path(name.split("?", 1)[0]).suffix.lower() in MESH_SUFFIXES
@@ -192,10 +226,22 @@ def mesh_object_entry(name: str) -> dict:
     scale = params.get("scale", 1.0)
     if not scale > 0:
         raise ValueError(f"object '{name}': scale must be > 0")
+    if len(mesh.faces) > MAX_FACES:
+        raise ValueError(
+            f"object mesh {path} has {len(mesh.faces):,} faces, past the {MAX_FACES:,} the convex split and the "
+            "contact pipeline handle in reasonable time: simplify it first (trimesh's "
+            "simplify_quadric_decimation, or Blender's Decimate modifier)"
+        )
     mesh.apply_scale(scale)
     extent = float(mesh.extents.max())
     if not extent > 1e-6:
         raise ValueError(f"object mesh {path} has zero extent (all vertices in one point or line)")
+    _check_size(path, scale, extent, float(mesh.extents.min()))
+    if mesh.is_watertight and not float(mesh.volume) > 0:
+        raise ValueError(
+            f"object mesh {path} encloses a volume of {float(mesh.volume):.3g} m³: its faces point inwards "
+            "(trimesh's fix_normals() turns them) or it is flat"
+        )
     mesh.apply_translation(-mesh.bounds.mean(0))
     mass = params.get("mass")
     if mass is None:
