@@ -467,7 +467,7 @@ def test_a_signal_during_eval_writes_the_finished_rows_marked_partial(run_dir, r
     cmd = [sys.executable, "-m", "tacbpm.cli.eval", "--checkpoint", str(run_dir / "model_1.pt"), "--name", "t"]
     cmd += ["--objects", ",".join(rows), "--episodes", "2", "--num-envs", "2", "--out", str(tmp_path / "res")]
     complete = "object,attempts,success\nsphere_0.5,1000,0.95\n"
-    if sig == signal.SIGHUP:  # over a complete table of the same name: kept, the partial one goes beside it
+    if sig == signal.SIGTERM:  # over a complete table of the same name: kept, the partial one goes beside it
         (tmp_path / "res").mkdir()
         (tmp_path / "res" / "t.csv").write_text(complete)
         (tmp_path / "res" / "t.md").write_text("| complete |\n")
@@ -482,9 +482,9 @@ def test_a_signal_during_eval_writes_the_finished_rows_marked_partial(run_dir, r
         _, err = proc.communicate(timeout=300)
     assert proc.returncode == code, err[-2000:]
     name = signal.Signals(sig).name
-    stem = "t.partial" if sig == signal.SIGHUP else "t"
+    stem = "t.partial" if sig == signal.SIGTERM else "t"
     md, csv_path = tmp_path / "res" / f"{stem}.md", tmp_path / "res" / f"{stem}.csv"
-    if sig == signal.SIGHUP:  # was: the complete table replaced by a one-row partial one
+    if sig == signal.SIGTERM:  # was: the complete table replaced by a one-row partial one
         assert (tmp_path / "res" / "t.csv").read_text() == complete and "the complete t.md beside them is kept" in err
     (line,) = err.strip().splitlines()[-1:]
     assert "Traceback" not in err and str(md) in line and str(csv_path) in line and "partial" in line
