@@ -186,6 +186,11 @@ def load_queue(path: Path | None = None) -> dict:
         if later:
             raise CampaignError(f"{path}: unit {unit['name']!r} reads {later}, no unit before it in the queue")
         inputs = [earlier[n] for n in unit.get("inputs", [])]
+        stages = unit.get("stages")
+        if unit["kind"] == "smoke" and stages is not None:
+            known = [s.name for s in sibling("gpu_smoke").STAGES]
+            if not isinstance(stages, list) or not set(stages) <= set(known):
+                raise CampaignError(f"{path}: smoke unit {unit['name']!r} has stages {stages!r}; a list of {known}")
         if unit["kind"] == "eval" and (
             len(inputs) != 1 or inputs[0]["kind"] not in ZOO_FOLDERS or not unit.get("method")
         ):
@@ -307,13 +312,15 @@ def next_unit(spec: dict, minutes_left: float | None = None) -> dict | None:
 
     The queue's order is its dependency order, so a lease's tail runs a later short unit (a bench) rather than
     nothing, and a unit whose inputs are still queued is never picked. The estimate is :func:`estimates`'.
-    A ``gate`` unit (the GPU smoke) not landed yet holds every unit after it: it is the next one, or none is.
+    A ``gate`` unit (the GPU smoke) not landed yet holds every unit after it: it is the next one, or none is
+    (``run`` of a later unit by name still runs it: the gate is the queue's order, not a lock).
     """
     minutes = estimates(spec, unit_records(spec)) if minutes_left is not None else {}
     for unit in spec["units"]:
-        if landed(unit) or missing_inputs(unit):
+        if landed(unit):
             continue
-        if minutes_left is None or minutes[unit["name"]] <= minutes_left:
+        fits = minutes_left is None or minutes[unit["name"]] <= minutes_left
+        if not missing_inputs(unit) and fits:
             return unit
         if unit.get("gate"):
             return None
@@ -327,11 +334,12 @@ def gate_line(spec: dict) -> str | None:
         return None
     tried = [a for a in read_jsonl(RECORDS / "attempts.jsonl") if a.get("unit") == gate["name"]]
     if not tried:
-        return f"{gate['name']} gates the queue: nothing after it runs until it has landed"
+        return f"{gate['name']} gates the queue: next picks nothing after it until it has landed"
     last = tried[-1]
     return (
         f"{gate['name']} gates the queue: its last attempt ({last.get('status')} at {last.get('commit')} on "
-        f"{last.get('card')}) said: {last.get('headline')}; nothing after it runs until a fixed commit lands it"
+        f"{last.get('card')}) said: {last.get('headline')}; next picks nothing after it until a fixed commit "
+        "lands it"
     )
 
 
@@ -767,8 +775,11 @@ def run_smoke(unit: dict, out: Path, ctx: dict) -> dict:
         with open(ctx["log"], "a") as f:
             f.write(text if text.endswith("\n") else text + "\n")
 
-    data = smoke.smoke(ctx["device"], ctx["work"], only=unit.get("stages"), jobs=int(unit.get("jobs", 4)),
-                       deadline=ctx["deadline"].end - 20, echo=echo)  # fmt: skip
+    try:
+        data = smoke.smoke(ctx["device"], ctx["work"], only=unit.get("stages"), jobs=int(unit.get("jobs", 4)),
+                           deadline=ctx["deadline"].end - 20, echo=echo)  # fmt: skip
+    except ValueError as e:  # stages the queue names that the tool does not have
+        raise CampaignError(f"{unit['name']}: {e}") from None
     for name in LANDS["smoke"]:
         shutil.copy(ctx["work"] / name, out / name)
     echo((out / "smoke.md").read_text())
@@ -849,13 +860,14 @@ def call_timing(work: Path, log: Path, *, call_start: float, unit_start: float) 
     """When the call's first training iteration ended, and which Warp modules the call compiled on the device.
 
     ``first_step_s``: seconds from the call's start (``--call-start``: staging and imports included) to the first
-    scalar any run under ``work`` logged (``None``: the unit trains nothing); ``unit_start_s``: to the unit's own
+    scalar any run under ``work`` logged since the unit started (``None``: the unit trains nothing; an earlier
+    call's runs on the same machine do not count); ``unit_start_s``: to the unit's own
     start; ``compiled_modules``: the modules Warp's load lines in ``log`` say it compiled rather than loaded from
     the kernel cache (``tools/cuda_kernels.py`` should cover every one).
     """
     from tacbpm.logging.mcap_log import first_scalar_time
 
-    firsts = [t for p in sorted(work.rglob("log*.mcap")) if (t := first_scalar_time(p)) is not None]
+    firsts = [t for p in sorted(work.rglob("log*.mcap")) if (t := first_scalar_time(p)) is not None and t >= unit_start]
     text = log.read_text(errors="replace") if log.is_file() else ""
     return {
         "first_step_s": round(min(firsts) - call_start, 1) if firsts else None,

@@ -2,16 +2,18 @@
 
 One call proves what the campaign's units will need before they spend GPU time on it: the tiny pipeline (eight
 teachers -> tactile and no-tactile priors -> ``main``, ``frozen-decoder``, ``scratch`` downstream -> its table),
-the zoo teacher evaluated on the device against the same evaluation on the CPU (``--reference``: device parity
-of the env and the policy), the axis and arm-hand teachers, a teacher and a prior with the taxel grids,
-``tacbpm-export`` of a policy trained on the device with onnxruntime replaying a rollout ``tacbpm-play --record``
-made there, ``--num-envs auto`` on the card (the count it picks, and the memory the run then took beside the
-estimate), and the host synchronizations per env step with the taxel grids on. Stages run as child processes, a
-few at once (``--jobs``), the memory stage alone; a stage that fails or runs past its time-out is recorded and
-the others go on (a stage that needs a failed one is skipped, and says so).
+the zoo teacher evaluated on the device against the same evaluation on the CPU (:data:`REFERENCE`: the two
+successes must agree by a two-sample test at 95 %: device parity of the env and the policy), the axis and
+arm-hand teachers, a teacher and a prior with the taxel grids, ``tacbpm-export`` of a policy trained on the
+device with onnxruntime replaying a rollout ``tacbpm-play --record`` made there, ``--num-envs auto`` on the card
+(the count it picks, and the memory the run then took beside the estimate), and the host synchronizations per
+env step with the taxel grids on. Stages run as child processes, a few at once (``--jobs``), the memory stage
+alone; a stage that fails or runs past its time-out (or the call's deadline) is recorded and the others go on (a
+stage that needs a failed one is skipped, and says so). Each run starts from an empty ``--out``/work: a rerun on
+the same machine runs every stage again.
 
     python tools/gpu_smoke.py --device cuda:0 --out runs/smoke        # ~3 minutes on an H100, after the kernels
-    python tools/gpu_smoke.py --device cpu --only axis-teacher,export --out runs/smoke-cpu   # some stages
+    python tools/gpu_smoke.py --device cpu --only axis-teacher,grasp-teacher --out runs/smoke-cpu   # some stages
     python tools/gpu_smoke.py --device cpu --reference-only --out results/parity      # the CPU reference
 
 Writes ``smoke.json`` (a row per stage: exit code, seconds, verdict, the last line, the stage's figures) and
@@ -24,6 +26,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import math
 import os
 import re
 import socket
@@ -167,18 +170,24 @@ def read_summary(path: Path) -> dict:
 
 
 def check_parity(ctx: Ctx, log: str) -> tuple[str | None, dict]:
-    """The device's success lies within the 95 % (Wilson) interval of the same evaluation on the CPU."""
+    """The device's success and the CPU's agree: their difference is within 1.96 standard errors of a difference.
+
+    The two evaluations are independent samples (the devices' random streams and float arithmetic differ), so the
+    test is the two-sample one: the device's figure inside the CPU's own 95 % interval would fail a correct device
+    about one run in six.
+    """
     here = read_summary(ctx.path("parity", "parity.csv"))
     figures = {"success": here["success"], "attempts": int(here["attempts"])}
     if not REFERENCE.is_file():
         return f"no CPU reference {REFERENCE} (tools/gpu_smoke.py --reference-only)", figures
     ref = json.loads(REFERENCE.read_text())
-    low, high = ref["success_wilson_low"], ref["success_wilson_high"]
-    figures |= {"cpu_success": ref["success"], "cpu_wilson_95": [low, high], "cpu_commit": ref["commit"]}
-    if not low <= here["success"] <= high:
+    p1, n1, p2, n2 = here["success"], here["attempts"], ref["success"], ref["attempts"]
+    allowed = 1.96 * math.sqrt(p1 * (1 - p1) / n1 + p2 * (1 - p2) / n2)
+    figures |= {"cpu_success": p2, "cpu_attempts": n2, "cpu_commit": ref["commit"], "allowed_gap": round(allowed, 4)}
+    if abs(p1 - p2) > allowed:
         return (
-            f"{100 * here['success']:.1f} % on {ctx.device}, outside the CPU's 95 % interval "
-            f"{100 * low:.1f}-{100 * high:.1f} % ({100 * ref['success']:.1f} %)"
+            f"{100 * p1:.1f} % on {ctx.device} against {100 * p2:.1f} % on the CPU: {100 * abs(p1 - p2):.1f} points "
+            f"apart, more than the {100 * allowed:.1f} two independent evaluations differ by at 95 %"
         ), figures
     return None, figures
 
@@ -239,6 +248,9 @@ def auto_envs_command(ctx: Ctx) -> list[str]:
 def check_auto_envs(ctx: Ctx, log: str) -> tuple[str | None, dict]:
     """The count ``auto`` picked, the memory the run took (its device's peak over the stage) and the estimate."""
     m = AUTO_LINE.search(log)
+    cpu = re.search(r"--num-envs auto: (\d+) worlds \(the config's; on cpu", log)
+    if cpu:  # the CPU plans no device memory: the config's count, nothing to measure
+        return None, {"worlds": int(cpu.group(1))}
     if not m:
         return "no '--num-envs auto' line", {}
     worlds, per_1k = int(m.group(1)), float(m.group(2))
@@ -305,7 +317,10 @@ class MemoryWatch:
     """The device's used memory [MiB] sampled by ``nvidia-smi`` while a stage runs; its peak over the start."""
 
     def __init__(self, device: str) -> None:
-        self.index = device.split(":")[1] if ":" in device else "0"
+        index = int(device.split(":")[1]) if ":" in device else 0
+        visible = [d for d in os.environ.get("CUDA_VISIBLE_DEVICES", "").split(",") if d.strip()]
+        self.index = visible[index].strip() if index < len(visible) else str(index)  # nvidia-smi's numbering
+        """The card as nvidia-smi names it (a MIG slice reads as its whole card: a limitation of the figure)."""
         self.samples: list[float] = []
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -342,13 +357,21 @@ class MemoryWatch:
 
 @dataclass
 class Running:
-    """A started stage: its process, its log, when it started, its memory watch."""
+    """A started stage: its process, its log, when it started, how long it may run, its memory watch."""
 
     stage: Stage
     proc: subprocess.Popen
     log: Path
     start: float
+    limit: float
+    """Seconds it may run: its time-out, or less where the call's deadline comes first."""
     watch: MemoryWatch | None = None
+
+
+MIN_STAGE_SECONDS = 30.0
+"""A stage is not started with less of the call left than this (it could not even import)."""
+GRACE_SECONDS = 15.0
+"""After a stage's limit, SIGTERM (the pipeline forwards it to its stage, which saves) before SIGKILL."""
 
 
 def last_line(text: str) -> str:
@@ -357,7 +380,8 @@ def last_line(text: str) -> str:
     return lines[-1][:200] if lines else ""
 
 
-def start(stage: Stage, ctx: Ctx) -> Running:
+def start(stage: Stage, ctx: Ctx, limit: float) -> Running:
+    """Start ``stage``'s command in its own process group, its output into ``<work>/<stage>.log``."""
     log = ctx.path(f"{stage.name}.log")
     cmd = stage.command(ctx)
     with open(log, "w") as f:
@@ -370,7 +394,7 @@ def start(stage: Stage, ctx: Ctx) -> Running:
     proc = subprocess.Popen(cmd, cwd=REPO, stdout=out, stderr=subprocess.STDOUT, env=env, start_new_session=True)
     out.close()
     print(f"[smoke] {stage.name}: started ({stage.what})", flush=True)
-    return Running(stage, proc, log, time.time(), watch)
+    return Running(stage, proc, log, time.time(), limit, watch)
 
 
 def finish(r: Running, ctx: Ctx, code: int) -> dict:
@@ -381,8 +405,9 @@ def finish(r: Running, ctx: Ctx, code: int) -> dict:
     if r.watch is not None:
         row["device_peak_mib"] = r.watch.peak_mib()
         ctx.results[r.stage.name] = row
-    limit = r.stage.timeout * ctx.timeout_scale
-    problem = f"ran past its {limit:.0f} s" if code == 124 else f"exited {code}" if code else None
+    cut = r.limit < r.stage.timeout * ctx.timeout_scale  # the call's deadline came before the stage's time-out
+    why = f"stopped at the call's deadline after {r.limit:.0f} s" if cut else f"ran past its {r.limit:.0f} s"
+    problem = why if code == 124 else f"exited {code}" if code else None
     if problem is None and r.stage.check is not None:
         try:
             problem, row["figures"] = r.stage.check(ctx, text)
@@ -399,8 +424,10 @@ def finish(r: Running, ctx: Ctx, code: int) -> dict:
 def run_stages(ctx: Ctx, stages: list[Stage], *, jobs: int, deadline: float | None = None) -> list[dict]:
     """Run ``stages``, at most ``jobs`` at once (an ``alone`` stage by itself); returns a row per stage.
 
-    A stage past its ``timeout`` is killed (exit 124) with its process group; one whose ``needs`` did not pass is
-    skipped (exit None), as is every stage not started by ``deadline`` (``time.time()``).
+    A stage runs until its ``timeout`` (times ``ctx.timeout_scale``) or the ``deadline`` (``time.time()``),
+    whichever comes first; then its process group gets SIGTERM and, :data:`GRACE_SECONDS` later, SIGKILL (exit
+    124). One whose ``needs`` did not pass is skipped (exit None), as is one that would start with less than
+    :data:`MIN_STAGE_SECONDS` before the deadline.
     """
     import signal
 
@@ -410,9 +437,13 @@ def run_stages(ctx: Ctx, stages: list[Stage], *, jobs: int, deadline: float | No
     while pending or running:
         for r in list(running):
             code = r.proc.poll()
-            if code is None and time.time() - r.start > r.stage.timeout * ctx.timeout_scale:
-                os.killpg(r.proc.pid, signal.SIGKILL)
-                r.proc.wait()
+            if code is None and time.time() - r.start > r.limit:
+                os.killpg(r.proc.pid, signal.SIGTERM)
+                try:
+                    r.proc.wait(timeout=GRACE_SECONDS)
+                except subprocess.TimeoutExpired:
+                    os.killpg(r.proc.pid, signal.SIGKILL)
+                    r.proc.wait()
                 code = 124
             if code is not None:
                 running.remove(r)
@@ -420,7 +451,11 @@ def run_stages(ctx: Ctx, stages: list[Stage], *, jobs: int, deadline: float | No
         for stage in list(pending):
             failed = [n for n in stage.needs if n in names and not ctx.results.get(n, {"ok": True}).get("ok", False)]
             waiting = [n for n in stage.needs if n in names and n not in ctx.results]
-            late = deadline is not None and time.time() + stage.timeout * ctx.timeout_scale > deadline
+            limit, left = stage.timeout * ctx.timeout_scale, math.inf
+            if deadline is not None:
+                left = deadline - time.time() - GRACE_SECONDS
+                limit = min(limit, left)
+            late = left < MIN_STAGE_SECONDS
             if failed or late or (stage.needs and any(n not in names for n in stage.needs)):
                 pending.remove(stage)
                 why = (f"skipped: {', '.join(failed)} failed" if failed else "skipped: no time left" if late
@@ -435,7 +470,7 @@ def run_stages(ctx: Ctx, stages: list[Stage], *, jobs: int, deadline: float | No
             if busy_alone or len(running) >= jobs or (stage.alone and running):
                 break  # in order: a stage waits for its turn, the memory stage for an idle device
             try:
-                running.append(start(stage, ctx))
+                running.append(start(stage, ctx, limit))
             except Exception as e:  # a command that cannot be built: its inputs are missing
                 ctx.results[stage.name] = {"stage": stage.name, "what": stage.what, "exit": None, "seconds": 0.0,
                                            "ok": False, "problem": f"could not start: {type(e).__name__}: {e}",
@@ -484,7 +519,10 @@ def smoke(device: str, out: Path, *, only: list[str] | None = None, jobs: int = 
     unknown = sorted(set(only or []) - {s.name for s in STAGES})
     if unknown:
         raise ValueError(f"unknown stages {unknown}; the stages: {[s.name for s in STAGES]}")
+    import shutil
+
     ctx = Ctx(device=device, work=out / "work")
+    shutil.rmtree(ctx.work, ignore_errors=True)  # a rerun (after a fix, on the same machine) starts every stage anew
     rows = run_stages(ctx, stages, jobs=jobs, deadline=deadline)
     card = device_card(device)
     for r in rows:

@@ -86,10 +86,12 @@ def commit_problem(commit: object, repo: Path) -> str | None:
 
 
 CARD_RE = re.compile(
-    r"NVIDIA(?: [A-Za-z][A-Za-z0-9\-]*)*? (?:[A-Z]{1,4}\d{1,4}[A-Za-z0-9\-]*|\d{3,4})(?: [A-Za-z0-9][A-Za-z0-9\-]*)*"
+    r"NVIDIA(?: [A-Za-z][A-Za-z0-9\-]*)*? (?:[A-Z]{1,4}\d{1,4}[A-Za-z0-9\-]*|\d{3,4}|TITAN)"
+    r"(?: [A-Za-z0-9][A-Za-z0-9\-]*)*(?: MIG \d+g\.\d+gb)?"
 )
 """An NVIDIA GPU's name as ``torch.cuda.get_device_name`` gives it: ``NVIDIA``, then words of which one is a model
-number (``H100 80GB HBM3``, ``A100-SXM4-80GB``, ``GeForce RTX 4090``, ``L40S``), single spaces, nothing around it."""
+(``H100 80GB HBM3``, ``A100-SXM4-80GB``, ``GeForce RTX 4090``, ``L40S``, ``TITAN RTX``), single spaces, nothing
+around it, and a MIG slice's profile where it is one (``NVIDIA H100 80GB HBM3 MIG 1g.10gb``)."""
 
 
 def card_problem(card: object) -> str | None:
@@ -104,7 +106,10 @@ def card_problem(card: object) -> str | None:
 
 def card_slug(card: str) -> str:
     """The model of a GPU's name in lower case, for file names: ``NVIDIA H100 80GB HBM3`` -> ``h100``."""
-    model = next(w for w in card.split()[1:] if re.search(r"\d", w))
+    words = card.split(" MIG ")[0].split()[1:]
+    model = next((w for w in words if re.search(r"\d", w)), None)
+    if model is None:  # TITAN RTX: no number
+        return "-".join(words).lower()
     return re.match(r"[A-Za-z]*\d+[A-Za-z]*", model).group(0).lower()
 
 

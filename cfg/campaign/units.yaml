@@ -66,7 +66,7 @@ tables:
 units:
   - name: gpu-smoke
     kind: smoke
-    gate: true               # nothing after it runs until it has landed (every stage passed)
+    gate: true               # `next` picks nothing after it until it has landed (every stage passed)
     minutes: 5.0
     what: every stage on CUDA at tiny size (tools/gpu_smoke.py), each under its own time-out; gates the queue
     jobs: 4                  # stages at once (the --num-envs auto stage alone)

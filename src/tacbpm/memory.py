@@ -86,8 +86,10 @@ def available_host_mib() -> float | None:
 def check_host_memory(device: str, num_envs: int, *, num_steps: int) -> None:
     """Refuse a CPU run whose worlds cannot fit the host's available memory by the estimate (:func:`mib_per_1k_worlds`).
 
-    The estimate is the GPU's (Warp's arrays are the same on the CPU), so it is a floor: a count it refuses would
-    end under the kernel's out-of-memory killer instead of with a line.
+    The estimate is the GPU's (Warp's arrays are the same size on the CPU); it is the largest per-world figure
+    measured, fixed costs included, so it errs high at large counts, and no margin is kept back: what it refuses is
+    a count far past the host (``--num-envs 2000000``), which would otherwise end under the kernel's
+    out-of-memory killer instead of with a line.
 
     Raises:
         ValueError: Naming the memory the count needs, what is available, and the count that fits.

@@ -570,6 +570,8 @@ def test_distillation_refuses_teachers_of_different_iterations(tmp_path):
 
     for name, it in (("sphere_0.3", 7), ("sphere_0.4", 7), ("sphere_0.5", 6)):
         torch.save(_teacher(name, it), tmp_path / f"teacher_{name}.pt")
+    assert len(find_teacher_checkpoints(str(tmp_path))) == 3  # a folder gathered from several runs (the zoo's)
+    (tmp_path / "config.yaml").write_text("task: InHandAnyPose\n")  # one run's folder: its saves are one set
     with pytest.raises(
         ValueError, match=r"different iterations \(teacher_sphere_0.3.pt 7, .*teacher_sphere_0.5.pt 6\)"
     ):

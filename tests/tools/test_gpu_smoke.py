@@ -78,11 +78,17 @@ def test_stages_overlap_up_to_jobs_but_the_memory_stage_runs_alone(tmp_path):
     assert t["c"][0] >= min(t["a"][1], t["b"][1])  # the third waited for a free slot
 
 
-def test_stages_that_cannot_finish_before_the_deadline_are_not_started(tmp_path):
-    stages = [g.Stage(name="long", what="", timeout=600, command=py("print(1)"))]
+def test_the_call_deadline_cuts_a_stage_and_one_with_no_time_left_is_not_started(tmp_path, monkeypatch):
+    monkeypatch.setattr(g, "GRACE_SECONDS", 0.5)
+    monkeypatch.setattr(g, "MIN_STAGE_SECONDS", 1.0)
     ctx = g.Ctx(device="cpu", work=tmp_path, timeout_scale=1)
-    (row,) = g.run_stages(ctx, stages, jobs=1, deadline=time.time() + 60)
-    assert row["exit"] is None and row["problem"] == "skipped: no time left"
+    stages = [g.Stage(name="long", what="", timeout=600, command=py("import time; time.sleep(60)")),
+              g.Stage(name="later", what="", timeout=600, command=py("print(1)"))]  # fmt: skip
+    t0 = time.time()
+    rows = {r["stage"]: r for r in g.run_stages(ctx, stages, jobs=1, deadline=time.time() + 3.5)}
+    assert time.time() - t0 < 10  # cut at the deadline (less the grace), not after its 600 s
+    assert rows["long"]["exit"] == 124 and rows["long"]["problem"].startswith("stopped at the call's deadline")
+    assert rows["later"]["exit"] is None and rows["later"]["problem"] == "skipped: no time left"
 
 
 def test_parity_is_judged_against_the_cpu_reference_interval(tmp_path, monkeypatch):
@@ -90,14 +96,16 @@ def test_parity_is_judged_against_the_cpu_reference_interval(tmp_path, monkeypat
     (tmp_path / "parity").mkdir()
     header = "object,attempts,success,success_ci,success_wilson_low,success_wilson_high,steps,steps_ci,drop\n"
     ref = tmp_path / "ref.json"
-    ref.write_text(json.dumps({"success": 0.95, "success_wilson_low": 0.935, "success_wilson_high": 0.962,
-                               "commit": "abc1234"}))  # fmt: skip
+    ref.write_text(json.dumps({"success": 0.943, "attempts": 1024, "commit": "abc1234"}))
     monkeypatch.setattr(g, "REFERENCE", ref)
-    for success, ok in ((0.95, True), (0.936, True), (0.90, False), (0.97, False)):
+    # two independent samples of 1024: they may lie 1.96 * sqrt(2 * 0.943 * 0.057 / 1024) ~ 2.0 points apart
+    for success, ok in ((0.943, True), (0.96, True), (0.925, True), (0.92, False), (0.97, False)):
         (tmp_path / "parity" / "parity.csv").write_text(header + f"sphere_0.5,1024,{success},0.01,0,1,20,1,0.04\n")
         problem, figures = g.check_parity(ctx, "")
         assert (problem is None) == ok, (success, problem)
-        assert figures["cpu_wilson_95"] == [0.935, 0.962] and figures["attempts"] == 1024
+        assert (
+            figures["cpu_success"] == 0.943 and figures["attempts"] == 1024 and 0.015 < figures["allowed_gap"] < 0.025
+        )
     monkeypatch.setattr(g, "REFERENCE", tmp_path / "none.json")
     problem, _ = g.check_parity(ctx, "")
     assert "no CPU reference" in problem
@@ -112,6 +120,8 @@ def test_the_auto_stage_reads_the_count_and_sets_the_measured_memory_beside_the_
     assert problem is None
     assert figures == {"worlds": 32768, "estimate_mib": 21135, "measured_mib": 30000, "measured_over_estimate": 1.419}
     assert g.check_auto_envs(ctx, "# stage auto-envs\n")[0] == "no '--num-envs auto' line"
+    cpu = "--num-envs auto: 8192 worlds (the config's; on cpu no device memory to plan)\n"
+    assert g.check_auto_envs(ctx, cpu) == (None, {"worlds": 8192})
 
 
 def test_every_stage_the_issue_names_is_there_and_depends_only_on_earlier_ones():

@@ -178,10 +178,11 @@ class Pipeline:
 
         A new stage's run folder is recorded in ``pipeline.yaml`` before the stage starts (``--run-dir``), so a
         rerun after a signal (or a crash) resumes that folder when it holds a checkpoint, and starts the stage over
-        in it when it holds none.
+        in it when it holds none. A finished stage is recorded as such (``finished``); if its folder is gone later,
+        the rerun says so instead of training it again.
         """
         runs = self.state.setdefault("runs", {})
-        if name in runs and self.timings.get(name) and not Path(runs[name]).is_dir():
+        if name in self.state.get("finished", []) and not Path(runs[name]).is_dir():
             raise ValueError(
                 f"{self.state_path} records stage '{name}' at {runs[name]}, which is not there: restore the folder "
                 f"(or remove the stage from {self.state_path.name} to train it again)"
@@ -206,6 +207,9 @@ class Pipeline:
         self._stopped(name, module, code, Path(runs[name]))
         if not run_finished(Path(runs[name])):
             raise StagePausedError(name)
+        if name not in self.state.setdefault("finished", []):  # a finished stage's folder gone is named, not redone
+            self.state["finished"].append(name)
+            self._save()
         return Path(runs[name])
 
     def _run(self, module: str, args: list[str]) -> int:
@@ -229,7 +233,9 @@ class Pipeline:
             PipelineStopped: If a signal stopped the child or came while it ran.
             subprocess.CalledProcessError: If it failed.
         """
-        signum = self.signals.signum or (code - 128 if code in (130, 143) else -code if -code in (2, 15) else None)
+        signum = self.signals.signum or (
+            code - 128 if code in (129, 130, 143) else -code if -code in (1, 2, 15) else None
+        )
         if signum is not None:
             saved = run is not None and any(run.glob("model_*.pt"))
             raise PipelineStopped(signum, stage, saved=saved)

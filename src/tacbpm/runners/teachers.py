@@ -40,11 +40,17 @@ def find_teacher_checkpoints(spec: str) -> list[tuple[str, Path]]:
 
 
 def check_one_iteration(files: list[Path], folder: Path) -> None:
-    """The teacher files of one run folder are of one iteration (its saves write them as a set).
+    """The teacher files of a run folder are of one iteration (its saves write them as a set).
+
+    Only a run's folder (a ``config.yaml`` or a ``model_<it>.pt`` beside the files) is checked: a folder gathered
+    from several runs (``zoo/teachers_spheres``: each pair of scales trained by its own unit) holds teachers of
+    different iterations by design.
 
     Raises:
-        ValueError: If they are not, naming each file's iteration and how to make the set again.
+        ValueError: If a run's teacher files are not of one iteration, naming each one's and how to make a set.
     """
+    if not ((folder / "config.yaml").is_file() or any(folder.glob("model_*.pt"))):
+        return
     iters = {p.name: int(read_checkpoint(p, kinds=("ppo",)).get("iter", -1)) for p in files}
     if len(set(iters.values())) > 1:
         newest = max(iters.values())
