@@ -72,7 +72,9 @@ record holds the ``landed_bytes`` its landing added; ``list`` and ``land`` end w
 once the queue has landed (the YAML's ``landed_mb`` per kind, scaled by what landed units measured) and the
 staging calls each needs (:func:`staging_calls`); a test keeps the end within the queue's ``staging_calls``.
 
-On a lent device machine: stage ``../shared/device/gpu-bundle``'s parts, one call each, from a committed,
+Before asking for a machine, ``bash tools/prepare_gpu.sh`` makes what a lease carries (the bundle's parts, the
+viewer's wheels, the kernel tarball; ~6 minutes here). On a lent device machine: stage
+``../shared/device/gpu-bundle``'s parts, one call each, from a committed,
 clean checkout (``git status --porcelain`` empty: the call's copy of the tree is then the commit), the last part
 chained with the first unit and the kernel cache (``tools/cuda_kernels.py``: every scene's modules for sm_90,
 carried packed as ``.cache/cuda-kernels.tar.xz``, 1.6 MB, unpacked into ``$WARP_CACHE_PATH/<warp version>``)::
