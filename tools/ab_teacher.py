@@ -30,6 +30,7 @@ import time
 from pathlib import Path
 
 from tacbpm.config_io import load_yaml
+from tacbpm.memory import device_card
 
 REPO = Path(__file__).resolve().parents[1]
 RUN = "run"
@@ -47,15 +48,6 @@ COLUMNS = (
     "drop [%]",
     "overrides (or what the row is)",
 )
-
-
-def card(device: str) -> str:
-    """The device's name as the table shows it."""
-    import torch
-
-    if device.startswith("cuda"):
-        return torch.cuda.get_device_name(torch.device(device))
-    return "CPU"
 
 
 def variant_run(vroot: Path) -> Path | None:
@@ -101,7 +93,7 @@ def checkpoint_row(name: str, path: Path, spec: dict, args: argparse.Namespace, 
         "variant": name,
         "commit": commit,
         "card": args.row_card,
-        "eval_card": card(args.device),
+        "eval_card": device_card(args.device),
         "env_steps": int(payload.get("env_steps", 0)),
         "train_seconds": seconds,
         "summary": evaluate(path, spec, args.device),
@@ -293,8 +285,8 @@ def main() -> int:
         row = {
             "variant": name,
             "commit": commit,
-            "card": card(args.device),
-            "eval_card": card(args.device),
+            "card": device_card(args.device),
+            "eval_card": device_card(args.device),
             "env_steps": steps,
             "train_seconds": seconds,
             "summary": summary,

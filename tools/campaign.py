@@ -85,10 +85,8 @@ carried packed as ``.cache/cuda-kernels.tar.xz``, 1.6 MB, unpacked into ``$WARP_
     $WARP_CACHE_PATH/1.19.0 && python tools/campaign.py run gpu-smoke --out $OUT/gpu-smoke --commit <hash>
     --call-start $T0 --minutes-left M        (carry: .gpu/3, .cache/cuda-kernels.tar.xz, .whl)
 
-``.whl`` holds what ``tacbpm-play``'s viewer needs and the bundle lacks (``echo /.whl/ >> .git/info/exclude``, then
-``pip download --no-deps --only-binary=:all: --python-version 3.12 --implementation cp --platform
-manylinux_2_28_x86_64 --platform manylinux_2_17_x86_64 --platform manylinux1_x86_64 -d .whl viser==1.1.1
-websockets==16.1.1 msgspec==0.23.0``, the versions this project's environment holds).
+``.whl`` holds what ``tacbpm-play``'s viewer needs and the bundle lacks (viser, websockets, msgspec, at the versions
+this project's environment holds: ``tools/prepare_gpu.sh`` downloads them).
 
 Later units on the warm machine need only ``T0=$(date +%s); source /tmp/gpu-env.sh && python tools/campaign.py
 run UNIT --out $OUT/UNIT --commit <hash> --call-start $T0 ...``. ``--call-start`` makes the unit's deadline the
@@ -377,14 +375,6 @@ def sh(cmd: list[str], log: Path, *, timeout: float | None = None) -> None:
             raise CampaignError(f"{cmd[2] if len(cmd) > 2 else cmd[0]} ran past {timeout:.0f} s") from None
     if proc.returncode:
         raise CampaignError(f"{' '.join(cmd[:4])} ... exited {proc.returncode} (see {log.name})")
-
-
-def device_card() -> str:
-    import torch
-
-    if not torch.cuda.is_available():
-        return "CPU"
-    return torch.cuda.get_device_name(0)
 
 
 def eval_protocol(checkpoint: Path, obj: str, device: str, attempts: int = 1000) -> dict:
@@ -829,7 +819,11 @@ def run(args: argparse.Namespace) -> int:
     missing = missing_inputs(unit)
     if missing:
         raise CampaignError(f"{unit['name']} needs {missing}: land the units that make them first (`next` says which)")
-    if args.device.startswith("cuda") and device_card() == "CPU":
+    import torch
+
+    from tacbpm.memory import device_card
+
+    if args.device.startswith("cuda") and not torch.cuda.is_available():
         raise CampaignError(f"--device {args.device}: no CUDA device here")
     work = Path(args.work)
     work.mkdir(parents=True, exist_ok=True)
@@ -840,7 +834,7 @@ def run(args: argparse.Namespace) -> int:
            "deadline": Deadline(seconds), "root": work, "spec": spec}  # fmt: skip
     ctx["work"].mkdir(parents=True, exist_ok=True)
     start = time.time()
-    record = {"unit": unit["name"], "kind": unit["kind"], "commit": args.commit, "card": device_card(),
+    record = {"unit": unit["name"], "kind": unit["kind"], "commit": args.commit, "card": device_card(args.device),
               "device": args.device, "started": datetime.now(timezone.utc).isoformat(timespec="seconds"),
               "command": f"python tools/campaign.py run {unit['name']} --commit {args.commit}",
               "estimate_minutes": round(minutes, 2)}  # fmt: skip

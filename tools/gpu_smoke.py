@@ -103,29 +103,23 @@ def train(ctx: Ctx, name: str, *args: str) -> list[str]:
     return ctx.module("train", *args, *run)
 
 
-def teacher(task: str, obj: str, *extra: str) -> Callable[[Ctx], list[str]]:
+TEACHER_ITERATIONS = 3
+"""Iterations of each teacher stage (256 worlds)."""
+
+
+def teacher_stage(name: str, task: str, obj: str, *extra: str) -> Stage:
+    """A short teacher of ``task`` on ``obj`` into ``work/<name>``, checked by its last iteration's checkpoint."""
+    sizes = ("--num-envs", "256", "--max-iterations", str(TEACHER_ITERATIONS))
+
     def command(ctx: Ctx) -> list[str]:
-        stage = {"AxisRotation": "axis-teacher", "GraspAnyPose": "grasp-teacher"}.get(task, "taxel-teacher")
-        sizes = ("--num-envs", "256", "--max-iterations", "3")
-        return [*train(ctx, stage, "--task", task, "--object", obj, *sizes), *extra]  # a tyro subcommand goes last
-
-    return command
-
-
-def checkpoints_made(iterations: int) -> Callable[[Ctx, str], tuple[str | None, dict]]:
-    """A training stage's check: the run folder holds the checkpoint of its last iteration."""
+        return [*train(ctx, name, "--task", task, "--object", obj, *sizes), *extra]  # a tyro subcommand goes last
 
     def check(ctx: Ctx, log: str) -> tuple[str | None, dict]:
-        stage = current_stage(log)
-        ckpt = ctx.path(stage, f"model_{iterations - 1}.pt")
+        ckpt = ctx.path(name, f"model_{TEACHER_ITERATIONS - 1}.pt")
         return (None if ckpt.is_file() else f"no {ckpt.name} in {ckpt.parent}"), {"checkpoint": str(ckpt)}
 
-    return check
-
-
-def current_stage(log: str) -> str:
-    """The stage a log is of (its first line names it)."""
-    return log.split("\n", 1)[0].removeprefix("# stage ").strip()
+    what = f"{task} teacher{' with the taxel grids' if extra else ''}, {TEACHER_ITERATIONS} iterations"
+    return Stage(name=name, what=what, timeout=150, command=command, check=check)
 
 
 def pipeline_runs(ctx: Ctx) -> dict[str, str]:
@@ -272,8 +266,9 @@ def check_host_syncs(ctx: Ctx, log: str) -> tuple[str | None, dict]:
     """Host synchronizations per env step, pads and taxels: the grids add none."""
     data = json.loads(ctx.path("bench.json").read_text())
     rows = data.get("rows", data) if isinstance(data, dict) else data
-    syncs = {("taxels" if r.get("taxels") else "pads"): r.get("host_syncs_per_env_step") for r in rows}
-    rates = {("taxels" if r.get("taxels") else "pads"): round(r["env_steps_per_s"]) for r in rows}
+    by = {("taxels" if r.get("taxels") else "pads"): r for r in rows}
+    syncs = {k: r.get("host_syncs_per_env_step") for k, r in by.items()}
+    rates = {k: round(r["env_steps_per_s"]) for k, r in by.items()}
     figures = {"host_syncs_per_env_step": syncs, "env_steps_per_s": rates}
     if not ctx.device.startswith("cuda"):
         return None, figures  # counted on CUDA only
@@ -290,12 +285,9 @@ STAGES = [
                                      str(c.path("pipeline"))), check=check_pipeline),
     Stage(name="parity", what=f"the zoo teacher, {PARITY['attempts']} attempts, against the CPU", timeout=180,
           command=parity_command, check=check_parity),
-    Stage(name="axis-teacher", what="AxisRotation teacher, 3 iterations", timeout=150,
-          command=teacher("AxisRotation", "sphere_0.5"), check=checkpoints_made(3)),
-    Stage(name="grasp-teacher", what="GraspAnyPose (arm + hand) teacher, 3 iterations", timeout=150,
-          command=teacher("GraspAnyPose", "rubber_hammer"), check=checkpoints_made(3)),
-    Stage(name="taxel-teacher", what="InHandAnyPose teacher with the taxel grids, 3 iterations", timeout=150,
-          command=teacher("InHandAnyPose", "sphere_0.5", "env.tactile.taxels:taxel-cfg"), check=checkpoints_made(3)),
+    teacher_stage("axis-teacher", "AxisRotation", "sphere_0.5"),
+    teacher_stage("grasp-teacher", "GraspAnyPose", "rubber_hammer"),
+    teacher_stage("taxel-teacher", "InHandAnyPose", "sphere_0.5", "env.tactile.taxels:taxel-cfg"),
     Stage(name="host-syncs", what="bench_env at 1024 worlds, pads and taxels: host syncs per env step", timeout=180,
           command=host_syncs_command, check=check_host_syncs),
     Stage(name="taxel-prior", what="tacbpm-distill --model.tactile taxels from the pipeline's teachers", timeout=120,
@@ -501,14 +493,6 @@ def table(rows: list[dict], device: str, card: str) -> str:
     return "\n".join(lines) + "\n"
 
 
-def device_card(device: str) -> str:
-    if not device.startswith("cuda"):
-        return "CPU"
-    import torch
-
-    return torch.cuda.get_device_name(torch.device(device))
-
-
 def smoke(device: str, out: Path, *, only: list[str] | None = None, jobs: int = 4, deadline: float | None = None,
           echo: Callable[[str], None] | None = None) -> dict:  # fmt: skip
     """Run the stages (``only``: those named) on ``device`` into ``out``; writes and returns ``smoke.json``'s data.
@@ -524,6 +508,8 @@ def smoke(device: str, out: Path, *, only: list[str] | None = None, jobs: int = 
     ctx = Ctx(device=device, work=out / "work")
     shutil.rmtree(ctx.work, ignore_errors=True)  # a rerun (after a fix, on the same machine) starts every stage anew
     rows = run_stages(ctx, stages, jobs=jobs, deadline=deadline)
+    from tacbpm.memory import device_card
+
     card = device_card(device)
     for r in rows:
         log = ctx.path(f"{r['stage']}.log")

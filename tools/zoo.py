@@ -273,11 +273,12 @@ def teachers(args: argparse.Namespace) -> None:
         files = sorted(source.glob("teacher_*.pt"))
         if not files:
             raise ZooError(f"{source}: no teacher_<object>.pt files")
+        payloads = {f: load_checkpoint(f) for f in files}
         try:
-            check_one_iteration(files, source)
+            check_one_iteration(payloads, source)
         except ValueError as e:
             raise ZooError(str(e)) from None
-        split = {f.stem.removeprefix("teacher_"): load_checkpoint(f) for f in files}
+        split = {f.stem.removeprefix("teacher_"): payload for f, payload in payloads.items()}
         payload = next(iter(split.values()))
     else:
         payload = load_checkpoint(source)

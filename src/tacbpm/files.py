@@ -42,10 +42,12 @@ def _fsync_dir(folder: Path) -> None:
         os.close(fd)
 
 
-def _atomic(path: Path, write: Callable[[BinaryIO], None], error: type[WriteError]) -> Path:
-    """``write`` into ``<path>.tmp``, flush and fsync, rename into place, fsync the folder.
+def _write_tmp(path: Path, write: Callable[[BinaryIO], None], error: type[WriteError]) -> Path:
+    """``write`` into ``<path>.tmp``, flushed and fsync'ed; returns it (not yet in place).
 
-    The temporary file is removed whatever stops the write, a signal's exception included.
+    Raises:
+        WriteError: Of type ``error``, naming ``path``, if it cannot be written; the temporary file is removed
+            whatever stops the write, a signal's exception included.
     """
     tmp = path.with_name(path.name + TMP_SUFFIX)
     try:
@@ -53,12 +55,27 @@ def _atomic(path: Path, write: Callable[[BinaryIO], None], error: type[WriteErro
             write(f)
             f.flush()
             os.fsync(f.fileno())
-        os.replace(tmp, path)
     except (OSError, RuntimeError) as err:  # torch's zip writer reports a short write as a RuntimeError
         tmp.unlink(missing_ok=True)
         raise error(f"could not write {path}: {write_failure(err, path.parent)}") from err
     except BaseException:  # a second Ctrl-C or SIGTERM in the middle of the write
         tmp.unlink(missing_ok=True)
+        raise
+    return tmp
+
+
+def _atomic(path: Path, write: Callable[[BinaryIO], None], error: type[WriteError]) -> Path:
+    """``write`` into ``<path>.tmp``, flush and fsync, rename into place, fsync the folder.
+
+    The temporary file is removed whatever stops the write, a signal's exception included.
+    """
+    tmp = _write_tmp(path, write, error)
+    try:
+        os.replace(tmp, path)
+    except BaseException as err:  # a failed rename, or a signal's exception: no .tmp is left behind
+        tmp.unlink(missing_ok=True)
+        if isinstance(err, OSError):
+            raise error(f"could not write {path}: {write_failure(err, path.parent)}") from err
         raise
     _fsync_dir(path.parent)
     return path
@@ -86,16 +103,10 @@ def atomic_save_set(payloads: dict[Path, dict]) -> list[Path]:
     Raises:
         CheckpointWriteError: If a file cannot be written; the set's temporary files are removed.
     """
-    tmps = {path: path.with_name(path.name + TMP_SUFFIX) for path in map(Path, payloads)}
+    tmps: dict[Path, Path] = {}
     try:
         for path, payload in payloads.items():
-            try:
-                with open(tmps[Path(path)], "wb") as f:
-                    torch.save(payload, f)
-                    f.flush()
-                    os.fsync(f.fileno())
-            except (OSError, RuntimeError) as err:
-                raise CheckpointWriteError(f"could not write {path}: {write_failure(err, Path(path).parent)}") from err
+            tmps[Path(path)] = _write_tmp(Path(path), lambda f, p=payload: torch.save(p, f), CheckpointWriteError)
         for path, tmp in tmps.items():
             os.replace(tmp, path)
     except BaseException:  # a failed write, or a signal's exception: no member of the new set is left behind

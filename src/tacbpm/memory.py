@@ -27,6 +27,17 @@ def mib_per_1k_worlds(num_steps: int) -> float:
     return ENV_MIB_PER_1K + 2 * num_steps * STORAGE_FLOATS * 4 * 1000 / 2**20
 
 
+def device_card(device: str) -> str:
+    """The name of the card ``device`` is (``torch.cuda.get_device_name``: ``NVIDIA H100 80GB HBM3``), or ``CPU``.
+
+    What checkpoints, tables and campaign records name.
+    """
+    import torch
+
+    device = torch.device(device)
+    return torch.cuda.get_device_name(device) if device.type == "cuda" else "CPU"
+
+
 def free_device_mib(device: str) -> tuple[float, float]:
     """(free, total) device memory [MiB] of ``device`` (a CUDA device)."""
     import torch

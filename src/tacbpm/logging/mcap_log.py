@@ -19,6 +19,7 @@ import json
 import struct
 import time
 from collections import defaultdict
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 from mcap.exceptions import McapError
@@ -117,17 +118,23 @@ class McapLogWriter(LogWriter):
                     self._file.close()
 
 
-def read_messages(path: str | Path) -> list[tuple[str, dict]]:
-    """All (topic, payload) pairs of one MCAP file, in file order, tolerating a missing footer."""
-    out = []
+def _complete_messages(path: str | Path, read: Callable[[object], object]) -> Iterator[tuple[str, object]]:
+    """(topic, ``read(message)``) of one MCAP file in file order.
+
+    It ends where a file cut off mid-record (a crash) or a record that does not read ends: what was complete is kept.
+    """
     with open(path, "rb") as f:
         reader = NonSeekingReader(f)
         try:
             for _schema, channel, message in reader.iter_messages(log_time_order=False):
-                out.append((channel.topic, json.loads(message.data)))
+                yield channel.topic, read(message)
         except (McapError, EOFError, ValueError, struct.error):
-            pass  # a file cut off mid-record (crash): keep what was complete
-    return out
+            return
+
+
+def read_messages(path: str | Path) -> list[tuple[str, dict]]:
+    """All (topic, payload) pairs of one MCAP file, in file order, tolerating a missing footer."""
+    return list(_complete_messages(path, lambda message: json.loads(message.data)))
 
 
 def first_scalar_time(path: str | Path) -> float | None:
@@ -136,15 +143,8 @@ def first_scalar_time(path: str | Path) -> float | None:
     The first scalar is the run's first iteration, logged as it ended. A missing footer is tolerated, as
     :func:`read_messages` tolerates it.
     """
-    with open(path, "rb") as f:
-        reader = NonSeekingReader(f)
-        try:
-            for _schema, channel, message in reader.iter_messages(log_time_order=False):
-                if channel.topic.startswith("/scalars/"):
-                    return message.log_time / 1e9
-        except (McapError, EOFError, ValueError, struct.error):
-            pass
-    return None
+    scalars = (t for topic, t in _complete_messages(path, lambda m: m.log_time / 1e9) if topic.startswith("/scalars/"))
+    return next(scalars, None)
 
 
 def repack(src: str | Path, dst: str | Path, chunk_mib: int = 4) -> Path:

@@ -20,6 +20,7 @@ from tacbpm.checkpoints import read_checkpoint
 from tacbpm.distributed import report_checksum
 from tacbpm.files import atomic_save
 from tacbpm.logging.mcap_log import McapLogWriter
+from tacbpm.memory import device_card
 from tacbpm.runners.checkpoint import check_signature, env_signature, rng_state, set_rng_state
 from tacbpm.runners.progress import (
     EpisodeReturns,
@@ -31,12 +32,6 @@ from tacbpm.runners.progress import (
     write_scalars,
 )
 from tacbpm.runners.stop import RunInterrupted, StopRequest
-
-
-def device_card(device: str | torch.device) -> str:
-    """The name of the card ``device`` is (``NVIDIA H100 80GB HBM3``), or ``CPU``."""
-    device = torch.device(device)
-    return torch.cuda.get_device_name(device) if device.type == "cuda" else "CPU"
 
 
 class RolloutLoop(ABC):

@@ -26,21 +26,22 @@ def find_teacher_checkpoints(spec: str) -> list[tuple[str, Path]]:
     found: list[tuple[str, Path]] = []
     for item in (s.strip() for s in spec.split(",") if s.strip()):
         path = Path(item)
-        if path.is_dir():
-            files = sorted(path.glob("teacher_*.pt"))
-            check_one_iteration(files, path)
-            paths = files if files else [latest_checkpoint(path)]
-        elif path.is_file():
-            paths = [path]
+        if path.is_dir() and (files := sorted(path.glob("teacher_*.pt"))):
+            payloads = {p: read_checkpoint(p, kinds=("ppo",)) for p in files}  # each file read once
+            check_one_iteration(payloads, path)
+        elif path.is_dir() or path.is_file():
+            ckpt = latest_checkpoint(path) if path.is_dir() else path
+            payloads = {ckpt: read_checkpoint(ckpt, kinds=("ppo", "multi_teacher"))}
         else:
             raise FileNotFoundError(f"teacher checkpoint or run folder not found: {path}")
-        for p in paths:
-            found.append((teacher_object(p), p))
+        found += [(_object_of(payload, p), p) for p, payload in payloads.items()]
     return found
 
 
-def check_one_iteration(files: list[Path], folder: Path) -> None:
-    """The teacher files of a run folder are of one iteration (its saves write them as a set).
+def check_one_iteration(payloads: dict[Path, dict], folder: Path) -> None:
+    """The teacher files of a run folder (``payloads``: each file's checkpoint) are of one iteration.
+
+    A run's saves write them as a set.
 
     Only a run's folder (a ``config.yaml`` or a ``model_<it>.pt`` beside the files) is checked: a folder gathered
     from several runs (``zoo/teachers_spheres``: each pair of scales trained by its own unit) holds teachers of
@@ -51,7 +52,7 @@ def check_one_iteration(files: list[Path], folder: Path) -> None:
     """
     if not ((folder / "config.yaml").is_file() or any(folder.glob("model_*.pt"))):
         return
-    iters = {p.name: int(read_checkpoint(p, kinds=("ppo",)).get("iter", -1)) for p in files}
+    iters = {p.name: int(payload.get("iter", -1)) for p, payload in payloads.items()}
     if len(set(iters.values())) > 1:
         newest = max(iters.values())
         each = ", ".join(f"{name} {it}" for name, it in iters.items())
@@ -67,7 +68,11 @@ def teacher_object(path: Path) -> str:
     Raises:
         ValueError: If ``path`` is no PPO (or eight-teacher) checkpoint, or one of several objects.
     """
-    payload = read_checkpoint(path, kinds=("ppo", "multi_teacher"))
+    return _object_of(read_checkpoint(path, kinds=("ppo", "multi_teacher")), path)
+
+
+def _object_of(payload: dict, path: Path) -> str:
+    """:func:`teacher_object` of a checkpoint already read (``payload``, from ``path``)."""
     if "teacher" in payload:
         return payload["teacher"]
     objects = payload["config"]["env"]["scene"]["objects"]
