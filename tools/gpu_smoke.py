@@ -187,7 +187,9 @@ def check_parity(ctx: Ctx, log: str) -> tuple[str | None, dict]:
 
 
 def export_command(ctx: Ctx) -> list[str]:
-    return ctx.module("export", "--checkpoint", main_policy(ctx), "--out", str(ctx.path("policy.onnx")))
+    return ctx.module(
+        "export", "--checkpoint", main_policy(ctx), "--out", str(ctx.path("policy.onnx")), "--device", ctx.device
+    )
 
 
 def free_port() -> int:

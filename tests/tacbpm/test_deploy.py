@@ -325,3 +325,31 @@ def test_export_on_a_full_disk_names_the_graph_and_leaves_no_partial_file(export
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and str(out) in err[0] and "disk full at" in err[0], err
     assert list(out.parent.iterdir()) == []
+
+
+@pytest.mark.parametrize("device", ["cpu", "cuda:0"])
+def test_export_builds_its_one_world_env_on_the_device_asked_for(exported, tmp_path, monkeypatch, device):
+    """The GPU bundle's Warp has no CPU compiler (the H200 smoke's export failed in the env's first kernel):
+    ``--device`` puts the env that gives the graph its shapes and limits where Warp can compile."""
+    import tacbpm_tasks
+    from tacbpm.cli import export as export_cli
+
+    _, ckpt, _ = exported
+    asked = []
+    real_make = tacbpm_tasks.make_from_cfg
+
+    def make_from_cfg(cfg):
+        asked.append((cfg.scene.device, cfg.scene.num_envs))
+        if cfg.scene.device != "cpu":
+            raise RuntimeError("no CUDA here")  # the device reached the env; nothing to build on this machine
+        return real_make(cfg)
+
+    monkeypatch.setattr(tacbpm_tasks, "make_from_cfg", make_from_cfg)
+    out = tmp_path / "policy.onnx"
+    if device == "cpu":
+        assert export_cli.main(["--checkpoint", str(ckpt), "--out", str(out), "--device", device]) == 0
+        assert out.is_file()
+    else:
+        with pytest.raises(RuntimeError, match="no CUDA here"):
+            export_cli.main(["--checkpoint", str(ckpt), "--out", str(out), "--device", device])
+    assert asked == [(device, 1)]

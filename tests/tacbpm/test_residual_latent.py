@@ -153,3 +153,30 @@ def test_action_residual_and_scratch_act_in_joint_space(env, tmp_path):
     assert torch.allclose(policy(obs), held, atol=0.05)
     plain = runner_for(env, "scratch-plain", prior).alg.get_policy()
     assert type(plain).__name__ == "MLPModel"
+
+
+def test_the_actor_runs_its_prior_on_the_controllers_device_at_construction(env, tmp_path, monkeypatch):
+    """``tacbpm-eval`` builds the actor from a checkpoint's controller, still on the CPU, with the env's (CUDA)
+    observations, and moves it after: the prior's σ at construction must be taken on the controller's device (the
+    H200 smoke's eval failed there, ``results/campaign/logs/gpu-smoke_69eb445_followup``). On a CPU-only machine both
+    devices are the CPU, so the test records where the observations were moved before the prior read them."""
+    from tensordict import TensorDict
+
+    from tacbpm.models.residual_latent_actor import ResidualLatentActor
+
+    controller = LatentController.load_bundle(make_bundle(env, tmp_path / "prior.pt"))[0]
+    obs = env.get_observations()
+    moved: list[torch.device] = []
+    to = TensorDict.to
+
+    def recording_to(self, *args, **kwargs):
+        moved.append(torch.device(args[0]) if args else kwargs.get("device"))
+        return to(self, *args, **kwargs)
+
+    monkeypatch.setattr(TensorDict, "to", recording_to)
+    groups = {"actor": [*controller.obs_groups, "goal"]}
+    actor = ResidualLatentActor(
+        obs, groups, "actor", controller.latent_dim + env.num_actions, controller=controller, hidden_dims=(32,)
+    )
+    assert moved == [next(controller.prior.parameters()).device]
+    assert torch.isfinite(actor.log_std_z).all()

@@ -1,6 +1,7 @@
 """``tacbpm-export`` and ``tacbpm-calibrate``: a deployable ONNX policy, and sim-to-real calibration files.
 
     tacbpm-export --checkpoint runs/.../model_999.pt --out policy.onnx
+    tacbpm-export --checkpoint runs/.../model_999.pt --device cuda:0   # a Warp without its CPU compiler
     tacbpm-calibrate --kind servo --csv sinusoids.csv --out calibration.yaml
     tacbpm-calibrate tactile --csv presses.csv --out calibration.yaml      # adds to an existing file
 
@@ -31,6 +32,9 @@ class ExportArgs:
     """Downstream policy checkpoint (student + goal inputs) or prior bundle (prior mean)."""
     out: str = "policy.onnx"
     """Output file."""
+    device: str = "cpu"
+    """Device of the one-world env that gives the graph its input shapes and joint limits (``cuda:0`` on a
+    machine whose Warp cannot compile CPU kernels); the exported graph is the same either way."""
 
 
 EXPORTABLE_TASKS = ("InHandAnyPose", "AxisRotation")
@@ -51,11 +55,12 @@ def export(args: ExportArgs) -> Path:
             f"{args.checkpoint} is a {cfg.task} policy; the ONNX frame interface covers the in-hand tasks "
             f"({', '.join(EXPORTABLE_TASKS)}): joint positions, targets, pad readings and the goal"
         )
-    cfg.scene.num_envs, cfg.scene.device = 1, "cpu"
+    cfg.scene.num_envs, cfg.scene.device = 1, args.device
     env = tacbpm_tasks.make_from_cfg(cfg)
-    obs = env.get_observations()
+    obs = env.get_observations().to("cpu")  # the graph is built and traced on the CPU, whatever the env's device
+    lower, upper = env.lower.cpu(), env.upper.cpu()
     module = build_exported(
-        args.checkpoint, obs, env_signature(env), lower=env.lower, upper=env.upper, ema=cfg.action.ema,
+        args.checkpoint, obs, env_signature(env), lower=lower, upper=upper, ema=cfg.action.ema,
         taxel_grid=env.taxel_grid,
     )  # fmt: skip
     meta = {
@@ -63,8 +68,8 @@ def export(args: ExportArgs) -> Path:
         "checkpoint": str(args.checkpoint),
         "joint_names": list(env.hand.joint_names),
         "pad_names": list(env.hand.fingertip_bodies),
-        "lower": env.lower.tolist(),
-        "upper": env.upper.tolist(),
+        "lower": lower.tolist(),
+        "upper": upper.tolist(),
         "ema": cfg.action.ema,
         "history": cfg.observation.history,
         "goal_dim": int(obs["goal"].shape[-1]),

@@ -95,7 +95,10 @@ class ResidualLatentActor(FeedForwardModel):
         self.policy = MLP(in_dim, z, list(hidden_dims), activation)
         scale_last_layer(self.policy, 0.0)
         with torch.no_grad():
-            prior_std = self._prior(self._h(obs))[1].exp().mean().item()
+            # the controller may still be on the CPU (a loaded checkpoint, moved by ``.to(device)`` after
+            # construction) while ``obs`` lives on the env's device
+            home = next(self.prior.parameters()).device
+            prior_std = self._prior(self._h(obs.to(home)))[1].exp().mean().item()
         self.log_std_z = nn.Parameter(
             torch.full((z,), float(torch.tensor(init_std_ratio * prior_std, device="cpu").log()))
         )
