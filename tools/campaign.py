@@ -19,7 +19,9 @@ that estimate; ``list`` shows it beside the YAML's and, for a landed unit, the m
     python tools/campaign.py lost UNIT --card "NVIDIA H100 80GB HBM3" --commit C --minutes 4.2 --why "..."
     python tools/campaign.py ledger                          # rewrite results/campaign.md, tables.md, README's table
 
-``run`` writes only to ``--out`` (at most 8 files: ``unit.json``, the log, and the kind's artifacts), stops its
+``run`` writes only to ``--out`` (at most 8 files: ``unit.json``, the log, the kind's artifacts and, where there is
+room, ``kernels.tar.xz``: the Warp modules the call compiled, which ``land`` merges into
+``results/campaign/kernels/`` for the next lease's kernel cache whatever the status), stops its
 training at ``call_seconds`` less what its evaluation needs, and refuses to start when ``--minutes-left`` (the
 GPU time the caller has left) is below the unit's estimate. ``unit.json`` holds the card, the commit, the GPU
 minutes the unit took, its headline number and the commands it ran. ``land`` checks everything before it
@@ -844,12 +846,28 @@ def run(args: argparse.Namespace) -> int:
         record |= {"status": "failed", "headline": str(e)}
     record["gpu_minutes"] = round((time.time() - start) / 60, 2)
     record |= call_timing(ctx["work"], ctx["log"], call_start=args.call_start or start, unit_start=start)
+    if args.device.startswith("cuda") and len([p for p in out.rglob("*") if p.is_file()]) + 2 <= MAX_FILES:
+        record["harvested_modules"] = sibling("cuda_kernels").harvest(warp_cache(), start, out / KERNELS)
     (out / "unit.json").write_text(json.dumps(record, indent=1))
     files = [p for p in out.rglob("*") if p.is_file()]
     if len(files) > MAX_FILES:
         raise CampaignError(f"{unit['name']} wrote {len(files)} files to --out; a call brings back {MAX_FILES}")
     print(f"{unit['name']}: {record['status']}: {record['headline']} ({record['gpu_minutes']} GPU min)")
     return 0 if record["status"] in ("landed", "partial") else 1
+
+
+KERNELS = "kernels.tar.xz"
+"""The Warp modules a GPU call compiled (``cuda_kernels.harvest``), beside its ``unit.json`` when there is room;
+``land`` merges them into ``results/campaign/kernels/`` for the next lease's kernel cache, whatever the status."""
+
+
+def warp_cache() -> Path:
+    """This process's Warp kernel cache (``$WARP_CACHE_PATH/<Warp version>``), where the units' children compile."""
+    import warp as wp
+
+    wp.config.quiet = True
+    wp.init()
+    return Path(wp.config.kernel_cache_dir)
 
 
 def call_timing(work: Path, log: Path, *, call_start: float, unit_start: float) -> dict:
@@ -895,7 +913,7 @@ NUMBER = int | float
 RECORD_FIELDS = {"unit": str, "status": str, "card": str, "commit": str, "gpu_minutes": NUMBER, "headline": str,
                  "command": str, "started": str}  # fmt: skip
 """A ``unit.json``'s fields (a landed unit's also ``result``); an attempt in the ledger is these and the extras."""
-ATTEMPT_EXTRAS = ("estimate_minutes", "first_step_s", "unit_start_s", "compiled_modules")
+ATTEMPT_EXTRAS = ("estimate_minutes", "first_step_s", "unit_start_s", "compiled_modules", "harvested_modules")
 """What a record may hold beside its fields that the ledger shows (records before the smoke unit lack them)."""
 SUMMARY_FIELDS = dict.fromkeys(
     ("attempts", "success", "success_ci", "success_wilson_low", "success_wilson_high", "steps", "drop"), NUMBER
@@ -1397,6 +1415,23 @@ def land_smoke(unit: dict, src: Path, record: dict, landing: Landing) -> None:
         landing.write(RECORDS / unit["name"] / name, (src / name).read_bytes())
 
 
+def land_kernels(path: Path, landing: Landing) -> None:
+    """The modules a call compiled (``kernels.tar.xz``, if it brought one), merged into their architecture's archive.
+
+    That is ``results/campaign/kernels/sm<arch>.tar.xz``; ``tools/cuda_kernels.py`` adds it to the next lease's cache.
+    """
+    if not path.is_file():
+        return
+    kernels = sibling("cuda_kernels")
+    try:
+        arch, _ = kernels.read_archive(path.read_bytes(), str(path))
+        dest = RECORDS / "kernels" / f"{arch}.tar.xz"
+        before = [dest.read_bytes()] if dest.is_file() else []
+        landing.write(dest, kernels.merge(*before, path.read_bytes()))
+    except ValueError as err:
+        raise CampaignError(str(err)) from None
+
+
 SMOKE_STAGE_FIELDS = {"stage": str, "exit": int, "seconds": NUMBER, "ok": bool, "last_line": str, "figures": dict}
 
 
@@ -1447,6 +1482,7 @@ def land(args: argparse.Namespace) -> int:
             records[unit["name"]] = record
     else:
         print(f"{unit['name']} {record['status']}: {record['headline']}; its attempt goes into the ledger only")
+    land_kernels(src / KERNELS, landing)
     log = src / "log.txt"
     if log.is_file():  # the call's log beside the record (kept for the record, not for next)
         when = f"_{record['started'][:19].replace(':', '')}" if unit.get("resumable") else ""  # one per call

@@ -11,6 +11,14 @@ lines then say "(cached)" (the campaign's units list those that say "(compiled)"
 module whose hash differs there (other options, a different Warp) is compiled as usual, so a stale folder costs
 nothing but its transfer.
 
+A CPU run cannot name every module a CUDA run loads: on a GPU the MuJoCo-Warp solver takes its tiled Cholesky
+and line-search kernels and the collision pipeline its CUDA narrow phases, and a module is loaded at each hash it
+has while kernels are still being added to it. So every campaign call on a GPU packs the module folders Warp
+compiled during it (:func:`harvest`, ``kernels.tar.xz`` beside its ``unit.json``), ``campaign.py land`` merges them
+into ``results/campaign/kernels/sm<arch>.tar.xz`` (:func:`merge`), and this tool adds those to what it compiles, so
+each lease compiles only what no earlier lease did (the first H200 smoke compiled 38 modules, 8 GPU-minutes' call
+spending ~4 of them on it: ``results/campaign/attempts.jsonl``).
+
     python tools/cuda_kernels.py --arch 90 --out .cache/cuda-kernels      # H100 / H200 (sm_90), every scene
     python tools/cuda_kernels.py --scenes in-hand,taxels                   # some of them
 """
@@ -34,6 +42,107 @@ SCENES = {
 
 LOAD_LINE = re.compile(r"Module (\S+) \w+ load on device '(cuda:\d+)' took [\d.]+ ms\s+\((\w+)\)")
 """Warp's line for a module loaded on a CUDA device: its name, the device, and ``cached`` or ``compiled``."""
+
+
+HARVESTED = Path(__file__).resolve().parents[1] / "results" / "campaign" / "kernels"
+"""Where the modules GPU calls compiled are kept, one ``sm<arch>.tar.xz`` per architecture."""
+MODULE_FILE = re.compile(r"wp_[\w.]+/wp_[\w.]+\.(meta|(sm\d+)\.(cubin|ptx))")
+"""A member of a kernel archive: a module folder's metadata or binary (``wp_<module>_<hash>/<file>``)."""
+
+
+def new_modules(cache: Path, since: float) -> list[Path]:
+    """The module folders holding CUDA binaries that Warp wrote into ``cache`` since ``since``.
+
+    ``cache`` is Warp's kernel cache for one Warp version; these are what a call compiled (an unpacked archive
+    keeps its folders' older times).
+    """
+    return sorted(
+        d for d in cache.glob("wp_*") if d.is_dir() and d.stat().st_mtime >= since and any(d.glob("*.sm*.cubin"))
+    )
+
+
+def harvest(cache: Path, since: float, dest: Path) -> int:
+    """Pack :func:`new_modules` as ``dest`` (tar.xz; none: no file); returns how many."""
+    import tarfile
+
+    modules = new_modules(cache, since)
+    if modules:
+        with tarfile.open(dest, "w:xz") as tar:
+            for module in modules:
+                for f in sorted(module.iterdir()):
+                    if MODULE_FILE.fullmatch(f"{module.name}/{f.name}"):
+                        tar.add(f, arcname=f"{module.name}/{f.name}")
+    return len(modules)
+
+
+def read_archive(data: bytes, what: str) -> tuple[str, dict[str, dict[str, bytes]]]:
+    """A kernel archive's architecture (``sm90``) and its modules (folder -> file -> bytes), checked.
+
+    Only module files (:data:`MODULE_FILE`), one architecture, every module with its metadata and a binary.
+
+    Raises:
+        ValueError: Naming ``what`` and the first member that is not so.
+    """
+    import io
+    import tarfile
+
+    modules: dict[str, dict[str, bytes]] = {}
+    arches = set()
+    try:
+        with tarfile.open(fileobj=io.BytesIO(data), mode="r:xz") as tar:
+            for m in tar.getmembers():
+                if m.isdir():
+                    continue
+                match = MODULE_FILE.fullmatch(m.name)
+                if not m.isfile() or not match:
+                    raise ValueError(f"{what}: {m.name!r} is not a Warp module's file (wp_<module>/<file>.meta|.cubin)")
+                if match.group(2):
+                    arches.add(match.group(2))
+                modules.setdefault(m.name.split("/")[0], {})[m.name.split("/")[1]] = tar.extractfile(m).read()
+    except (tarfile.TarError, EOFError, OSError) as err:
+        raise ValueError(f"{what}: not a readable tar.xz ({err})") from None
+    if len(arches) != 1:
+        raise ValueError(f"{what}: binaries for {sorted(arches) or 'no architecture'}, one architecture expected")
+    for name, files in modules.items():
+        if not any(f.endswith(".meta") for f in files) or not any(f.endswith((".cubin", ".ptx")) for f in files):
+            raise ValueError(f"{what}: module {name} lacks its metadata or its binary")
+    return arches.pop(), modules
+
+
+def merge(*archives: bytes) -> bytes:
+    """One archive of every module in ``archives`` (a module in several: the first's), as tar.xz bytes."""
+    import io
+    import tarfile
+
+    merged: dict[str, dict[str, bytes]] = {}
+    for i, data in enumerate(archives):
+        for name, files in read_archive(data, f"archive {i}")[1].items():
+            merged.setdefault(name, files)
+    buf = io.BytesIO()
+    with tarfile.open(fileobj=buf, mode="w:xz") as tar:
+        for name in sorted(merged):
+            for fname, content in sorted(merged[name].items()):
+                info = tarfile.TarInfo(f"{name}/{fname}")
+                info.size, info.mode = len(content), 0o644
+                tar.addfile(info, io.BytesIO(content))
+    return buf.getvalue()
+
+
+def add_harvested(out: Path, arch: int) -> int:
+    """Write the harvested modules for ``sm<arch>`` that ``out`` lacks into it; returns how many."""
+    path = HARVESTED / f"sm{arch}.tar.xz"
+    if not path.is_file():
+        return 0
+    _, modules = read_archive(path.read_bytes(), str(path))
+    added = 0
+    for name, files in modules.items():
+        if (out / name).is_dir():
+            continue
+        (out / name).mkdir(parents=True)
+        for fname, content in files.items():
+            (out / name / fname).write_bytes(content)
+        added += 1
+    return added
 
 
 def compiled_modules(log: str) -> list[str]:
@@ -88,11 +197,14 @@ def main() -> int:
             shutil.copy2(path, dest)
             for meta in path.parent.glob("*.meta"):
                 shutil.copy2(meta, dest)
+    compile_s = time.perf_counter() - t0
+    harvested = add_harvested(out, args.arch)
     size = sum(f.stat().st_size for f in out.rglob("*") if f.is_file())
     packed = pack(out)
     print(
-        f"{len(used)} modules of {', '.join(names)} compiled for sm_{args.arch} in {time.perf_counter() - t0:.0f} s "
-        f"-> {out} ({size / 2**20:.1f} MiB), {packed} ({packed.stat().st_size / 2**20:.1f} MiB)"
+        f"{len(used)} modules of {', '.join(names)} compiled for sm_{args.arch} in {compile_s:.0f} s, {harvested} "
+        f"more from GPU calls ({HARVESTED.name}/sm{args.arch}.tar.xz) -> {out} ({size / 2**20:.1f} MiB), {packed} "
+        f"({packed.stat().st_size / 2**20:.1f} MiB)"
     )
     return 0
 

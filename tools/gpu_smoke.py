@@ -234,7 +234,7 @@ def check_taxel_prior(ctx: Ctx, log: str) -> tuple[str | None, dict]:
     return (None if bundle.is_file() else "no prior.pt"), {}
 
 
-AUTO_LINE = re.compile(r"--num-envs auto: (\d+) worlds \(.*?about (\d+) MiB per 1k worlds")
+AUTO_LINE = re.compile(r"--num-envs auto: (\d+) worlds \(.*?about (\d+) MiB per 1k worlds(?: and (\d+) MiB fixed)?")
 
 
 def auto_envs_command(ctx: Ctx) -> list[str]:
@@ -249,8 +249,8 @@ def check_auto_envs(ctx: Ctx, log: str) -> tuple[str | None, dict]:
         return None, {"worlds": int(cpu.group(1))}
     if not m:
         return "no '--num-envs auto' line", {}
-    worlds, per_1k = int(m.group(1)), float(m.group(2))
-    figures = {"worlds": worlds, "estimate_mib": round(per_1k * worlds / 1000)}
+    worlds, per_1k, fixed = int(m.group(1)), float(m.group(2)), float(m.group(3) or 0)
+    figures = {"worlds": worlds, "estimate_mib": round(per_1k * worlds / 1000 + fixed)}
     peak = ctx.results.get("auto-envs", {}).get("device_peak_mib")
     if peak is not None:
         figures |= {"measured_mib": peak, "measured_over_estimate": round(peak / figures["estimate_mib"], 3)}
@@ -283,7 +283,7 @@ STAGES = [
     Stage(name="auto-envs", what="--num-envs auto on the card, one iteration of downstream_paper", timeout=180,
           command=auto_envs_command, check=check_auto_envs, alone=True),
     Stage(name="pipeline", what="tacbpm-pipeline --preset tiny: teachers, priors, downstream, table", timeout=420,
-          command=lambda c: c.module("pipeline", "--preset", "tiny", "--device", c.device, "--out",
+          command=lambda c: c.module("pipeline", "--preset", "tiny", "--device", c.device, "--jobs", "6", "--out",
                                      str(c.path("pipeline"))), check=check_pipeline),
     Stage(name="parity", what=f"the zoo teacher, {PARITY['attempts']} attempts, against the CPU", timeout=180,
           command=parity_command, check=check_parity),

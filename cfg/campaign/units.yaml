@@ -67,7 +67,8 @@ units:
   - name: gpu-smoke
     kind: smoke
     gate: true               # `next` picks nothing after it until it has landed (every stage passed)
-    minutes: 5.0
+    minutes: 6.5              # H200, 69eb445: auto-envs 109 s alone (38 modules compiling), the pipeline 291 s one stage
+                              # at a time (now --jobs 6), the other stages beside it ~30-60 s each
     what: every stage on CUDA at tiny size (tools/gpu_smoke.py), each under its own time-out; gates the queue
     jobs: 4                  # stages at once (the --num-envs auto stage alone)
   - name: substeps6

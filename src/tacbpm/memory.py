@@ -4,8 +4,9 @@ The estimate per 1000 worlds is the environment's device memory measured by ``to
 H100 (520 MiB per 1k worlds at 1024 worlds, ``results/bench_h100_3691091.json``: the largest per-world figure
 measured, fixed costs included) plus the training's rollout storage, counted from the run's horizon with
 :data:`STORAGE_FLOATS` observation, action and return values per world and step, twice (the storage and the
-minibatch being read). :data:`MARGIN` of the free memory is kept back for the CUDA context, the networks,
-the optimizer and allocator fragmentation. Not yet checked on a small card: the out-of-memory line says which
+minibatch being read), plus :data:`FIXED_MIB` for the CUDA context, the networks, the optimizer and the
+allocator's cache, measured on an H200. :data:`MARGIN` of the free memory is kept back for fragmentation and
+what the estimate misses. Not yet checked on a small card: the out-of-memory line says which
 count would fit by the same estimate, so a run that does not fit says what to try.
 """
 
@@ -20,6 +21,16 @@ STORAGE_FLOATS = 1024
 actions, log-probabilities, values, returns: ~700 for the default hand), rounded up."""
 MARGIN = 0.15
 """Share of the free device memory not planned for."""
+FIXED_MIB = 1300.0
+"""Device memory of a training process besides its worlds and rollout [MiB]. The first H200 smoke (69eb445,
+``results/campaign/attempts.jsonl``) measured 6043 MiB at nvidia-smi's peak for one iteration of downstream_paper at
+8192 worlds, where the per-world figures give 4768; the whole gap is counted as fixed, so below 8192 worlds (the
+largest count ``auto`` picks at the presets) the estimate errs high."""
+
+
+def planned_worlds(free_mib: float, num_steps: int) -> int:
+    """Worlds that ``free_mib`` of device memory holds by the estimate (the margin kept back)."""
+    return max(0, int((free_mib * (1 - MARGIN) - FIXED_MIB) / mib_per_1k_worlds(num_steps) * 1000))
 
 
 def mib_per_1k_worlds(num_steps: int) -> float:
@@ -68,17 +79,18 @@ def fit_num_envs(
         return configured, f"--num-envs auto: {configured} worlds (the config's; on {device} no device memory to plan)"
     free, total = free_device_mib(device)
     per_1k = mib_per_1k_worlds(num_steps)
-    fits = int(free * (1 - MARGIN) / per_1k * 1000)
+    fits = planned_worlds(free, num_steps)
     for n in range(min(configured, fits) // step * step, 0, -step):
         if valid(n):
             return n, (
                 f"--num-envs auto: {n} worlds ({free / 1024:.1f} of {total / 1024:.1f} GiB free on {device}; about "
-                f"{per_1k:.0f} MiB per 1k worlds, {100 * MARGIN:.0f} % kept back; the config asks for {configured})"
+                f"{per_1k:.0f} MiB per 1k worlds and {FIXED_MIB:.0f} MiB fixed, {100 * MARGIN:.0f} % kept back; the "
+                f"config asks for {configured})"
             )
     raise ValueError(
         f"--num-envs auto: {free / 1024:.1f} GiB free on {device} fit about {fits} worlds (at {per_1k:.0f} MiB per "
-        f"1k), and no count up to {min(configured, fits)} suits the config's batch sizes; free the device or lower "
-        "--agent.mini-batch-size"
+        f"1k and {FIXED_MIB:.0f} fixed), and no count up to {min(configured, fits)} suits the config's batch sizes; "
+        "free the device or lower --agent.mini-batch-size"
     )
 
 
@@ -129,7 +141,7 @@ def out_of_memory_line(err: BaseException, *, num_steps: int = 16) -> str:
     torch.cuda.empty_cache()
     device = f"cuda:{torch.cuda.current_device()}"
     free, total = free_device_mib(device)
-    fits = int(free * (1 - MARGIN) / mib_per_1k_worlds(num_steps) * 1000)
+    fits = planned_worlds(free, num_steps)
     first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
     return (
         f"out of device memory ({first[:120]}); {free / 1024:.1f} of {total / 1024:.1f} GiB of {device} are free now, "

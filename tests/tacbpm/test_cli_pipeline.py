@@ -1,6 +1,7 @@
 """CLI smoke tests on CPU: eight tiny teachers -> distillation -> downstream variants -> evaluation."""
 
 import os
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -295,3 +296,68 @@ def test_a_taxel_prior_distils_trains_evaluates_and_exports_with_the_grids(pipel
             worst = max(worst, float(np.abs(target - env.joint_target.numpy()).max()))
         assert worst <= 1e-5, name
         assert pressed > 0, "the grids never saw contact: the parity check says nothing about them"
+
+
+class FakeStages:
+    """``Pipeline.stage`` without training: each stage sleeps, leaves a checkpoint file and records when it ran."""
+
+    def __init__(self, fail: dict | None = None):
+        self.spans, self.fail = {}, fail or {}
+
+    def __call__(self, pipe, name, module, args, budget_flag):
+        import time
+
+        start = time.monotonic()
+        time.sleep(0.3)
+        self.spans[name] = (start, time.monotonic())
+        if name in self.fail:
+            raise self.fail[name]
+        run = pipe.out / "runs" / name
+        run.mkdir(parents=True, exist_ok=True)
+        (run / "model_1.pt").touch()
+        return run
+
+    def most_at_once(self):
+        edges = sorted([(s, 1) for s, _ in self.spans.values()] + [(e, -1) for _, e in self.spans.values()])
+        running = most = 0
+        for _, step in edges:
+            running += step
+            most = max(most, running)
+        return most
+
+
+@pytest.mark.parametrize("jobs", [1, 3, 6])
+def test_jobs_run_the_downstream_stages_at_once_and_give_the_same_policies(tmp_path, monkeypatch, jobs):
+    from tacbpm.cli import pipeline as pipeline_cli
+
+    fake = FakeStages()
+    monkeypatch.setattr(pipeline_cli.Pipeline, "stage", lambda self, *a: fake(self, *a))
+    pipe = pipeline_cli.Pipeline(pipeline_cli.PipelineArgs(out=str(tmp_path / "p"), jobs=jobs))
+    policies = pipe.downstream(tmp_path / "prior.pt")
+    assert list(policies) == list(pipeline_cli.DOWNSTREAM)
+    for variant, per in policies.items():
+        assert {o: Path(c).parent.name for o, c in per.items()} == {o: f"{variant}_{o}" for o in per}
+    assert len(fake.spans) == 6 and fake.most_at_once() == jobs
+    fake.spans.clear()
+    priors = pipe.priors(tmp_path / "teachers")
+    assert list(priors) == ["prior", "prior_no_tactile"] and fake.most_at_once() == min(jobs, 2)
+
+
+def test_a_failed_stage_lets_the_ones_beside_it_finish_and_a_signal_stop_is_raised_first(tmp_path, monkeypatch):
+    from tacbpm.cli import pipeline as pipeline_cli
+
+    failed = subprocess.CalledProcessError(1, "tacbpm-train (stage 'main_multi')")
+    fake = FakeStages(fail={"main_multi": failed})
+    monkeypatch.setattr(pipeline_cli.Pipeline, "stage", lambda self, *a: fake(self, *a))
+    pipe = pipeline_cli.Pipeline(pipeline_cli.PipelineArgs(out=str(tmp_path / "p"), jobs=2))
+    with pytest.raises(subprocess.CalledProcessError) as err:
+        pipe.downstream(tmp_path / "prior.pt")
+    assert err.value is failed and len(fake.spans) == 6  # every stage ran to its end
+    stop = pipeline_cli.PipelineStopped(signal.SIGTERM, "scratch_multi")
+    fake = FakeStages(fail={"main_multi": failed, "scratch_multi": stop})
+    monkeypatch.setattr(pipeline_cli.Pipeline, "stage", lambda self, *a: fake(self, *a))
+    with pytest.raises(pipeline_cli.PipelineStopped) as err:
+        pipe.downstream(tmp_path / "prior.pt")
+    assert err.value is stop
+    code = pipeline_cli.main(["--out", str(tmp_path / "q"), "--jobs", "0"])
+    assert code == 2

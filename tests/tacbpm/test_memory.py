@@ -39,6 +39,16 @@ def test_auto_keeps_the_config_where_it_fits_and_shrinks_it_where_not(monkeypatc
     assert memory.fit_num_envs("cuda:0", 32768, num_steps=16, step=8, valid=valid_for(teacher, 8))[0] > 2 * 0.95 * n
 
 
+def test_the_estimate_covers_what_the_h200_smoke_measured():
+    """69eb445's smoke: one iteration of downstream_paper at 8192 worlds peaked at 6043 MiB (nvidia-smi), where the
+    per-world figures alone said 4768 (``results/campaign/attempts.jsonl``, ``results/campaign/logs/``)."""
+    from tacbpm.config_io import read_preset
+
+    horizon = read_preset("downstream_paper")["agent"]["num_steps_per_env"]
+    estimate = memory.mib_per_1k_worlds(horizon) * 8.192 + memory.FIXED_MIB
+    assert 6043 <= estimate <= 1.1 * 6043
+
+
 def test_auto_respects_the_batch_sizes_and_says_when_nothing_fits(monkeypatch):
     paper = AgentCfg(num_steps_per_env=8, mini_batch_size=32768)  # batches of 8 x N must split into 32768s
     card(monkeypatch, 4.5, 8)
@@ -61,7 +71,7 @@ def test_out_of_memory_is_recognised_and_named_with_what_fits(monkeypatch):
     monkeypatch.setattr(torch.cuda, "empty_cache", lambda: None)
     monkeypatch.setattr(torch.cuda, "current_device", lambda: 0)
     line = memory.out_of_memory_line(RuntimeError("Failed to allocate 123 bytes on device 'cuda:0'"))
-    assert "3.0 of 12.0 GiB of cuda:0 are free now, about 4048 worlds" in line and "--num-envs auto" in line
+    assert "3.0 of 12.0 GiB of cuda:0 are free now, about 2032 worlds" in line and "--num-envs auto" in line
 
 
 def test_auto_on_the_cpu_keeps_the_config_and_logs_it(capsys):

@@ -417,6 +417,31 @@ def test_a_ctrl_c_to_the_group_reaches_a_forwarded_child_once(repo_root):
     assert proc.wait(timeout=30) == 1  # the child's count of SIGINTs, passed on as the parent's exit code
 
 
+PARALLEL_PARENT = """
+import sys, threading
+from tacbpm.runners.stop import ForwardedSignals
+codes = {}
+with ForwardedSignals() as signals:
+    def one(name):
+        codes[name] = signals.run([sys.executable, "-c", sys.argv[1]], prefix=f"[{name}] ")
+    threads = [threading.Thread(target=one, args=(n,)) for n in ("a", "b")]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+sys.exit(10 * codes["a"] + codes["b"])
+"""
+
+
+def test_a_ctrl_c_to_the_group_reaches_each_of_the_children_running_at_once(repo_root):
+    """``tacbpm-pipeline --jobs``: every stage running gets the signal once, and its lines carry its name."""
+    proc = subprocess.Popen([sys.executable, "-c", PARALLEL_PARENT, COUNTING_CHILD], cwd=repo_root,
+                            stdout=subprocess.PIPE, text=True, start_new_session=True)  # fmt: skip
+    assert sorted(proc.stdout.readline() for _ in range(2)) == ["[a] ready\n", "[b] ready\n"]
+    os.killpg(proc.pid, signal.SIGINT)
+    assert proc.wait(timeout=30) == 11  # one SIGINT each (a child's count is its exit code)
+
+
 def test_sigterm_to_the_pipeline_saves_its_stage_and_a_rerun_continues_it(repo_root, tmp_path):
     """Was: the pipeline died in 0.1 s without a line (rc -15), its stage trained on as an orphan, and
     pipeline.yaml named no run folder, so the rerun started the stage over."""

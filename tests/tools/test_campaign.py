@@ -773,3 +773,30 @@ def test_the_smoke_unit_lands_only_when_every_stage_passed_and_holds_the_queue_t
     assert "| also | also | 0 |" in (root / "results" / "campaign" / "smoke-tiny" / "smoke.md").read_text()
     ledger = (root / "results" / "campaign.md").read_text()
     assert "| smoke-tiny | failed | NVIDIA H100 80GB HBM3 |" in ledger and "| smoke-tiny | landed |" in ledger
+
+
+def test_the_modules_a_call_compiled_land_with_its_attempt_and_merge_into_the_kernel_archive(
+    repo_root, landing_repo, tmp_path
+):
+    """Even a failed smoke brings its compiled modules: the next lease's cache holds them."""
+    sys.path.insert(0, str(repo_root / "tools"))
+    import cuda_kernels as ck
+    from test_cuda_kernels import fake_module
+
+    root, commit = landing_repo
+    for i, names in enumerate((["a", "b"], ["b", "c"])):
+        out = fake_unit_output(tmp_path / f"out{i}", "smoke-tiny", commit, status="failed")
+        cache = tmp_path / f"cache{i}"
+        for name in names:
+            fake_module(cache, name)
+        assert ck.harvest(cache, 0.0, out / c.KERNELS) == 2
+        done = campaign(repo_root, root, "land", "smoke-tiny", str(out))
+        assert "results/campaign/kernels/sm90.tar.xz" in done.stdout.split("commit these:", 1)[1].split()
+        commit_all(root, f"attempt {i}")
+    arch, modules = ck.read_archive((root / "results" / "campaign" / "kernels" / "sm90.tar.xz").read_bytes(), "x")
+    assert arch == "sm90" and sorted(modules) == ["wp_a_abc1234", "wp_b_abc1234", "wp_c_abc1234"]
+    out = fake_unit_output(tmp_path / "bad", "smoke-tiny", commit, status="failed")
+    (out / c.KERNELS).write_bytes(b"garbage")
+    refused = campaign(repo_root, root, "land", "smoke-tiny", str(out), ok=False)
+    assert refused.returncode == 2 and "not a readable tar.xz" in refused.stderr
+    assert git(root, "status", "--porcelain") == ""  # nothing written

@@ -4,6 +4,7 @@
     tacbpm-pipeline --preset fast --device cuda:0          # same protocol, ~1 h of one H100
     tacbpm-pipeline --preset paper --device cuda:0 --max-stage-seconds 540   # one <= 10-min slice per call
     tacbpm-pipeline --preset fast --device cuda:0 --teachers runs/InHandAnyPose/<teachers-run>  # trained teachers
+    tacbpm-pipeline --preset tiny --device cuda:0 --jobs 6   # independent stages at once (one process each)
 
 Stages: eight sphere teachers → the tactile prior and the no-tactile prior → downstream ``main``,
 ``frozen-decoder`` and ``scratch`` on block_03 and Multi → evaluation tables in ``<out>/results``.
@@ -15,6 +16,14 @@ when its newest checkpoint reached the run's budget (iterations, or env steps fo
 A stage's run folder is recorded before its child process starts (``--run-dir``), and SIGINT/SIGTERM (Ctrl-C, a
 scheduler's preemption) are forwarded to the child, which saves its iteration in flight; the pipeline waits
 for it, records the state and exits with one line and 130/143, so a preemption never costs a stage.
+
+``--jobs N`` runs stages that do not depend on each other at the same time, each its own process on the same
+device: the two priors, then the six downstream runs (each of their output lines is printed with ``[<stage>]``
+before it). At the tiny preset a stage is mostly its process's start (imports, kernel loads, graph capture), so
+on a GPU the six downstream runs take about as long as one; a ``fast`` or ``paper`` stage fills a card on its own,
+so keep ``--jobs 1`` there unless the card has room for several. A stage that fails lets the others running beside
+it finish (their checkpoints are kept) before the pipeline stops with its error; a signal reaches every stage
+running, each saves, and the rerun continues them all.
 """
 
 from __future__ import annotations
@@ -22,7 +31,10 @@ from __future__ import annotations
 import signal
 import subprocess
 import sys
+import threading
 import time
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
@@ -83,6 +95,8 @@ class PipelineArgs:
     teachers: str | None = None
     """Trained teachers to use instead of the teachers stage: an eight-teacher run folder or a folder of
     ``teacher_<object>.pt`` files (``tools/zoo.py teachers``)."""
+    jobs: int = 1
+    """Stages run at once where they do not depend on each other (the two priors; the six downstream runs)."""
 
 
 class PipelineStopped(Exception):  # noqa: N818 (it is what happened, not an error)
@@ -132,7 +146,10 @@ class Pipeline:
     """Stage bookkeeping in ``<out>/pipeline.yaml``."""
 
     def __init__(self, args: PipelineArgs, signals: ForwardedSignals | None = None) -> None:
+        if args.jobs < 1:
+            raise ValueError(f"--jobs must be at least 1, got {args.jobs}")
         self.args, self.p = args, PRESETS[args.preset]
+        self._lock = threading.RLock()  # the state file and its dicts, shared by --jobs' threads
         self.signals = signals or ForwardedSignals()
         self.out = Path(args.out).resolve()  # stage folders are recorded absolute: a rerun from anywhere finds them
         self.out.mkdir(parents=True, exist_ok=True)
@@ -160,7 +177,8 @@ class Pipeline:
                 self.state["runs"][name] = str(self.out / "runs" / TASK / Path(path).name)
 
     def _save(self) -> None:
-        atomic_write(self.state_path, yaml.safe_dump(self.state, sort_keys=False))
+        with self._lock:
+            atomic_write(self.state_path, yaml.safe_dump(self.state, sort_keys=False))
 
     def _common(self) -> list[str]:
         a = self.args
@@ -181,41 +199,64 @@ class Pipeline:
         in it when it holds none. A finished stage is recorded as such (``finished``); if its folder is gone later,
         the rerun says so instead of training it again.
         """
-        runs = self.state.setdefault("runs", {})
-        if name in self.state.get("finished", []) and not Path(runs[name]).is_dir():
-            raise ValueError(
-                f"{self.state_path} records stage '{name}' at {runs[name]}, which is not there: restore the folder "
-                f"(or remove the stage from {self.state_path.name} to train it again)"
-            )
-        if name in runs and run_finished(Path(runs[name])):
-            print(f"[{name}] done: {runs[name]}")
-            return Path(runs[name])
-        seconds = min(self.args.max_stage_seconds or float("inf"), self.seconds_left())
-        if seconds < 60:
-            raise StagePausedError(name)
-        limit = [budget_flag, f"{seconds:.0f}"] if seconds < float("inf") else []
-        self._check(name)
-        start = time.time()
-        if name in runs and list(Path(runs[name]).glob("model_*.pt")):
-            code = self._run(module, ["--resume", runs[name], *limit, "--no-progress"])
-        else:  # recorded before it starts; a stage stopped before its first checkpoint starts over in it
+        with self._lock:
+            runs = self.state.setdefault("runs", {})
+            if name in self.state.get("finished", []) and not Path(runs[name]).is_dir():
+                raise ValueError(
+                    f"{self.state_path} records stage '{name}' at {runs[name]}, which is not there: restore the "
+                    f"folder (or remove the stage from {self.state_path.name} to train it again)"
+                )
+            if name in runs and run_finished(Path(runs[name])):
+                print(f"[{name}] done: {runs[name]}")
+                return Path(runs[name])
+            seconds = min(self.args.max_stage_seconds or float("inf"), self.seconds_left())
+            if seconds < 60:
+                raise StagePausedError(name)
+            limit = [budget_flag, f"{seconds:.0f}"] if seconds < float("inf") else []
+            self._check(name)
+            resume = name in runs and bool(list(Path(runs[name]).glob("model_*.pt")))
             run = runs.setdefault(name, str(self.out / "runs" / TASK / run_dir_name(name)))
+            self._save()  # recorded before it starts; a stage stopped before its first checkpoint starts over in it
+        start = time.time()
+        if resume:
+            code = self._run(module, ["--resume", run, *limit, "--no-progress"], name)
+        else:
+            code = self._run(module, [*args, *self._common(), "--name", name, "--run-dir", run, *limit], name)
+        with self._lock:
+            self.timings[name] = self.timings.get(name, 0.0) + time.time() - start
             self._save()
-            code = self._run(module, [*args, *self._common(), "--name", name, "--run-dir", run, *limit])
-        self.timings[name] = self.timings.get(name, 0.0) + time.time() - start
-        self._save()
-        self._stopped(name, module, code, Path(runs[name]))
-        if not run_finished(Path(runs[name])):
+        self._stopped(name, module, code, Path(run))
+        if not run_finished(Path(run)):
             raise StagePausedError(name)
-        if name not in self.state.setdefault("finished", []):  # a finished stage's folder gone is named, not redone
-            self.state["finished"].append(name)
-            self._save()
-        return Path(runs[name])
+        with self._lock:
+            if name not in self.state.setdefault("finished", []):  # a finished stage's folder gone: named, not redone
+                self.state["finished"].append(name)
+                self._save()
+        return Path(run)
 
-    def _run(self, module: str, args: list[str]) -> int:
-        """``tacbpm-<module> args`` as a child the signals are forwarded to, until it exits; its exit code."""
-        print("$ tacbpm-" + module + " " + " ".join(args), flush=True)
-        return self.signals.run([sys.executable, "-m", f"tacbpm.cli.{module}", *args])
+    def _at_once(self, stages: list[tuple[str, Callable[[], Path]]]) -> dict[str, Path]:
+        """Each ``(name, start)``'s run folder, ``--jobs`` of them at a time (in order with ``--jobs 1``).
+
+        Every stage started runs to its end; then the first failure is raised: a signal's stop first (it names
+        the stage it stopped), else the first stage's error in the given order.
+        """
+        if self.args.jobs == 1:
+            return {name: start() for name, start in stages}
+        with ThreadPoolExecutor(max_workers=self.args.jobs, thread_name_prefix="stage") as pool:
+            futures = {name: pool.submit(start) for name, start in stages}
+        errors = [f.exception() for f in futures.values() if f.exception() is not None]
+        if errors:
+            raise next((e for e in errors if isinstance(e, PipelineStopped)), errors[0])
+        return {name: f.result() for name, f in futures.items()}
+
+    def _run(self, module: str, args: list[str], stage: str) -> int:
+        """``tacbpm-<module> args`` as a child the signals are forwarded to, until it exits; its exit code.
+
+        With ``--jobs`` above 1 its lines are printed with ``[<stage>]`` before them.
+        """
+        prefix = f"[{stage}] " if self.args.jobs > 1 else None
+        print(f"{prefix or ''}$ tacbpm-{module} {' '.join(args)}", flush=True)
+        return self.signals.run([sys.executable, "-m", f"tacbpm.cli.{module}", *args], prefix)
 
     def _check(self, stage: str) -> None:
         """Stop before ``stage`` if a signal came since the last stage.
@@ -292,23 +333,32 @@ class Pipeline:
         n, it = self.p["distill"]
         distill_preset = ["--preset", "distill_paper"] if self.p["paper_cfg"] else []
         sizes = ["--teachers", str(teachers), "--num-envs", str(n), "--max-iterations", str(it)]
-        priors = {}
-        for name, extra in (("prior", []), ("prior_no_tactile", ["--no-tactile"])):
-            run = self.stage(name, "distill", [*distill_preset, *sizes, *extra], "--distill.max-wall-time")
-            priors[name] = run / "prior.pt"
-        return priors
+        stages = [
+            (name, self._starter(name, "distill", [*distill_preset, *sizes, *extra], "--distill.max-wall-time"))
+            for name, extra in (("prior", []), ("prior_no_tactile", ["--no-tactile"]))
+        ]
+        return {name: run / "prior.pt" for name, run in self._at_once(stages).items()}
+
+    def _starter(self, name: str, module: str, args: list[str], budget_flag: str) -> Callable[[], Path]:
+        return lambda: self.stage(name, module, args, budget_flag)
 
     def downstream(self, prior: Path) -> dict[str, dict[str, str]]:
         """``main``, ``frozen-decoder`` and ``scratch`` on each downstream object: variant -> object -> checkpoint."""
         n, it = self.p["downstream"]
         downstream_preset = ["--preset", "downstream_paper"] if self.p["paper_cfg"] else []
-        policies: dict[str, dict[str, str]] = {}
+        stages = []
         for variant in DOWNSTREAM:
             for obj in DOWNSTREAM_OBJECTS:
                 flags = ["--object", obj, "--variant", variant, "--num-envs", str(n), "--max-iterations", str(it)]
                 flags += [] if variant == "scratch" else ["--prior", str(prior)]
-                run = self.stage(f"{variant}_{obj}", "train", [*downstream_preset, *flags], "--agent.max-wall-time")
-                policies.setdefault(variant, {})[obj] = str(latest_checkpoint(run))
+                name = f"{variant}_{obj}"
+                start = self._starter(name, "train", [*downstream_preset, *flags], "--agent.max-wall-time")
+                stages.append((name, start))
+        runs = self._at_once(stages)
+        policies: dict[str, dict[str, str]] = {}
+        for variant in DOWNSTREAM:
+            for obj in DOWNSTREAM_OBJECTS:
+                policies.setdefault(variant, {})[obj] = str(latest_checkpoint(runs[f"{variant}_{obj}"]))
         return policies
 
     def evaluate(self, policies: dict[str, dict[str, str]]) -> None:
@@ -326,7 +376,7 @@ class Pipeline:
             "--table", "transfer", "--runs", runs, "--objects", ",".join(DOWNSTREAM_OBJECTS),
             "--episodes", str(attempts), "--num-envs", str(envs), "--device", self.args.device,
             "--out", str(self.out / "results"), "--name", "transfer", "--overwrite",  # new checkpoints: a new table
-        ])  # fmt: skip
+        ], "eval")  # fmt: skip
         self._stopped("eval", "eval", code, None)
         self.timings["eval"] = time.time() - start
         self.state["evaluated"] = runs  # these checkpoints: a rerun does not evaluate them again

@@ -118,14 +118,15 @@ class StopRequest:
 
 
 class ForwardedSignals:
-    """Inside ``with ForwardedSignals() as signals:`` SIGINT, SIGTERM and SIGHUP go to the child :meth:`run` runs.
+    """Inside ``with ForwardedSignals() as signals:`` SIGINT, SIGTERM and SIGHUP go to the children :meth:`run` runs.
 
-    The child runs in a session of its own, so a Ctrl-C at the terminal (sent to the caller's process group)
-    reaches it once, through the caller: the first signal lets it save its iteration in flight and exit (the
-    caller goes on waiting for it), a second stops it at once, a third kills it. SIGHUP (the terminal closed) is
-    forwarded as SIGTERM. ``signum`` keeps the first signal, for the caller to stop before its next child; a
-    second signal while no child runs raises :class:`RunInterrupted` at once, and a child started after a signal
-    gets it as it starts.
+    Each child runs in a session of its own, so a Ctrl-C at the terminal (sent to the caller's process group)
+    reaches it once, through the caller: the first signal lets every running child save its iteration in flight
+    and exit (the caller goes on waiting for them), a second stops them at once, a third kills them. SIGHUP (the
+    terminal closed) is forwarded as SIGTERM. ``signum`` keeps the first signal, for the caller to stop before its
+    next child; a second signal while no child runs raises :class:`RunInterrupted` at once, and a child started
+    after a signal gets it as it starts. :meth:`run` may be called from several threads at once (the pipeline's
+    ``--jobs``): the signal reaches every child then running.
     """
 
     SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
@@ -134,43 +135,52 @@ class ForwardedSignals:
     def __init__(self) -> None:
         self.signum: int | None = None
         """The first signal received (``None``: none yet)."""
-        self.child: subprocess.Popen | None = None
-        """The child while it runs."""
+        self.children: set[subprocess.Popen] = set()
+        """The children running now."""
+        self._lock = threading.Lock()
         self._count = 0
         self._previous: dict[int, object] = {}
 
     def _handle(self, signum: int, _frame: FrameType | None) -> None:
         self.signum = self.signum or signum
         self._count += 1
-        child = self.child
-        if child is None or child.returncode is not None:
-            if self._count > 1:
-                raise RunInterrupted(self.signum)
-        elif self._count >= 3:
-            child.kill()
-        else:
-            self._forward(child, signum)
+        running = [c for c in list(self.children) if c.returncode is None]
+        if not running and self._count > 1:
+            raise RunInterrupted(self.signum)
+        for child in running:
+            if self._count >= 3:
+                child.kill()
+            else:
+                self._forward(child, signum)
 
     @staticmethod
     def _forward(child: subprocess.Popen, signum: int) -> None:
         child.send_signal(signal.SIGTERM if signum == signal.SIGHUP else signum)  # a hangup: save and stop
 
-    def run(self, cmd: list[str]) -> int:
+    def run(self, cmd: list[str], prefix: str | None = None) -> int:
         """Run ``cmd`` until it exits; returns its exit code.
 
-        If the caller fails meanwhile (a third signal, an error), the child gets SIGTERM and is waited for: it
-        saves and stops, never left behind as an orphan.
+        With ``prefix``, each line the child writes (stdout and stderr) is printed with ``prefix`` before it, so
+        children running at once can be told apart. If the caller fails meanwhile (a third signal, an error), the
+        child gets SIGTERM and is waited for: it saves and stops, never left behind as an orphan.
         """
-        self.child = subprocess.Popen(cmd, start_new_session=True)  # no terminal's signal reaches it directly
+        piped = {"stdout": subprocess.PIPE, "stderr": subprocess.STDOUT, "text": True} if prefix is not None else {}
+        child = subprocess.Popen(cmd, start_new_session=True, **piped)  # no terminal's signal reaches it directly
+        with self._lock:
+            self.children.add(child)
         if self.signum is not None:  # came while it started
-            self._forward(self.child, self.signum)
+            self._forward(child, self.signum)
         try:
-            return self.child.wait()
+            if prefix is not None:
+                for line in child.stdout:
+                    print(f"{prefix}{line}", end="" if line.endswith("\n") else "\n", flush=True)
+            return child.wait()
         finally:
-            if self.child.poll() is None:
-                self.child.terminate()
-                self.child.wait()
-            self.child = None
+            if child.poll() is None:
+                child.terminate()
+                child.wait()
+            with self._lock:
+                self.children.discard(child)
 
     def __enter__(self) -> ForwardedSignals:
         if threading.current_thread() is threading.main_thread():
