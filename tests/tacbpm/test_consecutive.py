@@ -61,6 +61,8 @@ def test_a_policy_that_never_reaches_a_goal_has_none_and_the_table_says_so():
     assert summary["at_cap"] == 0.5 and summary["consecutive"] == 30.0
 
 
+# 16 s; the consecutive-goal counting is unit-tested above on a scripted episode
+@pytest.mark.slow
 def test_the_zoo_teacher_reaches_goals_in_a_row(tmp_path, capsys):
     from tacbpm.cli import eval as eval_cli
 

@@ -4,7 +4,11 @@ import json
 import subprocess
 import sys
 
+import pytest
 
+
+# 34 s; the GPU smoke runs the tool every lease (its host-syncs stage)
+@pytest.mark.slow
 def test_bench_env_runs_on_cpu_and_writes_json(tmp_path, repo_root):
     out = tmp_path / "bench.json"
     cmd = [

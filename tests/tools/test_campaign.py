@@ -101,6 +101,8 @@ def test_teachers_unit_runs_lands_and_next_moves_on(repo_root, landing_repo, tmp
     assert campaign(repo_root, root, "next").stdout.strip() == "ab-tiny"
 
 
+# 34 s; the eval kind's table and its landing checks stay in the default suite (fake outputs, test_land_*)
+@pytest.mark.slow
 def test_eval_unit_evaluates_what_its_input_landed_and_lands_the_table(repo_root, landing_repo, tmp_path, tiny_run):
     root, commit = landing_repo
     out, work = tmp_path / "eval-tiny", str(tmp_path / "work")
@@ -179,6 +181,8 @@ def test_prior_and_downstream_units_run_on_the_landed_zoo_and_land(repo_root, la
     assert "Seen Avg." in evaluated["headline"] and "Unseen Avg." in evaluated["headline"]
 
 
+# 88 s (three calls of a real run); a partial landing's state checks stay in the default suite (test_land_refuses_*)
+@pytest.mark.slow
 def test_a_resumable_unit_lands_each_call_and_resumes_its_run(repo_root, landing_repo, tmp_path):
     """A call that ends before the budget lands its policy and the run's state; the next resumes it, the last lands."""
     root, commit = landing_repo

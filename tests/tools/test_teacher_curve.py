@@ -4,6 +4,8 @@ import csv
 import subprocess
 import sys
 
+import pytest
+
 
 def curve(repo_root, *args):
     done = subprocess.run(
@@ -13,6 +15,8 @@ def curve(repo_root, *args):
     return done.stdout
 
 
+# 28 s (evaluates each saved iteration of a run)
+@pytest.mark.slow
 def test_curve_rows_follow_the_run_and_are_cached(repo_root, tmp_path, tiny_run):
     run = tiny_run  # read only: the curve and its cache go to tmp_path
     ckpts = sorted(run.glob("model_*.pt"), key=lambda p: int(p.stem.split("_")[1]))
