@@ -276,6 +276,12 @@ class CurriculumCfg:
     """One curriculum per object of the scene (the strided teacher partitions), else one for all worlds."""
 
 
+DELAYS = ("obs_delay", "tactile_delay", "taxel_delay", "action_delay")
+"""The latency ranges of :class:`RandomizationCfg`, in control steps."""
+MAX_DELAY = 20
+"""The longest delay a range may reach [control steps] (1 s at 20 Hz)."""
+
+
 @dataclass(kw_only=True)
 class RandomizationCfg:
     """Domain randomization; each group is switchable. Physical properties are drawn per world at start-up."""
@@ -300,6 +306,19 @@ class RandomizationCfg:
     """Joint-position noise [rad] added to cached grasps at reset."""
     reset_object_noise: float = 0.001
     """Object-position noise [m] added to cached grasps at reset."""
+    obs_delay: tuple[int, int] = (0, 0)
+    """Delay [control steps] of the joint positions the policy reads (and of a task's other measured frame terms,
+    e.g. the grasp task's palm pose and keypoints), drawn per world at each reset, uniform over the range with both
+    ends included; ``(0, 0)``: none. The previous targets are the controller's own and never late; privileged and
+    critic-only state is not delayed (:mod:`tacbpm_tasks.mdp.delays`)."""
+    tactile_delay: tuple[int, int] = (0, 0)
+    """Delay [control steps] of the pad forces and contact positions the policy reads, drawn like ``obs_delay``
+    (tactile arrays usually lag the encoders)."""
+    taxel_delay: tuple[int, int] = (0, 0)
+    """Delay [control steps] of the taxel grids (``student_taxels``), drawn like ``obs_delay``."""
+    action_delay: tuple[int, int] = (0, 0)
+    """Delay [control steps] between the policy's action and the servo targets it sets, drawn like ``obs_delay``;
+    during the first steps of an episode the hand holds its start targets."""
 
 
 @dataclass(kw_only=True)
@@ -455,6 +474,10 @@ class EnvCfg:
         ranges = {f"randomization.{n}": getattr(self.randomization, n) for n in names}
         ranges["tactile.gain_range"] = self.tactile.gain_range
         checks += [(0.0 < lo <= hi, key, "needs 0 < low <= high") for key, (lo, hi) in ranges.items()]
+        for name in DELAYS:
+            lo, hi = getattr(self.randomization, name)
+            ok = all(isinstance(v, int) and not isinstance(v, bool) for v in (lo, hi)) and 0 <= lo <= hi <= MAX_DELAY
+            checks.append((ok, f"randomization.{name}", f"needs whole control steps 0 <= low <= high <= {MAX_DELAY}"))
         for ok, key, why in checks:
             if not ok:
                 raise ValueError(f"invalid env config: {key} {why}")

@@ -272,10 +272,18 @@ def test_servo_and_tactile_calibration_recover_known_values(tmp_path):
     assert env._joint_ke[0, j].item() == pytest.approx(fit["index_pip"]["kp"], rel=1e-6)
 
 
-def test_dry_run_from_a_recorded_rollout_reproduces_the_simulated_targets(exported, tmp_path):
+@pytest.mark.parametrize("delays", [None, {"obs_delay": [1, 3], "tactile_delay": [0, 2]}, {"action_delay": [1, 1]}])
+def test_dry_run_from_a_recorded_rollout_reproduces_the_simulated_targets(exported, tmp_path, delays):
+    """With observation and tactile delays the runtime is fed the frames as late as the policy read them (the
+    rollout keeps each world's delays); a rollout with an action delay is refused by name."""
     import socket
 
     _, ckpt, onnx_path = exported
+    if delays is not None:  # the same policy, its env config with the delays on
+        payload = torch.load(ckpt, weights_only=False)
+        payload["config"]["env"]["randomization"].update(delays)
+        ckpt = tmp_path / "model_0.pt"
+        torch.save(payload, ckpt)
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
@@ -299,9 +307,32 @@ def test_dry_run_from_a_recorded_rollout_reproduces_the_simulated_targets(export
     ]
     run = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert run.returncode == 0, run.stderr[-3000:]
+    if delays is not None and "action_delay" in delays:
+        with pytest.raises(ValueError, match="recorded with an action delay of 1 steps"):
+            DeployRuntime(onnx_path).dry_run(rollout)
+        return
     ours, recorded = DeployRuntime(onnx_path).dry_run(rollout)
     assert len(ours) >= 5 and ours.shape == recorded.shape
     assert np.abs(ours - recorded).max() <= 1e-5
+    if delays is not None:  # the runtime fed the frames undelayed would not reproduce them
+        from tacbpm.logging.rollout import read_rollout
+
+        steps = read_rollout(rollout)[1]
+        assert np.asarray(steps[0]["delays"])[0, 0] in (1, 2, 3)
+        for step in steps:
+            step.pop("delays")
+        undelayed = tmp_path / "undelayed.mcap"
+        from tacbpm.logging.rollout import RolloutWriter
+
+        config, _, episodes = read_rollout(rollout)
+        writer = RolloutWriter(undelayed, config)
+        for step in steps:
+            writer.step(step.pop("step"), step.pop("time"), **step)
+        for e in episodes:
+            writer.episode(e["step"], e["world"], success=e["success"], drop=e["drop"], length=e["length"])
+        writer.close()
+        ours, recorded = DeployRuntime(onnx_path).dry_run(undelayed)
+        assert np.abs(ours - recorded).max() > 1e-3
 
 
 def test_export_on_a_full_disk_names_the_graph_and_leaves_no_partial_file(exported, tmp_path, capsys, monkeypatch):

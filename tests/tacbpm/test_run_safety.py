@@ -435,8 +435,8 @@ sys.exit(10 * codes["a"] + codes["b"])
 
 def test_a_ctrl_c_to_the_group_reaches_each_of_the_children_running_at_once(repo_root):
     """``tacbpm-pipeline --jobs``: every stage running gets the signal once, and its lines carry its name."""
-    proc = subprocess.Popen([sys.executable, "-c", PARALLEL_PARENT, COUNTING_CHILD], cwd=repo_root,
-                            stdout=subprocess.PIPE, text=True, start_new_session=True)  # fmt: skip
+    cmd = [sys.executable, "-c", PARALLEL_PARENT, COUNTING_CHILD]
+    proc = subprocess.Popen(cmd, cwd=repo_root, stdout=subprocess.PIPE, text=True, start_new_session=True)
     assert sorted(proc.stdout.readline() for _ in range(2)) == ["[a] ready\n", "[b] ready\n"]
     os.killpg(proc.pid, signal.SIGINT)
     assert proc.wait(timeout=30) == 11  # one SIGINT each (a child's count is its exit code)

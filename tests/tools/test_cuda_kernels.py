@@ -79,11 +79,14 @@ def test_a_call_harvests_only_the_modules_it_compiled_and_archives_merge_without
     assert ck.add_harvested(out, 80) == 0  # no archive for that architecture
 
 
-@pytest.mark.parametrize(
-    ("member", "problem"),
-    [("../evil.meta", "is not a Warp module's file"), ("wp_x_1/wp_x_1.sm90.cubin", "lacks its metadata"),
-     ("wp_x_1/run.sh", "is not a Warp module's file")],
-)  # fmt: skip
+BAD_MEMBERS = {
+    "../evil.meta": "is not a Warp module's file",
+    "wp_x_1/wp_x_1.sm90.cubin": "lacks its metadata",
+    "wp_x_1/run.sh": "is not a Warp module's file",
+}
+
+
+@pytest.mark.parametrize(("member", "problem"), BAD_MEMBERS.items())
 def test_a_kernel_archive_with_anything_but_module_files_is_refused_by_name(tmp_path, member, problem):
     import io
     import tarfile

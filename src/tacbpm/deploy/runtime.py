@@ -199,28 +199,46 @@ class DeployRuntime:
 
         Each recorded frame (joints, processed tactile, goal) goes through :meth:`step` with the frame
         history of the recording (the targets the simulation actually sent), and the result is compared
-        with the target the simulation sent next. Steps where the episode ended are skipped.
+        with the target the simulation sent next. Steps where the episode ended are skipped. A rollout
+        recorded with ``randomization.obs_delay`` or ``tactile_delay`` on carries each world's delays
+        (``delays``); its frames are fed as late as the policy read them (an episode's first frame until it
+        has enough of its own), so the runtime's history is the simulation's.
 
         Returns:
             (targets the runtime computes, targets recorded in simulation), each (steps, J).
+
+        Raises:
+            ValueError: For a rollout recorded with an action delay (the runtime sends each target at once).
         """
         from tacbpm.logging.rollout import read_rollout
 
         config, steps, episodes = read_rollout(rollout)
+        steps = list(steps)
         coords = config.get("joint_coords", list(range(self.J)))
         ended = {e["step"] for e in episodes if e["world"] == world}
         ours, recorded = [], []
-        self._hist = None
-        for frame, nxt in itertools.pairwise(steps):
-            q = np.asarray(frame["joint_q"], dtype=np.float32)[world][coords]
-            u = np.asarray(frame["joint_targets"], dtype=np.float32)[world]
+        self._hist, start = None, 0
+        for i, (frame, nxt) in enumerate(itertools.pairwise(steps)):
+            obs_delay, tactile_delay, _, action_delay = (
+                (int(d) for d in np.asarray(frame["delays"])[world]) if "delays" in frame else (0, 0, 0, 0)
+            )
+            if action_delay:
+                raise ValueError(
+                    f"{rollout}: recorded with an action delay of {action_delay} steps (world {world}); the runtime "
+                    "sends each target at once: record the dry run's rollout with randomization.action_delay (0, 0)"
+                )
             if self._hist is None or frame["step"] in ended:
-                self.reset(q, u)  # a new episode: the history starts full of its first frame
+                start = i  # a new episode: its delay lines (and the history) start full of its first frame
+            seen, felt = steps[max(start, i - obs_delay)], steps[max(start, i - tactile_delay)]
+            q = np.asarray(seen["joint_q"], dtype=np.float32)[world][coords]
+            u = np.asarray(frame["joint_targets"], dtype=np.float32)[world]  # its own targets: never late
+            if start == i:
+                self.reset(q, u)
             self._hist["prev_targets"][-1] = u  # the target the simulation sent for this frame
             target = self.step(
                 q,
-                np.asarray(frame["tactile_force"])[world],
-                np.asarray(frame["tactile_position"])[world],
+                np.asarray(felt["tactile_force"])[world],
+                np.asarray(felt["tactile_position"])[world],
                 np.asarray(frame["goal"])[world],
                 processed_tactile=True,
             )

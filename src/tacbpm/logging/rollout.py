@@ -8,7 +8,8 @@ Topics (JSON messages, explicit JSON schemas):
   position [m] + quaternion xyzw), ``goal`` (the policy's goal input: rotation object → goal, or the axis
   command), ``goal_orientation`` (in-hand: the goal orientation, palm frame), ``tactile_force`` [N] (N, 5)
   and ``tactile_position`` [m] (N, 5, 3) in the pads' frames; with taxel grids on also ``taxels`` [N]
-  (N, 5, rows, cols, 3): pressure, shear along the grid's rows and columns.
+  (N, 5, rows, cols, 3): pressure, shear along the grid's rows and columns; with ``randomization.*_delay`` on
+  also ``delays`` (N, 4): each world's observation, tactile, taxel and action delay [control steps].
 - ``/rollout/episode``: one event per finished episode (world, success, drop, length).
 - ``/rollout/taxels/world_<w>``: with taxel grids on, for the first :attr:`RolloutWriter.image_worlds` worlds,
   the picture of the five grids (heat maps and shear arrows) as ``foxglove.RawImage`` (rgb8), which
@@ -51,6 +52,7 @@ STEP_SCHEMA = {
         "tactile_force": _matrix(2),
         "tactile_position": _matrix(3),
         "taxels": _matrix(5),
+        "delays": {**_matrix(2), "description": "per world: obs, tactile, taxel, action delay [control steps]"},
     },
     "required": ["step", "time", "joint_q"],
 }

@@ -25,6 +25,7 @@ from tacbpm_tasks.config import EnvCfg, resolve_device
 from tacbpm_tasks.mdp import events
 from tacbpm_tasks.mdp import observations as obs_terms
 from tacbpm_tasks.mdp.actions import JointTargetAction
+from tacbpm_tasks.mdp.delays import Latency
 from tacbpm_tasks.mdp.episode_stats import EpisodeStats
 from tacbpm_tasks.mdp.grasps import load_grasps
 from tacbpm_tasks.mdp.rewards import make_reward_terms
@@ -163,6 +164,10 @@ class TactileHandEnv(VecEnv):
         self.stats = EpisodeStats(N, dev)
         """Sums of what finished episodes and attempts measured (read by :meth:`pop_episode_log`)."""
         self._nonfinite_count = torch.zeros((), dtype=torch.long, device=dev)
+        self.latency = Latency(self.cfg.randomization, N, dev)
+        """Per-world observation, tactile, taxel and action delays (``randomization.*_delay``; none by default)."""
+        self._taxel_obs: torch.Tensor | None = None
+        """The taxel grids as the policy reads them (delayed by ``taxel_delay``), (N, pads * rows * cols * 3)."""
 
     def _make_terms(self) -> None:
         """The palm-frame kinematics, the action term and the episode sums of the reward terms.
@@ -274,7 +279,8 @@ class TactileHandEnv(VecEnv):
         if actions.shape != (self.num_envs, self.num_actions):
             raise ValueError(f"actions must have shape {(self.num_envs, self.num_actions)}, got {tuple(actions.shape)}")
         self.prev_actions = self.actions
-        self.actions, self.joint_target, bad_actions = self.action_term(actions.to(self.device), self.joint_target)
+        actions = self.latency.delayed("action", "action", actions.to(self.device))
+        self.actions, self.joint_target, bad_actions = self.action_term(actions, self.joint_target)
         self.scene.joint_target_q[:, self.hand_coords] = self.joint_target
         events.apply_pushes(self)
         self.scene.step()
@@ -436,7 +442,9 @@ class TactileHandEnv(VecEnv):
         ``joint_q`` (N, coords) [rad], ``joint_targets`` (N, J) [rad], ``object_pose`` (N, 7) position [m] and
         quaternion (xyzw) in the world, ``tactile_force`` (N, pads) [N], ``tactile_position`` (N, pads, 3) [m],
         ``goal`` (N, goal_dim) as the policy reads it, ``goal_orientation`` (N, 4) where the task has a goal
-        orientation, ``taxels`` (N, pads, rows, cols, 3) [N] with taxel grids.
+        orientation, ``taxels`` (N, pads, rows, cols, 3) [N] with taxel grids, ``delays`` (N, 4) each world's
+        (obs, tactile, taxel, action) delay [control steps] when any ``randomization.*_delay`` is on. The frames are
+        the simulation's own (undelayed); a dry run delays them as the policy read them (``delays``).
         """
         out = {
             "joint_q": self.scene.joint_q,
@@ -450,6 +458,8 @@ class TactileHandEnv(VecEnv):
             out["goal_orientation"] = self.goal_quat
         if self.tactile_taxels is not None:
             out["taxels"] = self.tactile_taxels
+        if self.latency.active:
+            out["delays"] = self.latency.as_tensor()
         return out
 
     def show_snapshot(self, frame: dict) -> None:
@@ -510,16 +520,24 @@ class TactileHandEnv(VecEnv):
         privileged = self._privileged_observation()
         critic = torch.cat((student, goal, privileged), -1)
         groups = {"student": student, "goal": goal, "object_cue": cue, "privileged": privileged, "critic": critic}
-        if self.tactile_taxels is not None:
-            groups["student_taxels"] = obs_terms.tactile_taxels(self)
+        if self._taxel_obs is not None:
+            groups["student_taxels"] = self._taxel_obs
         return TensorDict(groups, batch_size=[self.num_envs], device=self.device)
 
     def _push_frame(self, fill: torch.Tensor | None = None) -> None:
         """Append the newest frame to every world's history.
 
         With ``fill``, write it into every slot of the masked worlds instead (episode start), others unchanged.
+        The frame is what the policy reads: each term late by its world's delay (:attr:`latency`), and so are the
+        taxel grids.
         """
         frame = self._frame_terms()
+        if self.latency.active:
+            frame = {k: self.latency.delayed(k, self.latency.kind_of(k), v, fill) for k, v in frame.items()}
+        if self.tactile_taxels is not None:
+            taxels = self.latency.delayed("taxels", "taxel", obs_terms.tactile_taxels(self), fill)
+            keep = self._taxel_obs is not None and fill is not None
+            self._taxel_obs = torch.where(fill[:, None], taxels, self._taxel_obs) if keep else taxels
         if not self._hist:
             H, start = self.cfg.observation.history, 0
             for key, value in frame.items():
@@ -564,6 +582,9 @@ class TactileHandEnv(VecEnv):
         self.prev_actions = torch.where(m, start_actions, self.prev_actions)
         self.episode_length_buf.masked_fill_(mask, 0)
         self.goal_steps.masked_fill_(mask, 0)
+        if self.latency.active:  # this episode's delays; its buffers start full of its first values
+            self.latency.draw(mask, self.rng)
+            self.latency.delayed("action", "action", start_actions, fill=mask)
         self._update_kinematics()
         self.object_start_pos = torch.where(m, self.object_pos, self.object_start_pos)
         self._reset_task(mask)
