@@ -62,6 +62,8 @@ reaches the budget, lands the unit and removes the state from the tree. ``land``
 past the landed state (one that started afresh).
 - ``eval``: the landed zoo file of its one input unit (a prior or a policy), evaluated as ``method`` on
   ``eval_objects`` (``tacbpm-eval --table``); lands ``results/campaign/<unit>/table.*``.
+- ``robustness``: ``tacbpm-eval --robustness`` of the landed zoo file of its one input unit on its one
+  ``eval_objects`` entry (``perturbations``: some of them); lands ``results/campaign/<unit>/robustness.{md,csv,png}``.
 - ``smoke``: ``tools/gpu_smoke.py``'s stages (``stages``: some of them), ``jobs`` at once; lands
   ``results/campaign/<unit>/smoke.{json,md}`` only when every stage passed (a failed run is an attempt).
 
@@ -198,6 +200,13 @@ def load_queue(path: Path | None = None) -> dict:
         ):
             raise CampaignError(
                 f"{path}: eval unit {unit['name']!r} needs a method and one input, a unit of kind {list(ZOO_FOLDERS)}"
+            )
+        if unit["kind"] == "robustness" and (
+            len(inputs) != 1 or inputs[0]["kind"] not in ZOO_FOLDERS or len(unit.get("eval_objects", [])) != 1
+        ):
+            raise CampaignError(
+                f"{path}: robustness unit {unit['name']!r} needs one input, a unit of kind {list(ZOO_FOLDERS)}, and "
+                "one eval_objects entry"
             )
         earlier[unit["name"]] = unit
     return spec
@@ -757,6 +766,25 @@ def run_eval(unit: dict, out: Path, ctx: dict) -> dict:
     return {"headline": table_headline(rows, unit["method"]), "result": {"evaluated": evaluated}}
 
 
+def run_robustness(unit: dict, out: Path, ctx: dict) -> dict:
+    """``tacbpm-eval --robustness`` of the zoo file its input unit landed, on its one ``eval_objects`` entry."""
+    evaluated = f"zoo/{zoo_file(get_unit(ctx['spec'], unit['inputs'][0]))}"
+    attempts = int(unit.get("eval_attempts", 1000))
+    cmd = [sys.executable, "-m", "tacbpm.cli.eval", "--robustness", "--checkpoint", str(ROOT / evaluated),
+           "--objects", unit["eval_objects"][0], "--episodes", str(attempts), "--num-envs", str(eval_worlds(attempts)),
+           "--device", ctx["device"], "--out", str(out), "--name", "robustness"]  # fmt: skip
+    if unit.get("perturbations"):
+        cmd += ["--perturbations", ",".join(unit["perturbations"])]
+    sh(cmd, ctx["log"], timeout=ctx["deadline"].left())
+    with open(out / "robustness.csv", newline="") as f:
+        cells = list(csv.DictReader(f))
+    nominal = next(c for c in cells if c["perturbation"] == "nominal")
+    worst = min(cells, key=lambda c: float(c["success"]))
+    headline = (f"{100 * float(nominal['success']):.1f} % nominal; worst {worst['perturbation']} {worst['level']} "
+                f"{worst['unit']}: {100 * float(worst['success']):.1f} % ({attempts} attempts a cell)")  # fmt: skip
+    return {"headline": headline, "result": {"evaluated": evaluated, "cells": len(cells)}}
+
+
 def run_smoke(unit: dict, out: Path, ctx: dict) -> dict:
     """``tools/gpu_smoke.py``: every stage of the product at tiny size, each under its own time-out.
 
@@ -803,7 +831,7 @@ def smoke_headline(rows: list[dict]) -> str:
 
 
 KINDS = {"ab": run_ab, "bench": run_bench, "teachers": run_teachers, "prior": run_prior, "downstream": run_policy,
-         "teacher": run_policy, "eval": run_eval, "smoke": run_smoke}  # fmt: skip
+         "teacher": run_policy, "eval": run_eval, "smoke": run_smoke, "robustness": run_robustness}  # fmt: skip
 
 
 def run(args: argparse.Namespace) -> int:
@@ -904,6 +932,7 @@ LANDS = {
     "downstream": ("policy.pt", "table.md", "table.csv", "run.tar"),
     "teacher": ("policy.pt", "table.md", "table.csv", "run.tar"),
     "eval": ("table.md", "table.csv"),
+    "robustness": ("robustness.md", "robustness.csv", "robustness.png"),
     "smoke": ("smoke.json", "smoke.md"),
 }
 """The files each kind's ``run`` writes beside ``unit.json`` and its landing reads."""
@@ -1082,6 +1111,9 @@ def check_file(path: Path, base_dir: Path | None = None) -> None:
         read_json(path)
     elif path.suffix == ".tar":
         tar_files(path)
+    elif path.suffix == ".png":
+        if not path.read_bytes().startswith(b"\x89PNG\r\n\x1a\n"):
+            raise CampaignError(f"{path}: not a PNG image")
     else:
         try:
             path.read_text()
@@ -1400,6 +1432,28 @@ def land_table(unit: dict, src: Path, record: dict, landing: Landing) -> None:
         landing.write(RECORDS / unit["name"] / name, (src / name).read_bytes())
 
 
+def land_robustness(unit: dict, src: Path, record: dict, landing: Landing) -> None:
+    """The unit's robustness table, its CSV and its plot into ``results/campaign/<unit>/``.
+
+    Every cell's success and interval bounds are finite rates, and the nominal cell is there.
+    """
+    with open(src / "robustness.csv", newline="") as f:
+        cells = list(csv.DictReader(f))
+    for cell in cells:
+        for key in ("success", "success_wilson_low", "success_wilson_high"):
+            try:
+                value = float(cell.get(key) or "nan")
+            except ValueError:
+                value = math.nan
+            if not 0.0 <= value <= 1.0:
+                raise CampaignError(f"{src / 'robustness.csv'}: {cell.get('perturbation')} {cell.get('level')}: "
+                                    f"{key} {cell.get(key)!r} is not a rate in [0, 1]")  # fmt: skip
+    if not any(c.get("perturbation") == "nominal" for c in cells):
+        raise CampaignError(f"{src / 'robustness.csv'}: no nominal cell")
+    for name in LANDS["robustness"]:
+        landing.write(RECORDS / unit["name"] / name, (src / name).read_bytes())
+
+
 def land_smoke(unit: dict, src: Path, record: dict, landing: Landing) -> None:
     """The smoke run's stages (``smoke.json``, ``smoke.md``) into ``results/campaign/<unit>/``: every stage passed."""
     data = fields(src / "smoke.json", read_json(src / "smoke.json"), {"card": str, "stages": list}, "the smoke run")
@@ -1443,6 +1497,7 @@ LANDERS = {
     "downstream": land_policy,
     "teacher": land_policy,
     "eval": land_table,
+    "robustness": land_robustness,
     "smoke": land_smoke,
 }
 """Each kind's landing: reads and checks the unit's files, and gives the Landing what they make."""

@@ -39,7 +39,8 @@ landed_mb:
   downstream/pretrained-actor: 0.36
   teacher: 0.45
   eval: 0.01
-  smoke: 0.02
+  robustness: 0.07          # table, CSV and the plot (~60 kB)
+  smoke: 1.0                # its table, and the Warp modules the call compiled (results/campaign/kernels/, ~1 MB)
 # The paper's tables, each merged from the landed units' own tables into results/tables.md (tools/campaign.py
 # ledger, and every landing): `units` are names or fnmatch patterns, merged in the queue's order; `marks` are the
 # paper's figures the table must reach (a method's success on a row, or its Seen / Unseen Avg.). A unit's column
@@ -159,6 +160,12 @@ units:
     what: PPO from scratch (the teachers' action head, no prior) on block_03
     variant: scratch
     prior: null
+  - name: robustness-block_03-main
+    kind: robustness
+    minutes: 7.0              # 26 cells (the nominal one and 9 perturbations at 2-3 levels), one env and 1000 attempts each
+    what: tacbpm-eval --robustness of TacBPM on block_03 (1000 attempts a cell)
+    inputs: [block_03-main]
+    eval_objects: [block_03]
   - <<: *downstream
     name: multi-main
     what: TacBPM on the five-object Multi set

@@ -77,3 +77,11 @@ units:
     minutes: 1.0
     what: the GPU smoke's stages (the tests give it their own)
     jobs: 2
+  - name: robustness-tiny
+    kind: robustness
+    minutes: 1.0
+    what: the landed tiny TacBPM policy under one perturbation (its landing only)
+    inputs: [downstream-tiny]
+    eval_objects: [block_03]
+    eval_attempts: 2
+    perturbations: [obs_delay]

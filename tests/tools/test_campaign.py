@@ -419,6 +419,13 @@ SUMMARY = {"attempts": 4, "success": 0.5, "success_ci": 0.1, "success_wilson_low
            "steps": 10.0, "drop": 0.0}  # fmt: skip
 
 
+ROBUSTNESS_CSV = (
+    "perturbation,level,unit,attempts,success,success_ci,success_wilson_low,success_wilson_high,steps,drop\n"
+    "nominal,0,,2,1.0,0.0,0.34,1.0,12.0,0.0\n"
+    "obs_delay,1,steps,2,0.5,0.69,0.09,0.91,30.0,0.5\n"
+)
+
+
 def fake_unit_output(out, unit, commit, *, status="landed", policy=None):
     """What a GPU call of ``unit`` (teachers-tiny, ab-tiny, prior-tiny, or downstream-tiny with ``policy`` as its
     policy) brings back, made without running it."""
@@ -461,6 +468,11 @@ def fake_unit_output(out, unit, commit, *, status="landed", policy=None):
             json.dumps({"card": "NVIDIA H100 80GB HBM3", "passed": True, "stages": [stage]})
         )
         (out / "smoke.md").write_text("| stage |\n")
+    elif kind == "robustness":
+        (out / "curve.csv").unlink()
+        (out / "robustness.md").write_text("| perturbation |\n")
+        (out / "robustness.csv").write_text(ROBUSTNESS_CSV)
+        (out / "robustness.png").write_bytes(b"\x89PNG\r\n\x1a\n" + bytes(64))
     elif kind == "ab":
         card = "NVIDIA H100 80GB HBM3"
         row = {"variant": "substeps6", "commit": commit, "card": card, "eval_card": card, "env_steps": 256,
@@ -804,3 +816,40 @@ def test_the_modules_a_call_compiled_land_with_its_attempt_and_merge_into_the_ke
     refused = campaign(repo_root, root, "land", "smoke-tiny", str(out), ok=False)
     assert refused.returncode == 2 and "not a readable tar.xz" in refused.stderr
     assert git(root, "status", "--porcelain") == ""  # nothing written
+
+
+def test_a_robustness_unit_lands_its_table_csv_and_plot_and_refuses_a_rate_out_of_range(
+    repo_root, landing_repo, tmp_path, monkeypatch
+):
+    root, commit = landing_repo
+    out = fake_unit_output(tmp_path / "out", "robustness-tiny", commit)
+    done = campaign(repo_root, root, "land", "robustness-tiny", str(out))
+    listed = done.stdout.split("commit these:", 1)[1].split()
+    assert {f"results/campaign/robustness-tiny/robustness.{x}" for x in ("md", "csv", "png")} <= set(listed)
+    for i, (damage, refusal) in enumerate((
+        (lambda o: (o / "robustness.csv").write_text(ROBUSTNESS_CSV.replace("0.5,0.69", "1.5,0.69")),
+         "obs_delay 1: success '1.5' is not a rate in [0, 1]"),
+        (lambda o: (o / "robustness.csv").write_text(ROBUSTNESS_CSV.replace("nominal", "none")), "no nominal cell"),
+        (lambda o: (o / "robustness.png").write_bytes(b"GIF89a"), "not a PNG image"),
+    )):  # fmt: skip
+        bad = fake_unit_output(tmp_path / f"bad{i}", "robustness-tiny", commit)
+        damage(bad)
+        refused = campaign(repo_root, root, "land", "robustness-tiny", str(bad), ok=False)
+        assert refused.returncode == 2 and refusal in refused.stderr, refused.stderr
+    # the run: tacbpm-eval --robustness on the input's zoo file, the headline from its CSV
+    calls = []
+
+    def fake_sh(cmd, log, timeout=None):
+        calls.append(cmd)
+        (tmp_path / "run" / "robustness.csv").write_text(ROBUSTNESS_CSV)
+
+    (tmp_path / "run").mkdir()
+    monkeypatch.setattr(c, "sh", fake_sh)
+    spec = c.load_queue(repo_root / TINY)
+    unit = c.get_unit(spec, "robustness-tiny")
+    ctx = {"spec": spec, "device": "cuda:0", "log": tmp_path / "log.txt", "deadline": c.Deadline(600)}
+    got = c.run_robustness(unit, tmp_path / "run", ctx)
+    assert got["headline"] == "100.0 % nominal; worst obs_delay 1 steps: 50.0 % (2 attempts a cell)"
+    (cmd,) = calls
+    assert cmd[cmd.index("--checkpoint") + 1].endswith("zoo/downstream/downstream-tiny.pt")
+    assert cmd[cmd.index("--perturbations") + 1] == "obs_delay" and "--robustness" in cmd

@@ -6,6 +6,7 @@
     tacbpm-eval --table transfer --runs scratch=A.pt,frozen-decoder=B.pt,main=C.pt --objects block_03,multi
     tacbpm-eval --table axis --runs scratch=A.pt,no-tactile=B.pt,ours=C.pt --objects block_03,bottle_02   # Table IV
     tacbpm-eval --table grasp --runs scratch=A.pt,ours=B.pt --episodes 1024                     # Table V (arm-hand)
+    tacbpm-eval --robustness --checkpoint zoo:teacher_sphere_0.5 --objects sphere_0.5          # what breaks it
 
 Each row is ``--episodes`` attempts from a fixed seed (row k uses seed ``--seed + k``), deterministic
 policy, goals uniform on SO(3), success within 0.2 rad. Writes ``<out>/<name>.md`` and ``.csv``; stopped by
@@ -13,6 +14,9 @@ SIGINT/SIGTERM/SIGHUP, it writes the rows finished so far there, marked partial,
 For ``--table transfer`` and ``--table grasp`` the runs may be per-object checkpoints:
 ``main=block_03:A.pt|multi:B.pt``. Grasp-to-AnyPose rows (the task is read from the checkpoint) are one
 goal per episode: success (%), position error (cm) and rotation error (deg), failures counted as 20 cm / 20°.
+``--robustness`` evaluates one in-hand policy on one object under each single perturbation of
+:data:`tacbpm.eval.robustness.PERTURBATIONS` (``--perturbations`` picks some) at its levels, every cell from
+``--seed``; it writes ``<name>.md``, ``.csv`` and a plot ``<name>.png`` of success against level.
 """
 
 from __future__ import annotations
@@ -71,6 +75,11 @@ class EvalArgs:
     """Output file stem (default: derived from the checkpoint or the table)."""
     overwrite: bool = False
     """Replace a complete table of the same name in --out (refused otherwise, before any episode runs)."""
+    robustness: bool = False
+    """Evaluate --checkpoint on one --objects row under each single perturbation at its levels (a table and a
+    plot of success against level; every cell from --seed)."""
+    perturbations: str | None = None
+    """With --robustness: a comma list of the perturbations to evaluate (default: all of them)."""
 
 
 def _env_cfg(path: str, objects: tuple[str, ...], args: EvalArgs) -> object:
@@ -88,8 +97,13 @@ def _env_cfg(path: str, objects: tuple[str, ...], args: EvalArgs) -> object:
     return evaluation_setting(env_cfg)  # SO(3) goals at the final tolerance, one goal per episode
 
 
-def evaluate_row(path: str, obj: str, args: EvalArgs, seed: int, command: int = -1) -> dict:
-    """Protocol summary of one checkpoint on one row (an object, or 'multi' pooled; axis: one command)."""
+def evaluate_row(
+    path: str, obj: str, args: EvalArgs, seed: int, command: int = -1, adjust: Callable | None = None
+) -> dict:
+    """Protocol summary of one checkpoint on one row (an object, or 'multi' pooled; axis: one command).
+
+    ``adjust`` changes the env config after the evaluation setting (a robustness cell's perturbation).
+    """
     import tacbpm_tasks
     from tacbpm.eval.policy import load_policy
     from tacbpm.eval.protocol import evaluate, evaluate_axis, evaluate_grasp
@@ -99,6 +113,9 @@ def evaluate_row(path: str, obj: str, args: EvalArgs, seed: int, command: int = 
     cfg = _env_cfg(path, resolve_objects(obj), args)
     cfg.scene.seed = seed
     cfg.command.fixed_command = command
+    if adjust is not None:
+        adjust(cfg)
+        cfg.validate()
     timeout = tacbpm_tasks.consecutive_goals_setting(cfg) if args.protocol == "consecutive" else 0
     env = tacbpm_tasks.make_from_cfg(cfg)
     policy, _ = load_policy(path, env.get_observations(), env_signature(env), env.device, bundle_mode=args.bundle_mode)
@@ -230,6 +247,8 @@ def plan_table(args: EvalArgs) -> TablePlan:
     from tacbpm_tasks import AXIS_COMMANDS
 
     commands = list(AXIS_COMMANDS)
+    if args.robustness:
+        return _robustness_plan(args)
     if args.table is None:
         if not args.checkpoint or not args.objects:
             raise ValueError("give --checkpoint and --objects (or --table with --runs)")
@@ -285,6 +304,32 @@ def plan_table(args: EvalArgs) -> TablePlan:
                 plan_rows.append(((method, obj), partial(evaluate_row, path, obj, args, args.seed + k)))
     return TablePlan(name=name, title=title, rows=plan_rows, render=render, results={m: {} for m in runs},
                      say=_success_line)  # fmt: skip
+
+
+def _robustness_plan(args: EvalArgs) -> TablePlan:
+    """``--robustness``: the nominal cell and each perturbation's levels, of one in-hand checkpoint on one object."""
+    from tacbpm.eval import robustness
+
+    if args.table or not args.checkpoint or not args.objects or len(_rows(args.objects, ())) != 1:
+        raise ValueError("--robustness evaluates one --checkpoint on one --objects row (no --table)")
+    if args.protocol != "attempts":
+        raise ValueError("--robustness uses the attempts protocol")
+    (obj,) = _rows(args.objects, ())
+    task = check_tasks([args.checkpoint], args.task, why="--task")
+    if task != "InHandAnyPose":
+        raise ValueError(f"--robustness evaluates InHandAnyPose policies; {args.checkpoint} is a {task} policy")
+    names = robustness.pick(args.perturbations)
+    rows = []
+    for name, level in robustness.cells(names):
+        cell = partial(evaluate_row, args.checkpoint, obj, args, args.seed, adjust=robustness.adjust(name, level))
+        rows.append(((name, f"{level:g}"), cell))
+    stem = args.name or f"{Path(args.checkpoint).parent.name}_{Path(args.checkpoint).stem}_{obj}_robustness"
+    title = f"robustness of {args.checkpoint} on {obj} ({args.episodes} attempts per cell, seed {args.seed})"
+    return TablePlan(name=stem, title=title, rows=rows, render=robustness.robustness_table, say=_cell_line)
+
+
+def _cell_line(key: tuple[str, ...], summary: dict) -> str:
+    return f"{key[0]} {key[1]}: success {100 * summary['success']:.1f}%"
 
 
 def check_inputs(args: EvalArgs) -> None:
@@ -344,6 +389,10 @@ def main(argv: list[str] | None = None) -> int:
             plan.run()
             md, csv_text = plan.render(plan.results)
             md_path, csv_path = write_table(args.out, plan.name, md, csv_text, title=plan.title, note=note)
+            if args.robustness:
+                from tacbpm.eval.robustness import plot
+
+                print(f"plot: {plot(plan.results, Path(args.out) / f'{plan.name}.png', plan.title)}")
         except USER_ERRORS as err:
             print(f"tacbpm-eval: error: {error_line(err)}", file=sys.stderr)
             return 2
