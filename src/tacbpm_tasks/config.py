@@ -157,6 +157,26 @@ class TaxelCfg:
     skin_radius: float = 9.3e-3
     """Curvature radius [m] of the pad in the Hertz footprint radius a = sqrt(skin_radius · depth): deeper
     contacts press a wider patch (std² = blur² + a²/4). 0: every footprint has the std ``blur``."""
+    # the sensor model: the faults of a real array, after the pad model (all off by default)
+    dead_fraction: float = 0.0
+    """Share of taxels that read zero, drawn per world, pad and taxel at each reset of the world."""
+    crosstalk: float = 0.0
+    """Share of each taxel's reading that leaks to each of its four neighbours (<= 0.2); the leak stays on the
+    grid (an edge taxel keeps what would leave it), so a pad's summed reading is conserved."""
+    rise_steps: float = 0.0
+    """Hysteresis: time constant [control steps] of a taxel's first-order lag while its reading grows (0: none)."""
+    fall_steps: float = 0.0
+    """Time constant [control steps] of the lag while its reading falls (0: none; slower than rise in most skins)."""
+    saturation: float = 0.0
+    """Largest reading [N] of a taxel channel: pressure in [0, saturation], shear in ±saturation (0: none)."""
+    resolution: float = 0.0
+    """Quantization step [N] of every channel (0: none), applied after the saturation."""
+
+    @property
+    def sensor_faults(self) -> bool:
+        """Whether any of the sensor model's effects is on."""
+        effects = (self.dead_fraction, self.crosstalk, self.rise_steps, self.fall_steps, self.saturation)
+        return any(v > 0 for v in (*effects, self.resolution))
 
     def validate(self, prefix: str = "tactile.taxels") -> None:
         """Reject impossible grids with a message naming the field.
@@ -174,6 +194,12 @@ class TaxelCfg:
             (self.skin_radius >= 0.0, "skin_radius", "must be >= 0"),
             (n > 1e-9, "normal", "must not be zero"),
             (r > 1e-9 and n > 1e-9 and abs(dot) < 0.999 * n * r, "row_axis", "must not be zero or along normal"),
+            (0.0 <= self.dead_fraction < 1.0, "dead_fraction", "must be in [0, 1)"),
+            (0.0 <= self.crosstalk <= 0.2, "crosstalk", "must be in [0, 0.2]"),
+            (self.rise_steps >= 0.0, "rise_steps", "must be >= 0"),
+            (self.fall_steps >= 0.0, "fall_steps", "must be >= 0"),
+            (self.saturation >= 0.0, "saturation", "must be >= 0"),
+            (self.resolution >= 0.0, "resolution", "must be >= 0"),
         ]
         for ok, key, why in checks:
             if not ok:

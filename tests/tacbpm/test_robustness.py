@@ -12,8 +12,11 @@ from tacbpm.eval import robustness
 
 
 def test_every_cell_is_a_valid_config_that_differs_from_the_nominal_one():
-    for name, level in robustness.cells(list(robustness.PERTURBATIONS)):
+    from tacbpm_tasks.config import TaxelCfg
+
+    for name, level in robustness.cells(robustness.pick(None, taxels=True)):
         cfg = tacbpm_tasks.evaluation_setting(tacbpm_tasks.load_env_cfg("InHandAnyPose", objects=("sphere_0.5",)))
+        cfg.tactile.taxels = TaxelCfg()
         before = repr(cfg)
         adjust = robustness.adjust(name, level)
         assert (adjust is None) == (name == "nominal")
@@ -22,6 +25,9 @@ def test_every_cell_is_a_valid_config_that_differs_from_the_nominal_one():
             cfg.validate()
             assert repr(cfg) != before, (name, level)
     assert robustness.pick("push,obs_delay") == ["obs_delay", "push"]
+    assert "dead_taxels" not in robustness.pick(None) and "dead_taxels" in robustness.pick(None, taxels=True)
+    with pytest.raises(ValueError, match=r"\['taxel_lag'\] are the taxel grids' faults; this policy reads no grids"):
+        robustness.pick("taxel_lag")
     with pytest.raises(ValueError, match=r"unknown perturbations \['lag'\]; known: obs_delay"):
         robustness.pick("lag")
 

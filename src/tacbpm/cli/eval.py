@@ -318,7 +318,10 @@ def _robustness_plan(args: EvalArgs) -> TablePlan:
     task = check_tasks([args.checkpoint], args.task, why="--task")
     if task != "InHandAnyPose":
         raise ValueError(f"--robustness evaluates InHandAnyPose policies; {args.checkpoint} is a {task} policy")
-    names = robustness.pick(args.perturbations)
+    from tacbpm.eval.policy import checkpoint_config
+
+    taxels = bool((checkpoint_config(args.checkpoint).get("env", {}).get("tactile") or {}).get("taxels"))
+    names = robustness.pick(args.perturbations, taxels=taxels)
     rows = []
     for name, level in robustness.cells(names):
         cell = partial(evaluate_row, args.checkpoint, obj, args, args.seed, adjust=robustness.adjust(name, level))

@@ -29,6 +29,8 @@ class Perturbation:
     """The levels evaluated (each one cell)."""
     apply: Callable[[object, float], None]
     """Sets the level on an env config (in place, after the evaluation setting)."""
+    taxels: bool = False
+    """Applies to policies that read the taxel grids only (the grids' sensor faults)."""
 
 
 def _set(section: str, field: str, value: Callable[[float], object]) -> Callable[[object, float], None]:
@@ -40,6 +42,17 @@ def _set(section: str, field: str, value: Callable[[float], object]) -> Callable
 
 def _steps(level: float) -> tuple[int, int]:
     return int(level), int(level)
+
+
+def _taxel(field: str, value: Callable[[float], object] = float) -> Callable[[object, float], None]:
+    def apply(cfg: object, level: float) -> None:
+        setattr(cfg.tactile.taxels, field, value(level))
+
+    return apply
+
+
+def _lag(cfg: object, level: float) -> None:
+    cfg.tactile.taxels.fall_steps, cfg.tactile.taxels.rise_steps = level, level / 3
 
 
 def _push(cfg: object, level: float) -> None:
@@ -111,22 +124,59 @@ PERTURBATIONS: dict[str, Perturbation] = {
         levels=(0.1, 0.2, 0.4),
         apply=_push,
     ),
+    "dead_taxels": Perturbation(
+        what="share of taxels reading zero, drawn per world at each reset (tactile.taxels.dead_fraction)",
+        unit="fraction",
+        nominal=0.0,
+        levels=(0.1, 0.3),
+        apply=_taxel("dead_fraction"),
+        taxels=True,
+    ),
+    "taxel_crosstalk": Perturbation(
+        what="share of a taxel's reading leaking to each neighbour (tactile.taxels.crosstalk)",
+        unit="share",
+        nominal=0.0,
+        levels=(0.05, 0.15),
+        apply=_taxel("crosstalk"),
+        taxels=True,
+    ),
+    "taxel_lag": Perturbation(
+        what="taxel hysteresis: unloading lag time constant, loading at a third of it (tactile.taxels.fall_steps)",
+        unit="steps",
+        nominal=0.0,
+        levels=(1.5, 3.0, 6.0),
+        apply=_lag,
+        taxels=True,
+    ),
+    "taxel_saturation": Perturbation(
+        what="largest reading of a taxel channel (tactile.taxels.saturation)",
+        unit="N",
+        nominal=0.0,
+        levels=(0.2, 0.05),
+        apply=_taxel("saturation"),
+        taxels=True,
+    ),
 }
 """The perturbations evaluated, each alone, by name (``--perturbations`` picks some)."""
 
 
-def pick(spec: str | None) -> list[str]:
-    """The perturbations ``spec`` (a comma list, ``None``: all) names, in :data:`PERTURBATIONS`' order.
+def pick(spec: str | None, *, taxels: bool = False) -> list[str]:
+    """The perturbations ``spec`` (a comma list, ``None``: all that apply) names, in :data:`PERTURBATIONS`' order.
+
+    The taxel grids' faults apply to a policy that reads the grids (``taxels``) only.
 
     Raises:
-        ValueError: Naming an unknown one and the known ones.
+        ValueError: Naming an unknown one and the known ones, or a taxel fault for a policy without grids.
     """
     if not spec:
-        return list(PERTURBATIONS)
+        return [n for n, p in PERTURBATIONS.items() if taxels or not p.taxels]
     names = [s.strip() for s in spec.split(",") if s.strip()]
     unknown = [n for n in names if n not in PERTURBATIONS]
     if unknown:
         raise ValueError(f"unknown perturbations {unknown}; known: {', '.join(PERTURBATIONS)}")
+    gridless = [n for n in names if PERTURBATIONS[n].taxels and not taxels]
+    if gridless:
+        raise ValueError(f"perturbations {gridless} are the taxel grids' faults; this policy reads no grids")
     return [n for n in PERTURBATIONS if n in names]
 
 

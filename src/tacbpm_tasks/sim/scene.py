@@ -9,6 +9,7 @@ CPU graph on CPU); :meth:`step` replays it.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import newton
@@ -26,6 +27,7 @@ from tacbpm_tasks.sim.taxels import (
     TaxelGrid,
     taxel_clear_kernel,
     taxel_finish_kernel,
+    taxel_sensor_kernel,
     taxel_splat_kernel,
 )
 
@@ -278,6 +280,13 @@ class Scene:
         n_rows = self.layout.num_envs * n_pad
         self.taxel_raw = wp.zeros((n_rows, t.rows * t.cols), dtype=wp.vec3, device=dev)
         self.taxel_out = wp.zeros((n_rows, t.rows * t.cols), dtype=wp.vec3, device=dev)
+        self.taxel_alive = wp.ones((n_rows, t.rows * t.cols), dtype=float, device=dev)
+        """1 for a working taxel, 0 for a dead one (``TaxelCfg.dead_fraction``, drawn at each world's reset)."""
+        self.taxel_lag = wp.zeros((n_rows, t.rows * t.cols), dtype=wp.vec3, device=dev)
+        """The sensor's hysteresis state [N] per pad row and taxel (cleared at each world's reset)."""
+        self.taxel_leaked = wp.zeros((n_rows, t.rows * t.cols), dtype=wp.vec3, device=dev)
+        self._taxel_rng = torch.Generator(device=self.device).manual_seed(self.seed + 104729)
+        """The dead taxels' draws (their own stream: switching them on changes no other draw)."""
         self._make_taxel_structs()
 
     def _make_taxel_structs(self) -> None:
@@ -304,6 +313,10 @@ class Scene:
         grid.bodies_per_world, grid.object_body = self.layout.bodies_per_world, self.layout.object_body
         grid.gain, grid.step, grid.seed = self.pad_gain, self.tactile_step, self.seed
         grid.force_noise, grid.force_noise_rel, grid.dropout = pad.force_noise, pad.force_noise_rel, pad.dropout
+        lag_weight = lambda steps: 1.0 - math.exp(-1.0 / steps) if steps > 0 else 1.0  # noqa: E731
+        grid.crosstalk, grid.rise, grid.fall = t.crosstalk, lag_weight(t.rise_steps), lag_weight(t.fall_steps)
+        grid.saturation, grid.resolution = t.saturation, t.resolution
+        grid.alive, grid.lag, grid.leaked = self.taxel_alive, self.taxel_lag, self.taxel_leaked
 
     # ------------------------------------------------------------------ torch views
     def _make_views(self, n_pad: int) -> None:
@@ -419,6 +432,18 @@ class Scene:
             outputs=[self.taxel_out],
             device=dev,
         )
+        if self.tactile_cfg.taxels.sensor_faults:
+            self.taxel_sensor()
+
+    def taxel_sensor(self) -> None:
+        """The sensor model on the reported grids, in place (``TaxelCfg``'s faults; :func:`taxel_sensor_kernel`)."""
+        wp.launch(
+            taxel_sensor_kernel,
+            dim=self.taxel_out.shape[0],
+            inputs=[self.tactile_force_out, self.taxel_grid],
+            outputs=[self.taxel_out],
+            device=self.device,
+        )
 
     def capture(self) -> None:
         """Record :meth:`simulate` as a graph (after one eager call has compiled every kernel)."""
@@ -476,6 +501,17 @@ class Scene:
         self.tactile_position.masked_fill_(m[..., None], 0.0)
         if self.tactile_taxels is not None:
             self.tactile_taxels.masked_fill_(m[..., None, None, None], 0.0)
+            self._reset_taxel_sensor(env_mask)
+
+    def _reset_taxel_sensor(self, env_mask: torch.Tensor) -> None:
+        """A new dead-taxel mask and a cleared lag for the masked worlds (fixed shapes, no host read)."""
+        t = self.tactile_cfg.taxels
+        rows = env_mask.repeat_interleave(len(self.hand_layout.fingertip_bodies))[:, None]  # (pad rows, 1)
+        wp.to_torch(self.taxel_lag).masked_fill_(rows[..., None], 0.0)
+        if t.dead_fraction > 0.0:
+            alive = wp.to_torch(self.taxel_alive)
+            draw = torch.rand(alive.shape, generator=self._taxel_rng, device=self.device) >= t.dead_fraction
+            alive.copy_(torch.where(rows, draw.float(), alive))
 
     def notify(self, flags: int) -> None:
         """Tell the solver that model properties changed (start-up randomization)."""

@@ -21,6 +21,16 @@ magnitudes of :mod:`tacbpm_tasks.sim.tactile` (the last physics substep's), thre
    (below its threshold) or drops out this step (the same draw as the pad's). The grid is not smoothed: it is
    the instantaneous map, so its shape never lags the contact.
 
+4. :func:`taxel_sensor_kernel` (one thread per pad row, only with one of ``TaxelCfg``'s sensor faults on): what a
+   real array does to that map, in the order it happens: crosstalk (each taxel leaks ``crosstalk`` of its reading
+   to each of its four neighbours; an edge taxel keeps the share that would leave the grid, so the pad's sum is
+   conserved exactly), hysteresis (a first-order lag per channel with the time constant ``rise_steps`` while the
+   reading's magnitude grows and ``fall_steps`` while it falls, its state kept per world and cleared at the
+   world's reset), saturation (pressure in [0, ``saturation``], shear within ±``saturation``), quantization
+   (multiples of ``resolution``), dead taxels (a mask drawn per world, pad and taxel at each reset, a share
+   ``dead_fraction`` of them reading zero), and the pad's dead-band again (the grid is zero while the pad reports
+   no contact; the lag's state goes on falling meanwhile).
+
 Channels per taxel [N]: normal pressure (>= 0), then the tangential force on the pad along the grid's row axis
 and column axis (the object dragging the skin: shear in the direction the object moves over the pad).
 
@@ -123,6 +133,23 @@ class TaxelGrid:
     """Probability that a pad reads zero this step (the pad's draw)."""
     seed: int
     """Noise seed (the pad kernel's)."""
+    # the sensor model (taxel_sensor_kernel)
+    crosstalk: float
+    """Share of a reading leaked to each of the four neighbours."""
+    rise: float
+    """Lag's step weight while a reading's magnitude grows (1: no lag)."""
+    fall: float
+    """Lag's step weight while it falls (1: no lag)."""
+    saturation: float
+    """Largest reading [N] of a channel (0: none)."""
+    resolution: float
+    """Quantization step [N] (0: none)."""
+    alive: wp.array2d[float]
+    """1 for a working taxel, 0 for a dead one, (pad rows, taxels)."""
+    lag: wp.array2d[wp.vec3]
+    """The hysteresis state per pad row and taxel [N]."""
+    leaked: wp.array2d[wp.vec3]
+    """Scratch: each grid after the crosstalk, (pad rows, taxels)."""
 
 
 @wp.func
@@ -304,3 +331,71 @@ def taxel_finish_kernel(
         if not (wp.isfinite(v[0]) and wp.isfinite(v[1]) and wp.isfinite(v[2])):
             v = wp.vec3(0.0, 0.0, 0.0)
         taxel_out[i, k] = v
+
+
+@wp.func
+def _lagged(x: float, y: float, rise: float, fall: float):
+    """One step of the hysteresis lag from ``y`` towards ``x``: weight ``rise`` while |x| > |y|, else ``fall``."""
+    a = fall
+    if wp.abs(x) > wp.abs(y):
+        a = rise
+    return y + a * (x - y)
+
+
+@wp.kernel(enable_backward=False)
+def taxel_sensor_kernel(
+    force_out: wp.array[float],
+    grid: TaxelGrid,
+    # outputs
+    taxel_out: wp.array2d[wp.vec3],
+):
+    """The sensor's faults on each reported grid, in place (one thread per pad row; see the module docstring).
+
+    Crosstalk, hysteresis, saturation, quantization, dead taxels and the pad's dead-band, in that order.
+
+    Args:
+        force_out: The pad's reported force [N] this step (zero: no contact reported).
+        grid: The grid's size and the sensor model (its mask, lag state and scratch).
+        taxel_out: The reported grids, (pad rows, taxels): read, then overwritten with what the sensor reports.
+    """
+    i = wp.tid()
+    rows, cols, c = grid.rows, grid.cols, grid.crosstalk
+    for k in range(rows * cols):
+        r = k // cols
+        q = k % cols
+        v = taxel_out[i, k]
+        kept = float(1.0)
+        if c > 0.0:
+            if r > 0:
+                v = v + c * taxel_out[i, k - cols]
+                kept = kept - c
+            if r < rows - 1:
+                v = v + c * taxel_out[i, k + cols]
+                kept = kept - c
+            if q > 0:
+                v = v + c * taxel_out[i, k - 1]
+                kept = kept - c
+            if q < cols - 1:
+                v = v + c * taxel_out[i, k + 1]
+                kept = kept - c
+        grid.leaked[i, k] = v - (1.0 - kept) * taxel_out[i, k]
+    contact = force_out[i] > 0.0
+    for k in range(rows * cols):
+        x = grid.leaked[i, k]
+        y = grid.lag[i, k]
+        y = wp.vec3(
+            _lagged(x[0], y[0], grid.rise, grid.fall),
+            _lagged(x[1], y[1], grid.rise, grid.fall),
+            _lagged(x[2], y[2], grid.rise, grid.fall),
+        )
+        grid.lag[i, k] = y
+        v = y
+        if grid.saturation > 0.0:
+            s = grid.saturation
+            v = wp.vec3(wp.clamp(v[0], 0.0, s), wp.clamp(v[1], -s, s), wp.clamp(v[2], -s, s))
+        if grid.resolution > 0.0:
+            d = grid.resolution
+            v = wp.vec3(wp.round(v[0] / d) * d, wp.round(v[1] / d) * d, wp.round(v[2] / d) * d)
+        if not contact:
+            v = wp.vec3(0.0, 0.0, 0.0)
+        taxel_out[i, k] = grid.alive[i, k] * v
