@@ -219,3 +219,19 @@ def test_the_viewer_shows_the_selected_world_grids_in_its_image_panel():
         viewer.close()
     ((name, image),) = shown
     assert name == "taxels (world 1)" and image.ndim == 3 and image.shape[-1] == 3 and image.shape[1] > image.shape[0]
+
+
+def test_a_users_hand_is_shown_and_recorded_before_any_training(repo_root, tmp_path, capsys):
+    """``propose_palm_frame`` says to look at the mounted hand first: ``--robot`` mounts a HandSpec without a
+    checkpoint (its joints, its pads, its cached grasps)."""
+    path = tmp_path / "hand.mcap"
+    robot = str(repo_root / "robots" / "leap16_hand" / "hand.yaml")
+    play(capsys, "--robot", robot, "--object", "sphere_0.6", "--policy", "hold", "--steps", "3", "--record", str(path))
+    config, steps, _ = read_rollout(path)
+    spec = tacbpm_tasks.load_hand_spec(robot)
+    assert config["joint_names"] == list(spec.joint_names) and len(config["joint_names"]) == 16
+    assert np.asarray(steps[-1]["joint_targets"]).shape == (1, 16)
+    from tacbpm.cli import play as play_cli
+
+    code = play_cli.main(["--robot", robot, "--checkpoint", "zoo:teacher_sphere_0.5", "--headless", "--steps", "1"])
+    assert code == 2 and "a --checkpoint carries its own hand" in capsys.readouterr().err

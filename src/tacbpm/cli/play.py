@@ -6,6 +6,7 @@
     tacbpm-play --checkpoint model.pt --video rollout.mp4 --steps 200 --headless --no-realtime   # offscreen video
     tacbpm-play --replay rollout.mcap --video rollout.gif --video-worlds 0,1
     tacbpm-play --object sphere_1.0 --policy hold --taxels --video grids.mp4 --video-hand-alpha 0.4 --headless
+    tacbpm-play --robot robots/leap16_hand/hand.yaml --object sphere_0.6 --policy hold   # your hand, before training
 
 The policy runs deterministically; episode outcomes are printed as they happen. Without a checkpoint
 the policy holds the grasp's servo targets, or gives zero or random actions. ``--record`` writes joint
@@ -47,6 +48,9 @@ class PlayArgs:
     """Object(s) to show (default: the checkpoint's, else the task's)."""
     checkpoint: str | None = None
     """Policy checkpoint or prior bundle; without one the policy is zero/random actions."""
+    robot: str | None = None
+    """Your hand's HandSpec YAML (without --checkpoint): look at the mounted hand, its pads and its cached grasps
+    before training (a checkpoint carries its own hand)."""
     policy: Literal["trained", "hold", "zero", "random"] = "trained"
     """Initial policy source (switchable in the page); 'hold' keeps the current servo targets."""
     bundle_mode: Literal["encoder", "prior"] = "encoder"
@@ -90,6 +94,8 @@ def _env_cfg(args: PlayArgs) -> object:
     from tacbpm.eval.policy import checkpoint_config
     from tacbpm_tasks import resolve_objects
 
+    if args.checkpoint and args.robot:
+        raise ValueError("--robot is for looking at a hand without a policy; a --checkpoint carries its own hand")
     if args.checkpoint:
         config = checkpoint_config(args.checkpoint)
         cfg = env_cfg_from_dict(config["env"], what=f"{args.checkpoint} env config")
@@ -98,6 +104,8 @@ def _env_cfg(args: PlayArgs) -> object:
     else:
         objects = resolve_objects(args.object) if args.object else tacbpm_tasks.get_task(args.task).default_objects
         cfg = tacbpm_tasks.load_env_cfg(args.task, objects=objects)
+        if args.robot:
+            cfg.scene.robot = tacbpm_tasks.load_hand_spec(args.robot)
     cfg.scene.num_envs, cfg.scene.device, cfg.scene.seed = args.num_envs, args.device, args.seed
     if args.taxels and cfg.tactile.taxels is None:
         cfg.tactile.taxels = tacbpm_tasks.TaxelCfg()

@@ -225,7 +225,7 @@ def propose_palm_frame(spec: HandSpec) -> tuple[float, ...]:
 
     x points from the palm body towards the four fingertips, y from the index towards the little fingertip
     (across the palm), z = x × y: out of the palm of a right hand. The origin is the palm body's. Look at the
-    hand mounted with it (``tacbpm-play``); for a left hand flip y and z.
+    hand mounted with it (``tacbpm-play --robot <yaml> --policy hold``); for a left hand flip y and z.
     """
     import newton
     import numpy as np
