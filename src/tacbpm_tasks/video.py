@@ -23,6 +23,7 @@ Rendering needs an OpenGL context: set ``MUJOCO_GL=egl`` before anything imports
 from __future__ import annotations
 
 import math
+import warnings
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -35,6 +36,8 @@ TRIAD_COLORS = ((0.95, 0.15, 0.15, 1.0), (0.1, 0.8, 0.2, 1.0), (0.2, 0.4, 1.0, 1
 """Colours of the x, y and z axes of the object and goal triads (RGBA)."""
 GOAL_RGBA = (0.2, 0.85, 0.35, 0.35)
 """The goal ghost's colour (translucent green)."""
+HAND_RGBA = (0.6, 0.6, 0.62, 1.0)
+"""Colour of a hand geom its file draws fully transparent (a collision geom meant to be hidden)."""
 CONTACT_RGBA = (1.0, 0.45, 0.05, 1.0)
 """Colour of the contact-force arrows."""
 OBJECT_ALPHA = 0.4
@@ -143,6 +146,14 @@ class VideoRenderer:
         """MuJoCo geoms of the object (for the goal ghost)."""
         self._hand_geoms = {g for g in range(self.model.ngeom) if self._geom_is_hand(g)}
         """MuJoCo geoms of the hand (and arm): what ``hand_alpha`` makes translucent."""
+        self.option = mujoco.MjvOption()
+        """What is drawn: every geom group that holds a part of the hand or the object, whatever groups the file
+        uses (MuJoCo draws groups 0-2 by default; hand files often keep collision geoms in 3 or 4)."""
+        for g in {int(self.model.geom_group[g]) for g in (*self._hand_geoms, *obj_geoms)}:
+            if 0 <= g < len(self.option.geomgroup):
+                self.option.geomgroup[g] = 1
+        if not self._hand_geoms:
+            warnings.warn("the compiled scene has no geoms of the hand: the video shows the object only", stacklevel=2)
 
     def _geom_is_hand(self, g: int) -> bool:
         body = int(self.model.geom_bodyid[g])
@@ -181,7 +192,7 @@ class VideoRenderer:
         self.camera.lookat[:] = obj[:3] + 0.5 * ghost_offset(size, camera_right(CAMERA_AZIMUTH))
         if env.cfg.scene.table.enabled:
             self.camera.lookat[:] = np.array([*env.cfg.scene.table.center, env.cfg.scene.table.height + 0.15])
-        self.renderer.update_scene(d, self.camera)
+        self.renderer.update_scene(d, self.camera, self.option)
         scene = self.renderer.scene
         for i in range(scene.ngeom):  # a see-through object, so its triad shows inside it (and the hand)
             geom = scene.geoms[i]
@@ -190,6 +201,8 @@ class VideoRenderer:
             if geom.objid in self._object_geoms:
                 geom.rgba[3] = OBJECT_ALPHA
             elif geom.objid in self._hand_geoms:
+                if geom.rgba[3] == 0.0:  # an invisible collision geom (rgba "0 0 0 0" in many hand files)
+                    geom.rgba[:] = HAND_RGBA
                 geom.rgba[3] *= self.hand_alpha
             geom.transparent = int(geom.rgba[3] < 1.0)  # drawn in the blended pass, after the opaque geoms
         if triads:

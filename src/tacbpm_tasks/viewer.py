@@ -15,6 +15,8 @@ each control step; shape meshes are uploaded once.
 
 from __future__ import annotations
 
+import warnings
+
 import newton
 import numpy as np
 import torch
@@ -50,6 +52,25 @@ HIDDEN_TOGGLES = (
 """Newton's visualization toggles that show nothing in these scenes (hidden from the panel)."""
 
 
+def show_the_hand(scene: object) -> int:
+    """Mark the hand's shapes visible where its file marks none of them so (returns how many were marked).
+
+    Newton draws the shapes flagged ``VISIBLE``: an MJCF hand's visual geoms, or its geoms in MuJoCo's groups 0-2.
+    A hand whose file keeps every geom in group 3 or 4 (collision only, a common convention) would be invisible in
+    the viewer; its collision shapes are drawn instead. The flag only draws: the physics is unchanged.
+    """
+    model, layout = scene.model, scene.layout
+    flags, bodies = model.shape_flags.numpy(), model.shape_body.numpy()
+    objects = {w * layout.shapes_per_world + s for w in range(layout.num_envs) for s in layout.object_shapes}
+    hand = [i for i in range(len(flags)) if bodies[i] >= 0 and i not in objects]
+    visible = int(newton.ShapeFlags.VISIBLE)
+    if not hand or any(int(flags[i]) & visible for i in hand):
+        return 0
+    flags[hand] |= visible
+    model.shape_flags.assign(flags)
+    return len(hand)
+
+
 class PlayViewer:
     """Viser viewer of a :class:`TactileHandEnv`."""
 
@@ -77,6 +98,12 @@ class PlayViewer:
 
         self.env = env
         self.viewer = ViewerViser(host=host, port=port, verbose=verbose, label="tacbpm-play")
+        if show_the_hand(env.scene):
+            warnings.warn(
+                "the hand file marks none of its shapes visible (visual meshes, or geoms in MuJoCo's groups 0-2): "
+                "the viewer draws its collision shapes",
+                stacklevel=2,
+            )
         self.viewer.set_model(env.scene.model)
         table = env.cfg.scene.table
         self.viewer.set_world_offsets((1.6, 1.6, 0.0) if table.enabled else (0.35, 0.35, 0.0))

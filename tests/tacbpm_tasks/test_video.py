@@ -139,3 +139,44 @@ def test_the_video_shows_the_grids_beside_each_world_when_taxels_are_on():
     off = VideoRenderer(env, worlds=(0,), width=200, height=240, taxels=False)
     assert off.render().shape == (240, 200, 3)
     off.close()
+
+
+def test_a_hand_whose_geoms_sit_in_groups_3_and_4_is_drawn_all_the_same(env):
+    """Hand files often keep their collision geoms in group 3 or 4, fully transparent; MuJoCo draws groups 0-2."""
+    import mujoco
+
+    model = env.scene.solver.mj_model
+    saved = model.geom_group.copy(), model.geom_rgba.copy()
+    hand = [g for g in range(model.ngeom) if int(model.geom_bodyid[g]) != 0 and "object" not in model.geom(g).name]
+    try:
+        for k, g in enumerate(hand):
+            model.geom_group[g] = 3 + k % 2
+            if k % 2:
+                model.geom_rgba[g, 3] = 0.0  # group 4: hidden colliders
+        video = VideoRenderer(env, worlds=(0,), width=320, height=240)
+        drawn = hand_grey(video.render(triads=False))
+        video.option = mujoco.MjvOption()  # MuJoCo's default groups: what the video drew before
+        hidden = hand_grey(video.render(triads=False))
+        video.close()
+    finally:
+        model.geom_group[:], model.geom_rgba[:] = saved
+    assert drawn > 0.09 and hidden < 0.3 * drawn
+
+
+def test_the_browser_viewer_draws_a_hand_whose_file_marks_no_shape_visible():
+    import newton
+
+    from tacbpm_tasks.viewer import show_the_hand
+
+    env = tacbpm_tasks.make("InHandAnyPose", object="sphere_0.5", num_envs=2, seed=0)
+    model, visible = env.scene.model, int(newton.ShapeFlags.VISIBLE)
+    assert show_the_hand(env.scene) == 0  # the default hand's shapes are visible: nothing changes
+    flags, bodies = model.shape_flags.numpy(), model.shape_body.numpy()
+    objects = {w * env.scene.layout.shapes_per_world + s for w in range(2) for s in env.scene.layout.object_shapes}
+    hand = [i for i in range(len(flags)) if bodies[i] >= 0 and i not in objects]
+    flags[hand] &= ~visible  # as an MJCF hand with every geom in group 3 imports
+    model.shape_flags.assign(flags)
+    assert show_the_hand(env.scene) == len(hand)
+    after = model.shape_flags.numpy()
+    assert all(int(after[i]) & visible for i in hand)
+    assert all(int(after[i]) == int(flags[i]) for i in objects)  # the object's shapes untouched
