@@ -506,6 +506,8 @@ class Scene:
     def _reset_taxel_sensor(self, env_mask: torch.Tensor) -> None:
         """A new dead-taxel mask and a cleared lag for the masked worlds (fixed shapes, no host read)."""
         t = self.tactile_cfg.taxels
+        if not t.sensor_faults:
+            return  # no mask, no lag: a reset costs the step nothing
         rows = env_mask.repeat_interleave(len(self.hand_layout.fingertip_bodies))[:, None]  # (pad rows, 1)
         wp.to_torch(self.taxel_lag).masked_fill_(rows[..., None], 0.0)
         if t.dead_fraction > 0.0:
