@@ -12,7 +12,8 @@ hold. For each batch of worlds this tool
 
 The cache goes where the environment looks for it (:func:`tacbpm_tasks.mdp.grasps.grasp_path`): the catalog's
 ``objects/grasps/`` for the default hand and catalog objects, next to a user's mesh (``<stem>.grasps/``), or next
-to a user's hand file (``grasps/``).
+to a user's hand file (``grasps/<file stem>-<hand key>/``: a hash of the file, the files it names and the
+HandSpec, so two hand files in one folder get two caches and an edited hand does not use its old one).
 
     tacbpm-grasps --objects sphere_0.5,block_03 --grasps 64
     tacbpm-grasps --objects in_hand                                # every in-hand object of the catalog

@@ -43,7 +43,7 @@ def test_the_palm_frame_is_proposed_from_the_fingertips_and_a_wrong_one_is_refus
 
 def test_it_holds_a_sphere_from_its_own_grasp_cache_and_its_pads_feel_it(spec, capsys):
     env = tacbpm_tasks.make("InHandAnyPose", object="sphere_0.6", num_envs=16, seed=2, robot=spec, play=True)
-    assert int(env.grasp_table.count[0]) >= 16  # robots/leap16_hand/grasps/sphere_0.6.npz, made by tacbpm-grasps
+    assert int(env.grasp_table.count[0]) >= 16  # robots/leap16_hand/grasps/hand-<key>/sphere_0.6.npz (tacbpm-grasps)
     dropped = torch.zeros(16, dtype=torch.bool)
     touching = torch.zeros(16, 5, dtype=torch.bool)
     for _ in range(HOLD_STEPS):
@@ -70,3 +70,26 @@ def test_a_teacher_trains_on_it_on_cpu(repo_root, tmp_path):
     ckpt = torch.load(latest_checkpoint(run), weights_only=False)
     assert ckpt["signature"]["num_actions"] == 16 and ckpt["signature"]["obs_dims"]["student"] == 156
     assert ckpt["config"]["env"]["scene"]["robot"]["palm_body"] == "palm_link"
+
+
+def test_two_hand_files_in_one_folder_get_two_caches_and_an_edit_retires_the_old_one(repo_root, tmp_path):
+    """Was: ``grasps/<object>.npz`` beside the file, checked by joint names alone, so two hand files in one
+    folder (or a file edited after its grasps were made) silently shared one cache."""
+    import shutil
+
+    from tacbpm_tasks.mdp.grasps import grasp_path, hand_key
+
+    folder = tmp_path / "hands"
+    shutil.copytree(repo_root / "robots" / "leap16_hand", folder, ignore=shutil.ignore_patterns("grasps"))
+    shutil.copy(folder / "hand.xml", folder / "hand2.xml")
+    one = tacbpm_tasks.load_hand_spec(folder / "hand.yaml")
+    two = dataclasses.replace(one, path=str(folder / "hand2.xml"))
+    assert grasp_path("sphere_0.6", one) != grasp_path("sphere_0.6", two)
+    assert grasp_path("sphere_0.6", one).parent.parent == folder / "grasps"
+    key = hand_key(one)
+    assert hand_key(tacbpm_tasks.load_hand_spec(repo_root / SPEC_FILE)) == key  # the content, not the place
+    (folder / "meshes" / "if_dist.obj").write_text((folder / "meshes" / "if_dist.obj").read_text() + "\n# edited\n")
+    assert hand_key(one) != key  # a mesh the file names changed
+    moved = dataclasses.replace(one, palm_frame=(0.0, 0.0, 0.01, -0.5, -0.5, 0.5, 0.5))
+    assert hand_key(moved) != hand_key(one)
+    assert tacbpm_tasks.make("InHandAnyPose", object="sphere_0.6", num_envs=2, robot=two).grasp_table.count[0] == 0

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -36,11 +37,50 @@ class GraspCache:
         return len(self.joint_q)
 
 
+REFERENCE = re.compile(r"""\b(?:file|filename|meshdir|assetdir)\s*=\s*["']([^"']+)["']""")
+"""The attributes of an MJCF or URDF file that name other files or their folders (includes, meshes)."""
+
+
+def hand_key(hand: HandSpec) -> str:
+    """A short hash of everything that makes the hand's grasps.
+
+    Its file, every file the file names (includes, meshes, found relative to the file, its ``meshdir``/``assetdir``
+    or a ``package://`` path's tail), and the HandSpec's fields: an edited file, a changed mesh or another
+    ``palm_frame`` give another key.
+    """
+    digest = hashlib.sha256()
+    seen: set[Path] = set()
+
+    def add(path: Path) -> None:
+        if path in seen or not path.is_file():
+            return
+        seen.add(path)
+        data = path.read_bytes()
+        digest.update(path.name.encode() + b"\0" + data)
+        if path.suffix.lower() not in (".xml", ".urdf", ".mjcf"):
+            return
+        names = REFERENCE.findall(data.decode(errors="replace"))
+        dirs = [path.parent, *(path.parent / n for n in names if not Path(n).suffix)]
+        for name in names:
+            tail = name.split("://", 1)[1].split("/", 1)[-1] if "://" in name else name
+            for base in dirs:
+                if (base / tail).is_file():
+                    add((base / tail).resolve())
+                    break
+
+    add(Path(hand.resolved_path()).resolve())
+    fields = {k: v for k, v in vars(hand).items() if k != "path"}
+    digest.update(repr(sorted(fields.items())).encode())
+    return digest.hexdigest()[:12]
+
+
 def grasp_path(object_name: str, hand: HandSpec | None = None) -> Path:
     """Where the grasp cache of an object in a hand lives.
 
     The default hand's caches of catalog objects are in the catalog (``objects/grasps/<object>.npz``); a
-    mesh-file object's next to its mesh (``<stem>.grasps/``); a user hand's next to its file (``grasps/``).
+    mesh-file object's next to its mesh (``<stem>.grasps/``); a user hand's next to its file, under the file's
+    name and :func:`hand_key` (``grasps/<file stem>-<key>/``): two hand files in one folder get two caches, and a
+    cache made before the file (or a mesh it names, or its HandSpec) changed is not used.
     """
     from tacbpm_tasks.assets.hand import default_hand
     from tacbpm_tasks.assets.mesh_objects import is_mesh_object
@@ -51,7 +91,8 @@ def grasp_path(object_name: str, hand: HandSpec | None = None) -> Path:
         label = f"{mesh.stem}-{hashlib.sha1(object_name.encode()).hexdigest()[:8]}"
     user_hand = hand is not None and Path(hand.resolved_path()) != Path(default_hand().resolved_path())
     if user_hand:
-        return Path(hand.resolved_path()).parent / "grasps" / f"{label}.npz"
+        file = Path(hand.resolved_path())
+        return file.parent / "grasps" / f"{file.stem}-{hand_key(hand)}" / f"{label}.npz"
     if is_mesh_object(object_name):
         return mesh.parent / f"{mesh.stem}.grasps" / f"{label}.npz"
     return asset_root() / "objects" / "grasps" / f"{label}.npz"
