@@ -21,6 +21,7 @@ goal per episode: success (%), position error (cm) and rotation error (deg), fai
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
 from collections.abc import Callable
@@ -327,7 +328,8 @@ def _robustness_plan(args: EvalArgs) -> TablePlan:
         cell = partial(evaluate_row, args.checkpoint, obj, args, args.seed, adjust=robustness.adjust(name, level))
         rows.append(((name, f"{level:g}"), cell))
     stem = args.name or f"{Path(args.checkpoint).parent.name}_{Path(args.checkpoint).stem}_{obj}_robustness"
-    title = f"robustness of {args.checkpoint} on {obj} ({args.episodes} attempts per cell, seed {args.seed})"
+    shown = os.path.relpath(args.checkpoint) if Path(args.checkpoint).resolve().is_relative_to(Path.cwd()) else None
+    title = f"robustness of {shown or args.checkpoint} on {obj} ({args.episodes} attempts per cell, seed {args.seed})"
     return TablePlan(name=stem, title=title, rows=rows, render=robustness.robustness_table, say=_cell_line)
 
 
