@@ -4,7 +4,9 @@ One call proves what the campaign's units will need before they spend GPU time o
 teachers -> tactile and no-tactile priors -> ``main``, ``frozen-decoder``, ``scratch`` downstream -> its table),
 the zoo teacher evaluated on the device against the same evaluation on the CPU (:data:`REFERENCE`: the two
 successes must agree by a two-sample test at 95 %: device parity of the env and the policy), the axis and
-arm-hand teachers, a teacher and a prior with the taxel grids, ``tacbpm-export`` of a policy trained on the
+arm-hand teachers, a teacher with the taxel grids, their sensor faults and every delay (the ring buffers and the
+sensor kernel on the device), a prior with the taxel grids, ``tacbpm-eval --robustness`` of the zoo teacher under
+three perturbations, ``tacbpm-export`` of a policy trained on the
 device with onnxruntime replaying a rollout ``tacbpm-play --record`` made there, ``--num-envs auto`` on the card
 (the count it picks, and the memory the run then took beside the estimate), and the host synchronizations per
 env step with the taxel grids on. Stages run as child processes, a few at once (``--jobs``), the memory stage
@@ -12,7 +14,7 @@ alone; a stage that fails or runs past its time-out (or the call's deadline) is 
 stage that needs a failed one is skipped, and says so). Each run starts from an empty ``--out``/work: a rerun on
 the same machine runs every stage again.
 
-    python tools/gpu_smoke.py --device cuda:0 --out runs/smoke        # ~3 minutes on an H100, after the kernels
+    python tools/gpu_smoke.py --device cuda:0 --out runs/smoke        # ~5 minutes on an H200, after the kernels
     python tools/gpu_smoke.py --device cpu --only axis-teacher,grasp-teacher --out runs/smoke-cpu   # some stages
     python tools/gpu_smoke.py --device cpu --reference-only --out results/parity      # the CPU reference
 
@@ -105,6 +107,21 @@ def train(ctx: Ctx, name: str, *args: str) -> list[str]:
 
 TEACHER_ITERATIONS = 3
 """Iterations of each teacher stage (256 worlds)."""
+LATENCY = {"obs": (1, 2), "tactile": (0, 2), "taxel": (0, 2), "action": (0, 1)}
+LATENCY_FLAGS = tuple(a for k, span in LATENCY.items() for a in (f"--env.randomization.{k}-delay", *map(str, span)))
+"""Every delay on (the taxel teacher's): the ring buffers on the device."""
+SENSOR_FAULTS = {
+    "dead-fraction": 0.1,
+    "crosstalk": 0.05,
+    "rise-steps": 1,
+    "fall-steps": 3,
+    "saturation": 2.0,
+    "resolution": 0.001,
+}
+SENSOR_FLAGS = tuple(arg for key, value in SENSOR_FAULTS.items() for arg in (f"--env.tactile.taxels.{key}", str(value)))
+"""Every taxel sensor fault on (after the taxel grids' subcommand): the sensor kernel on the device."""
+ROBUSTNESS = {"perturbations": "obs_delay,action_delay,push", "attempts": 256}
+"""The robustness stage: the zoo teacher on its object under three perturbations (10 cells)."""
 
 
 def teacher_stage(name: str, task: str, obj: str, *extra: str) -> Stage:
@@ -118,7 +135,8 @@ def teacher_stage(name: str, task: str, obj: str, *extra: str) -> Stage:
         ckpt = ctx.path(name, f"model_{TEACHER_ITERATIONS - 1}.pt")
         return (None if ckpt.is_file() else f"no {ckpt.name} in {ckpt.parent}"), {"checkpoint": str(ckpt)}
 
-    what = f"{task} teacher{' with the taxel grids' if extra else ''}, {TEACHER_ITERATIONS} iterations"
+    grids = " with the taxel grids, their sensor faults and every delay" if extra else ""
+    what = f"{task} teacher{grids}, {TEACHER_ITERATIONS} iterations"
     return Stage(name=name, what=what, timeout=150, command=command, check=check)
 
 
@@ -154,6 +172,26 @@ def parity_command(ctx: Ctx) -> list[str]:
         str(PARITY["attempts"]), "--num-envs", str(PARITY["attempts"]), "--device", ctx.device, "--seed", "0",
         "--out", str(ctx.path("parity")), "--name", "parity",
     )  # fmt: skip
+
+
+def robustness_command(ctx: Ctx) -> list[str]:
+    n = str(ROBUSTNESS["attempts"])
+    where = ["--device", ctx.device, "--out", str(ctx.path("robustness")), "--name", "robustness"]
+    what = ["--checkpoint", PARITY["checkpoint"], "--objects", PARITY["object"], "--episodes", n, "--num-envs", n]
+    return ctx.module("eval", "--robustness", *what, "--perturbations", ROBUSTNESS["perturbations"], *where)
+
+
+def check_robustness(ctx: Ctx, log: str) -> tuple[str | None, dict]:
+    """Every cell there, the plot written; the nominal and the worst cell's success."""
+    path = ctx.path("robustness", "robustness.csv")
+    if not path.is_file() or not ctx.path("robustness", "robustness.png").is_file():
+        return "no robustness table and plot", {}
+    with open(path, newline="") as f:
+        cells = list(csv.DictReader(f))
+    worst = min(cells, key=lambda c: float(c["success"]))
+    worst_line = f"{worst['perturbation']} {worst['level']}: {float(worst['success']):.3f}"
+    figures = {"cells": len(cells), "nominal": float(cells[0]["success"]), "worst": worst_line}
+    return (None if len(cells) == 10 else f"{len(cells)} cells, 10 expected"), figures
 
 
 def read_summary(path: Path) -> dict:
@@ -289,7 +327,10 @@ STAGES = [
           command=parity_command, check=check_parity),
     teacher_stage("axis-teacher", "AxisRotation", "sphere_0.5"),
     teacher_stage("grasp-teacher", "GraspAnyPose", "rubber_hammer"),
-    teacher_stage("taxel-teacher", "InHandAnyPose", "sphere_0.5", "env.tactile.taxels:taxel-cfg"),
+    teacher_stage("taxel-teacher", "InHandAnyPose", "sphere_0.5", *LATENCY_FLAGS, "env.tactile.taxels:taxel-cfg",
+                  *SENSOR_FLAGS),
+    Stage(name="robustness", what="tacbpm-eval --robustness of the zoo teacher, three perturbations", timeout=300,
+          command=robustness_command, check=check_robustness),
     Stage(name="host-syncs", what="bench_env at 1024 worlds, pads and taxels: host syncs per env step", timeout=180,
           command=host_syncs_command, check=check_host_syncs),
     Stage(name="taxel-prior", what="tacbpm-distill --model.tactile taxels from the pipeline's teachers", timeout=120,

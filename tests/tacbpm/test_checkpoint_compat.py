@@ -16,6 +16,7 @@ import pytest
 from tacbpm.checkpoints import read_checkpoint
 from tacbpm.cli import distill as distill_cli
 from tacbpm.cli import train as train_cli
+from tacbpm.config_io import env_cfg_from_dict
 from tacbpm.models.latent_controller import LatentController
 
 DATA = Path(__file__).parent / "data" / "checkpoints_f302a6a"
@@ -51,7 +52,9 @@ def test_a_run_of_the_earlier_code_resumes(runs, kind):
     # the same entries (rsl_rl's runner reads ``infos``, for one), and since then the card the save was made on
     assert second.keys() == first.keys() | {"card"} and second["card"] == "CPU"
     assert (second["iter"], second["env_steps"]) == (1, 2 * first["env_steps"])
-    assert second["config"]["env"] == first["config"]["env"]  # the same run, continued
+    # the same run, continued: the same config once fields added since take their defaults (e.g. the delays)
+    cfg = [env_cfg_from_dict(c["config"]["env"], what="the run's config") for c in (first, second)]
+    assert cfg[0] == cfg[1]
     if kind == "multi_teacher":  # the per-teacher files are rewritten in the same layout
         for name in first["teachers"]:
             ours = read_checkpoint(run / f"teacher_{name}.pt", kinds=("ppo",))

@@ -127,7 +127,7 @@ def test_the_auto_stage_reads_the_count_and_sets_the_measured_memory_beside_the_
 def test_every_stage_the_issue_names_is_there_and_depends_only_on_earlier_ones():
     names = [s.name for s in g.STAGES]
     assert {"pipeline", "parity", "axis-teacher", "grasp-teacher", "taxel-teacher", "export", "play-record",
-            "dry-run", "auto-envs", "host-syncs", "taxel-prior"} == set(names)  # fmt: skip
+            "dry-run", "auto-envs", "host-syncs", "taxel-prior", "robustness"} == set(names)  # fmt: skip
     for k, stage in enumerate(g.STAGES):
         assert set(stage.needs) <= set(names[:k]), stage.name
     with pytest.raises(ValueError, match="unknown stages"):
@@ -138,3 +138,19 @@ def test_every_stage_the_issue_names_is_there_and_depends_only_on_earlier_ones()
 def test_the_real_teacher_stages_pass_on_cpu(tmp_path):
     data = g.smoke("cpu", tmp_path, only=["axis-teacher", "grasp-teacher", "taxel-teacher"], jobs=2)
     assert data["passed"], (tmp_path / "smoke.md").read_text()
+
+
+def test_the_robustness_stage_wants_every_cell_and_the_plot(tmp_path):
+    ctx = g.Ctx(device="cpu", work=tmp_path)
+    assert g.check_robustness(ctx, "")[0] == "no robustness table and plot"
+    folder = tmp_path / "robustness"
+    folder.mkdir(parents=True)
+    header = "perturbation,level,unit,attempts,success,success_ci,success_wilson_low,success_wilson_high,steps,drop\n"
+    cell = "push,{},m/s,256,0.9,0.03,0.86,0.93,22,0.1"
+    rows = ["nominal,0,,256,0.95,0.02,0.92,0.97,20,0.05"] + [cell.format(v) for v in range(9)]
+    (folder / "robustness.csv").write_text(header + "\n".join(rows) + "\n")
+    (folder / "robustness.png").write_bytes(b"\x89PNG")
+    problem, figures = g.check_robustness(ctx, "")
+    assert problem is None and figures == {"cells": 10, "nominal": 0.95, "worst": "push 0: 0.900"}
+    (folder / "robustness.csv").write_text(header + "\n".join(rows[:3]) + "\n")
+    assert g.check_robustness(ctx, "")[0] == "3 cells, 10 expected"
