@@ -272,10 +272,10 @@ def test_servo_and_tactile_calibration_recover_known_values(tmp_path):
     assert env._joint_ke[0, j].item() == pytest.approx(fit["index_pip"]["kp"], rel=1e-6)
 
 
-@pytest.mark.parametrize("delays", [None, {"obs_delay": [1, 3], "tactile_delay": [0, 2]}, {"action_delay": [1, 1]}])
+@pytest.mark.parametrize("delays", [None, {"obs_delay": [1, 3], "tactile_delay": [0, 2]}])
 def test_dry_run_from_a_recorded_rollout_reproduces_the_simulated_targets(exported, tmp_path, delays):
     """With observation and tactile delays the runtime is fed the frames as late as the policy read them (the
-    rollout keeps each world's delays); a rollout with an action delay is refused by name."""
+    rollout keeps each world's delays)."""
     import socket
 
     _, ckpt, onnx_path = exported
@@ -307,10 +307,6 @@ def test_dry_run_from_a_recorded_rollout_reproduces_the_simulated_targets(export
     ]
     run = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert run.returncode == 0, run.stderr[-3000:]
-    if delays is not None and "action_delay" in delays:
-        with pytest.raises(ValueError, match="recorded with an action delay of 1 steps"):
-            DeployRuntime(onnx_path).dry_run(rollout)
-        return
     ours, recorded = DeployRuntime(onnx_path).dry_run(rollout)
     assert len(ours) >= 5 and ours.shape == recorded.shape
     assert np.abs(ours - recorded).max() <= 1e-5
@@ -384,3 +380,17 @@ def test_export_builds_its_one_world_env_on_the_device_asked_for(exported, tmp_p
         with pytest.raises(RuntimeError, match="no CUDA here"):
             export_cli.main(["--checkpoint", str(ckpt), "--out", str(out), "--device", device])
     assert asked == [(device, 1)]
+
+
+def test_a_rollout_recorded_with_an_action_delay_is_refused_by_name(exported, tmp_path):
+    """The runtime sends each target at once: its targets cannot equal those of a simulation whose actions came late."""
+    from tacbpm.logging.rollout import RolloutWriter
+
+    env, _, onnx_path = exported
+    snap = {k: v.cpu().numpy() for k, v in env.snapshot().items()}
+    writer = RolloutWriter(tmp_path / "late.mcap", {"joint_coords": env.hand_coords.tolist()})
+    for step in range(3):
+        writer.step(step, 0.05 * step, **snap, delays=np.array([[0, 0, 0, 1]] * env.num_envs))
+    writer.close()
+    with pytest.raises(ValueError, match="recorded with an action delay of 1 steps"):
+        DeployRuntime(onnx_path).dry_run(tmp_path / "late.mcap")
