@@ -534,14 +534,8 @@ class TactileHandEnv(VecEnv):
         frame = self._frame_terms()
         if self.latency.active:
             frame = {k: self.latency.delayed(k, self.latency.kind_of(k), v, fill) for k, v in frame.items()}
-        if self.tactile_taxels is not None:
-            live = obs_terms.tactile_taxels(self)  # a view of the reported grids
-            if self.latency.ranges["taxel"][1] == 0:
-                self._taxel_obs = live
-            else:
-                taxels = self.latency.delayed("taxels", "taxel", live, fill)
-                keep = self._taxel_obs is not None and fill is not None
-                self._taxel_obs = torch.where(fill[:, None], taxels, self._taxel_obs) if keep else taxels
+        if self.tactile_taxels is not None:  # without a taxel delay: the view of the reported grids itself
+            self._taxel_obs = self.latency.delayed("taxels", "taxel", obs_terms.tactile_taxels(self), fill)
         if not self._hist:
             H, start = self.cfg.observation.history, 0
             for key, value in frame.items():

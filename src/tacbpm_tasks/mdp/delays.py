@@ -40,6 +40,10 @@ class DelayLine:
         """Push this step's ``value`` (N, dim); returns each world's value from ``delay`` steps ago."""
         self.head = (self.head + 1) % self.size
         self.buf[:, self.head] = value
+        return self.read()
+
+    def read(self) -> torch.Tensor:
+        """Each world's value from ``delay`` steps before the newest, (N, dim)."""
         return self.buf[self._rows, (self.head - self.delay) % self.size]
 
     def fill(self, mask: torch.Tensor, value: torch.Tensor) -> None:
@@ -91,14 +95,15 @@ class Latency:
     ) -> torch.Tensor:
         """``value`` (N, dim) as the policy gets it (the line named ``name``, delayed as ``kind``).
 
-        With ``fill`` (episode start) the masked worlds' buffers are set to ``value`` and it is returned as is.
+        With ``fill`` (episode start) the masked worlds' buffers are set to ``value`` and nothing is pushed: the
+        masked worlds get ``value``, the others what they read at the last step.
         """
         line = self._line(name, kind, value.shape[-1])
         if line is None:
             return value
         if fill is not None:
             line.fill(fill, value)
-            return value
+            return line.read()
         return line(value)
 
     def as_tensor(self) -> torch.Tensor:
