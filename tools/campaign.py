@@ -1428,7 +1428,12 @@ def refuse_replacing_a_base(path: Path, data: bytes) -> None:
 
 def land_table(unit: dict, src: Path, record: dict, landing: Landing) -> None:
     """The unit's evaluation table (``table.md``, ``table.csv``) into ``results/campaign/<unit>/``."""
-    for name in ("table.md", "table.csv"):
+    land_as_made(unit, src, landing, ("table.md", "table.csv"))
+
+
+def land_as_made(unit: dict, src: Path, landing: Landing, names: tuple[str, ...] | None = None) -> None:
+    """``names`` (default: all its kind lands, :data:`LANDS`) as the run wrote them, in ``results/campaign/<unit>/``."""
+    for name in names or LANDS[unit["kind"]]:
         landing.write(RECORDS / unit["name"] / name, (src / name).read_bytes())
 
 
@@ -1450,8 +1455,7 @@ def land_robustness(unit: dict, src: Path, record: dict, landing: Landing) -> No
                                     f"{key} {cell.get(key)!r} is not a rate in [0, 1]")  # fmt: skip
     if not any(c.get("perturbation") == "nominal" for c in cells):
         raise CampaignError(f"{src / 'robustness.csv'}: no nominal cell")
-    for name in LANDS["robustness"]:
-        landing.write(RECORDS / unit["name"] / name, (src / name).read_bytes())
+    land_as_made(unit, src, landing)
 
 
 def land_smoke(unit: dict, src: Path, record: dict, landing: Landing) -> None:
@@ -1465,8 +1469,7 @@ def land_smoke(unit: dict, src: Path, record: dict, landing: Landing) -> None:
                             "as an attempt, not as the unit")  # fmt: skip
     if data["card"] != record["card"]:
         raise CampaignError(f"{src / 'smoke.json'} ran on {data['card']!r}, the record says {record['card']!r}")
-    for name in LANDS["smoke"]:
-        landing.write(RECORDS / unit["name"] / name, (src / name).read_bytes())
+    land_as_made(unit, src, landing)
 
 
 def land_kernels(path: Path, landing: Landing) -> None:
