@@ -8,7 +8,12 @@ hold. For each batch of worlds this tool
 3. sets the servo targets a bounded squeeze beyond where the fingers stopped, turns gravity on and
    lets the grasp settle for 1 s, then records hand joints, targets and object pose (palm frame);
 4. validates the recorded grasp for 2 s under gravity and small random pushes, keeping it only if
-   the object neither drops nor moves more than ``--max-shift``.
+   the object neither drops nor moves more than ``--max-shift``;
+5. starts each grasp that passed through the task's own reset (its joint and object noise, its servos, the
+   passive joints where their couplings put them) and keeps it only if the object stays 2 s;
+6. measures the chosen cache afresh the same way (new noise): that share is the cache's ``hold rate``. A cache
+   below ``--min-hold`` (0.9), or with fewer grasps than ``--grasps``, is reported and the command exits 1
+   (the first is not written).
 
 The cache goes where the environment looks for it (:func:`tacbpm_tasks.mdp.grasps.grasp_path`): the catalog's
 ``objects/grasps/`` for the default hand and catalog objects, next to a user's mesh (``<stem>.grasps/``), or next
@@ -49,6 +54,40 @@ def set_gravity(env: object, on: bool) -> None:
     env.scene.notify(int(newton.ModelFlags.MODEL_PROPERTIES))
 
 
+def set_hand(env: object, q: torch.Tensor) -> None:
+    """The actuated joints at ``q`` (N, J), the passive ones where their couplings put them."""
+    env.scene.joint_q[:, env.hand_coords] = q
+    if env.passive_coords is not None:
+        env.scene.joint_q[:, env.passive_coords] = env.passive_start(q)
+
+
+class PinnedGrasps:
+    """A stand-in for the env's grasp table that starts world ``i`` from grasp ``i`` of ``record`` (the validation)."""
+
+    def __init__(self, record: dict, object_scale: torch.Tensor) -> None:
+        self.record, self.scale = record, object_scale[:, None]
+
+    def sample(self, world_object: torch.Tensor, generator: torch.Generator) -> tuple[torch.Tensor, ...]:
+        """Every world's own grasp (``GraspTable.sample``'s shapes; the generator is not drawn from)."""
+        r = self.record
+        valid = torch.ones(world_object.shape[0], dtype=torch.bool, device=world_object.device)
+        return valid, r["joint_q"], r["joint_target"], r["object_pos"] / self.scale, r["object_quat"]
+
+
+def hold_from_reset(env: object, record: dict) -> torch.Tensor:
+    """Which grasps of ``record`` (one per world) hold the object for 2 s started by the env's own reset, (N,)."""
+    table, env.grasp_table = env.grasp_table, PinnedGrasps(record, env.object_scale)
+    try:
+        env.reset_worlds(torch.ones(env.num_envs, dtype=torch.bool, device=env.device))
+    finally:
+        env.grasp_table = table
+    dropped = torch.zeros(env.num_envs, dtype=torch.bool, device=env.device)
+    for _ in range(HOLD_STEPS):
+        *_, extras = env.step(env.normalize_joint(env.joint_target))
+        dropped |= extras["drop"] | extras["nonfinite"]
+    return ~dropped
+
+
 def run_batch(env: object, args: argparse.Namespace, gen: torch.Generator) -> tuple[dict, torch.Tensor]:
     """One batch of candidates; returns the recorded states and the mask of grasps that held."""
     sc, N, dev = env.scene, env.num_envs, env.device
@@ -78,7 +117,7 @@ def run_batch(env: object, args: argparse.Namespace, gen: torch.Generator) -> tu
     # one to three other fingers as they would be at the closing posture (small objects need these)
     pinch = torch.rand(N, generator=gen, device=dev) < args.pinch_fraction
     if pinch.any():
-        sc.joint_q[:, env.hand_coords] = q_close
+        set_hand(env, q_close)
         sc.reset_worlds(torch.ones(N, dtype=torch.bool, device=dev))
         env._update_kinematics()
         tips = env.fingertip_pos
@@ -93,7 +132,7 @@ def run_batch(env: object, args: argparse.Namespace, gen: torch.Generator) -> tu
         sc.joint_qd[:, env.obj_dof : env.obj_dof + 6] = 0.0
 
     set_gravity(env, False)
-    sc.joint_q[:, env.hand_coords] = q_open
+    set_hand(env, q_open)
     sc.joint_qd[:] = 0.0
     place_object()
     sc.reset_worlds(torch.ones(N, dtype=torch.bool, device=dev))
@@ -128,34 +167,42 @@ def run_batch(env: object, args: argparse.Namespace, gen: torch.Generator) -> tu
     ok &= (shift < args.max_shift) & torch.isfinite(shift)
     rot = quat_mul(env.object_quat, quat_conj(record["object_quat"]))
     ok &= torch.isfinite(rot).all(-1)
+    set_gravity(env, True)
+    ok &= hold_from_reset(env, record)
     return record, ok
 
 
 def make_for_object(name: str, args: argparse.Namespace, robot: HandSpec | None = None) -> GraspCache:
-    """Grasps of object ``name`` in ``robot`` (the default hand if None) that held for the validation window."""
+    """Grasps of object ``name`` in ``robot`` (the default hand if None) that held from the task's reset.
+
+    Its ``hold_rate`` is measured afresh on the chosen grasps (each started ``--recheck`` times, new noise).
+    """
     env = tacbpm_tasks.make(
         "InHandAnyPose", object=name, num_envs=args.batch, device=args.device, seed=args.seed, robot=robot
     )
     gen = torch.Generator(device=env.device)
     gen.manual_seed(args.seed)
     kept = {k: [] for k in ("joint_q", "joint_target", "object_pos", "object_quat")}
-    tried = held = 0
+    held = 0
     for _ in range(args.max_batches):
         record, ok = run_batch(env, args, gen)
-        tried += env.num_envs
         held += int(ok.sum())
         for k, v in record.items():
-            kept[k].append(v[ok].cpu().numpy())
+            kept[k].append(v[ok])
         if held >= args.grasps:
             break
-    arrays = {k: np.concatenate(v)[: args.grasps] for k, v in kept.items()}
+    chosen = {k: torch.cat(v)[: args.grasps] for k, v in kept.items()}
+    G = len(chosen["joint_q"])
+    holds = attempts = 0
+    for start in range(0, G * args.recheck, env.num_envs):  # every chosen grasp started anew, in batches
+        pick = torch.arange(start, start + env.num_envs, device=env.device) % max(G, 1)
+        if G:
+            holds += int(hold_from_reset(env, {k: v[pick] for k, v in chosen.items()}).sum())
+            attempts += env.num_envs
     return GraspCache(
-        joint_q=arrays["joint_q"],
-        joint_target=arrays["joint_target"],
-        object_pos=arrays["object_pos"],
-        object_quat=arrays["object_quat"],
+        **{k: v.cpu().numpy() for k, v in chosen.items()},
         joint_names=env.hand.joint_names,
-        hold_rate=held / max(tried, 1),
+        hold_rate=holds / max(attempts, 1),
     )
 
 
@@ -174,6 +221,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--max-shift", type=float, default=0.02, help="largest object motion while holding [m]")
     parser.add_argument("--push-probability", type=float, default=0.1)
     parser.add_argument("--push-velocity", type=float, default=0.05, help="[m/s]")
+    parser.add_argument("--min-hold", type=float, default=0.9, help="least hold rate from reset of a kept cache")
+    parser.add_argument("--recheck", type=int, default=1, help="fresh starts per chosen grasp for its hold rate")
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
@@ -193,8 +242,23 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{name}: no stable grasp found ({args.max_batches * args.batch} candidates)", file=sys.stderr)
             failed += 1
             continue
+        if cache.hold_rate < args.min_hold:
+            print(
+                f"{name}: the {len(cache)} grasps found hold from the task's reset in {cache.hold_rate:.2f} of "
+                f"attempts, below --min-hold {args.min_hold}; nothing written (try --max-batches, --squeeze, "
+                "--min-contacts, or check the palm frame and pads with tacbpm-play --robot)",
+                file=sys.stderr,
+            )
+            failed += 1
+            continue
         path = save_grasps(grasp_path(name, robot), cache)
-        print(f"{name}: kept {len(cache)} grasps, hold rate {cache.hold_rate:.2f}, {time.time() - t0:.0f} s -> {path}")
+        print(
+            f"{name}: kept {len(cache)} grasps, hold rate from reset {cache.hold_rate:.2f}, "
+            f"{time.time() - t0:.0f} s -> {path}"
+        )
+        if len(cache) < args.grasps:
+            print(f"{name}: found {len(cache)} of the {args.grasps} grasps asked for", file=sys.stderr)
+            failed += 1
     return 1 if failed else 0
 
 

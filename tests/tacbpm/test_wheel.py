@@ -106,3 +106,17 @@ def test_a_tiny_run_and_the_zoo_teacher_from_an_empty_folder(installed):
                "--episodes", "4", "--num-envs", "4")  # fmt: skip
     assert done.returncode == 0, done.stderr[-3000:]
     assert "| sphere_0.5 |" in (next((empty / "results").glob("*.md"))).read_text()
+
+
+def test_a_users_hand_is_looked_at_before_training_from_an_empty_folder(installed):
+    """``tacbpm-play --robot <yaml> --policy hold --video``: a user's own hand files (here a copy of the tendon-coupled
+    test hand with its grasp cache) in a folder of their own, the installed wheel, no checkout."""
+    import shutil
+
+    _, empty, _ = installed
+    shutil.copytree(ROOT / "robots" / "coupled_hand", empty / "my_hand")
+    done = run(installed, "tacbpm-play", "--robot", "my_hand/hand.yaml", "--object", "sphere_0.6", "--policy",
+               "hold", "--video", "look.mp4", "--steps", "10", "--headless", "--no-realtime")  # fmt: skip
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert (empty / "look.mp4").stat().st_size > 1000
+    assert "no grasp cache" not in done.stderr  # the copied cache is found beside the copied hand

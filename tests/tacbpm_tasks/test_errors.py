@@ -47,11 +47,12 @@ def test_hand_spec_needs_five_fingertips_and_existing_names():
     bad = HandSpec(
         path=spec.path, joint_names=(*spec.joint_names[:-1], "little_tip"), fingertip_bodies=spec.fingertip_bodies
     )
-    with pytest.raises(ValueError, match="joint 'little_tip' not found.*index_pip"):
+    with pytest.raises(ValueError, match="HandSpec.joint_names: joint 'little_tip' not found.*index_pip"):
         tacbpm_tasks.make("InHandAnyPose", num_envs=1, robot=bad)
     missing = HandSpec(path=spec.path, joint_names=spec.joint_names[:-1], fingertip_bodies=spec.fingertip_bodies)
-    with pytest.raises(ValueError, match="not in HandSpec.joint_names: little_dip"):
-        tacbpm_tasks.make("InHandAnyPose", num_envs=1, robot=missing)
+    with pytest.warns(UserWarning, match="joints little_dip have no motor in HandSpec.joint_names and nothing couples"):
+        env = tacbpm_tasks.make("InHandAnyPose", num_envs=1, robot=missing)  # passive, said (was: refused)
+    assert env.num_actions == 21
     with pytest.raises(FileNotFoundError, match="hand description not found"):
         tacbpm_tasks.make(
             "InHandAnyPose",

@@ -1,8 +1,10 @@
 """Your own hand: the 16-DoF test hand (mesh fingertips, no pad shapes, a palm body that is not palm-up, its own
-joint names) passes the checks the default hand does."""
+joint names) passes the checks the default hand does; two hands with joints no motor drives (a tendon-coupled MJCF,
+a URDF with mimic joints) keep those joints passive through every stage."""
 
 import dataclasses
 import math
+import warnings
 
 import pytest
 import torch
@@ -55,21 +57,8 @@ def test_it_holds_a_sphere_from_its_own_grasp_cache_and_its_pads_feel_it(spec, c
     held = 1.0 - dropped.float().mean().item()
     with capsys.disabled():
         print(f"\nleap16_hand holds sphere_0.6 for 2 s in {held:.2f} of 16 attempts")
-    assert held >= 0.75
+    assert held >= 0.9  # tacbpm-grasps keeps a cache only if it holds from the task's reset in >= 0.9
     assert (touching[~dropped].sum(-1) >= 2).all()  # at least two pads report the held sphere
-
-
-def test_a_teacher_trains_on_it_on_cpu(repo_root, tmp_path):
-    from tacbpm.checkpoints import latest_checkpoint
-    from tacbpm.cli import train
-
-    argv = ["--robot", str(repo_root / SPEC_FILE), "--object", "sphere_0.6", "--num-envs", "4", "--device", "cpu"]
-    argv += ["--max-iterations", "2", "--agent.num-steps-per-env", "4", "--no-progress", "--log-root", str(tmp_path)]
-    assert train.main(argv) == 0
-    (run,) = (tmp_path / "InHandAnyPose").iterdir()
-    ckpt = torch.load(latest_checkpoint(run), weights_only=False)
-    assert ckpt["signature"]["num_actions"] == 16 and ckpt["signature"]["obs_dims"]["student"] == 156
-    assert ckpt["config"]["env"]["scene"]["robot"]["palm_body"] == "palm_link"
 
 
 def test_two_hand_files_in_one_folder_get_two_caches_and_an_edit_retires_the_old_one(repo_root, tmp_path):
@@ -93,3 +82,102 @@ def test_two_hand_files_in_one_folder_get_two_caches_and_an_edit_retires_the_old
     moved = dataclasses.replace(one, palm_frame=(0.0, 0.0, 0.01, -0.5, -0.5, 0.5, 0.5))
     assert hand_key(moved) != hand_key(one)
     assert tacbpm_tasks.make("InHandAnyPose", object="sphere_0.6", num_envs=2, robot=two).grasp_table.count[0] == 0
+
+
+PASSIVE_HANDS = {"coupled_hand": "tendon equality", "mimic_hand": "mimic"}
+"""Test hands whose distal finger joints have no motor (tools/make_hand.py), and what couples them."""
+DIPS = ("if_dip", "mf_dip", "rf_dip", "pf_dip")
+
+
+@pytest.mark.parametrize("hand", PASSIVE_HANDS)
+def test_joints_without_a_motor_stay_passive_follow_their_coupling_and_the_hand_holds(repo_root, hand, capsys):
+    """Was: ``the hand file has joints not in HandSpec.joint_names`` for every tendon-coupled or mimic joint."""
+    spec = tacbpm_tasks.load_hand_spec(repo_root / "robots" / hand / "hand.yaml")
+    env = tacbpm_tasks.make("InHandAnyPose", object="sphere_0.6", num_envs=16, seed=2, robot=spec, play=True)
+    obs = env.get_observations()
+    assert env.num_actions == 12 and obs["student"].shape == (16, 3 * (2 * 12 + 20))
+    passive = env.scene.hand_layout.passive
+    assert passive.names == DIPS and set(passive.coupled_by) == {PASSIVE_HANDS[hand]}
+    assert obs["privileged"].shape[-1] == 13 + 3 + 35 + len(DIPS)  # the teacher sees the passive joints
+    pips = env.hand_coords[[spec.joint_names.index(n.replace("dip", "pip")) for n in DIPS]]
+    assert int(env.grasp_table.count[0]) >= 16  # robots/<hand>/grasps/hand-<key>/sphere_0.6.npz (tacbpm-grasps)
+    sc = env.scene
+    assert torch.allclose(sc.joint_q[:, env.passive_coords], sc.joint_q[:, pips], atol=0.05)  # started coupled
+    dropped, gap = torch.zeros(16, dtype=torch.bool), 0.0
+    for _ in range(HOLD_STEPS):
+        *_, extras = env.step(env.normalize_joint(env.joint_target))
+        dropped |= extras["drop"] | extras["nonfinite"]
+        gap = max(gap, (sc.joint_q[:, env.passive_coords] - sc.joint_q[:, pips]).abs().max().item())
+    held = 1.0 - dropped.float().mean().item()
+    with capsys.disabled():
+        print(f"\n{hand} holds sphere_0.6 for 2 s in {held:.2f} of 16 attempts; |dip - pip| <= {gap:.3f} rad")
+    assert held >= 0.9
+    assert gap < 0.05  # each distal joint follows its middle joint (dip = pip in both files)
+
+
+def test_passive_joints_named_wrong_or_twice_are_errors_and_an_uncoupled_one_warns(repo_root):
+    spec = tacbpm_tasks.load_hand_spec(repo_root / "robots" / "coupled_hand" / "hand.yaml")
+    kw = {"object": "sphere_0.6", "num_envs": 1}
+    with pytest.raises(ValueError, match=r"HandSpec.joint_names: joint 'if_dap' not found .*correct the name"):
+        names = tuple(n.replace("if_pip", "if_dap") for n in spec.joint_names)
+        tacbpm_tasks.make("InHandAnyPose", robot=dataclasses.replace(spec, joint_names=names), **kw)
+    with pytest.raises(ValueError, match=r"HandSpec.passive_joints: joint 'th_tip' not found"):
+        tacbpm_tasks.make("InHandAnyPose", robot=dataclasses.replace(spec, passive_joints=("th_tip",)), **kw)
+    with pytest.raises(ValueError, match="in both joint_names and passive_joints"):
+        dataclasses.replace(spec, passive_joints=("th_ip",))
+    drop = spec.joint_names.index("th_ip")  # th_ip: no motor, nothing couples it
+    loose = dataclasses.replace(
+        spec, joint_names=spec.joint_names[:drop] + spec.joint_names[drop + 1 :],
+        nominal_q=spec.nominal_q[:drop] + spec.nominal_q[drop + 1 :],
+    )  # fmt: skip
+    with pytest.warns(UserWarning, match=r"th_ip have no motor .* nothing couples them"):
+        env = tacbpm_tasks.make("InHandAnyPose", robot=loose, **kw)
+    assert env.num_actions == 11 and env.scene.hand_layout.passive.coupled_by[0] == "free"
+    meant = dataclasses.replace(loose, passive_joints=("th_ip",))
+    with warnings.catch_warnings():
+        warnings.filterwarnings("error", message=".*nothing couples them")
+        env = tacbpm_tasks.make("InHandAnyPose", robot=meant, **kw)
+    assert env.scene.hand_layout.passive.names[0] == "th_ip"
+
+
+@pytest.mark.parametrize("hand", PASSIVE_HANDS)
+def test_a_teacher_trains_distills_exports_and_evaluates_on_a_hand_with_passive_joints(repo_root, tmp_path, hand):
+    """The product path on CPU: 2-iteration teacher -> 2-iteration prior -> ONNX -> tacbpm-eval."""
+    from tacbpm.checkpoints import latest_checkpoint
+    from tacbpm.cli import distill, export, train
+    from tacbpm.cli import eval as eval_cli
+    from tacbpm.deploy.export import read_metadata
+
+    common = ["--num-envs", "4", "--max-iterations", "2", "--no-progress", "--log-root", str(tmp_path)]
+    robot = str(repo_root / "robots" / hand / "hand.yaml")
+    assert train.main(["--robot", robot, "--object", "sphere_0.6", "--agent.num-steps-per-env", "4", *common]) == 0
+    (run,) = (tmp_path / "InHandAnyPose").iterdir()
+    ckpt = torch.load(latest_checkpoint(run), weights_only=False)
+    assert ckpt["signature"]["num_actions"] == 12 and ckpt["signature"]["obs_dims"]["student"] == 132
+    assert distill.main(["--teachers", str(run), "--distill.num-steps-per-env", "4", *common, "--name", "prior"]) == 0
+    (prior,) = (tmp_path / "InHandAnyPose").glob("*_prior/prior.pt")
+    out = tmp_path / "policy.onnx"
+    assert export.main(["--checkpoint", str(prior), "--out", str(out)]) == 0
+    assert read_metadata(out)["joint_names"] == list(tacbpm_tasks.load_hand_spec(robot).joint_names)  # motors only
+    argv = ["--checkpoint", str(latest_checkpoint(run)), "--objects", "sphere_0.6", "--episodes", "2"]
+    assert eval_cli.main([*argv, "--num-envs", "2", "--out", str(tmp_path / "results"), "--name", hand]) == 0
+    assert (tmp_path / "results" / f"{hand}.md").is_file()
+
+
+def test_the_proposed_palm_frame_sits_on_the_palm_surface_not_at_the_wrist(repo_root, tmp_path):
+    """Was: the palm body's origin, for a vendor hand the wrist axis centimetres behind the palm the object touches."""
+    import shutil
+
+    shutil.copytree(repo_root / "robots" / "coupled_hand", tmp_path / "hand", ignore=shutil.ignore_patterns("grasps"))
+    xml = tmp_path / "hand" / "hand.xml"
+    xml.write_text(
+        xml.read_text().replace(
+            'name="palm_geom" type="box" pos="0 0 -0.012"', 'name="palm_geom" type="box" pos="0.01 0 -0.052"'
+        )
+    )
+    spec = tacbpm_tasks.load_hand_spec(tmp_path / "hand" / "hand.yaml")  # palm body origin 4 cm above the palm
+    frame = tacbpm_tasks.propose_palm_frame(spec)
+    assert frame[:3] == pytest.approx((0.01, 0.0, -0.04), abs=1e-4)  # the top face's centre
+    mounted = tacbpm_tasks.make("InHandAnyPose", num_envs=1, robot=dataclasses.replace(spec, palm_frame=frame))
+    top = mounted.scene.body_q[0, mounted.scene.hand_layout.palm_body, 2] - 0.04
+    assert float(top) == pytest.approx(spec.mount_height, abs=1e-4)  # that surface, not the body, at the mount

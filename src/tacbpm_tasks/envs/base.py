@@ -135,6 +135,14 @@ class TactileHandEnv(VecEnv):
         self.nominal_q = torch.tensor(hl.nominal_q, device=dev)
         self.nominal_norm = self.normalize_joint(self.nominal_q).expand(N, -1)
         self.effort_limit = torch.tensor(hl.effort_limit, device=dev)
+        pj = hl.passive
+        self.passive_coords = None if pj is None else torch.tensor(pj.coords, device=dev)
+        """Coordinates of the passive joints (no action drives them; ``HandSpec.passive_joints``), or ``None``."""
+        if pj is not None:
+            self._passive_map = (torch.tensor(pj.map, device=dev).T, torch.tensor(pj.offset, device=dev))
+            """(actuated -> passive coefficients (J, P), offsets (P,)): where a start posture puts them."""
+            lo, hi = torch.tensor(pj.lower, device=dev), torch.tensor(pj.upper, device=dev)
+            self._passive_limits, self._passive_unit = (lo, hi), (2.0 / (hi - lo), -1.0 - 2.0 * lo / (hi - lo))
         self.obj_coord, self.obj_dof, self.obj_body = wl.object_coord, wl.object_dof, wl.object_body
         self.fingertip_body_idx = torch.tensor(hl.fingertip_bodies, device=dev)
 
@@ -257,10 +265,16 @@ class TactileHandEnv(VecEnv):
         }
 
     def _privileged_observation(self) -> torch.Tensor:
-        """The ``privileged`` group (teacher-only state), (N, dim)."""
-        return torch.cat(
-            (obs_terms.object_state(self), obs_terms.object_properties(self), obs_terms.fingertip_poses(self)), -1
-        )
+        """The ``privileged`` group (teacher-only state), (N, dim).
+
+        A hand with passive joints adds their positions (normalized over their limits): the student state leaves
+        them out (a real hand's coupled joints often have no encoder), the teacher may know them.
+        """
+        terms = [obs_terms.object_state(self), obs_terms.object_properties(self), obs_terms.fingertip_poses(self)]
+        if self.passive_coords is not None:
+            scale, offset = self._passive_unit
+            terms.append(torch.addcmul(offset, self.scene.joint_q[:, self.passive_coords], scale))
+        return torch.cat(terms, -1)
 
     def _initial_states(self) -> tuple[torch.Tensor, ...]:
         """Fresh start states for every world: q, u [rad] (N, J), object position, orientation, world frame."""
@@ -564,11 +578,19 @@ class TactileHandEnv(VecEnv):
             caches.append(cache)
         return caches
 
+    def passive_start(self, q: torch.Tensor) -> torch.Tensor:
+        """The passive joints' positions [rad] at actuated joint positions ``q`` (N, J): (N, P), within limits."""
+        coefficients, offset = self._passive_map
+        return torch.clamp(torch.addmm(offset, q, coefficients), *self._passive_limits)
+
     def _reset_envs(self, mask: torch.Tensor) -> None:
         """Start new episodes in the masked worlds (every world is written; the others keep their values)."""
         sc, m = self.scene, mask[:, None]
         q, u, pos, quat = self._initial_states()
         sc.joint_q[:, self.hand_coords] = torch.where(m, q, sc.joint_q[:, self.hand_coords])
+        if self.passive_coords is not None:  # where the couplings put them (HandSpec.passive_joints)
+            passive = self.passive_start(q)
+            sc.joint_q[:, self.passive_coords] = torch.where(m, passive, sc.joint_q[:, self.passive_coords])
         obj = slice(self.obj_coord, self.obj_coord + 7)
         sc.joint_q[:, obj] = torch.where(m, torch.cat((pos, quat), -1), sc.joint_q[:, obj])
         sc.joint_qd.masked_fill_(m, 0.0)

@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import re
-from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -16,7 +16,7 @@ if TYPE_CHECKING:
     from tacbpm_tasks.assets.hand import HandSpec
 
 
-@dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True)
 class GraspCache:
     """Stable initial states of one object in one hand, palm frame."""
 
@@ -31,7 +31,8 @@ class GraspCache:
     joint_names: tuple[str, ...]
     """Joint order of the arrays (a cache only applies to the hand it was made for)."""
     hold_rate: float
-    """Fraction of candidates that held for the whole validation window when the cache was made."""
+    """Share of the cached grasps that held the object for 2 s started by the task's own reset (its noise, its
+    servos), measured afresh once the cache was chosen (``tacbpm-grasps`` keeps a cache only at ≥ 0.9)."""
 
     def __len__(self) -> int:
         return len(self.joint_q)
@@ -69,7 +70,8 @@ def hand_key(hand: HandSpec) -> str:
                     break
 
     add(Path(hand.resolved_path()).resolve())
-    fields = {k: v for k, v in vars(hand).items() if k != "path"}
+    defaults = {f.name: f.default for f in dataclasses.fields(hand)}
+    fields = {k: v for k, v in vars(hand).items() if k != "path" and v != defaults[k]}  # a new field keeps old keys
     digest.update(repr(sorted(fields.items())).encode())
     return digest.hexdigest()[:12]
 
