@@ -176,8 +176,17 @@ def newest_readable_checkpoint(run_dir: str | Path) -> tuple[Path, dict, list[st
 
 
 SLIM_KEYS = (
-    "kind", "teacher", "iter", "env_steps", "config", "signature", "obs_groups", "actor_cfg", "env_state", "card",
-)  # fmt: skip
+    "kind",
+    "teacher",
+    "iter",
+    "env_steps",
+    "config",
+    "signature",
+    "obs_groups",
+    "actor_cfg",
+    "env_state",
+    "card",
+)
 """What a slim policy (a zoo entry) keeps of a PPO checkpoint besides the actor's weights."""
 
 

@@ -285,8 +285,10 @@ def start_run(
     if done:
         if lock is not None:
             lock.release()
-        print(f"{run_dir} already reached its budget ({done}); nothing to train and nothing written (raise the "
-              "budget, e.g. --max-iterations, to continue it)")  # fmt: skip
+        print(
+            f"{run_dir} already reached its budget ({done}); nothing to train and nothing written (raise the "
+            "budget, e.g. --max-iterations, to continue it)"
+        )
         return lambda: run_dir
     if checkpoint is not None:
         print(f"resuming {run_dir} from {checkpoint.name} (next iteration {runner.current_learning_iteration})")
@@ -365,10 +367,17 @@ class RunArgs:
     def start(self, *, name: str, config: dict, build: Callable[..., Any], budget: Any) -> Callable[[], Path | None]:
         """:func:`start_run` with this run's folder, resume, seed and ranks, and ``budget``'s limits."""
         return start_run(
-            resume=self.resume, log_root=self.log_root, task=self.task, name=self.name or name,
-            distributed=self.distributed, seed=self.seed, config=config, build=build,
-            budget=(budget.max_iterations, budget.max_env_steps, budget.max_wall_time), run_dir=self.run_dir,
-        )  # fmt: skip
+            resume=self.resume,
+            log_root=self.log_root,
+            task=self.task,
+            name=self.name or name,
+            distributed=self.distributed,
+            seed=self.seed,
+            config=config,
+            build=build,
+            budget=(budget.max_iterations, budget.max_env_steps, budget.max_wall_time),
+            run_dir=self.run_dir,
+        )
 
 
 def apply_auto_num_envs(

@@ -131,12 +131,22 @@ def _defaults(argv: list[str]) -> tuple[DistillArgs, dict]:
         run_dir, saved = config_io.saved_run(known.resume)
         _run.refuse_resume_changes(
             run_dir,
-            {"--preset": known.preset, "--teachers": known.teachers, "--only": known.only, "--task": known.task,
-             "--no-tactile": known.no_tactile, "--model.tactile": known.model_tactile},
-            {"--teachers": saved["teachers"], "--only": None, "--task": saved["task"],
-             "--no-tactile": True if saved["distill"].get("no_tactile") else None,
-             "--model.tactile": saved["distill"].get("latent", {}).get("tactile", "pads")},
-        )  # fmt: skip
+            {
+                "--preset": known.preset,
+                "--teachers": known.teachers,
+                "--only": known.only,
+                "--task": known.task,
+                "--no-tactile": known.no_tactile,
+                "--model.tactile": known.model_tactile,
+            },
+            {
+                "--teachers": saved["teachers"],
+                "--only": None,
+                "--task": saved["task"],
+                "--no-tactile": True if saved["distill"].get("no_tactile") else None,
+                "--model.tactile": saved["distill"].get("latent", {}).get("tactile", "pads"),
+            },
+        )
         args = DistillArgs(
             task=saved["task"],
             teachers=saved["teachers"],
@@ -184,8 +194,9 @@ def parse_args(argv: list[str] | None = None) -> tuple[DistillArgs, dict]:
         args.env.tactile.taxels = TaxelCfg()
     args.env.validate()
     k = len(dict.fromkeys(args.env.scene.objects))
-    _run.apply_auto_num_envs(args, args.env, num_steps=args.distill.num_steps_per_env, step=k,
-                             valid=args.distill.validate)  # fmt: skip
+    _run.apply_auto_num_envs(
+        args, args.env, num_steps=args.distill.num_steps_per_env, step=k, valid=args.distill.validate
+    )
     check_partitions(args.env.scene.num_envs, k)
     _check_budget(args.distill)
     args.distill.validate(args.env.scene.num_envs)
@@ -218,9 +229,15 @@ def prepare(args: DistillArgs, env_state: dict, *, command: str | None = None) -
         obs, signature = env.get_observations(), env_signature(env)
         actors = [FrozenActor(path, obs, signature, env.device) for _, path in teachers]
         return DistillationRunner(
-            env, args.distill, actors, [n for n, _ in teachers], log_dir=str(run_dir) if run_dir else None,
-            device=env.device, run_config=config_io.to_plain(config), progress=args.progress,
-        )  # fmt: skip
+            env,
+            args.distill,
+            actors,
+            [n for n, _ in teachers],
+            log_dir=str(run_dir) if run_dir else None,
+            device=env.device,
+            run_config=config_io.to_plain(config),
+            progress=args.progress,
+        )
 
     name = "distill_no_tactile" if args.distill.no_tactile else "distill"
     start = args.start(name=name, config=config, build=build, budget=args.distill)

@@ -220,8 +220,10 @@ def _success_line(key: tuple[str, ...], summary: dict, episodes: int | None = No
 
 
 def _consecutive_line(key: tuple[str, ...], s: dict) -> str:
-    return (f"{key[-1]}: {s['consecutive']:.2f} consecutive goals (median {s['goals_median']:g}) over {s['episodes']} "
-            f"episodes; {100 * s['any_goal']:.1f}% reached one")  # fmt: skip
+    return (
+        f"{key[-1]}: {s['consecutive']:.2f} consecutive goals (median {s['goals_median']:g}) over {s['episodes']} "
+        f"episodes; {100 * s['any_goal']:.1f}% reached one"
+    )
 
 
 def _axis_rows(method: str, path: str, objects: list[str], args: EvalArgs) -> list:
@@ -262,23 +264,41 @@ def plan_table(args: EvalArgs) -> TablePlan:
                 raise ValueError(f"--protocol consecutive counts goals of InHandAnyPose; {ckpt} is a {task} policy")
             title = f"{ckpt}: consecutive goals within 0.1 rad, cap 50 ({args.episodes} episodes per row)"
             plan_rows = [((o,), partial(evaluate_row, ckpt, o, args, args.seed + k)) for k, o in enumerate(rows)]
-            return TablePlan(name=f"{name}_consecutive" if not args.name else name, title=title, rows=plan_rows,
-                             render=consecutive_table, say=_consecutive_line)  # fmt: skip
+            return TablePlan(
+                name=f"{name}_consecutive" if not args.name else name,
+                title=title,
+                rows=plan_rows,
+                render=consecutive_table,
+                say=_consecutive_line,
+            )
         if task == "AxisRotation":
-            return TablePlan(name=name, title=title, rows=_axis_rows("policy", ckpt, rows, args),
-                             render=partial(axis_table, commands=commands))  # fmt: skip
+            return TablePlan(
+                name=name,
+                title=title,
+                rows=_axis_rows("policy", ckpt, rows, args),
+                render=partial(axis_table, commands=commands),
+            )
         grasp = task == "GraspAnyPose"
-        plan_rows = [(("policy", o) if grasp else (o,), partial(evaluate_row, ckpt, o, args, args.seed + k))
-                     for k, o in enumerate(rows)]  # fmt: skip
+        plan_rows = [
+            (("policy", o) if grasp else (o,), partial(evaluate_row, ckpt, o, args, args.seed + k))
+            for k, o in enumerate(rows)
+        ]
         if grasp:
             return TablePlan(name=name, title=title, rows=plan_rows, render=partial(grasp_table, objects=rows))
-        return TablePlan(name=name, title=title, rows=plan_rows, render=object_table,
-                         say=partial(_success_line, episodes=args.episodes))  # fmt: skip
+        return TablePlan(
+            name=name,
+            title=title,
+            rows=plan_rows,
+            render=object_table,
+            say=partial(_success_line, episodes=args.episodes),
+        )
     if not args.runs:
         raise ValueError("--table needs --runs name=checkpoint,...")
     if args.protocol != "attempts":
-        raise ValueError(f"--table {args.table} is the paper's layout (the attempts protocol); --protocol "
-                         f"{args.protocol} writes the per-object table of one --checkpoint")  # fmt: skip
+        raise ValueError(
+            f"--table {args.table} is the paper's layout (the attempts protocol); --protocol "
+            f"{args.protocol} writes the per-object table of one --checkpoint"
+        )
     runs = _parse_runs(args.runs)
     paths = [p for t in runs.values() for p in (t.values() if isinstance(t, dict) else [t])]
     check_tasks(paths, args.task or TABLE_TASKS[args.table], why=f"--table {args.table}")
@@ -287,8 +307,13 @@ def plan_table(args: EvalArgs) -> TablePlan:
         objects = _rows(args.objects, ("block_03",))
         title = f"axis-conditioned rotation: signed angle [deg] ({args.episodes} attempts per command)"
         plan_rows = [row for m, t in runs.items() for row in _axis_rows(m, t, objects, args)]
-        return TablePlan(name=name, title=title, rows=plan_rows, render=partial(axis_table, commands=commands),
-                         results={m: {} for m in runs})  # fmt: skip
+        return TablePlan(
+            name=name,
+            title=title,
+            rows=plan_rows,
+            render=partial(axis_table, commands=commands),
+            results={m: {} for m in runs},
+        )
     if args.table == "sphere-generalist":
         rows = _rows(args.objects, SEEN_SPHERES + UNSEEN)
         seen, unseen = [o for o in rows if o in SEEN_SPHERES], [o for o in rows if o not in SEEN_SPHERES]
@@ -303,8 +328,9 @@ def plan_table(args: EvalArgs) -> TablePlan:
             path = target.get(obj) if isinstance(target, dict) else target
             if path is not None:
                 plan_rows.append(((method, obj), partial(evaluate_row, path, obj, args, args.seed + k)))
-    return TablePlan(name=name, title=title, rows=plan_rows, render=render, results={m: {} for m in runs},
-                     say=_success_line)  # fmt: skip
+    return TablePlan(
+        name=name, title=title, rows=plan_rows, render=render, results={m: {} for m in runs}, say=_success_line
+    )
 
 
 def _robustness_plan(args: EvalArgs) -> TablePlan:

@@ -60,9 +60,14 @@ def export(args: ExportArgs) -> Path:
     obs = env.get_observations().to("cpu")  # the graph is built and traced on the CPU, whatever the env's device
     lower, upper = env.lower.cpu(), env.upper.cpu()
     module = build_exported(
-        args.checkpoint, obs, env_signature(env), lower=lower, upper=upper, ema=cfg.action.ema,
+        args.checkpoint,
+        obs,
+        env_signature(env),
+        lower=lower,
+        upper=upper,
+        ema=cfg.action.ema,
         taxel_grid=env.taxel_grid,
-    )  # fmt: skip
+    )
     meta = {
         "task": cfg.task,
         "checkpoint": str(args.checkpoint),

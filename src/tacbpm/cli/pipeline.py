@@ -372,11 +372,29 @@ class Pipeline:
         if self.seconds_left() < 120:
             raise StagePausedError("eval")
         self._check("eval")
-        code = self._run("eval", [
-            "--table", "transfer", "--runs", runs, "--objects", ",".join(DOWNSTREAM_OBJECTS),
-            "--episodes", str(attempts), "--num-envs", str(envs), "--device", self.args.device,
-            "--out", str(self.out / "results"), "--name", "transfer", "--overwrite",  # new checkpoints: a new table
-        ], "eval")  # fmt: skip
+        code = self._run(
+            "eval",
+            [
+                "--table",
+                "transfer",
+                "--runs",
+                runs,
+                "--objects",
+                ",".join(DOWNSTREAM_OBJECTS),
+                "--episodes",
+                str(attempts),
+                "--num-envs",
+                str(envs),
+                "--device",
+                self.args.device,
+                "--out",
+                str(self.out / "results"),
+                "--name",
+                "transfer",
+                "--overwrite",  # new checkpoints: a new table
+            ],
+            "eval",
+        )
         self._stopped("eval", "eval", code, None)
         self.timings["eval"] = time.time() - start
         self.state["evaluated"] = runs  # these checkpoints: a rerun does not evaluate them again

@@ -79,7 +79,9 @@ def _defaults(argv: list[str]) -> tuple[TrainArgs, tuple[Path, dict] | None]:
         _run.refuse_resume_changes(
             run_dir,
             {
-                "--preset": known.preset, "--task": known.task, "--variant": known.variant,
+                "--preset": known.preset,
+                "--task": known.task,
+                "--variant": known.variant,
                 "--object": list(resolve_objects(known.object)) if known.object else None,
                 "--teachers": list(resolve_objects(known.teachers)) if known.teachers else None,
                 "--robot": known.robot and str(Path(known.robot).resolve()),
@@ -88,11 +90,15 @@ def _defaults(argv: list[str]) -> tuple[TrainArgs, tuple[Path, dict] | None]:
                 "--pretrained": None if saved.get("pretrained") else known.pretrained,
             },
             {
-                "--task": saved["task"], "--variant": saved.get("variant"), "--object": objects,
-                "--teachers": objects if saved.get("teachers") else None, "--robot": "the run's hand",
-                "--prior": saved.get("prior"), "--pretrained": saved.get("pretrained"),
+                "--task": saved["task"],
+                "--variant": saved.get("variant"),
+                "--object": objects,
+                "--teachers": objects if saved.get("teachers") else None,
+                "--robot": "the run's hand",
+                "--prior": saved.get("prior"),
+                "--pretrained": saved.get("pretrained"),
             },
-        )  # fmt: skip
+        )
         inputs = {
             key: _run.resumed_input(run_dir, f"--{key}", getattr(known, key), saved[key], saved.get(f"{key}_sha256"))
             for key in ("prior", "pretrained")
@@ -191,8 +197,13 @@ def parse_args(argv: list[str] | None = None) -> TrainArgs:
         # a taxel prior reads the grids it was distilled with: the env gets them, the actor reads them
         groups = _fit_env_to_prior(args.prior, env_cfg) if args.prior else ("student",)
         args.agent = resolve_agent(args.variant, args.agent, teacher, groups)
-    _run.apply_auto_num_envs(args, env_cfg, num_steps=args.agent.num_steps_per_env, step=partitions,
-                             valid=lambda n: args.agent.validate(n // partitions))  # fmt: skip
+    _run.apply_auto_num_envs(
+        args,
+        env_cfg,
+        num_steps=args.agent.num_steps_per_env,
+        step=partitions,
+        valid=lambda n: args.agent.validate(n // partitions),
+    )
     args.agent.validate(env_cfg.scene.num_envs // partitions)
     for key in ("prior", "pretrained"):  # recorded absolute: a resume from another folder finds them
         if getattr(args, key):
@@ -229,9 +240,15 @@ def prepare(args: TrainArgs, *, command: str | None = None) -> Callable[[], Path
     teachers = list(args.env.scene.objects) if args.teachers else None
     hashes = {f"{key}_sha256": file_sha256(path) for key in ("prior", "pretrained") if (path := getattr(args, key))}
     config = args.run_config(
-        command, teachers=teachers, variant=args.variant, prior=args.prior, pretrained=args.pretrained, **hashes,
-        env=args.env, agent=args.agent,
-    )  # fmt: skip
+        command,
+        teachers=teachers,
+        variant=args.variant,
+        prior=args.prior,
+        pretrained=args.pretrained,
+        **hashes,
+        env=args.env,
+        agent=args.agent,
+    )
 
     def build(run_dir: Path | None, checkpoint: Path | None) -> object:
         env = tacbpm_tasks.make_from_cfg(args.env)
@@ -245,9 +262,14 @@ def prepare(args: TrainArgs, *, command: str | None = None) -> Callable[[], Path
         from tacbpm.runners.variants import build_downstream
 
         run_env, train_cfg, init_hook = build_downstream(
-            args.variant, env, args.agent, prior=args.prior, pretrained=args.pretrained, run_name=run_name,
+            args.variant,
+            env,
+            args.agent,
+            prior=args.prior,
+            pretrained=args.pretrained,
+            run_name=run_name,
             resolved=True,
-        )  # fmt: skip
+        )
         runner = PpoRunner(run_env, train_cfg, **common)
         if checkpoint is None:
             init_hook(runner)

@@ -139,9 +139,15 @@ def build_exported(
     privileged = example_obs["privileged"].shape[-1] if variant == "pretrained-actor" else 0
     grid = taxel_grid if "student_taxels" in groups else None
     return ExportedPolicy(
-        actor.eval(), mode="actor", lower=lower, upper=upper, ema=ema, latent_dim=latent, zero_privileged=privileged,
+        actor.eval(),
+        mode="actor",
+        lower=lower,
+        upper=upper,
+        ema=ema,
+        latent_dim=latent,
+        zero_privileged=privileged,
         taxel_grid=grid,
-    )  # fmt: skip
+    )
 
 
 def export_onnx(

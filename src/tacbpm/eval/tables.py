@@ -71,8 +71,19 @@ def _per_object_table(
 def object_table(summaries: dict[str, dict]) -> tuple[str, str]:
     """(Markdown, CSV) of one policy on several objects; ``summaries`` maps object -> protocol summary."""
     header = ["Object", "Attempts", "Succ.", "Wilson 95%", "Steps†", "Drop", "Rot. progress"]
-    keys = ["attempts", "success", "success_ci", "success_wilson_low", "success_wilson_high", "steps", "steps_ci",
-            "drop", "drop_ci", "rotation_progress", "rotation_progress_ci"]  # fmt: skip
+    keys = [
+        "attempts",
+        "success",
+        "success_ci",
+        "success_wilson_low",
+        "success_wilson_high",
+        "steps",
+        "steps_ci",
+        "drop",
+        "drop_ci",
+        "rotation_progress",
+        "rotation_progress_ci",
+    ]
     return _per_object_table(summaries, header, keys, _object_cells)
 
 
@@ -94,8 +105,21 @@ def consecutive_table(summaries: dict[str, dict]) -> tuple[str, str]:
     (episodes with at least one goal) and how episodes ended; the CSV also lists every episode's count.
     """
     header = ["Object", "Episodes", "Consecutive goals", "Median", "p10–p90", "At cap", "≥1 goal", "Drop"]
-    keys = ["episodes", "consecutive", "consecutive_ci", "goals_median", "goals_p10", "goals_p90", "at_cap", "cap",
-            "any_goal", "any_goal_ci", "end_drop", "end_goal_timeout", "goals"]  # fmt: skip
+    keys = [
+        "episodes",
+        "consecutive",
+        "consecutive_ci",
+        "goals_median",
+        "goals_p10",
+        "goals_p90",
+        "at_cap",
+        "cap",
+        "any_goal",
+        "any_goal_ci",
+        "end_drop",
+        "end_goal_timeout",
+        "goals",
+    ]
     return _per_object_table(summaries, header, keys, _consecutive_cells)
 
 
@@ -192,8 +216,16 @@ def transfer_table(results: dict[str, dict[str, dict]], objects: list[str]) -> t
     return _markdown(header, md_rows), _csv(csv_header, csv_rows)
 
 
-AXIS_FIELDS = ("attempts", "signed_angle", "signed_angle_ci", "total_angle", "perp_angle", "drop", "success",
-               "success_ci")  # fmt: skip
+AXIS_FIELDS = (
+    "attempts",
+    "signed_angle",
+    "signed_angle_ci",
+    "total_angle",
+    "perp_angle",
+    "drop",
+    "success",
+    "success_ci",
+)
 """The figures of an (object, command) row of the axis table's CSV, after method, object and command."""
 
 

@@ -50,10 +50,13 @@ def _check_size(path: Path, scale: float, extent: float, thinnest: float) -> Non
     low, high = SIZE_RANGE
     if not low <= extent <= high:
         hint = next(
-            (f"; if the file is in {units}, give {path.name}?scale={scale * s:g}"
-             for units, s in UNIT_SCALES.items() if low <= extent * s <= high),
+            (
+                f"; if the file is in {units}, give {path.name}?scale={scale * s:g}"
+                for units, s in UNIT_SCALES.items()
+                if low <= extent * s <= high
+            ),
             "",
-        )  # fmt: skip
+        )
         raise ValueError(
             f"object mesh {path} is {extent:.4g} m across at scale {scale:g}, outside the {low * 1000:.0f} mm to "
             f"{high:g} m an object for a hand can be{hint}"

@@ -482,8 +482,11 @@ class TactileHandEnv(VecEnv):
         ``frame`` holds :meth:`snapshot`'s arrays (numpy or torch); entries this environment has no place for
         (another grid, no goal orientation) are left out.
         """
-        places = {"tactile_force": self.scene.tactile_force, "goal_orientation": getattr(self, "goal_quat", None),
-                  "taxels": self.tactile_taxels}  # fmt: skip
+        places = {
+            "tactile_force": self.scene.tactile_force,
+            "goal_orientation": getattr(self, "goal_quat", None),
+            "taxels": self.tactile_taxels,
+        }
         for key, place in places.items():
             if key in frame and place is not None:
                 value = torch.as_tensor(frame[key], dtype=torch.float32, device=self.device)
