@@ -232,3 +232,9 @@ def test_the_checks_find_a_dead_link_and_a_made_up_flag(tmp_path):
     assert [b.split()[0] for b in links] == ["no/such/page.md", "there.md#no-such-part", "nothing.png"]
     flags = [" ".join(b.split()[:2]) for b in unknown_flags(planted)]
     assert flags == ["tacbpm-train --no-such-flag", "tacbpm-play --made-up-too", "tacbpm-train --agent.learning-rat"]
+
+
+@pytest.mark.parametrize("command", sorted(SCRIPTS))
+def test_usage_names_the_command_not_the_interpreter_path(command):
+    """Was: ``usage: /path/to/venv/bin/tacbpm-train ...`` (argparse's default program name is argv[0])."""
+    assert re.search(rf"usage: {re.escape(command)}\b", help_text(command)), help_text(command)[:300]

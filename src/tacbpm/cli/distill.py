@@ -182,7 +182,7 @@ def parse_args(argv: list[str] | None = None) -> tuple[DistillArgs, dict]:
     """
     argv = sys.argv[1:] if argv is None else argv
     default, env_state = _defaults(argv)
-    args = tyro.cli(DistillArgs, default=default, args=argv, description=__doc__)
+    args = tyro.cli(DistillArgs, prog="tacbpm-distill", default=default, args=argv, description=__doc__)
     if not args.resume:
         args.teachers = default.teachers  # zoo names resolved, and narrowed to --only
     args.apply_shortcuts(args.env, args.distill)

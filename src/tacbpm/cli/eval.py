@@ -408,7 +408,7 @@ def main(argv: list[str] | None = None) -> int:
     from tacbpm.runners.stop import RunInterrupted, interrupting_signals
 
     argv = sys.argv[1:] if argv is None else argv
-    args = tyro.cli(EvalArgs, args=argv, description=__doc__)
+    args = tyro.cli(EvalArgs, prog="tacbpm-eval", args=argv, description=__doc__)
     note, plan = f"Command: `{' '.join(['tacbpm-eval', *argv])}`", None
     with interrupting_signals():
         try:

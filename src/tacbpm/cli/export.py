@@ -107,7 +107,7 @@ def export(args: ExportArgs) -> Path:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``tacbpm-export``."""
-    args = tyro.cli(ExportArgs, args=sys.argv[1:] if argv is None else argv, description=__doc__)
+    args = tyro.cli(ExportArgs, prog="tacbpm-export", args=sys.argv[1:] if argv is None else argv, description=__doc__)
     try:
         args.checkpoint = zoo.resolve(args.checkpoint)
         export(args)
@@ -134,7 +134,9 @@ def calibrate_main(argv: list[str] | None = None) -> int:
     import tacbpm_tasks
     from tacbpm.deploy.calibration import Calibration, fit_servo_gains, fit_tactile
 
-    args = tyro.cli(CalibrateArgs, args=sys.argv[1:] if argv is None else argv, description=__doc__)
+    args = tyro.cli(
+        CalibrateArgs, prog="tacbpm-calibrate", args=sys.argv[1:] if argv is None else argv, description=__doc__
+    )
     try:
         cal = Calibration.load(args.out) if Path(args.out).exists() else Calibration()
         if args.kind == "servo":

@@ -412,7 +412,9 @@ def main(argv: list[str] | None = None) -> int:
     from tacbpm.cli._run import USER_ERRORS, error_line
     from tacbpm.config_io import check_writable_dir
 
-    args = tyro.cli(PipelineArgs, args=sys.argv[1:] if argv is None else argv, description=__doc__)
+    args = tyro.cli(
+        PipelineArgs, prog="tacbpm-pipeline", args=sys.argv[1:] if argv is None else argv, description=__doc__
+    )
     try:
         tacbpm_tasks.resolve_device(args.device)  # checked before any folder or stage
         check_writable_dir(args.out, "--out")

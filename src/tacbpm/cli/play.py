@@ -327,7 +327,7 @@ def replay(args: PlayArgs) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``tacbpm-play``."""
-    args = tyro.cli(PlayArgs, args=sys.argv[1:] if argv is None else argv, description=__doc__)
+    args = tyro.cli(PlayArgs, prog="tacbpm-play", args=sys.argv[1:] if argv is None else argv, description=__doc__)
     if args.video:
         import os
 

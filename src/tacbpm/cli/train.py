@@ -163,7 +163,7 @@ def parse_args(argv: list[str] | None = None) -> TrainArgs:
 
     argv = sys.argv[1:] if argv is None else argv
     default, resumed = _defaults(argv)
-    args = tyro.cli(TrainArgs, default=default, args=argv, description=__doc__)
+    args = tyro.cli(TrainArgs, prog="tacbpm-train", default=default, args=argv, description=__doc__)
     args.prior, args.pretrained = (zoo.resolve(p) if p else p for p in (args.prior, args.pretrained))
     env_cfg = args.env
     if env_cfg.task != args.task:
