@@ -22,6 +22,7 @@ from tacbpm.config_io import (
     resolve_resume,
     to_plain,
 )
+from tacbpm.runners.budget import Budget
 
 if TYPE_CHECKING:
     from tacbpm.runners.stop import RunInterrupted
@@ -212,16 +213,6 @@ def interrupted_line(prog: str, err: RunInterrupted) -> str:
     return f"{err} at once; the newest checkpoint is {newest}; continue with: {prog} --resume {run_dir}"
 
 
-def budget_reached(runner: Any, budget: tuple[int, int, float]) -> str:
-    """Why a resumed runner has nothing left to train (``3 of 3 iterations``), or ``""``."""
-    max_iterations, max_env_steps, _ = budget
-    if runner.current_learning_iteration >= max_iterations:
-        return f"{runner.current_learning_iteration} of {max_iterations} iterations"
-    if max_env_steps and runner.env_steps >= max_env_steps:
-        return f"{runner.env_steps} of {max_env_steps} env steps"
-    return ""
-
-
 def start_run(
     *,
     resume: str | None,
@@ -232,7 +223,7 @@ def start_run(
     seed: int,
     config: dict,
     build: Callable[[Path | None, Path | None], Any],
-    budget: tuple[int, int, float],
+    budget: Budget,
     run_dir: str | None = None,
 ) -> Callable[[], Path | None]:
     """The lifecycle every training CLI shares, up to the training itself; returns ``start`` (trains).
@@ -271,7 +262,9 @@ def start_run(
         runner = build(run_dir if rank == 0 else None, checkpoint)
         if checkpoint is not None:
             runner.load(str(checkpoint), resume=True)
-        done = checkpoint is not None and budget_reached(runner, budget)
+        done = checkpoint is not None and budget.reached(
+            iterations=runner.current_learning_iteration, env_steps=runner.env_steps
+        )
         if rank == 0 and not done:
             for stale in remove_stale_tmp(run_dir):
                 print(f"removed {stale.name}, left by an interrupted save", file=sys.stderr)
@@ -295,7 +288,7 @@ def start_run(
 
     def start() -> Path | None:
         try:
-            runner.learn(*budget)
+            runner.learn(budget.max_iterations, budget.max_env_steps, budget.max_wall_time)
         except BaseException as err:
             if isinstance(err, RunInterrupted):
                 err.run_dir = run_dir  # for the line that says where to continue
@@ -375,7 +368,7 @@ class RunArgs:
             seed=self.seed,
             config=config,
             build=build,
-            budget=(budget.max_iterations, budget.max_env_steps, budget.max_wall_time),
+            budget=Budget.of(budget),
             run_dir=self.run_dir,
         )
 

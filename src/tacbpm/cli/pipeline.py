@@ -46,6 +46,7 @@ from tacbpm import zoo
 from tacbpm.checkpoints import latest_checkpoint, newest_readable_checkpoint
 from tacbpm.config_io import load_yaml, run_dir_name
 from tacbpm.files import atomic_write
+from tacbpm.runners.budget import Budget
 from tacbpm.runners.stop import ForwardedSignals, RunInterrupted
 
 PRESETS = {
@@ -133,13 +134,12 @@ def run_finished(run_dir: Path) -> bool:
     if not config.is_file():
         return False
     cfg = load_yaml(config)
-    budget = cfg.get("agent") or cfg.get("distill") or {}
+    budget = Budget.of(cfg.get("agent") or cfg.get("distill"))
     try:
         _, ckpt, _ = newest_readable_checkpoint(run_dir)  # a save cut short is not the run's state
     except (FileNotFoundError, ValueError):  # no checkpoint yet, or none readable
         return False
-    steps, limit = int(ckpt.get("env_steps", 0)), int(budget.get("max_env_steps") or 0)
-    return int(ckpt["iter"]) + 1 >= int(budget["max_iterations"]) or (limit > 0 and steps >= limit)
+    return bool(budget.reached(iterations=int(ckpt["iter"]) + 1, env_steps=int(ckpt.get("env_steps", 0))))
 
 
 class Pipeline:

@@ -21,11 +21,11 @@ from tacbpm.distributed import report_checksum
 from tacbpm.files import atomic_save
 from tacbpm.logging.mcap_log import McapLogWriter
 from tacbpm.memory import device_card
+from tacbpm.runners.budget import Budget
 from tacbpm.runners.checkpoint import check_signature, env_signature, rng_state, set_rng_state
 from tacbpm.runners.progress import (
     EpisodeReturns,
     ProgressBar,
-    budget_exhausted,
     env_episode_log,
     perf_scalars,
     warn_env_counts,
@@ -195,6 +195,7 @@ class RolloutLoop(ABC):
             RunInterrupted: On SIGINT/SIGTERM, after the iteration in flight finished and was saved.
         """
         wall_start, env = time.time(), self.env
+        budget = Budget(max_iterations, max_env_steps, max_wall_time)
         self.begin()
         obs = env.get_observations().to(self.device)
         returns = EpisodeReturns(env.num_envs, self.device, partitions=max(len(self.partition_names), 1))
@@ -204,12 +205,7 @@ class RolloutLoop(ABC):
         try:
             with StopRequest() as stop:
                 for it in range(self.current_learning_iteration, max_iterations):
-                    if budget_exhausted(
-                        env_steps=self.env_steps,
-                        max_env_steps=max_env_steps,
-                        wall_start=wall_start,
-                        max_wall_time=max_wall_time,
-                    ):
+                    if budget.stop_early(env_steps=self.env_steps, wall_start=wall_start):
                         break
                     scalars, obs = self.iteration(it, returns, obs)
                     last = it

@@ -111,13 +111,6 @@ def write_scalars(writer: object | None, scalars: dict[str, float], it: int) -> 
     writer.flush()
 
 
-def budget_exhausted(*, env_steps: int, max_env_steps: int, wall_start: float, max_wall_time: float) -> bool:
-    """Whether an env-step budget or a wall-time limit (0: none) has been reached."""
-    if max_env_steps and env_steps >= max_env_steps:
-        return True
-    return bool(max_wall_time) and time.time() - wall_start > max_wall_time
-
-
 class ProgressBar:
     """tqdm bar over iterations: env-steps/s, mean reward, success rate and ETA.
 
