@@ -181,3 +181,24 @@ def test_the_proposed_palm_frame_sits_on_the_palm_surface_not_at_the_wrist(repo_
     mounted = tacbpm_tasks.make("InHandAnyPose", num_envs=1, robot=dataclasses.replace(spec, palm_frame=frame))
     top = mounted.scene.body_q[0, mounted.scene.hand_layout.palm_body, 2] - 0.04
     assert float(top) == pytest.approx(spec.mount_height, abs=1e-4)  # that surface, not the body, at the mount
+
+
+def test_a_motor_that_pulls_a_tendon_is_warned_about(repo_root, tmp_path):
+    """The actions are joint targets: a file's tendon actuator would sit at control 0 unseen."""
+    import newton
+
+    from tacbpm_tasks.assets.hand import _warn_tendon_motors
+
+    text = (repo_root / "robots" / "coupled_hand" / "hand.xml").read_text()
+    xml = tmp_path / "hand.xml"
+    xml.write_text(
+        text.replace("  </actuator>", '    <position name="if_curl" tendon="if_dip_coupling" kp="1"/>\n  </actuator>')
+    )
+    for file, warned in ((repo_root / "robots" / "coupled_hand" / "hand.xml", False), (xml, True)):
+        builder = newton.ModelBuilder()
+        newton.solvers.SolverMuJoCo.register_custom_attributes(builder)
+        builder.add_mjcf(str(file), floating=False)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            _warn_tendon_motors(builder)
+        assert any("if_curl drive tendons" in str(w.message) for w in caught) == warned
