@@ -20,6 +20,8 @@ from pathlib import Path
 
 import torch
 
+from tacbpm.runs import CHECKPOINTS
+
 
 def _archive_problem(path: Path) -> str | None:
     """Why ``path`` is not an intact ``torch.save`` archive (a member failing its CRC: bit rot), or ``None``."""
@@ -138,7 +140,7 @@ CHECKPOINT_RE = re.compile(r"model_(\d+)\.pt$")
 
 def run_checkpoints(run_dir: str | Path) -> list[tuple[int, Path]]:
     """Every ``model_<it>.pt`` of a run folder with its iteration, oldest first."""
-    found = ((int(m.group(1)), p) for p in Path(run_dir).glob("model_*.pt") if (m := CHECKPOINT_RE.search(p.name)))
+    found = ((int(m.group(1)), p) for p in Path(run_dir).glob(CHECKPOINTS) if (m := CHECKPOINT_RE.search(p.name)))
     return sorted(found)
 
 

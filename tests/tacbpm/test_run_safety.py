@@ -26,6 +26,7 @@ from test_failures import one_line_error, snapshot  # beside this file
 
 import tacbpm_tasks
 from tacbpm import config_io
+from tacbpm import runs as run_folders
 from tacbpm.checkpoints import latest_checkpoint, read_checkpoint
 from tacbpm.cli import eval as eval_cli
 from tacbpm.cli import pipeline as pipeline_cli
@@ -63,7 +64,7 @@ class _FrozenClock:
 
 def test_two_runs_with_one_name_in_one_second_get_two_folders(tmp_path, monkeypatch):
     """Was: one shared folder (planned early, created late with exist_ok): config of one, checkpoints of both."""
-    monkeypatch.setattr(config_io, "datetime", _FrozenClock)
+    monkeypatch.setattr(run_folders, "datetime", _FrozenClock)
     root = tmp_path / "runs"
     argv = [*TINY, "--max-iterations", "1", "--log-root", str(root), "--name", "same"]
     real_make = tacbpm_tasks.make_from_cfg

@@ -13,16 +13,9 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 
-from tacbpm.config_io import (
-    claim_exact_run_dir,
-    claim_run_dir,
-    config_path,
-    discard_unstarted,
-    dump_yaml,
-    resolve_resume,
-    to_plain,
-)
+from tacbpm.config_io import dump_yaml, to_plain
 from tacbpm.runners.budget import Budget
+from tacbpm.runs import claim_exact_run_dir, claim_run_dir, config_path, discard_unstarted, resolve_resume
 
 if TYPE_CHECKING:
     from tacbpm.runners.stop import RunInterrupted

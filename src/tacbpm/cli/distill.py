@@ -28,7 +28,7 @@ from typing import Literal
 
 import tyro
 
-from tacbpm import config_io, zoo
+from tacbpm import config_io, runs, zoo
 from tacbpm.algorithms.batched_ppo import check_partitions
 from tacbpm.algorithms.distillation import DistillCfg
 from tacbpm.checkpoints import read_checkpoint
@@ -128,7 +128,7 @@ def _defaults(argv: list[str]) -> tuple[DistillArgs, dict]:
     known, _ = pre.parse_known_args(argv)
     _check_task(known.task)
     if known.resume:
-        run_dir, saved = config_io.saved_run(known.resume)
+        run_dir, saved = runs.saved_run(known.resume)
         _run.refuse_resume_changes(
             run_dir,
             {

@@ -373,7 +373,7 @@ def check_inputs(args: EvalArgs) -> None:
         ValueError, OSError: Naming the first problem found.
     """
     import tacbpm_tasks
-    from tacbpm.config_io import check_writable_dir
+    from tacbpm.runs import check_writable_dir
 
     if args.episodes < 1 or args.num_envs < 1:
         raise ValueError("--episodes and --num-envs must be >= 1")

@@ -44,10 +44,11 @@ import yaml
 
 from tacbpm import zoo
 from tacbpm.checkpoints import latest_checkpoint, newest_readable_checkpoint
-from tacbpm.config_io import load_yaml, run_dir_name
+from tacbpm.config_io import load_yaml
 from tacbpm.files import atomic_write
 from tacbpm.runners.budget import Budget
 from tacbpm.runners.stop import ForwardedSignals, RunInterrupted
+from tacbpm.runs import has_checkpoint, run_dir_name
 
 PRESETS = {
     #          teacher envs/its, distill envs/its, downstream envs/its, eval attempts/envs
@@ -128,7 +129,7 @@ class PipelineStopped(Exception):  # noqa: N818 (it is what happened, not an err
 
 def run_finished(run_dir: Path) -> bool:
     """Whether the run's newest checkpoint reached its saved budget (iterations or env steps)."""
-    from tacbpm.config_io import config_path, load_yaml
+    from tacbpm.runs import config_path
 
     config = config_path(run_dir, new=False)  # the newest segment's: a resume's flags (e.g. a larger budget)
     if not config.is_file():
@@ -214,7 +215,7 @@ class Pipeline:
                 raise StagePausedError(name)
             limit = [budget_flag, f"{seconds:.0f}"] if seconds < float("inf") else []
             self._check(name)
-            resume = name in runs and bool(list(Path(runs[name]).glob("model_*.pt")))
+            resume = name in runs and has_checkpoint(runs[name])
             run = runs.setdefault(name, str(self.out / "runs" / TASK / run_dir_name(name)))
             self._save()  # recorded before it starts; a stage stopped before its first checkpoint starts over in it
         start = time.time()
@@ -278,7 +279,7 @@ class Pipeline:
             code - 128 if code in (129, 130, 143) else -code if -code in (1, 2, 15) else None
         )
         if signum is not None:
-            saved = run is not None and any(run.glob("model_*.pt"))
+            saved = run is not None and has_checkpoint(run)
             raise PipelineStopped(signum, stage, saved=saved)
         if code != 0:
             raise subprocess.CalledProcessError(code, f"tacbpm-{module} (stage '{stage}')")
@@ -410,7 +411,7 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of ``tacbpm-pipeline``."""
     import tacbpm_tasks
     from tacbpm.cli._run import USER_ERRORS, error_line
-    from tacbpm.config_io import check_writable_dir
+    from tacbpm.runs import check_writable_dir
 
     args = tyro.cli(
         PipelineArgs, prog="tacbpm-pipeline", args=sys.argv[1:] if argv is None else argv, description=__doc__

@@ -28,7 +28,7 @@ from pathlib import Path
 
 import tyro
 
-from tacbpm import config_io, zoo
+from tacbpm import config_io, runs, zoo
 from tacbpm.algorithms.batched_ppo import check_partitions
 from tacbpm.cli import _run
 from tacbpm.cli._run import RunArgs, run_cli
@@ -74,7 +74,7 @@ def _defaults(argv: list[str]) -> tuple[TrainArgs, tuple[Path, dict] | None]:
         if getattr(known, key):
             setattr(known, key, zoo.resolve(getattr(known, key)))
     if known.resume:
-        run_dir, saved = config_io.saved_run(known.resume)
+        run_dir, saved = runs.saved_run(known.resume)
         objects = list(saved["env"]["scene"]["objects"])
         _run.refuse_resume_changes(
             run_dir,
