@@ -10,10 +10,10 @@ runs out of ``--max-seconds`` stops the training at a checkpoint and the next ca
 --resume``). Finished rows live in ``<root>/rows.jsonl``; every call rewrites ``<out>/teachers.md`` from them,
 and copies each newly finished variant's run (config, log, checkpoints) to ``<out>/<variant>.tar``.
 
-    python tools/ab_teacher.py --device cuda:0 --root /tmp/ab --out $OUT --max-seconds 540 --commit abc1234
-    python tools/ab_teacher.py --only recipe,no-dist-inv ...            # a subset, in this order
-    python tools/ab_teacher.py --checkpoint-row 2c4b137=teacher.pt --device cpu --root results/ab --out results/ab
-    python tools/ab_teacher.py --render --root results/ab --out results/ab      # the table from rows.jsonl
+    python -m tools.ab_teacher --device cuda:0 --root /tmp/ab --out $OUT --max-seconds 540 --commit abc1234
+    python -m tools.ab_teacher --only recipe,no-dist-inv ...            # a subset, in this order
+    python -m tools.ab_teacher --checkpoint-row 2c4b137=teacher.pt --device cpu --root results/ab --out results/ab
+    python -m tools.ab_teacher --render --root results/ab --out results/ab      # the table from rows.jsonl
 
 Every call also writes ``<out>/ab_state.tar``: the rows, the presets and each variant's config, log and newest
 checkpoint, enough for ``--state ab_state.tar`` to go on from there on a fresh machine (a GPU lease that ended).
@@ -172,7 +172,7 @@ def pack(run: Path, out: Path, variant: str, keep_every: int) -> None:
     The checkpoints go without their optimizer state (a third of the size: what evaluation and the learning
     curve need; the newest full checkpoint travels in ``ab_state.tar``).
     """
-    from run_state import add_without_optimizer  # tools/, beside this script
+    from tools.run_state import add_without_optimizer
 
     ckpts = sorted(run.glob("model_*.pt"), key=lambda p: int(p.stem.split("_")[1]))
     keep = [p for p in ckpts if (int(p.stem.split("_")[1]) + 1) % keep_every == 0] + ckpts[-1:]

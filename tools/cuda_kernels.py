@@ -14,10 +14,10 @@ nothing but its transfer.
 A CPU run cannot name every module a CUDA run loads: on a GPU the MuJoCo-Warp solver takes its tiled Cholesky
 and line-search kernels and the collision pipeline its CUDA narrow phases, and a module is loaded at each hash it
 has while kernels are still being added to it. So every campaign call on a GPU packs the module folders Warp
-compiled during it (:func:`harvest`, ``kernels.tar.xz`` beside its ``unit.json``), ``campaign.py land`` merges them
-into ``results/campaign/kernels/sm<arch>.tar.xz`` (:func:`merge`), and this tool adds those to what it compiles, so
-each lease compiles only what no earlier lease did (the first H200 smoke compiled 38 modules, 8 GPU-minutes' call
-spending ~4 of them on it: ``results/campaign/attempts.jsonl``).
+compiled during it (:func:`harvest`, ``kernels.tar.xz`` beside its ``unit.json``), ``python -m tools.campaign
+land`` merges them into ``results/campaign/kernels/sm<arch>.tar.xz`` (:func:`merge`), and this tool adds
+those to what it compiles, so each lease compiles only what no earlier lease did (the first H200 smoke compiled 38
+modules, 8 GPU-minutes' call spending ~4 of them on it: ``results/campaign/attempts.jsonl``).
 
     python tools/cuda_kernels.py --arch 90 --out .cache/cuda-kernels      # H100 / H200 (sm_90), every scene
     python tools/cuda_kernels.py --scenes in-hand,taxels                   # some of them

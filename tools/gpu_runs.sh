@@ -85,7 +85,7 @@ case "${1:-}" in
     grep -v "^Module\|^Warp\|^   " /tmp/bench_physics.log | tail -n 8
     ;;
   ab)
-    python tools/ab_teacher.py --device cuda:0 --root "$RUNS/ab" --out "$OUT" --max-seconds "${2:-480}" \
+    python -m tools.ab_teacher --device cuda:0 --root "$RUNS/ab" --out "$OUT" --max-seconds "${2:-480}" \
       ${3:+--only "$3"} ${COMMIT:+--commit "$COMMIT"} --state .resume/ab_state.tar 2>&1 | tee -a "$OUT/ab.log"
     fit_out
     ;;

@@ -4,7 +4,7 @@
 #   .whl/                         what tacbpm-play's viewer needs and the bundle lacks (viser, websockets, msgspec)
 #   .cache/cuda-kernels.tar.xz    every scene's Warp kernels for sm_90 (tools/cuda_kernels.py)
 # all ignored by git (.git/info/exclude, .gitignore). Then, from a clean, committed tree, the three calls of
-# tools/campaign.py's docstring ("On a lent device machine"), back to back.
+# docs/campaign.md ("On a lent device machine"), back to back.
 #
 #   bash tools/prepare_gpu.sh            # from the repository root, with the project's .venv
 set -euo pipefail

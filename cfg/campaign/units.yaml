@@ -1,12 +1,12 @@
-# The GPU campaign (tools/campaign.py): the paper's results as a queue of units, each run and landed in one GPU call.
-#   python tools/campaign.py next                          # the first unit not yet landed (read from the repo)
-#   python tools/campaign.py run UNIT --out $OUT --commit C --minutes-left M   # on the GPU machine
-#   python tools/campaign.py land UNIT <files_at>          # what came back -> zoo/, results/, the ledger
+# The GPU campaign (docs/campaign.md): the paper's results as a queue of units, each run and landed in one GPU call.
+#   python -m tools.campaign next                          # the first unit not yet landed (read from the repo)
+#   python -m tools.campaign run UNIT --out $OUT --commit C --minutes-left M   # on the GPU machine
+#   python -m tools.campaign land UNIT <files_at>          # what came back -> zoo/, results/, the ledger
 # A unit writes only to its output folder (at most 8 files), ends inside `call_seconds`, and refuses to start
 # when the caller's GPU minutes left are fewer than its estimate: its `minutes` (staging excluded), scaled by the
 # mean measured/estimated ratio of the landed units of its kind. What it lands is final (slim policies, rows,
 # curve points); a unit lost mid-way is run again from the start.
-# Ledger: results/campaign.md (tools/campaign.py ledger). Unit kinds: ab, bench, teachers, prior, downstream,
+# Ledger: results/campaign.md (python -m tools.campaign ledger). Unit kinds: ab, bench, teachers, prior, downstream,
 # teacher, eval, smoke. A `gate` unit holds every unit after it until it has landed. Order is dependency order:
 # what a unit reads (teachers, prior, pretrained, inputs) lands earlier.
 call_seconds: 570            # a device call's 600 s less the margin for starting Python and packing $OUT
@@ -41,7 +41,7 @@ landed_mb:
   eval: 0.01
   robustness: 0.07          # table, CSV and the plot (~60 kB)
   smoke: 1.0                # its table, and the Warp modules the call compiled (results/campaign/kernels/, ~1 MB)
-# The paper's tables, each merged from the landed units' own tables into results/tables.md (tools/campaign.py
+# The paper's tables, each merged from the landed units' own tables into results/tables.md (python -m tools.campaign
 # ledger, and every landing): `units` are names or fnmatch patterns, merged in the queue's order; `marks` are the
 # paper's figures the table must reach (a method's success on a row, or its Seen / Unseen Avg.). A unit's column
 # is its eval `method`, its variant, or its `label` where two units share a variant (the taxel prior's main).

@@ -208,9 +208,7 @@ def test_checkpoint_of_another_hand_is_rejected(smoke_run):
     import tacbpm_tasks
     from tacbpm.config import AgentCfg, ppo_train_dict
     from tacbpm.runners import PpoRunner
-
-    sys.path.insert(0, str(Path(__file__).parents[1] / "tacbpm_tasks"))
-    from test_tactile_physics import BOX_HAND
+    from tests.tacbpm_tasks.test_tactile_physics import BOX_HAND
 
     env = tacbpm_tasks.make("InHandAnyPose", object="sphere_0.5", num_envs=2, robot=BOX_HAND)
     agent = AgentCfg()

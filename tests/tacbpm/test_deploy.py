@@ -24,8 +24,7 @@ from tacbpm_tasks.sim.tactile import advance_counter_kernel, tactile_update_kern
 @pytest.fixture(scope="module")
 def exported(tmp_path_factory):
     """A main-variant policy (untrained, random decoder weights) saved as a checkpoint and exported."""
-    sys.path.insert(0, str(__import__("pathlib").Path(__file__).parent))
-    from test_residual_latent import make_bundle
+    from test_residual_latent import make_bundle  # beside this file, which pytest puts on the path
 
     tmp = tmp_path_factory.mktemp("deploy")
     env = tacbpm_tasks.make("InHandAnyPose", object="sphere_0.5", num_envs=2, seed=4, play=True)

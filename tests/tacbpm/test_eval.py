@@ -181,7 +181,7 @@ def test_eval_cli_on_the_zoo_teacher_writes_both_files(tmp_path):
 
 
 def test_each_layout_reads_back_into_the_results_it_was_made_from():
-    """tools/campaign.py merges the tables of separate units: each layout's CSV must give its results back."""
+    """tools/campaign merges the tables of separate units: each layout's CSV must give its results back."""
     from tacbpm.eval.tables import axis_table, generalist_table, grasp_table, read_results, transfer_table
 
     def s(x):

@@ -11,7 +11,7 @@ import yaml
 
 
 def run_ab(repo_root, variants, root, out, *extra):
-    cmd = [sys.executable, "tools/ab_teacher.py", "--variants", str(variants), "--device", "cpu"]
+    cmd = [sys.executable, "-m", "tools.ab_teacher", "--variants", str(variants), "--device", "cpu"]
     cmd += ["--root", str(root), "--out", str(out), "--commit", "test", *extra]
     done = subprocess.run(cmd, cwd=repo_root, capture_output=True, text=True)
     assert done.returncode == 0, done.stderr[-3000:] + done.stdout[-2000:]
@@ -61,8 +61,7 @@ def test_ab_rows_are_resumable_and_carry_their_overrides(repo_root, tmp_path):
 
 
 def test_state_tar_carries_each_unfinished_variant_newest_checkpoint(repo_root, tmp_path):
-    sys.path.insert(0, str(repo_root / "tools"))
-    import ab_teacher
+    from tools import ab_teacher
 
     root = tmp_path / "root"
     (root / "rows.jsonl").parent.mkdir(parents=True)

@@ -11,15 +11,15 @@ from pathlib import Path
 import pytest
 import yaml
 
+import tools.campaign as c
+
 TINY = "tests/tools/campaign_tiny.yaml"
-sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tools"))
-import campaign as c  # noqa: E402
 
 
 def campaign(repo_root, root, *args, ok=True, queue=TINY):
     env = {**os.environ, "TACBPM_CAMPAIGN": str(repo_root / queue), "TACBPM_CAMPAIGN_ROOT": str(root)}
     done = subprocess.run(
-        [sys.executable, "tools/campaign.py", *args], cwd=repo_root, env=env, capture_output=True, text=True
+        [sys.executable, "-m", "tools.campaign", *args], cwd=repo_root, env=env, capture_output=True, text=True
     )
     if ok:
         assert done.returncode == 0, done.stderr[-3000:] + done.stdout[-3000:]
@@ -250,14 +250,14 @@ def test_substeps_follow_the_landed_ab_rows(repo_root, landing_repo, tmp_path):
                                 for v, s in (("recipe", recipe), ("substeps6", sub6)) if s is not None))  # fmt: skip
         return c.teacher_substeps(unit, ctx)
 
-    old = c.AB_ROWS
-    c.AB_ROWS = rows
+    old = c.runners.AB_ROWS  # where teacher_substeps reads them
+    c.runners.AB_ROWS = rows
     try:
         assert with_rows(0.953, 0.940) == 6  # 1.3 points below: within 2
         assert with_rows(0.953, 0.920) == 10  # 3.3 points below
         assert with_rows(0.953, None) == 10  # not run yet
     finally:
-        c.AB_ROWS = old
+        c.runners.AB_ROWS = old
 
 
 def test_the_real_queue_is_well_formed(repo_root, tmp_path):
@@ -286,23 +286,23 @@ def test_the_real_queue_is_well_formed(repo_root, tmp_path):
 
 def test_next_fills_the_lease_with_the_first_unit_that_fits_and_never_one_that_waits(repo_root, monkeypatch):
     spec = c.load_queue(repo_root / "cfg" / "campaign" / "units.yaml")
-    monkeypatch.setattr(c, "landed", lambda u: False)  # nothing landed, whatever this checkout holds
-    monkeypatch.setattr(c, "unit_records", lambda spec: {})  # and nothing measured: the YAML's estimates
+    monkeypatch.setattr(c.queue, "landed", lambda u: False)  # nothing landed, whatever this checkout holds
+    monkeypatch.setattr(c.queue, "unit_records", lambda spec: {})  # and nothing measured: the YAML's estimates
     assert c.next_unit(spec)["name"] == "gpu-smoke"
     assert c.next_unit(spec, 60)["name"] == "gpu-smoke"
     assert c.next_unit(spec, 3.5) is None  # the smoke gates the queue: no later unit fills a lease before it lands
-    monkeypatch.setattr(c, "landed", lambda u: u["kind"] == "smoke")
+    monkeypatch.setattr(c.queue, "landed", lambda u: u["kind"] == "smoke")
     assert c.next_unit(spec)["name"] == "substeps6"
     assert c.next_unit(spec, 6.5)["name"] == "bench"  # the lease's tail: a later short unit, not nothing
     assert c.next_unit(spec, 3.5)["name"] == "bench-taxels"
     assert c.next_unit(spec, 2.0) is None
-    monkeypatch.setattr(c, "landed", lambda u: u["kind"] in ("smoke", "ab", "bench"))
-    monkeypatch.setattr(c, "missing_inputs", lambda u: ["zoo/teachers_spheres"] if u.get("teachers") else [])
+    monkeypatch.setattr(c.queue, "landed", lambda u: u["kind"] in ("smoke", "ab", "bench"))
+    monkeypatch.setattr(c.queue, "missing_inputs", lambda u: ["zoo/teachers_spheres"] if u.get("teachers") else [])
     picked = c.next_unit(spec, 60)
     assert picked["name"] == "teachers-03-07"
     # with every teacher landed but the priors missing, a downstream unit (it reads a prior) is never picked
-    monkeypatch.setattr(c, "landed", lambda u: u["kind"] in ("smoke", "ab", "bench", "teachers"))
-    monkeypatch.setattr(c, "missing_inputs", lambda u: [u["prior"]] if u.get("prior") else [])
+    monkeypatch.setattr(c.queue, "landed", lambda u: u["kind"] in ("smoke", "ab", "bench", "teachers"))
+    monkeypatch.setattr(c.queue, "missing_inputs", lambda u: [u["prior"]] if u.get("prior") else [])
     tail = c.next_unit(spec, 6.5)  # the priors need 9 minutes: a downstream unit that reads no prior fits
     assert tail["name"] == "block_03-scratch" and tail["prior"] is None
     assert c.next_unit(spec, 9.0)["kind"] == "prior"
@@ -324,7 +324,7 @@ def test_every_unit_reads_only_what_an_earlier_unit_lands_and_fits_a_call(repo_r
         if unit["kind"] == "teachers":
             teacher_units.add(unit["name"])
             made |= {"zoo/teachers_spheres", *(f"zoo/teachers_spheres/teacher_{o}.pt" for o in unit["objects"])}
-        if unit["kind"] in c.ZOO_FOLDERS:
+        if c.UNIT_KINDS[unit["kind"]].zoo_folder:
             made.add(f"zoo/{c.zoo_file(unit)}")
         before.add(unit["name"])
 
@@ -396,7 +396,7 @@ def test_baseline_units_pass_their_one_teacher_and_their_pretrained_actor(repo_r
         commands.append(cmd)
         raise c.CampaignError("stopped after the command")
 
-    monkeypatch.setattr(c, "sh", stop)
+    monkeypatch.setattr(c.runners, "sh", stop)
     ctx = {"device": "cpu", "work": tmp_path, "log": tmp_path / "log.txt", "deadline": c.Deadline(570)}
     for name, run in (("prior-single-scale", c.run_prior), ("block_03-pretrained-actor", c.run_policy),
                       ("prior-taxels", c.run_prior), ("grasp-teacher", c.run_policy)):  # fmt: skip
@@ -437,7 +437,7 @@ def fake_unit_output(out, unit, commit, *, status="landed", policy=None):
     out.mkdir(parents=True)
     kind = unit.split("-")[0]
     record = {"unit": unit, "kind": kind, "commit": commit, "card": "NVIDIA H100 80GB HBM3", "device": "cuda:0",
-              "started": "2025-01-01T00:00:00+00:00", "command": f"python tools/campaign.py run {unit}",
+              "started": "2025-01-01T00:00:00+00:00", "command": f"python -m tools.campaign run {unit}",
               "status": status, "headline": "a fake result", "result": {"env_steps": 4},
               "gpu_minutes": 1.5}  # fmt: skip
     (out / "unit.json").write_text(json.dumps(record))
@@ -630,7 +630,8 @@ def test_land_refuses_a_broken_unit_in_one_line_and_changes_nothing(repo_root, l
     before = snapshot(root)
     refused = campaign(repo_root, root, "land", unit, str(out), ok=False)
     assert refused.returncode == 2, refused.stdout + refused.stderr
-    assert refused.stderr.startswith("campaign.py: error: ") and refused.stderr.count("\n") == 1, refused.stderr
+    said = refused.stderr
+    assert said.startswith("python -m tools.campaign: error: ") and said.count("\n") == 1, said
     assert named in refused.stderr
     assert snapshot(root) == before
 
@@ -657,7 +658,7 @@ def test_land_writes_the_attempt_last(repo_root, landing_repo, tmp_path):
     out = fake_unit_output(tmp_path / "out", "teachers-tiny", commit)
     (root / "results" / "campaign.md").mkdir(parents=True)  # the ledger cannot be written
     stopped = campaign(repo_root, root, "land", "teachers-tiny", str(out), ok=False)
-    assert stopped.returncode == 2 and stopped.stderr.startswith("campaign.py: error: "), stopped.stderr
+    assert stopped.returncode == 2 and stopped.stderr.startswith("python -m tools.campaign: error: "), stopped.stderr
     assert "Traceback" not in stopped.stderr and "campaign.md" in stopped.stderr
     assert not (root / "results" / "campaign" / "attempts.jsonl").exists()
 
@@ -678,7 +679,7 @@ def test_the_paper_tables_merge_the_landed_units_tables(monkeypatch, tmp_path):
     """Table II's rows come from three units per method: the Unseen Avg. spans two of them, marks say met or not."""
     from tacbpm.eval.tables import generalist_table
 
-    monkeypatch.setattr(c, "RECORDS", tmp_path)
+    monkeypatch.setattr(c.ledger, "RECORDS", tmp_path)
 
     def s(x):
         return {"success": x, "success_ci": 0.01, "steps": 30.0, "steps_ci": 1.0}
@@ -747,7 +748,7 @@ def test_the_smoke_unit_lands_only_when_every_stage_passed_and_holds_the_queue_t
 
     root, commit = landing_repo
     monkeypatch.setenv("TACBPM_CAMPAIGN", str(repo_root / TINY))
-    smoke = c.sibling("gpu_smoke")
+    from tools import gpu_smoke as smoke
 
     def stage(name, code):
         return smoke.Stage(name=name, what=name, timeout=30, command=lambda ctx: [sys.executable, "-c", code])
@@ -795,9 +796,9 @@ def test_the_modules_a_call_compiled_land_with_its_attempt_and_merge_into_the_ke
     repo_root, landing_repo, tmp_path
 ):
     """Even a failed smoke brings its compiled modules: the next lease's cache holds them."""
-    sys.path.insert(0, str(repo_root / "tools"))
-    import cuda_kernels as ck
     from test_cuda_kernels import fake_module
+
+    from tools import cuda_kernels as ck
 
     root, commit = landing_repo
     for i, names in enumerate((["a", "b"], ["b", "c"])):
@@ -844,7 +845,7 @@ def test_a_robustness_unit_lands_its_table_csv_and_plot_and_refuses_a_rate_out_o
         (tmp_path / "run" / "robustness.csv").write_text(ROBUSTNESS_CSV)
 
     (tmp_path / "run").mkdir()
-    monkeypatch.setattr(c, "sh", fake_sh)
+    monkeypatch.setattr(c.runners, "sh", fake_sh)
     spec = c.load_queue(repo_root / TINY)
     unit = c.get_unit(spec, "robustness-tiny")
     ctx = {"spec": spec, "device": "cuda:0", "log": tmp_path / "log.txt", "deadline": c.Deadline(600)}

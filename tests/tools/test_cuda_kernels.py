@@ -26,8 +26,7 @@ def test_cuda_kernels_writes_sm90_binaries_with_their_metadata(tmp_path, repo_ro
     assert names == {str(f.relative_to(out)) for f in out.rglob("*") if f.is_file()}
 
 
-sys.path.insert(0, str(__import__("pathlib").Path(__file__).resolve().parents[2] / "tools"))
-import cuda_kernels as ck  # noqa: E402
+from tools import cuda_kernels as ck  # noqa: E402
 
 
 def fake_module(cache, name, *, arch="sm90", when=None):

@@ -11,8 +11,7 @@ from pathlib import Path
 
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tools"))
-import gpu_smoke as g
+from tools import gpu_smoke as g
 
 
 def py(code):

@@ -10,8 +10,7 @@ import pytest
 import torch
 import yaml
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tools"))
-import zoo as z
+from tools import zoo as z
 
 REPO = Path(__file__).resolve().parents[2]
 CARD = "NVIDIA H100 80GB HBM3"
