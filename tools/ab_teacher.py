@@ -53,7 +53,9 @@ COLUMNS = (
 def variant_run(vroot: Path) -> Path | None:
     """The variant's run folder (``<vroot>/run``, given to ``tacbpm-train --run-dir``) once it holds a checkpoint."""
     run = vroot / RUN
-    return run if any(run.glob("model_*.pt")) else None
+    from tacbpm.runs import has_checkpoint
+
+    return run if has_checkpoint(run) else None
 
 
 def train_seconds(scalars: dict[str, dict[int, float]]) -> float:
@@ -172,13 +174,15 @@ def pack(run: Path, out: Path, variant: str, keep_every: int) -> None:
     The checkpoints go without their optimizer state (a third of the size: what evaluation and the learning
     curve need; the newest full checkpoint travels in ``ab_state.tar``).
     """
+    from tacbpm.checkpoints import run_checkpoints
+    from tacbpm.runs import record_files
     from tools.run_state import add_without_optimizer
 
-    ckpts = sorted(run.glob("model_*.pt"), key=lambda p: int(p.stem.split("_")[1]))
-    keep = [p for p in ckpts if (int(p.stem.split("_")[1]) + 1) % keep_every == 0] + ckpts[-1:]
+    ckpts = run_checkpoints(run)
+    keep = [p for it, p in ckpts if (it + 1) % keep_every == 0] + [p for _, p in ckpts[-1:]]
     out.mkdir(parents=True, exist_ok=True)
     with tarfile.open(out / f"{variant}.tar", "w") as tar:
-        for p in [*run.glob("config*.yaml"), *run.glob("log*.mcap")]:
+        for p in record_files(run):
             tar.add(p, arcname=f"{variant}/{p.name}")
         for p in dict.fromkeys(keep):
             add_without_optimizer(tar, p, f"{variant}/{p.name}")
@@ -191,13 +195,14 @@ def save_state(root: Path, path: Path) -> None:
     (~8 MB for a teacher) per variant in progress. Written atomically.
     """
     from tacbpm.checkpoints import latest_checkpoint
+    from tacbpm.runs import record_files
 
     finished = {r["variant"] for r in load_rows(root)}
     files = list(root.glob("rows.jsonl")) + list(root.glob("*/preset.yaml"))
     for vroot in sorted(p for p in root.iterdir() if p.is_dir()) if root.is_dir() else []:
         run = variant_run(vroot)
         if run is not None and vroot.name not in finished:
-            files += [*run.glob("config*.yaml"), *run.glob("log*.mcap"), latest_checkpoint(run)]
+            files += [*record_files(run), latest_checkpoint(run)]
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".tmp")
     with tarfile.open(tmp, "w") as tar:

@@ -162,7 +162,7 @@ case "${1:-}" in
       rm -rf "$P/teachers.tmp" && mkdir -p "$P/teachers.tmp"
       if [ -n "${TEACHERS_DIR:-}" ]; then
         python tools/zoo.py teachers "$TEACHERS_DIR" "$P/teachers.tmp"  # slim: they travel with every state
-      elif [ -n "$run" ] && python -c "import sys; from pathlib import Path; from tacbpm.cli.pipeline import run_finished; sys.exit(not run_finished(Path(sys.argv[1])))" "$run"; then
+      elif [ -n "$run" ] && python -c "import sys; from pathlib import Path; from tacbpm.runs import run_finished; sys.exit(not run_finished(Path(sys.argv[1])))" "$run"; then
         python tools/zoo.py teachers "$(latest_ckpt "$run")" "$P/teachers.tmp"  # this machine's finished run
       elif [ -n "$run" ]; then
         echo "the teachers run $run has not finished: finish it or set TEACHERS_DIR" >&2; exit 2

@@ -21,7 +21,7 @@ from pathlib import Path
 import torch
 
 from tacbpm.checkpoints import latest_checkpoint, read_checkpoint, without_optimizer
-from tacbpm.cli.pipeline import run_finished
+from tacbpm.runs import has_checkpoint, record_files, run_finished
 
 SMALL = ("*.yaml", "*.md", "*.csv", "*.json", "teacher_*.pt")
 """Taken wherever they are under the root (teacher_<object>.pt: the teachers a pipeline distills)."""
@@ -29,8 +29,8 @@ SMALL = ("*.yaml", "*.md", "*.csv", "*.json", "teacher_*.pt")
 
 def run_files(run: Path) -> list[Path]:
     """A run folder's configs, logs, prior and newest checkpoint."""
-    files = [*sorted(run.glob("config*.yaml")), *sorted(run.glob("log*.mcap")), *run.glob("prior.pt")]
-    if list(run.glob("model_*.pt")):
+    files = [*record_files(run), *run.glob("prior.pt")]
+    if has_checkpoint(run):
         files.append(latest_checkpoint(run))
     return files
 

@@ -5,6 +5,7 @@
   logs ``log[.<k>].mcap`` (:data:`LOGS`); :func:`record_files` lists a run's configs and logs.
 - Claiming: :func:`claim_run_dir` (a new stamped folder), :func:`claim_exact_run_dir` (``--run-dir``),
   :func:`discard_unstarted` (a run that never saved leaves no folder), :func:`check_writable_dir`.
+- Progress: :func:`run_finished` (its newest checkpoint reached its budget).
 - Resuming: :func:`resolve_resume` (the folder and checkpoint of ``--resume``), :func:`refuse_older_checkpoint`,
   :func:`saved_run` (and its newest config segment).
 """
@@ -32,6 +33,23 @@ LOGS = "log*.mcap"
 def has_checkpoint(run_dir: str | Path) -> bool:
     """Whether the folder holds a checkpoint (readable or not)."""
     return any(Path(run_dir).glob(CHECKPOINTS))
+
+
+def run_finished(run_dir: str | Path) -> bool:
+    """Whether the run's newest readable checkpoint reached its newest config segment's budget."""
+    from tacbpm.checkpoints import newest_readable_checkpoint
+    from tacbpm.runners.budget import Budget
+
+    config = config_path(Path(run_dir), new=False)  # the newest segment's: a resume's flags (e.g. a larger budget)
+    if not config.is_file():
+        return False
+    cfg = load_yaml(config)
+    budget = Budget.of(cfg.get("agent") or cfg.get("distill"))
+    try:
+        _, ckpt, _ = newest_readable_checkpoint(run_dir)  # a save cut short is not the run's state
+    except (FileNotFoundError, ValueError):  # no checkpoint yet, or none readable
+        return False
+    return bool(budget.reached(iterations=int(ckpt["iter"]) + 1, env_steps=int(ckpt.get("env_steps", 0))))
 
 
 def record_files(run_dir: str | Path, *, logs: bool = True) -> list[Path]:

@@ -18,6 +18,7 @@ import time
 from datetime import datetime, timezone
 from pathlib import Path
 
+from tacbpm.runs import LOGS
 from tools import cuda_kernels, teacher_curve
 from tools.campaign.paths import KERNELS, MAX_FILES, REPO, ROOT, CampaignError
 from tools.campaign.queue import estimates, get_unit, load_queue, missing_inputs
@@ -88,7 +89,7 @@ def new_run(unit: dict, ctx: dict) -> tuple[Path, list[str]]:
     The folder is this tool's choice, ``<work>/runs/<stamp>_<unit>``, new at each start (a unit run again on the
     same machine trains afresh): the run is read where it was told to go, never searched for.
     """
-    from tacbpm.config_io import run_dir_name
+    from tacbpm.runs import run_dir_name
 
     run = ctx["work"] / "runs" / run_dir_name(unit["name"])
     return run, ["--run-dir", str(run), "--name", unit["name"], "--device", ctx["device"], "--seed", "0",
@@ -101,12 +102,11 @@ def pack_run(run: Path, path: Path, *, logs: bool) -> None:
     The logs are :func:`~tacbpm.logging.mcap_log.repack`-ed: the same records in half the bytes.
     """
     from tacbpm.logging.mcap_log import repack
+    from tacbpm.runs import record_files
 
     with tarfile.open(path, "w") as tar, tempfile.TemporaryDirectory() as tmp:
-        for p in run.glob("config*.yaml"):
-            tar.add(p, arcname=p.name)
-        for p in run.glob("log*.mcap") if logs else []:
-            tar.add(repack(p, Path(tmp) / p.name), arcname=p.name)
+        for p in record_files(run, logs=logs):
+            tar.add(repack(p, Path(tmp) / p.name) if p.suffix == ".mcap" else p, arcname=p.name)
 
 
 def eval_worlds(attempts: int, most: int = 8192) -> int:
@@ -139,14 +139,16 @@ def eval_table(unit: dict, policies: dict[str, str], out: Path, ctx: dict) -> di
 
 def pack_state(run: Path, checkpoint: Path, path: Path) -> None:
     """What a resumed call needs of a run, as one tar: its config segments and its newest checkpoint, whole."""
+    from tacbpm.runs import record_files
+
     with tarfile.open(path, "w") as tar:
-        for p in [*run.glob("config*.yaml"), checkpoint]:
+        for p in [*record_files(run, logs=False), checkpoint]:
             tar.add(p, arcname=p.name)
 
 
 def unpack_state(state: Path, unit: dict, ctx: dict) -> Path:
     """A landed ``state.tar`` as a run folder under the call's work folder (for ``--resume``); returns the folder."""
-    from tacbpm.config_io import run_dir_name
+    from tacbpm.runs import run_dir_name
 
     run = ctx["work"] / "runs" / run_dir_name(unit["name"])
     run.mkdir(parents=True)
@@ -228,7 +230,7 @@ def call_timing(work: Path, log: Path, *, call_start: float, unit_start: float) 
     """
     from tacbpm.logging.mcap_log import first_scalar_time
 
-    firsts = [t for p in sorted(work.rglob("log*.mcap")) if (t := first_scalar_time(p)) is not None and t >= unit_start]
+    firsts = [t for p in sorted(work.rglob(LOGS)) if (t := first_scalar_time(p)) is not None and t >= unit_start]
     text = log.read_text(errors="replace") if log.is_file() else ""
     return {
         "first_step_s": round(min(firsts) - call_start, 1) if firsts else None,

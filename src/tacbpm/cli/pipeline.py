@@ -43,12 +43,11 @@ import tyro
 import yaml
 
 from tacbpm import zoo
-from tacbpm.checkpoints import latest_checkpoint, newest_readable_checkpoint
+from tacbpm.checkpoints import latest_checkpoint
 from tacbpm.config_io import load_yaml
 from tacbpm.files import atomic_write
-from tacbpm.runners.budget import Budget
 from tacbpm.runners.stop import ForwardedSignals, RunInterrupted
-from tacbpm.runs import has_checkpoint, run_dir_name
+from tacbpm.runs import has_checkpoint, run_dir_name, run_finished
 
 PRESETS = {
     #          teacher envs/its, distill envs/its, downstream envs/its, eval attempts/envs
@@ -125,22 +124,6 @@ class PipelineStopped(Exception):  # noqa: N818 (it is what happened, not an err
         if not self.saved:
             return f"{during} before its first checkpoint; rerun the same command to start it again"
         return f"{during}; its checkpoint is saved; rerun the same command to continue"
-
-
-def run_finished(run_dir: Path) -> bool:
-    """Whether the run's newest checkpoint reached its saved budget (iterations or env steps)."""
-    from tacbpm.runs import config_path
-
-    config = config_path(run_dir, new=False)  # the newest segment's: a resume's flags (e.g. a larger budget)
-    if not config.is_file():
-        return False
-    cfg = load_yaml(config)
-    budget = Budget.of(cfg.get("agent") or cfg.get("distill"))
-    try:
-        _, ckpt, _ = newest_readable_checkpoint(run_dir)  # a save cut short is not the run's state
-    except (FileNotFoundError, ValueError):  # no checkpoint yet, or none readable
-        return False
-    return bool(budget.reached(iterations=int(ckpt["iter"]) + 1, env_steps=int(ckpt.get("env_steps", 0))))
 
 
 class Pipeline:
