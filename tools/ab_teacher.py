@@ -25,7 +25,6 @@ import argparse
 import json
 import subprocess
 import sys
-import tarfile
 import time
 from pathlib import Path
 
@@ -175,17 +174,13 @@ def pack(run: Path, out: Path, variant: str, keep_every: int) -> None:
     curve need; the newest full checkpoint travels in ``ab_state.tar``).
     """
     from tacbpm.checkpoints import run_checkpoints
-    from tacbpm.runs import record_files
-    from tools.run_state import add_without_optimizer
+    from tacbpm.runs import pack, record_files
+    from tools.run_state import slim_checkpoint
 
     ckpts = run_checkpoints(run)
     keep = [p for it, p in ckpts if (it + 1) % keep_every == 0] + [p for _, p in ckpts[-1:]]
-    out.mkdir(parents=True, exist_ok=True)
-    with tarfile.open(out / f"{variant}.tar", "w") as tar:
-        for p in record_files(run):
-            tar.add(p, arcname=f"{variant}/{p.name}")
-        for p in dict.fromkeys(keep):
-            add_without_optimizer(tar, p, f"{variant}/{p.name}")
+    members = [(f"{variant}/{p.name}", p) for p in record_files(run)]
+    pack(out / f"{variant}.tar", members + [(f"{variant}/{p.name}", slim_checkpoint(p)) for p in dict.fromkeys(keep)])
 
 
 def save_state(root: Path, path: Path) -> None:
@@ -195,7 +190,7 @@ def save_state(root: Path, path: Path) -> None:
     (~8 MB for a teacher) per variant in progress. Written atomically.
     """
     from tacbpm.checkpoints import latest_checkpoint
-    from tacbpm.runs import record_files
+    from tacbpm.runs import pack, record_files
 
     finished = {r["variant"] for r in load_rows(root)}
     files = list(root.glob("rows.jsonl")) + list(root.glob("*/preset.yaml"))
@@ -203,23 +198,14 @@ def save_state(root: Path, path: Path) -> None:
         run = variant_run(vroot)
         if run is not None and vroot.name not in finished:
             files += [*record_files(run), latest_checkpoint(run)]
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp")
-    with tarfile.open(tmp, "w") as tar:
-        for f in files:
-            tar.add(f, arcname=str(f.relative_to(root)))
-    tmp.replace(path)
+    pack(path, [(str(f.relative_to(root)), f) for f in files])
 
 
 def restore_state(path: Path, root: Path) -> int:
     """Unpack ``save_state``'s tar into ``root``, keeping every file that is already there; returns files added."""
-    added = 0
-    with tarfile.open(path) as tar:
-        for member in tar.getmembers():
-            if member.isfile() and not (root / member.name).exists():
-                tar.extract(member, root, filter="data")
-                added += 1
-    return added
+    from tacbpm.runs import unpack
+
+    return len(unpack(path, root, keep_existing=True))
 
 
 def main() -> int:

@@ -15,13 +15,15 @@ from __future__ import annotations
 import argparse
 import io
 import sys
-import tarfile
+import tempfile
 from pathlib import Path
 
 import torch
 
 from tacbpm.checkpoints import latest_checkpoint, read_checkpoint, without_optimizer
 from tacbpm.runs import has_checkpoint, record_files, run_finished
+from tacbpm.runs import pack as pack_tar
+from tacbpm.runs import unpack as unpack_tar
 
 SMALL = ("*.yaml", "*.md", "*.csv", "*.json", "teacher_*.pt")
 """Taken wherever they are under the root (teacher_<object>.pt: the teachers a pipeline distills)."""
@@ -35,33 +37,31 @@ def run_files(run: Path) -> list[Path]:
     return files
 
 
-def add_without_optimizer(tar: tarfile.TarFile, path: Path, arcname: str) -> None:
-    """A checkpoint into ``tar`` without its optimizer state (about a third of the size)."""
+def slim_checkpoint(path: Path) -> bytes:
+    """A checkpoint's bytes without its optimizer state (about a third of the size)."""
     data = io.BytesIO()
     torch.save(without_optimizer(read_checkpoint(path)), data)
-    info = tarfile.TarInfo(arcname)
-    info.size, info.mtime = data.tell(), int(path.stat().st_mtime)
-    data.seek(0)
-    tar.addfile(info, data)
+    return data.getvalue()
 
 
 def pack(root: Path, out: Path, name: str, part_mib: int) -> list[Path]:
     """``root`` as ``<out>/<name>.tar.part-*``; returns the pieces."""
-    buf = io.BytesIO()
     runs = sorted(c.parent for c in root.rglob("config.yaml"))
-    with tarfile.open(fileobj=buf, mode="w") as tar:
-        for pattern in SMALL:
-            for path in sorted(root.rglob(pattern)):
-                tar.add(path, arcname=str(path.relative_to(root.parent)))
-        for run in runs:
-            finished = run_finished(run)
-            for path in run_files(run):
-                arcname = str(path.relative_to(root.parent))
-                if path.name.startswith("model_") and finished:
-                    add_without_optimizer(tar, path, arcname)
-                elif path.suffix != ".yaml":  # configs (and teacher files) went in with the small files
-                    tar.add(path, arcname=arcname)
-    data, size = buf.getvalue(), part_mib * 2**20
+    members: list[tuple[str, Path | bytes]] = []
+    for pattern in SMALL:
+        members += [(str(path.relative_to(root.parent)), path) for path in sorted(root.rglob(pattern))]
+    for run in runs:
+        finished = run_finished(run)
+        for path in run_files(run):
+            arcname = str(path.relative_to(root.parent))
+            if path.name.startswith("model_") and finished:
+                members.append((arcname, slim_checkpoint(path)))
+            elif path.suffix != ".yaml":  # configs (and teacher files) went in with the small files
+                members.append((arcname, path))
+    with tempfile.TemporaryDirectory() as tmp:
+        tar = pack_tar(Path(tmp) / "state.tar", members)
+        data = tar.read_bytes()
+    size = part_mib * 2**20
     out.mkdir(parents=True, exist_ok=True)
     pieces = []
     for k in range(0, max(len(data), 1), size):
@@ -77,10 +77,8 @@ def unpack(src: Path, dest: Path, name: str) -> None:
     pieces = sorted(src.glob(f"{name}.tar.part-*"))
     if not pieces:
         raise SystemExit(f"no {name}.tar.part-* in {src}")
-    data = b"".join(p.read_bytes() for p in pieces)
     dest.mkdir(parents=True, exist_ok=True)
-    with tarfile.open(fileobj=io.BytesIO(data)) as tar:
-        tar.extractall(dest, filter="data")
+    unpack_tar(b"".join(p.read_bytes() for p in pieces), dest)
 
 
 def main() -> int:

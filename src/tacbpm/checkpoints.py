@@ -20,7 +20,8 @@ from pathlib import Path
 
 import torch
 
-from tacbpm.runs import CHECKPOINTS
+CHECKPOINTS = "model_*.pt"
+"""A run's checkpoints, ``model_<iteration>.pt`` (:func:`run_checkpoints` orders them; :mod:`tacbpm.runs` the rest)."""
 
 
 def _archive_problem(path: Path) -> str | None:

@@ -5,6 +5,8 @@
   logs ``log[.<k>].mcap`` (:data:`LOGS`); :func:`record_files` lists a run's configs and logs.
 - Claiming: :func:`claim_run_dir` (a new stamped folder), :func:`claim_exact_run_dir` (``--run-dir``),
   :func:`discard_unstarted` (a run that never saved leaves no folder), :func:`check_writable_dir`.
+- Packing: :func:`pack` (files or bytes as one tar, atomically) and :func:`unpack` (read through, safely,
+  optionally into a folder): how runs travel between machines and calls.
 - Progress: :func:`run_finished` (its newest checkpoint reached its budget).
 - Resuming: :func:`resolve_resume` (the folder and checkpoint of ``--resume``), :func:`refuse_older_checkpoint`,
   :func:`saved_run` (and its newest config segment).
@@ -13,17 +15,19 @@
 from __future__ import annotations
 
 import datetime
+import io
 import os
 import shutil
 import sys
+import tarfile
+from collections.abc import Iterable
 from pathlib import Path
 
 import yaml
 
+from tacbpm.checkpoints import CHECKPOINTS
 from tacbpm.config_io import load_yaml, parse_yaml
 
-CHECKPOINTS = "model_*.pt"
-"""A run's checkpoints (``model_<iteration>.pt``; :func:`tacbpm.checkpoints.run_checkpoints` orders them)."""
 CONFIGS = "config*.yaml"
 """A run's config segments: ``config.yaml``, then ``config.<k>.yaml`` per resume (:func:`config_path`)."""
 LOGS = "log*.mcap"
@@ -232,3 +236,65 @@ def saved_run(resume: str) -> tuple[Path, dict]:
     """(run folder, its newest config segment) of ``--resume``."""
     run_dir, _ = resolve_resume(resume, quiet=True)
     return run_dir, load_yaml(config_path(run_dir, new=False))
+
+
+def pack(path: str | Path, members: Iterable[tuple[str, Path | bytes]]) -> Path:
+    """Write ``members`` (name in the tar, then a file or its bytes) as one uncompressed tar at ``path``.
+
+    Atomic: the tar appears whole or not at all (written beside it, then renamed). A file keeps its mtime; a
+    member given as bytes gets mtime 0.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    with tarfile.open(tmp, "w") as tar:
+        for name, source in members:
+            if isinstance(source, bytes):
+                info = tarfile.TarInfo(name)
+                info.size = len(source)
+                tar.addfile(info, io.BytesIO(source))
+            else:
+                tar.add(source, arcname=name)
+    tmp.replace(path)
+    return path
+
+
+def unpack(source: str | Path | bytes, dest: str | Path | None = None, *, keep_existing: bool = False) -> dict:
+    """A tar's plain files by name, read through (``source``: its path or bytes); with ``dest``, also written there.
+
+    Every member must be a plain file (or a folder) whose name stays inside ``dest`` (absolute names, ``..`` and
+    links are refused). ``keep_existing`` leaves a file already in ``dest`` as it is.
+
+    Returns:
+        ``{name: bytes}`` of the files read, or with ``dest`` of the files written.
+
+    Raises:
+        ValueError: If the tar cannot be read or holds a member that is not a plain file inside its folder.
+    """
+    where = "the tar" if isinstance(source, bytes) else str(source)
+    files: dict[str, bytes] = {}
+    try:
+        with tarfile.open(fileobj=io.BytesIO(source)) if isinstance(source, bytes) else tarfile.open(source) as tar:
+            for member in tar:
+                tarfile.data_filter(member, "/dest")  # absolute names, `..` and links out of the folder: refused
+                if member.isdir():
+                    continue
+                data = tar.extractfile(member) if member.isfile() else None
+                if data is None:
+                    raise ValueError(f"{where}: {member.name} is not a plain file")
+                files[member.name] = data.read()
+    except (tarfile.TarError, OSError, EOFError) as err:
+        raise ValueError(
+            f"{where}: not a readable tar ({str(err).splitlines()[0] if str(err) else type(err).__name__})"
+        ) from None
+    if dest is None:
+        return files
+    written = {}
+    for name, data in files.items():
+        target = Path(dest) / name
+        if keep_existing and target.exists():
+            continue
+        target.parent.mkdir(parents=True, exist_ok=True)
+        target.write_bytes(data)
+        written[name] = data
+    return written

@@ -23,6 +23,7 @@ LAYERS = [
     "config_io",
     "algorithms",
     "runners",
+    "runs",
     "eval",
     "deploy",
 ]

@@ -5,7 +5,6 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import tarfile
 import tempfile
 from pathlib import Path
 
@@ -152,21 +151,13 @@ RANGES = {
 
 
 def tar_files(path: Path) -> dict[str, bytes]:
-    """A tar's files by member name, read through; each must be a plain file that unpacks inside its folder."""
-    files = {}
+    """A tar's files by member name, read through (:func:`tacbpm.runs.unpack`); a bad tar is a landing error."""
+    from tacbpm.runs import unpack
+
     try:
-        with tarfile.open(path) as tar:
-            for member in tar:
-                tarfile.data_filter(member, "/dest")  # absolute names, `..` and links out of the folder: refused
-                if member.isdir():
-                    continue
-                data = tar.extractfile(member) if member.isfile() else None
-                if data is None:
-                    raise CampaignError(f"{path}: {member.name} is not a plain file")
-                files[member.name] = data.read()
-    except (tarfile.TarError, OSError, EOFError) as e:
-        raise CampaignError(f"{path}: not a readable tar ({first_line(e)})") from None
-    return files
+        return unpack(path)
+    except ValueError as err:
+        raise CampaignError(str(err)) from None
 
 
 def check_file(path: Path, base_dir: Path | None = None) -> None:

@@ -12,7 +12,6 @@ import json
 import math
 import subprocess
 import sys
-import tarfile
 import tempfile
 import time
 from datetime import datetime, timezone
@@ -22,7 +21,7 @@ from tacbpm.runs import LOGS
 from tools import cuda_kernels, teacher_curve
 from tools.campaign.paths import KERNELS, MAX_FILES, REPO, ROOT, CampaignError
 from tools.campaign.queue import estimates, get_unit, load_queue, missing_inputs
-from tools.campaign.records import tar_files, unit_records
+from tools.campaign.records import unit_records
 
 CURVE_FIELDS = ("unit", "object", "iteration", "env_steps", "train_min", "attempts", "success", "success_ci")
 """The columns of a ``curve.csv``: one learning-curve point a row."""
@@ -102,11 +101,11 @@ def pack_run(run: Path, path: Path, *, logs: bool) -> None:
     The logs are :func:`~tacbpm.logging.mcap_log.repack`-ed: the same records in half the bytes.
     """
     from tacbpm.logging.mcap_log import repack
-    from tacbpm.runs import record_files
+    from tacbpm.runs import pack, record_files
 
-    with tarfile.open(path, "w") as tar, tempfile.TemporaryDirectory() as tmp:
-        for p in record_files(run, logs=logs):
-            tar.add(repack(p, Path(tmp) / p.name) if p.suffix == ".mcap" else p, arcname=p.name)
+    with tempfile.TemporaryDirectory() as tmp:
+        files = record_files(run, logs=logs)
+        pack(path, [(p.name, repack(p, Path(tmp) / p.name) if p.suffix == ".mcap" else p) for p in files])
 
 
 def eval_worlds(attempts: int, most: int = 8192) -> int:
@@ -139,21 +138,21 @@ def eval_table(unit: dict, policies: dict[str, str], out: Path, ctx: dict) -> di
 
 def pack_state(run: Path, checkpoint: Path, path: Path) -> None:
     """What a resumed call needs of a run, as one tar: its config segments and its newest checkpoint, whole."""
-    from tacbpm.runs import record_files
+    from tacbpm.runs import pack, record_files
 
-    with tarfile.open(path, "w") as tar:
-        for p in [*record_files(run, logs=False), checkpoint]:
-            tar.add(p, arcname=p.name)
+    pack(path, [(p.name, p) for p in [*record_files(run, logs=False), checkpoint]])
 
 
 def unpack_state(state: Path, unit: dict, ctx: dict) -> Path:
     """A landed ``state.tar`` as a run folder under the call's work folder (for ``--resume``); returns the folder."""
-    from tacbpm.runs import run_dir_name
+    from tacbpm.runs import run_dir_name, unpack
 
     run = ctx["work"] / "runs" / run_dir_name(unit["name"])
     run.mkdir(parents=True)
-    for name, data in tar_files(state).items():
-        (run / name).write_bytes(data)
+    try:
+        unpack(state, run)
+    except ValueError as err:
+        raise CampaignError(str(err)) from None
     print(f"resuming {unit['name']} from {state.relative_to(ROOT)}")
     return run
 

@@ -7,10 +7,9 @@ from pathlib import Path
 import torch
 from tensordict import TensorDict
 
-from tacbpm.checkpoints import latest_checkpoint, read_checkpoint
+from tacbpm.checkpoints import latest_checkpoint, read_checkpoint, run_checkpoints
 from tacbpm.models.model_cfg import build_model
 from tacbpm.runners.checkpoint import check_signature
-from tacbpm.runs import has_checkpoint
 
 
 def find_teacher_checkpoints(spec: str) -> list[tuple[str, Path]]:
@@ -51,7 +50,7 @@ def check_one_iteration(payloads: dict[Path, dict], folder: Path) -> None:
     Raises:
         ValueError: If a run's teacher files are not of one iteration, naming each one's and how to make a set.
     """
-    if not ((folder / "config.yaml").is_file() or has_checkpoint(folder)):
+    if not ((folder / "config.yaml").is_file() or run_checkpoints(folder)):
         return
     iters = {p.name: int(payload.get("iter", -1)) for p, payload in payloads.items()}
     if len(set(iters.values())) > 1:

@@ -507,13 +507,14 @@ def _couplings(builder: newton.ModelBuilder) -> tuple[list, dict[int, str]]:
         _attr(builder, "mujoco:equality_constraint_polycoef"),
         _attr(builder, "mujoco:equality_constraint_enabled"),
         strict=True,
-    ):  # <equality><tendon>: length(t1) = poly(length(t2)), its linear part
+    ):  # <equality><tendon>: length(t1) - its qpos0 length = poly(the same of t2), its linear part
         if t1 is None or t1 < 0 or not on:
             continue
         terms = dict(tendons[t1])
         for j, c in (tendons[t2] if t2 is not None and t2 >= 0 else {}).items():
             terms[j] = terms.get(j, 0.0) - float(poly[1]) * c
-        eqs.append((terms, float(poly[0]), "tendon equality"))
+        q0 = sum(c * float(builder.joint_q[builder.joint_q_start[j]]) for j, c in terms.items())  # the file's posture
+        eqs.append((terms, float(poly[0]) + q0, "tendon equality"))
     for terms, _rhs, kind in eqs:
         coupled.update({j: kind for j in terms})
     return eqs, coupled
