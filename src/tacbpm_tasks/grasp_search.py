@@ -54,13 +54,6 @@ def set_gravity(env: object, on: bool) -> None:
     env.scene.notify(int(newton.ModelFlags.MODEL_PROPERTIES))
 
 
-def set_hand(env: object, q: torch.Tensor) -> None:
-    """The actuated joints at ``q`` (N, J), the passive ones where their couplings put them."""
-    env.scene.joint_q[:, env.hand_coords] = q
-    if env.passive_coords is not None:
-        env.scene.joint_q[:, env.passive_coords] = env.passive_start(q)
-
-
 class PinnedGrasps:
     """A stand-in for the env's grasp table that starts world ``i`` from grasp ``i`` of ``record`` (the validation)."""
 
@@ -117,7 +110,7 @@ def run_batch(env: object, args: argparse.Namespace, gen: torch.Generator) -> tu
     # one to three other fingers as they would be at the closing posture (small objects need these)
     pinch = torch.rand(N, generator=gen, device=dev) < args.pinch_fraction
     if pinch.any():
-        set_hand(env, q_close)
+        env.set_hand_posture(q_close)
         sc.reset_worlds(torch.ones(N, dtype=torch.bool, device=dev))
         env._update_kinematics()
         tips = env.fingertip_pos
@@ -132,7 +125,7 @@ def run_batch(env: object, args: argparse.Namespace, gen: torch.Generator) -> tu
         sc.joint_qd[:, env.obj_dof : env.obj_dof + 6] = 0.0
 
     set_gravity(env, False)
-    set_hand(env, q_open)
+    env.set_hand_posture(q_open)
     sc.joint_qd[:] = 0.0
     place_object()
     sc.reset_worlds(torch.ones(N, dtype=torch.bool, device=dev))

@@ -138,6 +138,8 @@ class TactileHandEnv(VecEnv):
         pj = hl.passive
         self.passive_coords = None if pj is None else torch.tensor(pj.coords, device=dev)
         """Coordinates of the passive joints (no action drives them; ``HandSpec.passive_joints``), or ``None``."""
+        self._posture_coords = self.hand_coords if pj is None else torch.cat((self.hand_coords, self.passive_coords))
+        """Every hand coordinate :meth:`set_hand_posture` writes: actuated, then passive."""
         if pj is not None:
             self._passive_map = (torch.tensor(pj.map, device=dev).T, torch.tensor(pj.offset, device=dev))
             """(actuated -> passive coefficients (J, P), offsets (P,)): where a start posture puts them."""
@@ -581,19 +583,22 @@ class TactileHandEnv(VecEnv):
             caches.append(cache)
         return caches
 
-    def passive_start(self, q: torch.Tensor) -> torch.Tensor:
-        """The passive joints' positions [rad] at actuated joint positions ``q`` (N, J): (N, P), within limits."""
-        coefficients, offset = self._passive_map
-        return torch.clamp(torch.addmm(offset, q, coefficients), *self._passive_limits)
+    def set_hand_posture(self, q: torch.Tensor, mask: torch.Tensor | None = None) -> None:
+        """Put the actuated joints at ``q`` [rad] (N, J), the passive ones where their couplings put them.
+
+        In the masked worlds (``None``: all); the physics state only (a reset of the worlds follows).
+        """
+        jq, coords = self.scene.joint_q, self._posture_coords
+        if self.passive_coords is not None:
+            coefficients, offset = self._passive_map
+            q = torch.cat((q, torch.clamp(torch.addmm(offset, q, coefficients), *self._passive_limits)), -1)
+        jq[:, coords] = q if mask is None else torch.where(mask[:, None], q, jq[:, coords])
 
     def _reset_envs(self, mask: torch.Tensor) -> None:
         """Start new episodes in the masked worlds (every world is written; the others keep their values)."""
         sc, m = self.scene, mask[:, None]
         q, u, pos, quat = self._initial_states()
-        sc.joint_q[:, self.hand_coords] = torch.where(m, q, sc.joint_q[:, self.hand_coords])
-        if self.passive_coords is not None:  # where the couplings put them (HandSpec.passive_joints)
-            passive = self.passive_start(q)
-            sc.joint_q[:, self.passive_coords] = torch.where(m, passive, sc.joint_q[:, self.passive_coords])
+        self.set_hand_posture(q, mask)
         obj = slice(self.obj_coord, self.obj_coord + 7)
         sc.joint_q[:, obj] = torch.where(m, torch.cat((pos, quat), -1), sc.joint_q[:, obj])
         sc.joint_qd.masked_fill_(m, 0.0)
